@@ -1,0 +1,196 @@
+//! The IDR / DTU and NeuS layouts: `image/*.png` and `mask/*.png` paired by sorted name (the
+//! names may differ, as DTU's `000000.png` and `000.png`), and a camera npz with `world_mat_i`
+//! and `scale_mat_i` ([`super::npz`]). The camera of view i in normalised space is the
+//! decomposition of P = world_mat_i · scale_mat_i. Images and masks decode in parallel.
+
+use std::path::{Path, PathBuf};
+
+use glam::DMat4;
+use rayon::prelude::*;
+
+use super::image::{composite, read_mask_png, read_png};
+use super::{downscale_views, Format, LoadOptions, Scene, View};
+use crate::camera::Camera;
+use crate::error::{Error, Result};
+
+/// Default camera file of the IDR layout.
+pub const IDR_CAMERAS: &str = "cameras.npz";
+/// Default camera file of the NeuS layout.
+pub const NEUS_CAMERAS: &str = "cameras_sphere.npz";
+
+/// The `*.png` files of `dir`, sorted by name.
+pub fn list_pngs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files = Vec::new();
+    for entry in entries {
+        let path = entry.map_err(|e| Error::io(dir, e))?.path();
+        let is_png = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("png"));
+        if is_png && path.is_file() {
+            files.push(path);
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+fn stem(path: &Path) -> String {
+    path.file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default()
+}
+
+/// Relative difference between two matrices (max abs entry difference / max abs entry).
+fn relative_difference(a: &DMat4, b: &DMat4) -> f64 {
+    let (a, b) = (a.to_cols_array(), b.to_cols_array());
+    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    a.iter()
+        .zip(&b)
+        .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()))
+        / scale
+}
+
+/// Reads an IDR or NeuS scene; `cameras` overrides the layout's default camera file.
+pub fn load(
+    dir: &Path,
+    format: Format,
+    cameras: Option<PathBuf>,
+    options: &LoadOptions,
+) -> Result<Scene> {
+    if !dir.is_dir() {
+        return Err(Error::data(dir, "scene folder not found"));
+    }
+    let default = if format == Format::Neus {
+        NEUS_CAMERAS
+    } else {
+        IDR_CAMERAS
+    };
+    let camera_file = cameras.unwrap_or_else(|| dir.join(default));
+    let image_dir = dir.join("image");
+    if !image_dir.is_dir() {
+        return Err(Error::data(&image_dir, "image folder not found"));
+    }
+    let image_paths = list_pngs(&image_dir)?;
+    if image_paths.is_empty() {
+        return Err(Error::data(&image_dir, "no .png images in this folder"));
+    }
+    let mut warnings = Vec::new();
+    let mask_dir = dir.join("mask");
+    let mask_paths = if mask_dir.is_dir() {
+        let masks = list_pngs(&mask_dir)?;
+        if masks.len() != image_paths.len() {
+            return Err(Error::data(
+                &mask_dir,
+                format!(
+                    "{} masks for {} images in {}",
+                    masks.len(),
+                    image_paths.len(),
+                    image_dir.display()
+                ),
+            ));
+        }
+        Some(masks)
+    } else {
+        warnings.push(format!(
+            "no mask folder ({}): the mask loss will be off",
+            mask_dir.display()
+        ));
+        None
+    };
+
+    let n = image_paths.len();
+    let matrices = super::npz::read_camera_matrices(&camera_file, n)?;
+    if matrices.extra_views > 0 {
+        warnings.push(format!(
+            "{} holds {} more world matrices than there are images; they are ignored",
+            camera_file.display(),
+            matrices.extra_views
+        ));
+    }
+    let missing_scale = matrices.scale_mats.iter().filter(|s| s.is_none()).count();
+    if missing_scale > 0 {
+        warnings.push(format!(
+            "{missing_scale} views have no scale_mat_i in {}: identity used (world = normalised space)",
+            camera_file.display()
+        ));
+    }
+    let scale_mats: Vec<DMat4> = matrices
+        .scale_mats
+        .iter()
+        .map(|s| s.unwrap_or(DMat4::IDENTITY))
+        .collect();
+    let scale_mat = scale_mats[0];
+    if let Some(i) = scale_mats
+        .iter()
+        .position(|s| relative_difference(s, &scale_mat) > 1e-9)
+    {
+        warnings.push(format!(
+            "scale_mat_{i} differs from scale_mat_0; view 0's normalisation is used for the scene"
+        ));
+    }
+
+    let cameras: Vec<Camera> = matrices
+        .world_mats
+        .iter()
+        .zip(&scale_mats)
+        .enumerate()
+        .map(|(i, (w, s))| {
+            Camera::from_projection(&(*w * *s)).map_err(|e| {
+                Error::data(
+                    &camera_file,
+                    format!("view {i} (world_mat_{i} · scale_mat_{i}): {e}"),
+                )
+            })
+        })
+        .collect::<Result<_>>()?;
+
+    let background = options.background.rgb();
+    let mut views: Vec<View> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let png = read_png(&image_paths[i])?;
+            let image = match &png.alpha {
+                Some(alpha) => composite(&png.rgb, alpha, background),
+                None => png.rgb,
+            };
+            let mask = match &mask_paths {
+                Some(paths) => {
+                    let mask = read_mask_png(&paths[i])?;
+                    if (mask.width, mask.height) != (image.width, image.height) {
+                        return Err(Error::data(
+                            &paths[i],
+                            format!(
+                                "mask is {}x{} but its image {} is {}x{}",
+                                mask.width,
+                                mask.height,
+                                image_paths[i].display(),
+                                image.width,
+                                image.height
+                            ),
+                        ));
+                    }
+                    Some(mask)
+                }
+                None => None,
+            };
+            Ok(View {
+                name: stem(&image_paths[i]),
+                image,
+                mask,
+                camera: cameras[i],
+            })
+        })
+        .collect::<Result<_>>()?;
+    downscale_views(&mut views, options.downscale);
+
+    Ok(Scene {
+        format,
+        root: dir.to_path_buf(),
+        camera_file,
+        views,
+        scale_mat,
+        warnings,
+    })
+}

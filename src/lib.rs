@@ -1,0 +1,14 @@
+//! `idr`: multiview neural surface reconstruction (IDR, Yariv et al., NeurIPS 2020) and the
+//! NASA Ames Bayesian surface tools (Jalobeanu et al.), in Rust.
+//!
+//! - [`camera`]: pinhole cameras, projection-matrix decomposition, rays.
+//! - [`data`]: the [`data::Scene`] type and the IDR/DTU, NeuS and NeRF-synthetic loaders.
+//! - [`mesh`]: triangle meshes, PLY/OBJ I/O, measures and topology.
+//! - [`error`]: the one error type.
+
+pub mod camera;
+pub mod data;
+pub mod error;
+pub mod mesh;
+
+pub use error::{Error, Result};

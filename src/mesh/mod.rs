@@ -1,0 +1,74 @@
+//! Triangle meshes: the [`TriMesh`] type, PLY and OBJ I/O, measures (area, volume, bounding
+//! sphere) and topology (connected components, vertex merging). Plain data in, plain data out,
+//! in the manner of libigl.
+
+pub mod measure;
+pub mod obj;
+pub mod ply;
+pub mod topology;
+
+use glam::DVec3;
+
+/// An indexed triangle mesh (or, with no faces, a point cloud). Faces are counter-clockwise
+/// seen from outside for outward orientation.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriMesh {
+    pub positions: Vec<DVec3>,
+    pub faces: Vec<[u32; 3]>,
+    /// Per-vertex normals, when known.
+    pub normals: Option<Vec<DVec3>>,
+    /// Per-vertex 8-bit sRGB colours, when known.
+    pub colors: Option<Vec<[u8; 3]>>,
+}
+
+impl TriMesh {
+    /// A mesh without normals or colours.
+    pub fn new(positions: Vec<DVec3>, faces: Vec<[u32; 3]>) -> Self {
+        TriMesh {
+            positions,
+            faces,
+            normals: None,
+            colors: None,
+        }
+    }
+
+    /// The corner positions of face `f`.
+    pub fn triangle(&self, f: usize) -> [DVec3; 3] {
+        self.faces[f].map(|i| self.positions[i as usize])
+    }
+
+    /// Checks that every face index addresses a vertex and that the per-vertex attributes have
+    /// one entry per vertex; the message says what is wrong.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.positions.len();
+        if let Some((f, face)) = self
+            .faces
+            .iter()
+            .enumerate()
+            .find(|(_, face)| face.iter().any(|&i| i as usize >= n))
+        {
+            return Err(format!(
+                "face {f} {face:?} refers to a vertex beyond the {n} vertices"
+            ));
+        }
+        if self.normals.as_ref().is_some_and(|v| v.len() != n) {
+            return Err(format!("normal count differs from the {n} vertices"));
+        }
+        if self.colors.as_ref().is_some_and(|v| v.len() != n) {
+            return Err(format!("colour count differs from the {n} vertices"));
+        }
+        Ok(())
+    }
+
+    /// The mesh with every face's orientation reversed (inward ↔ outward normals).
+    pub fn flipped(&self) -> TriMesh {
+        TriMesh {
+            faces: self.faces.iter().map(|&[a, b, c]| [a, c, b]).collect(),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|n| n.iter().map(|v| -*v).collect()),
+            ..self.clone()
+        }
+    }
+}
