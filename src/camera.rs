@@ -43,6 +43,18 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// The pose of a camera at `centre` looking at `target`, with image "up" (−y) as close to
+    /// `up` as possible: z = (target − centre)/‖·‖, x = (z × up)/‖·‖, y = z × x. `None` if the
+    /// centre is the target or `up` is parallel to the viewing direction.
+    pub fn look_at(centre: DVec3, target: DVec3, up: DVec3) -> Option<Pose> {
+        let z = (target - centre).try_normalize()?;
+        let x = z.cross(up).try_normalize()?;
+        Some(Pose {
+            rotation: DMat3::from_cols(x, z.cross(x), z),
+            centre,
+        })
+    }
+
     /// R, the world-to-camera rotation.
     pub fn world_to_camera(&self) -> DMat3 {
         self.rotation.transpose()
@@ -143,9 +155,14 @@ impl Camera {
         if rows.iter().any(|r| !r.is_finite()) {
             return Err(DecomposeError::NonFinite);
         }
-        let m = DMat3::from_cols(rows[0].truncate(), rows[1].truncate(), rows[2].truncate())
-            .transpose();
-        let sign = if m.determinant() < 0.0 { -1.0 } else { 1.0 };
+        // det M = det Mᵀ: the rows as columns will do.
+        let m_transposed =
+            DMat3::from_cols(rows[0].truncate(), rows[1].truncate(), rows[2].truncate());
+        let sign = if m_transposed.determinant() < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
         let (m0, m1, m2) = (
             sign * rows[0].truncate(),
             sign * rows[1].truncate(),

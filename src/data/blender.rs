@@ -172,8 +172,12 @@ fn read_frames(json_path: &Path) -> Result<Vec<Frame>> {
                     format!("frames[{i}]: `transform_matrix` is not a finite 4x4 rigid transform"),
                 )
                     })?;
-            let intrinsics =
-                read_intrinsics(f, &top).ok_or_else(|| missing("camera_angle_x` (or `fl_x"))?;
+            let intrinsics = read_intrinsics(f, &top).ok_or_else(|| {
+                Error::data(
+                    json_path,
+                    format!("frames[{i}]: missing key `camera_angle_x` (or `fl_x`)"),
+                )
+            })?;
             let mask = f
                 .get("mask_path")
                 .and_then(Value::as_str)
@@ -340,10 +344,12 @@ pub fn load(dir: &Path, cameras: Option<PathBuf>, options: &LoadOptions) -> Resu
 
     let mut warnings = Vec::new();
     let world_cameras: Vec<Camera> = views.iter().map(|v| v.camera).collect();
-    let centre = nearest_point_to_axes(&world_cameras).unwrap_or_else(|| {
-        warnings.push("the optical axes are nearly parallel: the normalisation centre is the mean camera centre".into());
-        world_cameras.iter().map(|c| c.pose.centre).sum::<DVec3>() / world_cameras.len() as f64
-    });
+    let centre = nearest_point_to_axes(&world_cameras).ok_or_else(|| {
+        Error::data(
+            &json_path,
+            "the optical axes are (nearly) parallel: no common region the cameras look at, so no normalisation (IDR needs inward-facing views)",
+        )
+    })?;
     let nearest = world_cameras
         .iter()
         .map(|c| (c.pose.centre - centre).length())

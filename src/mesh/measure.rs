@@ -124,8 +124,8 @@ impl Sphere {
     }
 }
 
-/// The minimal enclosing sphere of `points` (Welzl's algorithm in its iterative
-/// move-to-front-free form over a fixed pseudo-random order; expected linear time).
+/// The minimal enclosing sphere of `points` (Welzl's algorithm, in its iterative form
+/// with nested loops over a fixed pseudo-random order; expected linear time).
 /// Empty input gives radius 0 at the origin.
 pub fn bounding_sphere(points: &[DVec3]) -> Sphere {
     let mut p: Vec<DVec3> = points.to_vec();

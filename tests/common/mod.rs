@@ -58,3 +58,50 @@ impl Rng {
         DMat3::from_quat(q.normalize())
     }
 }
+
+use idr::camera::{Camera, Pose};
+use idr::data::{Grid, View};
+
+/// `n` small views of the unit sphere's region from cameras on a circle of radius 3 at
+/// height 1, looking at the origin; the image is a colour ramp and the mask a centred disc.
+pub fn ring_views(n: usize, width: u32, height: u32) -> Vec<View> {
+    (0..n)
+        .map(|i| {
+            let a = i as f64 / n as f64 * std::f64::consts::TAU;
+            let centre = DVec3::new(3.0 * a.cos(), 3.0 * a.sin(), 1.0);
+            let pose = Pose::look_at(centre, DVec3::ZERO, DVec3::Z).expect("valid pose");
+            let f = width as f64;
+            let camera = Camera::from_intrinsics(
+                f,
+                f,
+                (width as f64 - 1.0) / 2.0,
+                (height as f64 - 1.0) / 2.0,
+                0.0,
+                pose,
+            );
+            let mut image = Grid::filled(width, height, [0.0f32; 3]);
+            let mut mask = Grid::filled(width, height, false);
+            for row in 0..height {
+                for col in 0..width {
+                    let k = (row * width + col) as usize;
+                    image.data[k] = [
+                        col as f32 / width as f32,
+                        row as f32 / height as f32,
+                        (i as f32 / n as f32),
+                    ];
+                    let (dx, dy) = (
+                        col as f64 - width as f64 / 2.0,
+                        row as f64 - height as f64 / 2.0,
+                    );
+                    mask.data[k] = dx * dx + dy * dy < (height as f64 / 3.0).powi(2);
+                }
+            }
+            View {
+                name: format!("{i:06}"),
+                image,
+                mask: Some(mask),
+                camera,
+            }
+        })
+        .collect()
+}
