@@ -3,9 +3,12 @@
 //!
 //! - [`camera`]: pinhole cameras, projection-matrix decomposition, rays.
 //! - [`data`]: the [`data::Scene`] type and the IDR/DTU, NeuS and NeRF-synthetic loaders.
-//! - [`mesh`]: triangle meshes, PLY/OBJ I/O, measures and topology.
+//! - [`mesh`]: triangle meshes, PLY/OBJ I/O, measures and topology, subdivision wavelets,
+//!   the fractal prior, spectra and semi-regular remeshing.
 //! - [`error`]: the one error type.
+//! - [`bench`]: timed runs behind `idr bench`.
 
+pub mod bench;
 pub mod camera;
 pub mod data;
 pub mod error;

@@ -6,7 +6,15 @@ use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
 
+use idr::data::writer::ensure_writable_dir;
 use idr::data::{inspect::inspect, load_scene, Background, Format, LoadOptions};
+use idr::mesh::fractal::{fractal_surface, FractalShape};
+use idr::mesh::ply::{write_ply, PlyEncoding};
+use idr::mesh::prior::FractalPrior;
+use idr::mesh::read_mesh;
+use idr::mesh::remesh::{remesh, Projection, Remeshed};
+use idr::mesh::spectrum::{format_table, plot_spectra, spectrum, LevelSpectrum};
+use idr::Error;
 
 #[derive(Parser)]
 #[command(
@@ -29,6 +37,95 @@ enum Command {
                             idr inspect ../shared/data/dtu_scan65 --cameras cameras_linear_init.npz --downscale 2\n  \
                             idr inspect ../shared/data/nerf_synthetic_lego --background white")]
     Inspect(SceneArgs),
+    /// Wavelet detail spectrum of a closed genus-0 mesh (remeshed semi-regularly first): per
+    /// level mean |normal detail| against scale, the fitted Hurst exponent, a PNG plot, and with
+    /// --against the per-level ratio to a reference and the scale where detail is lost.
+    #[command(
+        after_help = "Examples:\n  idr spectrum ../shared/data/meshes/keenan_crane_spot/spot_triangulated.obj --plot spot.png\n  \
+                            idr spectrum run/mesh.ply --against gt_mesh.ply --levels 6"
+    )]
+    Spectrum(SpectrumArgs),
+    /// Makes a synthetic surface. For now: fractal asteroids and terrains sampled from the
+    /// scale-invariant Gaussian prior on mesh wavelets, written as DIR/gt_mesh.ply.
+    #[command(
+        after_help = "Example:\n  idr synth --shape asteroid --hurst 0.8 --sigma 0.05 --levels 6 --seed 1 --out asteroid"
+    )]
+    Synth(SynthArgs),
+    /// Times the hot paths and prints what it measured.
+    #[command(
+        subcommand,
+        after_help = "Examples:\n  idr bench load ../shared/data/dtu_scan65\n  idr bench wavelet --levels 7"
+    )]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Loading a scene (PNG decode in parallel, masks, camera decomposition).
+    Load {
+        #[command(flatten)]
+        scene: SceneArgs,
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
+    /// Subdivision, wavelet transform and spectrum of an icosphere.
+    Wavelet {
+        #[arg(long, default_value_t = 7)]
+        levels: usize,
+        #[arg(long, default_value_t = 5)]
+        repeats: usize,
+    },
+}
+
+#[derive(Args)]
+struct SpectrumArgs {
+    /// Mesh (.ply or .obj): closed, one component, genus 0.
+    mesh: PathBuf,
+    /// Reference mesh (e.g. the ground truth) to compare level by level.
+    #[arg(long)]
+    against: Option<PathBuf>,
+    /// Subdivision levels of the semi-regular remesh.
+    #[arg(long, default_value_t = 6)]
+    levels: usize,
+    /// How the subdivided sphere is put onto the mesh.
+    #[arg(long, value_enum, default_value_t = Projection::Auto)]
+    projection: Projection,
+    /// Keep OBJ vertices split along UV seams (by default they are merged to close the mesh).
+    #[arg(long)]
+    keep_seams: bool,
+    /// Where to write the log-log plot.
+    #[arg(long, default_value = "spectrum.png")]
+    plot: PathBuf,
+    /// Replace an existing plot file.
+    #[arg(long)]
+    overwrite: bool,
+}
+
+#[derive(Args)]
+struct SynthArgs {
+    /// Shape to make.
+    #[arg(long, value_enum)]
+    shape: FractalShape,
+    /// Hurst exponent H of the fractal prior (0 < H < 1: rougher as H falls).
+    #[arg(long, default_value_t = 0.8)]
+    hurst: f64,
+    /// Roughness sigma: standard deviation of the normal details at local scale 1.
+    #[arg(long, default_value_t = 0.05)]
+    sigma: f64,
+    /// Parallel (tangential) detail, relative to the local scale.
+    #[arg(long, default_value_t = 0.0)]
+    tau: f64,
+    /// Subdivision levels.
+    #[arg(long, default_value_t = 6)]
+    levels: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Write into a non-empty output folder.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 /// How to read a scene (shared by every subcommand that reads one).
@@ -62,6 +159,40 @@ impl SceneArgs {
     }
 }
 
+/// Reads and remeshes a mesh for its spectrum, warning about folds.
+fn remeshed_spectrum(
+    path: &std::path::Path,
+    args: &SpectrumArgs,
+) -> idr::Result<Vec<LevelSpectrum>> {
+    let mesh = read_mesh(path, !args.keep_seams)?;
+    let Remeshed {
+        mesh: srm,
+        positions,
+        projection,
+        folded_faces,
+    } = remesh(&mesh, args.levels, args.projection).map_err(|msg| Error::data(path, msg))?;
+    println!(
+        "{}: {} vertices, {} faces; remeshed to level {} by {:?} projection ({} vertices)",
+        path.display(),
+        mesh.positions.len(),
+        mesh.faces.len(),
+        args.levels,
+        projection,
+        positions.len()
+    );
+    if folded_faces > 0 {
+        eprintln!("warning: {}: the remesh folds {folded_faces} triangles; finer levels are less reliable", path.display());
+    }
+    Ok(spectrum(&srm, &positions))
+}
+
+fn refuse_existing_file(path: &std::path::Path, overwrite: bool) -> idr::Result<()> {
+    if path.exists() && !overwrite {
+        return Err(Error::data(path, "exists; pass --overwrite to replace it"));
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> idr::Result<()> {
     match cli.command {
         Command::Inspect(args) => {
@@ -70,6 +201,86 @@ fn run(cli: Cli) -> idr::Result<()> {
             let loaded = start.elapsed();
             print!("{}", inspect(&scene));
             println!("loaded in       {:.2} s", loaded.as_secs_f64());
+            Ok(())
+        }
+        Command::Spectrum(args) => {
+            if args.levels == 0 || args.levels > 9 {
+                return Err(Error::Invalid("--levels must be between 1 and 9".into()));
+            }
+            refuse_existing_file(&args.plot, args.overwrite)?;
+            let start = Instant::now();
+            let test = remeshed_spectrum(&args.mesh, &args)?;
+            let reference = args
+                .against
+                .as_ref()
+                .map(|r| remeshed_spectrum(r, &args))
+                .transpose()?;
+            print!("{}", format_table(&test, reference.as_deref()));
+            let name = |p: &std::path::Path| {
+                p.file_name()
+                    .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
+            };
+            let test_name = name(&args.mesh);
+            let reference_name = args.against.as_deref().map(name).unwrap_or_default();
+            let mut curves: Vec<(&str, &[LevelSpectrum])> = vec![(&test_name, &test)];
+            if let Some(r) = &reference {
+                curves.push((&reference_name, r));
+            }
+            plot_spectra(&args.plot, &curves)?;
+            println!(
+                "plot: {}  ({:.2} s)",
+                args.plot.display(),
+                start.elapsed().as_secs_f64()
+            );
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Load { scene, repeats }) => {
+            println!(
+                "{}",
+                idr::bench::bench_load(&scene.dataset, &scene.options(), repeats)?
+            );
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Wavelet { levels, repeats }) => {
+            if levels == 0 || levels > 9 {
+                return Err(Error::Invalid("--levels must be between 1 and 9".into()));
+            }
+            println!("{}", idr::bench::bench_wavelet(levels, repeats));
+            Ok(())
+        }
+        Command::Synth(args) => {
+            if !(args.sigma >= 0.0 && args.tau >= 0.0 && args.hurst.is_finite()) {
+                return Err(Error::Invalid(
+                    "--sigma and --tau must be >= 0 and --hurst finite".into(),
+                ));
+            }
+            if args.levels > 9 {
+                return Err(Error::Invalid("--levels must be at most 9".into()));
+            }
+            ensure_writable_dir(&args.out, args.overwrite)?;
+            let prior = FractalPrior {
+                hurst: args.hurst,
+                sigma: args.sigma,
+                tau: args.tau,
+            };
+            let (srm, positions) = fractal_surface(args.shape, &prior, args.levels, args.seed);
+            let path = args.out.join("gt_mesh.ply");
+            write_ply(
+                &path,
+                &srm.mesh(&positions),
+                PlyEncoding::BinaryLittleEndian,
+            )?;
+            println!(
+                "{:?} (H = {}, sigma = {}, {} levels, seed {}): {} vertices -> {}",
+                args.shape,
+                args.hurst,
+                args.sigma,
+                args.levels,
+                args.seed,
+                positions.len(),
+                path.display()
+            );
+            print!("{}", format_table(&spectrum(&srm, &positions), None));
             Ok(())
         }
     }

@@ -2,12 +2,42 @@
 //! sphere) and topology (connected components, vertex merging). Plain data in, plain data out,
 //! in the manner of libigl.
 
+pub mod butterfly;
+pub mod bvh;
+pub mod fractal;
 pub mod measure;
 pub mod obj;
 pub mod ply;
+pub mod prior;
+pub mod remesh;
+pub mod spectrum;
+pub mod subdivision;
 pub mod topology;
+pub mod wavelet;
+
+use std::path::Path;
 
 use glam::DVec3;
+
+use crate::error::{Error, Result};
+
+/// Reads a `.ply` or `.obj` mesh (by extension); `merge_seams` applies to OBJ (see
+/// [`obj::read_obj`]).
+pub fn read_mesh(path: &Path, merge_seams: bool) -> Result<TriMesh> {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
+        Some("ply") => ply::read_ply(path),
+        Some("obj") => obj::read_obj(path, merge_seams),
+        _ => Err(Error::data(
+            path,
+            "unknown mesh format: expected a .ply or .obj file",
+        )),
+    }
+}
 
 /// An indexed triangle mesh (or, with no faces, a point cloud). Faces are counter-clockwise
 /// seen from outside for outward orientation.
@@ -39,7 +69,7 @@ impl TriMesh {
 
     /// Checks that every face index addresses a vertex and that the per-vertex attributes have
     /// one entry per vertex; the message says what is wrong.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> std::result::Result<(), String> {
         let n = self.positions.len();
         if let Some((f, face)) = self
             .faces
