@@ -13,5 +13,6 @@ pub mod camera;
 pub mod data;
 pub mod error;
 pub mod mesh;
+pub mod raster;
 
 pub use error::{Error, Result};

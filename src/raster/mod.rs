@@ -1,0 +1,12 @@
+//! The exact object-space renderer of seed 000 (the NASA Ames Bayesian surface tools): per-pixel
+//! area integrals of radiance over the visible parts of triangles, with occlusion, shadows and
+//! exact derivatives, and image formation (PSF blur, noise).
+
+pub mod formation;
+pub mod polygon;
+pub mod real;
+pub mod render;
+
+pub use render::{
+    render, render_with_derivatives, Derivatives, Light, ParamLayout, RenderOptions, Rendered,
+};
