@@ -66,3 +66,60 @@ pub fn bench_wavelet(levels: usize, repeats: usize) -> String {
         positions.len()
     )
 }
+
+/// A 400×300 render of a fractal asteroid with 20 480 triangles (level-5 icosahedron,
+/// H = 0.8, σ = 0.1: plenty of self-occlusion and self-shadowing), without and with shadows,
+/// and the derivative render of an 80×60 crop-sized view.
+pub fn bench_render(repeats: usize) -> String {
+    use crate::camera::{Camera, Pose};
+    use crate::mesh::fractal::{fractal_surface, FractalShape};
+    use crate::mesh::prior::FractalPrior;
+    use crate::raster::{render, render_with_derivatives, Light, RenderOptions};
+    use glam::DVec3;
+
+    let prior = FractalPrior {
+        hurst: 0.8,
+        sigma: 0.1,
+        tau: 0.0,
+    };
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &prior, 5, 1);
+    let mesh = srm.mesh(&positions);
+    let albedo = vec![[0.7, 0.6, 0.5]; mesh.positions.len()];
+    let (w, h) = (400u32, 300u32);
+    let pose =
+        Pose::look_at(DVec3::new(2.2, -1.6, 1.2), DVec3::ZERO, DVec3::Z).expect("valid pose");
+    let camera = Camera::from_intrinsics(380.0, 380.0, 199.5, 149.5, 0.0, pose);
+    let light = Light {
+        direction: DVec3::new(-0.4, -0.8, 0.6),
+        ambient: 0.2,
+        direct: 0.8,
+    };
+    let time = |shadows: bool| {
+        let options = RenderOptions {
+            shadows,
+            background: [0.0; 3],
+        };
+        best_of(repeats, || {
+            std::hint::black_box(render(&mesh, &albedo, &camera, w, h, &light, &options));
+        })
+    };
+    let (plain, shadowed) = (time(false), time(true));
+    let small = camera.downscaled(5);
+    let derivatives = best_of(1, || {
+        std::hint::black_box(render_with_derivatives(
+            &mesh,
+            &albedo,
+            &small,
+            80,
+            60,
+            &light,
+            &RenderOptions::default(),
+        ));
+    });
+    format!(
+        "render: {} triangles, {w}x{h}, best of {repeats}: occlusion {plain:.3} s, occlusion + shadows {shadowed:.3} s; \
+         with derivatives (80x60, shadows): {derivatives:.3} s ({} rayon threads)",
+        mesh.faces.len(),
+        rayon::current_num_threads()
+    )
+}

@@ -14,5 +14,6 @@ pub mod data;
 pub mod error;
 pub mod mesh;
 pub mod raster;
+pub mod synth;
 
 pub use error::{Error, Result};

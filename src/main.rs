@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Args, Parser, Subcommand};
+use glam::DVec3;
 
 use idr::data::writer::ensure_writable_dir;
 use idr::data::{inspect::inspect, load_scene, Background, Format, LoadOptions};
@@ -13,7 +14,10 @@ use idr::mesh::ply::{write_ply, PlyEncoding};
 use idr::mesh::prior::FractalPrior;
 use idr::mesh::read_mesh;
 use idr::mesh::remesh::{remesh, Projection, Remeshed};
+use idr::mesh::shapes;
 use idr::mesh::spectrum::{format_table, plot_spectra, spectrum, LevelSpectrum};
+use idr::raster::Light;
+use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
 use idr::Error;
 
 #[derive(Parser)]
@@ -68,6 +72,11 @@ enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
+    /// The analytic renderer: a 20k-triangle asteroid at 400x300, with and without shadows.
+    Render {
+        #[arg(long, default_value_t = 3)]
+        repeats: usize,
+    },
     /// Subdivision, wavelet transform and spectrum of an icosphere.
     Wavelet {
         #[arg(long, default_value_t = 7)]
@@ -101,12 +110,60 @@ struct SpectrumArgs {
     overwrite: bool,
 }
 
+/// Built-in shapes for `idr synth`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum SynthShape {
+    Sphere,
+    Torus,
+    Box,
+    /// Fractal asteroid sampled from the wavelet prior (--hurst, --sigma, --levels).
+    Asteroid,
+    /// Fractal terrain (height field over a square) sampled from the wavelet prior.
+    Terrain,
+}
+
 #[derive(Args)]
 struct SynthArgs {
-    /// Shape to make.
-    #[arg(long, value_enum)]
-    shape: FractalShape,
-    /// Hurst exponent H of the fractal prior (0 < H < 1: rougher as H falls).
+    /// Built-in shape to render.
+    #[arg(
+        long,
+        value_enum,
+        required_unless_present = "mesh",
+        conflicts_with = "mesh"
+    )]
+    shape: Option<SynthShape>,
+    /// Mesh to render instead (.ply or .obj; OBJ seams are merged), in its own coordinates.
+    #[arg(long)]
+    mesh: Option<PathBuf>,
+    /// Number of views.
+    #[arg(long, default_value_t = 49)]
+    views: usize,
+    /// Camera layout.
+    #[arg(long, value_enum, default_value_t = CameraLayout::Dtu)]
+    layout: CameraLayout,
+    /// Image size WIDTHxHEIGHT.
+    #[arg(long, default_value = "400x300", value_parser = parse_resolution)]
+    res: (u32, u32),
+    /// Per-vertex albedo pattern.
+    #[arg(long, value_enum, default_value_t = AlbedoPattern::Waves)]
+    albedo: AlbedoPattern,
+    /// Direction towards the light, X,Y,Z (world, z up).
+    #[arg(long, default_value = "0.3,-0.5,0.8", value_parser = parse_vec3)]
+    light: DVec3,
+    #[arg(long, default_value_t = 0.3)]
+    ambient: f64,
+    #[arg(long, default_value_t = 0.7)]
+    direct: f64,
+    /// Render without cast shadows.
+    #[arg(long)]
+    no_shadows: bool,
+    /// Gaussian PSF standard deviation in pixels (0 = none).
+    #[arg(long, default_value_t = 0.0)]
+    psf: f64,
+    /// Gaussian noise standard deviation on [0, 1] intensities (0 = none).
+    #[arg(long, default_value_t = 0.0)]
+    noise: f64,
+    /// Hurst exponent H of the fractal prior (asteroid, terrain; 0 < H < 1, rougher as H falls).
     #[arg(long, default_value_t = 0.8)]
     hurst: f64,
     /// Roughness sigma: standard deviation of the normal details at local scale 1.
@@ -115,17 +172,46 @@ struct SynthArgs {
     /// Parallel (tangential) detail, relative to the local scale.
     #[arg(long, default_value_t = 0.0)]
     tau: f64,
-    /// Subdivision levels.
+    /// Subdivision levels of the fractal shapes.
     #[arg(long, default_value_t = 6)]
     levels: usize,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Write only DIR/gt_mesh.ply (no rendering).
+    #[arg(long)]
+    mesh_only: bool,
     /// Output folder.
     #[arg(long)]
     out: PathBuf,
     /// Write into a non-empty output folder.
     #[arg(long)]
     overwrite: bool,
+}
+
+fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s
+        .split_once('x')
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT, got `{s}`"))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .ok()
+            .filter(|&n| n > 0)
+            .ok_or_else(|| format!("bad image size `{s}`"))
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+fn parse_vec3(s: &str) -> Result<DVec3, String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|t| t.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("expected X,Y,Z, got `{s}`"))?;
+    match v.as_slice() {
+        [x, y, z] if (x * x + y * y + z * z) > 0.0 => Ok(DVec3::new(*x, *y, *z)),
+        _ => Err(format!("expected a non-zero X,Y,Z, got `{s}`")),
+    }
 }
 
 /// How to read a scene (shared by every subcommand that reads one).
@@ -241,6 +327,10 @@ fn run(cli: Cli) -> idr::Result<()> {
             );
             Ok(())
         }
+        Command::Bench(BenchCommand::Render { repeats }) => {
+            println!("{}", idr::bench::bench_render(repeats));
+            Ok(())
+        }
         Command::Bench(BenchCommand::Wavelet { levels, repeats }) => {
             if levels == 0 || levels > 9 {
                 return Err(Error::Invalid("--levels must be between 1 and 9".into()));
@@ -254,33 +344,78 @@ fn run(cli: Cli) -> idr::Result<()> {
                     "--sigma and --tau must be >= 0 and --hurst finite".into(),
                 ));
             }
-            if args.levels > 9 {
-                return Err(Error::Invalid("--levels must be at most 9".into()));
+            if args.levels > 9 || args.views == 0 {
+                return Err(Error::Invalid(
+                    "--levels must be at most 9 and --views at least 1".into(),
+                ));
+            }
+            if !(args.psf >= 0.0 && args.noise >= 0.0) {
+                return Err(Error::Invalid("--psf and --noise must be >= 0".into()));
             }
             ensure_writable_dir(&args.out, args.overwrite)?;
+            let start = Instant::now();
             let prior = FractalPrior {
                 hurst: args.hurst,
                 sigma: args.sigma,
                 tau: args.tau,
             };
-            let (srm, positions) = fractal_surface(args.shape, &prior, args.levels, args.seed);
-            let path = args.out.join("gt_mesh.ply");
-            write_ply(
-                &path,
-                &srm.mesh(&positions),
-                PlyEncoding::BinaryLittleEndian,
-            )?;
+            let mesh = match (&args.mesh, args.shape) {
+                (Some(path), _) => read_mesh(path, true)?,
+                (None, Some(SynthShape::Sphere)) => shapes::sphere(1.0, 5),
+                (None, Some(SynthShape::Torus)) => shapes::torus(1.0, 0.4, 96, 48),
+                (None, Some(SynthShape::Box)) => shapes::cuboid(DVec3::new(0.8, 0.6, 0.4), 24),
+                (None, Some(shape)) => {
+                    let fractal = if shape == SynthShape::Asteroid {
+                        FractalShape::Asteroid
+                    } else {
+                        FractalShape::Terrain
+                    };
+                    let (srm, positions) = fractal_surface(fractal, &prior, args.levels, args.seed);
+                    print!("{}", format_table(&spectrum(&srm, &positions), None));
+                    srm.mesh(&positions)
+                }
+                (None, None) => unreachable!("clap requires --shape or --mesh"),
+            };
+            if args.mesh_only {
+                let path = args.out.join("gt_mesh.ply");
+                write_ply(&path, &mesh, PlyEncoding::BinaryLittleEndian)?;
+                println!(
+                    "{} vertices, {} faces -> {}",
+                    mesh.positions.len(),
+                    mesh.faces.len(),
+                    path.display()
+                );
+                return Ok(());
+            }
+            let settings = SynthSettings {
+                views: args.views,
+                layout: args.layout,
+                width: args.res.0,
+                height: args.res.1,
+                albedo: args.albedo,
+                light: Light {
+                    direction: args.light,
+                    ambient: args.ambient,
+                    direct: args.direct,
+                },
+                shadows: !args.no_shadows,
+                psf: args.psf,
+                noise: args.noise,
+                seed: args.seed,
+            };
+            let scene = synthesize(&mesh, &settings)?;
+            write_synth_scene(&args.out, &mesh, &scene, args.seed, true)?;
+            let seconds = start.elapsed().as_secs_f64();
             println!(
-                "{:?} (H = {}, sigma = {}, {} levels, seed {}): {} vertices -> {}",
-                args.shape,
-                args.hurst,
-                args.sigma,
-                args.levels,
-                args.seed,
-                positions.len(),
-                path.display()
+                "{} views of {}x{} of a {}-triangle mesh -> {} ({:.2} s, {:.3} s per view)",
+                args.views,
+                args.res.0,
+                args.res.1,
+                mesh.faces.len(),
+                args.out.display(),
+                seconds,
+                seconds / args.views as f64
             );
-            print!("{}", format_table(&spectrum(&srm, &positions), None));
             Ok(())
         }
     }

@@ -401,7 +401,8 @@ fn derivatives_match_finite_differences() {
     // pixel edge within ±h) stay rare and cost at most ~h.
     let h = 1e-5;
     // (parameter, perturbation of the inputs) pairs.
-    let mut checks: Vec<(u32, Box<dyn Fn(f64) -> (TriMesh, Vec<[f64; 3]>, Light)>)> = Vec::new();
+    type Perturbation = Box<dyn Fn(f64) -> (TriMesh, Vec<[f64; 3]>, Light)>;
+    let mut checks: Vec<(u32, Perturbation)> = Vec::new();
     for (v, axis) in [
         (5usize, 0usize),
         (40, 1),

@@ -192,7 +192,17 @@ fn synth_and_spectrum_commands() {
     let out = dir.path().join("ast");
     let out_s = out.to_str().unwrap();
     let (ok, stdout, err) = idr(&[
-        "synth", "--shape", "asteroid", "--hurst", "0.5", "--levels", "5", "--seed", "3", "--out",
+        "synth",
+        "--shape",
+        "asteroid",
+        "--hurst",
+        "0.5",
+        "--levels",
+        "5",
+        "--seed",
+        "3",
+        "--mesh-only",
+        "--out",
         out_s,
     ]);
     assert!(ok, "{err}");

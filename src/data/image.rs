@@ -200,3 +200,32 @@ pub fn write_mask_png(path: &Path, mask: &Mask) -> Result<()> {
         &bytes,
     )
 }
+
+/// Writes three f32 channels (R, G, B) per pixel as OpenEXR (normals, linear colour).
+pub fn write_exr_rgb(path: &Path, width: u32, height: u32, pixels: &[[f32; 3]]) -> Result<()> {
+    let w = width as usize;
+    exr::prelude::write_rgb_file(path, w, height as usize, |x, y| {
+        let p = pixels[y * w + x];
+        (p[0], p[1], p[2])
+    })
+    .map_err(|e| Error::data(path, format!("cannot write EXR: {e}")))
+}
+
+/// Writes one f32 channel named `channel` (e.g. "Z" for depth) as OpenEXR.
+pub fn write_exr_scalar(
+    path: &Path,
+    width: u32,
+    height: u32,
+    channel: &str,
+    values: &[f32],
+) -> Result<()> {
+    use exr::prelude::*;
+    let w = width as usize;
+    let channels = SpecificChannels::build()
+        .with_channel(channel)
+        .with_pixel_fn(|Vec2(x, y)| (values[y * w + x],));
+    Image::from_channels((w, height as usize), channels)
+        .write()
+        .to_file(path)
+        .map_err(|e| crate::error::Error::data(path, format!("cannot write EXR: {e}")))
+}

@@ -10,6 +10,8 @@ pub mod obj;
 pub mod ply;
 pub mod prior;
 pub mod remesh;
+pub mod sampling;
+pub mod shapes;
 pub mod spectrum;
 pub mod subdivision;
 pub mod topology;

@@ -176,28 +176,36 @@ fn overlaps(a: &[f64; 4], b: &[f64; 4]) -> bool {
     a[0] <= b[2] && b[0] <= a[2] && a[1] <= b[3] && b[1] <= a[3]
 }
 
-/// Subtracts from `pieces` the parts of the occluders that lie in front of (plane value
-/// larger by more than `margin` than) the target's plane; planes within `margin` of each other
-/// at the target's corners count as coincident, and the lower face index is in front.
+/// The triangle whose uncovered parts are sought: index, polygon, affine plane (inverse depth
+/// or light height) and the rounding margin of that plane.
+struct Occludee<'t, R> {
+    index: usize,
+    poly: &'t [V2<R>],
+    plane: &'t [R; 3],
+    margin: f64,
+}
+
+/// Subtracts from `pieces` (parts of `target`, within `piece_bbox`) the parts of the
+/// occluders that lie in front of the target's plane (larger by more than its margin); planes
+/// within the margin of each other at the target's corners count as coincident, and the lower
+/// face index is in front.
 fn subtract_nearer<'a, R: Real + 'a>(
     mut pieces: Vec<Polygon<R>>,
-    target: usize,
-    target_poly: &[V2<R>],
-    target_plane: &[R; 3],
-    target_bbox: &[f64; 4],
-    margin: f64,
+    target: &Occludee<R>,
+    piece_bbox: &[f64; 4],
     candidates: &[u32],
     occluder: impl Fn(usize) -> Option<(&'a Polygon<R>, &'a [R; 3], &'a [f64; 4])>,
 ) -> Vec<Polygon<R>> {
+    let (target_poly, target_plane, margin) = (target.poly, target.plane, target.margin);
     for &o in candidates {
         let o = o as usize;
-        if o == target {
+        if o == target.index {
             continue;
         }
         let Some((poly, plane, bbox)) = occluder(o) else {
             continue;
         };
-        if !overlaps(bbox, target_bbox) {
+        if !overlaps(bbox, piece_bbox) {
             continue;
         }
         let diff = [
@@ -212,7 +220,7 @@ fn subtract_nearer<'a, R: Real + 'a>(
         let coplanar = at_corners.iter().all(|v| v.abs() <= margin);
         let region = if coplanar {
             // Coincident planes: the lower index is in front, so exactly one of the two shows.
-            if o > target {
+            if o > target.index {
                 continue;
             }
             poly.clone()
@@ -313,17 +321,14 @@ impl Bins {
     }
 }
 
-/// The parts of triangle `target` (polygon `poly`, depth plane `plane`) that no occluder
-/// covers, computed cell by cell: the polygon is clipped to each grid cell it touches and only
+/// The parts of `target` that no occluder covers, computed cell by cell: the polygon is clipped to each grid cell it touches and only
 /// the occluders binned in that cell are subtracted, which keeps the work local.
 fn uncovered_by_cells<'a, R: Real + 'a>(
     bins: &Bins,
-    target: usize,
-    poly: &[V2<R>],
-    plane: &[R; 3],
-    margin: f64,
+    target: &Occludee<R>,
     occluder: impl Fn(usize) -> Option<(&'a Polygon<R>, &'a [R; 3], &'a [f64; 4])> + Copy,
 ) -> Vec<Polygon<R>> {
+    let poly = target.poly;
     let mut pieces = Vec::new();
     for (cell, ids) in bins.cells_of::<R>(&bounds(poly)) {
         let piece = clip_convex(poly, &cell);
@@ -334,10 +339,7 @@ fn uncovered_by_cells<'a, R: Real + 'a>(
         pieces.extend(subtract_nearer(
             vec![piece],
             target,
-            poly,
-            plane,
             &piece_box,
-            margin,
             ids,
             occluder,
         ));
@@ -345,18 +347,24 @@ fn uncovered_by_cells<'a, R: Real + 'a>(
     pieces
 }
 
-/// Clips convex pieces against pixel squares and emits one fragment per (piece, pixel);
-/// `radiance` gives the weight per unit area at an image point.
+/// How a piece's area turns into a pixel's value: radiance per unit area at an image point,
+/// and, for the visible (not only lit) pieces, the coverage, depth and normal it adds.
+struct PieceShading<'s, R> {
+    radiance: &'s dyn Fn(&V2<R>) -> [R; 3],
+    depth_at: &'s dyn Fn(DVec2) -> f64,
+    normal: DVec3,
+    with_coverage: bool,
+}
+
+/// Clips convex pieces against the pixel squares of a width × height image and emits one
+/// fragment per (piece, pixel).
 fn rasterize<R: Real>(
     pieces: &[Polygon<R>],
-    width: u32,
-    height: u32,
-    with_coverage: bool,
-    radiance: &dyn Fn(&V2<R>) -> [R; 3],
-    depth_at: &dyn Fn(DVec2) -> f64,
-    normal: DVec3,
+    (width, height): (u32, u32),
+    shading: &PieceShading<R>,
     out: &mut Vec<Fragment<R>>,
 ) {
+    let with_coverage = shading.with_coverage;
     let half = R::constant(0.5);
     for piece in pieces {
         let b = bounds(piece);
@@ -408,19 +416,19 @@ fn rasterize<R: Real>(
                     continue;
                 }
                 let c = centroid(&cell);
-                let rad = radiance(&c);
+                let rad = (shading.radiance)(&c);
                 let av = a.value();
                 out.push(Fragment {
                     pixel: (row as u32) * width + col as u32,
                     coverage: with_coverage.then(|| a.clone()),
                     rgb: rad.map(|r| r * a.clone()),
                     depth_area: if with_coverage {
-                        av * depth_at(c.value())
+                        av * (shading.depth_at)(c.value())
                     } else {
                         0.0
                     },
                     normal_area: if with_coverage {
-                        av * normal
+                        av * shading.normal
                     } else {
                         DVec3::ZERO
                     },
@@ -462,7 +470,7 @@ fn render_fragments<R: Real + Send + Sync>(
         .iter()
         .map(|x| {
             let xc = x.sub(&centre).transformed(&world_to_camera);
-            if !(xc.z.value() > NEAR) || !xc.value().is_finite() {
+            if xc.z.value().is_nan() || xc.z.value() <= NEAR || !xc.value().is_finite() {
                 return None;
             }
             let h = xc.transformed(&k);
@@ -617,7 +625,13 @@ fn render_fragments<R: Real + Send + Sync>(
             let Some(t) = &tris[ti] else {
                 return out.into_iter();
             };
-            let visible = uncovered_by_cells(&bins, ti, &t.poly, &t.inv_depth, image_margin, |o| {
+            let me = Occludee {
+                index: ti,
+                poly: &t.poly,
+                plane: &t.inv_depth,
+                margin: image_margin,
+            };
+            let visible = uncovered_by_cells(&bins, &me, |o| {
                 tris[o].as_ref().map(|x| (&x.poly, &x.inv_depth, &x.bbox))
             });
             if visible.is_empty() {
@@ -651,16 +665,13 @@ fn render_fragments<R: Real + Send + Sync>(
             };
             let normal = t.normal.value();
             let ambient = input.ambient.clone();
-            rasterize(
-                &visible,
-                width,
-                height,
-                true,
-                &|c| albedo_at(c).map(|a| a * ambient.clone()),
-                &depth_at,
+            let ambient_shading = PieceShading {
+                radiance: &|c| albedo_at(c).map(|a| a * ambient.clone()),
+                depth_at: &depth_at,
                 normal,
-                &mut out,
-            );
+                with_coverage: true,
+            };
+            rasterize(&visible, (width, height), &ambient_shading, &mut out);
 
             let n_dot_l = t.normal.dot(&l);
             if input.direct.value() != 0.0 && n_dot_l.value() > 0.0 {
@@ -672,7 +683,13 @@ fn render_fragments<R: Real + Send + Sync>(
                             return out.into_iter();
                         };
                         let lpoly = counter_clockwise(q.to_vec());
-                        let lit_light = uncovered_by_cells(lb, ti, &lpoly, &h, light_margin, |o| {
+                        let me = Occludee {
+                            index: ti,
+                            poly: &lpoly,
+                            plane: &h,
+                            margin: light_margin,
+                        };
+                        let lit_light = uncovered_by_cells(lb, &me, |o| {
                             light_tris[o]
                                 .as_ref()
                                 .map(|x| (&x.poly, &x.height, &x.bbox))
@@ -708,16 +725,13 @@ fn render_fragments<R: Real + Send + Sync>(
                     _ => visible.clone(),
                 };
                 let weight = input.direct.clone() * n_dot_l;
-                rasterize(
-                    &lit,
-                    width,
-                    height,
-                    false,
-                    &|c| albedo_at(c).map(|a| a * weight.clone()),
-                    &depth_at,
+                let direct_shading = PieceShading {
+                    radiance: &|c| albedo_at(c).map(|a| a * weight.clone()),
+                    depth_at: &depth_at,
                     normal,
-                    &mut out,
-                );
+                    with_coverage: false,
+                };
+                rasterize(&lit, (width, height), &direct_shading, &mut out);
             }
             out.into_iter()
         })
