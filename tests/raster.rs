@@ -286,8 +286,8 @@ fn icosphere(levels: usize, radius: f64) -> TriMesh {
 }
 
 /// Sphere over a ground plane, lit from the side: occlusion, self-shadow and cast shadow.
-fn sphere_scene() -> (TriMesh, Camera, Light) {
-    let mut mesh = icosphere(3, 0.6);
+fn sphere_scene(levels: usize) -> (TriMesh, Camera, Light) {
+    let mut mesh = icosphere(levels, 0.6);
     let n = mesh.positions.len() as u32;
     mesh.positions.extend([
         DVec3::new(-2.0, -2.0, -0.6),
@@ -308,7 +308,7 @@ fn sphere_scene() -> (TriMesh, Camera, Light) {
 
 #[test]
 fn agrees_with_a_supersampled_ray_caster() {
-    let (mesh, cam, light) = sphere_scene();
+    let (mesh, cam, light) = sphere_scene(3);
     let albedo = [0.8, 0.6, 0.4];
     let img = render(
         &mesh,
@@ -372,7 +372,7 @@ fn agrees_with_a_supersampled_ray_caster() {
 
 #[test]
 fn derivatives_match_finite_differences() {
-    let (mesh, cam, light) = sphere_scene();
+    let (mesh, cam, light) = sphere_scene(2);
     let n = mesh.positions.len();
     let albedo: Vec<[f64; 3]> = (0..n)
         .map(|v| {
