@@ -127,6 +127,16 @@ fn two_triangles(
     TriMesh::new(positions, vec![[0, 1, 2], [3, 4, 5]])
 }
 
+/// Albedo of [`two_triangles`]: the first red, the second green.
+const RED_THEN_GREEN: [[f64; 3]; 6] = [
+    [1.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [1.0, 0.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+    [0.0, 1.0, 0.0],
+];
+
 fn channel_sums(img: &idr::raster::Rendered) -> [f64; 3] {
     img.rgb
         .iter()
@@ -147,15 +157,15 @@ fn occlusion_removes_exactly_the_hidden_part() {
         tri(15.0, 15.0, 40.0),
         [4.0; 3],
     );
-    let albedo = [
-        [1.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 1.0, 0.0],
-    ];
-    let img = render(&mesh, &albedo, &cam, W, H, &ambient_only(), &no_shadows());
+    let img = render(
+        &mesh,
+        &RED_THEN_GREEN,
+        &cam,
+        W,
+        H,
+        &ambient_only(),
+        &no_shadows(),
+    );
     let s = channel_sums(&img);
     // The front triangle is partly outside the 64x48 image: its visible in-image area.
     let front_in_image =
@@ -179,15 +189,15 @@ fn intersecting_triangles_split_along_their_crossing() {
     // Same footprint; the second crosses the first's depth 5 where 1/z = 1/5: at 60% of the
     // edge from its depth-4 corner to its depth-6 corner, so it shows on 60% of the area.
     let mesh = two_triangles(&cam, t, [5.0; 3], t, [4.0, 6.0, 5.0]);
-    let albedo = [
-        [1.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [1.0, 0.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 1.0, 0.0],
-        [0.0, 1.0, 0.0],
-    ];
-    let img = render(&mesh, &albedo, &cam, W, H, &ambient_only(), &no_shadows());
+    let img = render(
+        &mesh,
+        &RED_THEN_GREEN,
+        &cam,
+        W,
+        H,
+        &ambient_only(),
+        &no_shadows(),
+    );
     let s = channel_sums(&img);
     // Exact up to the relative depth margin (1e-11) that keeps shared edges from occluding.
     assert!((s[1] - 0.6 * 800.0).abs() < 1e-9 * 800.0, "green {}", s[1]);

@@ -172,6 +172,30 @@ fn eval_affine<R: Real>(plane: &[R; 3], p: &V2<R>) -> R {
     plane[0].clone() * p.x.clone() + plane[1].clone() * p.y.clone() + plane[2].clone()
 }
 
+/// Barycentric coordinates of p in the triangle q (affine in p).
+fn barycentric<R: Real>(p: &V2<R>, q: &[V2<R>; 3]) -> [R; 3] {
+    let (e1, e2) = (q[1].sub(&q[0]), q[2].sub(&q[0]));
+    let s = e1.cross(&e2);
+    let rel = p.sub(&q[0]);
+    let b1 = rel.cross(&e2) / s.clone();
+    let b2 = e1.cross(&rel) / s;
+    let b0 = R::constant(1.0) - b1.clone() - b2.clone();
+    [b0, b1, b2]
+}
+
+/// Pinhole projection of a world point: pixel and camera depth.
+fn project<R: Real>(
+    x: &V3<R>,
+    centre: &V3<R>,
+    world_to_camera: &glam::DMat3,
+    k: &glam::DMat3,
+) -> (V2<R>, R) {
+    let xc = x.sub(centre).transformed(world_to_camera);
+    let h = xc.transformed(k);
+    let inv = R::constant(1.0) / h.z.clone();
+    (V2::new(h.x * inv.clone(), h.y * inv), xc.z)
+}
+
 fn overlaps(a: &[f64; 4], b: &[f64; 4]) -> bool {
     a[0] <= b[2] && b[0] <= a[2] && a[1] <= b[3] && b[1] <= a[3]
 }
@@ -469,13 +493,9 @@ fn render_fragments<R: Real + Send + Sync>(
         .positions
         .iter()
         .map(|x| {
-            let xc = x.sub(&centre).transformed(&world_to_camera);
-            if xc.z.value().is_nan() || xc.z.value() <= NEAR || !xc.value().is_finite() {
-                return None;
-            }
-            let h = xc.transformed(&k);
-            let inv = R::constant(1.0) / h.z.clone();
-            Some((V2::new(h.x * inv.clone(), h.y * inv), xc.z))
+            let (pixel, depth) = project(x, &centre, &world_to_camera, &k);
+            let finite = pixel.value().is_finite() && depth.value().is_finite();
+            (finite && depth.value() > NEAR).then_some((pixel, depth))
         })
         .collect();
     let cam_centre = camera.pose.centre;
@@ -639,14 +659,8 @@ fn render_fragments<R: Real + Send + Sync>(
             }
             let face = input.faces[ti];
             let albedo: [&[R; 3]; 3] = face.map(|v| &input.albedo[v as usize]);
-            let s = t.corners[1]
-                .sub(&t.corners[0])
-                .cross(&t.corners[2].sub(&t.corners[0]));
             let albedo_at = |c: &V2<R>| -> [R; 3] {
-                let rel = c.sub(&t.corners[0]);
-                let b1 = rel.cross(&t.corners[2].sub(&t.corners[0])) / s.clone();
-                let b2 = t.corners[1].sub(&t.corners[0]).cross(&rel) / s.clone();
-                let b0 = R::constant(1.0) - b1.clone() - b2.clone();
+                let [b0, b1, b2] = barycentric(c, &t.corners);
                 [0, 1, 2].map(|ch| {
                     b0.clone() * albedo[0][ch].clone()
                         + b1.clone() * albedo[1][ch].clone()
@@ -695,17 +709,10 @@ fn render_fragments<R: Real + Send + Sync>(
                                 .map(|x| (&x.poly, &x.height, &x.bbox))
                         });
                         // Light plane → T (barycentrics in light space) → image.
-                        let ls = q[1].sub(&q[0]).cross(&q[2].sub(&q[0]));
                         let to_image = |p: &V2<R>| -> V2<R> {
-                            let rel = p.sub(&q[0]);
-                            let b1 = rel.cross(&q[2].sub(&q[0])) / ls.clone();
-                            let b2 = q[1].sub(&q[0]).cross(&rel) / ls.clone();
-                            let b0 = R::constant(1.0) - b1.clone() - b2.clone();
+                            let [b0, b1, b2] = barycentric(p, &q);
                             let x = x0.mul(&b0).add(&x1.mul(&b1)).add(&x2.mul(&b2));
-                            let xc = x.sub(&centre).transformed(&world_to_camera);
-                            let hh = xc.transformed(&k);
-                            let inv = R::constant(1.0) / hh.z.clone();
-                            V2::new(hh.x * inv.clone(), hh.y * inv)
+                            project(&x, &centre, &world_to_camera, &k).0
                         };
                         let lit_image: Vec<Polygon<R>> = lit_light
                             .iter()
