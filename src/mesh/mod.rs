@@ -5,6 +5,7 @@
 pub mod butterfly;
 pub mod bvh;
 pub mod fractal;
+pub mod marching_cubes;
 pub mod measure;
 pub mod obj;
 pub mod ply;
