@@ -123,3 +123,22 @@ pub fn bench_render(repeats: usize) -> String {
         rayon::current_num_threads()
     )
 }
+
+/// Chamfer (both directions, k-d trees built and queried) of 10⁶ against 10⁶ random points on
+/// two concentric spheres of radii 10 and 10.5.
+pub fn bench_chamfer() -> String {
+    use crate::eval::chamfer::chamfer;
+    use crate::mesh::sampling::sample_surface;
+    use crate::mesh::shapes::sphere;
+    let n = 1_000_000;
+    let a = sample_surface(&sphere(10.0, 5), n, 1);
+    let b = sample_surface(&sphere(10.5, 5), n, 2);
+    let mut result = None;
+    let seconds = best_of(1, || result = Some(chamfer(&a, &b, 20.0)));
+    let r = result.expect("ran once");
+    format!(
+        "chamfer: {n} vs {n} points: {seconds:.2} s (overall {:.4}, expected ≈ 0.5; {} rayon threads)",
+        r.overall.unwrap_or(f64::NAN),
+        rayon::current_num_threads()
+    )
+}

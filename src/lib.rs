@@ -12,6 +12,7 @@ pub mod bench;
 pub mod camera;
 pub mod data;
 pub mod error;
+pub mod eval;
 pub mod mesh;
 pub mod raster;
 pub mod synth;

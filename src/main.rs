@@ -9,7 +9,9 @@ use glam::DVec3;
 
 use idr::data::writer::ensure_writable_dir;
 use idr::data::{inspect::inspect, load_scene, Background, Format, LoadOptions};
+use idr::eval::chamfer::{chamfer, cull_by_masks, evaluation_points, ChamferOptions};
 use idr::mesh::fractal::{fractal_surface, FractalShape};
+use idr::mesh::measure::bounding_sphere;
 use idr::mesh::ply::{write_ply, PlyEncoding};
 use idr::mesh::prior::FractalPrior;
 use idr::mesh::read_mesh;
@@ -55,12 +57,48 @@ enum Command {
         after_help = "Example:\n  idr synth --shape asteroid --hurst 0.8 --sigma 0.05 --levels 6 --seed 1 --out asteroid"
     )]
     Synth(SynthArgs),
+    /// Chamfer distance of a mesh against a ground-truth mesh or point cloud, in the DTU
+    /// protocol (sample at density d, thin to one point per d-ball, means of distances below
+    /// max-dist), optionally culled by a scene's masks; prints and writes eval.json.
+    #[command(after_help = "Example:\n  idr synth --shape torus --out torus\n  \
+                            idr eval torus/gt_mesh.ply --gt torus/gt_points.ply --density 0.01 --max-dist 1 --data torus")]
+    Eval(EvalArgs),
     /// Times the hot paths and prints what it measured.
     #[command(
         subcommand,
         after_help = "Examples:\n  idr bench load ../shared/data/dtu_scan65\n  idr bench wavelet --levels 7"
     )]
     Bench(BenchCommand),
+}
+
+#[derive(Args)]
+struct EvalArgs {
+    /// Predicted mesh (.ply or .obj), world coordinates.
+    mesh: PathBuf,
+    /// Ground truth: a mesh (sampled like the prediction) or a point cloud (used as is).
+    #[arg(long)]
+    gt: PathBuf,
+    /// Scene whose masks cull the predicted points (a point seen outside a dilated mask is dropped).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Camera file of --data.
+    #[arg(long)]
+    cameras: Option<PathBuf>,
+    /// Mask dilation for culling, pixels.
+    #[arg(long, default_value_t = 12)]
+    dilation: u32,
+    /// Sampling density and thinning radius d (world units; DTU: 0.2 mm).
+    #[arg(long, default_value_t = 0.2)]
+    density: f64,
+    /// Distances at or above this are left out of the means (DTU: 20 mm).
+    #[arg(long, default_value_t = 20.0)]
+    max_dist: f64,
+    /// Where to write the JSON result.
+    #[arg(long, default_value = "eval.json")]
+    out: PathBuf,
+    /// Replace an existing result file.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 #[derive(Subcommand)]
@@ -72,6 +110,8 @@ enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
+    /// Chamfer distance of 10^6 against 10^6 points.
+    Chamfer,
     /// The analytic renderer: a 20k-triangle asteroid at 400x300, with and without shadows.
     Render {
         #[arg(long, default_value_t = 3)]
@@ -324,6 +364,89 @@ fn run(cli: Cli) -> idr::Result<()> {
             println!(
                 "{}",
                 idr::bench::bench_load(&scene.dataset, &scene.options(), repeats)?
+            );
+            Ok(())
+        }
+        Command::Bench(BenchCommand::Chamfer) => {
+            println!("{}", idr::bench::bench_chamfer());
+            Ok(())
+        }
+        Command::Eval(args) => {
+            if !(args.density > 0.0 && args.max_dist > 0.0) {
+                return Err(Error::Invalid(
+                    "--density and --max-dist must be > 0".into(),
+                ));
+            }
+            refuse_existing_file(&args.out, args.overwrite)?;
+            let start = Instant::now();
+            let options = ChamferOptions {
+                density: args.density,
+                max_dist: args.max_dist,
+                seed: 0,
+            };
+            let predicted = read_mesh(&args.mesh, true)?;
+            let reference = read_mesh(&args.gt, true)?;
+            let mut points = evaluation_points(&predicted, &options);
+            let sampled = points.len();
+            if let Some(dir) = &args.data {
+                let scene = load_scene(
+                    dir,
+                    &LoadOptions {
+                        cameras: args.cameras.clone(),
+                        ..Default::default()
+                    },
+                )?;
+                if !scene.has_masks() {
+                    eprintln!("warning: {} has no masks: no culling", dir.display());
+                }
+                points = cull_by_masks(&points, &scene, args.dilation);
+            }
+            let gt_points = evaluation_points(&reference, &options);
+            let result = chamfer(&points, &gt_points, args.max_dist);
+            let radius = bounding_sphere(&gt_points).radius;
+            let percent = |v: Option<f64>| v.filter(|_| radius > 0.0).map(|v| 100.0 * v / radius);
+            let fmt = |v: Option<f64>| {
+                v.map_or_else(
+                    || "n/a (no distance below max-dist)".to_string(),
+                    |v| format!("{v:.4}"),
+                )
+            };
+            println!(
+                "predicted points {} (of {sampled} after thinning{}), reference points {}",
+                points.len(),
+                if args.data.is_some() {
+                    " and culling"
+                } else {
+                    ""
+                },
+                gt_points.len()
+            );
+            println!("accuracy      {}", fmt(result.accuracy));
+            println!("completeness  {}", fmt(result.completeness));
+            println!(
+                "overall       {}  ({} % of the reference's bounding radius {radius:.4})",
+                fmt(result.overall),
+                fmt(percent(result.overall))
+            );
+            let json = serde_json::json!({
+                "mesh": args.mesh.display().to_string(),
+                "gt": args.gt.display().to_string(),
+                "density": args.density,
+                "max_dist": args.max_dist,
+                "culled_by": args.data.as_ref().map(|d| d.display().to_string()),
+                "chamfer": result,
+                "overall_percent_of_radius": percent(result.overall),
+                "seconds": start.elapsed().as_secs_f64(),
+            });
+            std::fs::write(
+                &args.out,
+                serde_json::to_string_pretty(&json).expect("plain JSON") + "\n",
+            )
+            .map_err(|e| Error::io(&args.out, e))?;
+            println!(
+                "written {}  ({:.2} s)",
+                args.out.display(),
+                start.elapsed().as_secs_f64()
             );
             Ok(())
         }

@@ -13,7 +13,9 @@ fn sample(n: usize, sdf: impl Fn(DVec3) -> f64) -> (Vec<f64>, DVec3, DVec3) {
     for z in 0..n {
         for y in 0..n {
             for x in 0..n {
-                values.push(sdf(origin + spacing * DVec3::new(x as f64, y as f64, z as f64)));
+                values.push(sdf(
+                    origin + spacing * DVec3::new(x as f64, y as f64, z as f64)
+                ));
             }
         }
     }
@@ -25,12 +27,24 @@ fn sphere_sdf_gives_a_watertight_outward_sphere() {
     let (r, n) = (0.7, 41);
     let centre = DVec3::new(0.05, -0.03, 0.02);
     let (values, origin, spacing) = sample(n, |p| (p - centre).length() - r);
-    let grid = ScalarGrid { values: &values, dims: [n; 3], origin, spacing };
+    let grid = ScalarGrid {
+        values: &values,
+        dims: [n; 3],
+        origin,
+        spacing,
+    };
     let mesh = marching_cubes(&grid, 0.0);
     assert!(mesh.faces.len() > 1000);
     let h = spacing.x;
-    let worst = mesh.positions.iter().map(|p| ((*p - centre).length() - r).abs()).fold(0.0, f64::max);
-    assert!(worst < 0.5 * h, "vertex off the sphere by {worst} (cell {h})");
+    let worst = mesh
+        .positions
+        .iter()
+        .map(|p| ((*p - centre).length() - r).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.5 * h,
+        "vertex off the sphere by {worst} (cell {h})"
+    );
     assert!(is_closed(&mesh), "watertight");
     assert_eq!(euler_characteristic(&mesh), 2);
     let v = signed_volume(&mesh);
@@ -47,12 +61,20 @@ fn largest_component_drops_a_stray_blob() {
         let stray = (p - DVec3::new(0.8, 0.8, 0.8)).length() - 0.1;
         big.min(stray)
     });
-    let grid = ScalarGrid { values: &values, dims: [n; 3], origin, spacing };
+    let grid = ScalarGrid {
+        values: &values,
+        dims: [n; 3],
+        origin,
+        spacing,
+    };
     let mesh = marching_cubes(&grid, 0.0);
     assert_eq!(face_components(&mesh).1, 2);
     let kept = largest_component(&mesh);
     assert_eq!(face_components(&kept).1, 1);
-    assert!(kept.positions.iter().all(|p| (p.length() - 0.6).abs() < 0.05));
+    assert!(kept
+        .positions
+        .iter()
+        .all(|p| (p.length() - 0.6).abs() < 0.05));
     assert!(is_closed(&kept));
 }
 
@@ -60,11 +82,21 @@ fn largest_component_drops_a_stray_blob() {
 fn empty_and_nan_grids_are_handled() {
     let n = 8;
     let (values, origin, spacing) = sample(n, |_| 1.0);
-    let grid = ScalarGrid { values: &values, dims: [n; 3], origin, spacing };
+    let grid = ScalarGrid {
+        values: &values,
+        dims: [n; 3],
+        origin,
+        spacing,
+    };
     assert!(marching_cubes(&grid, 0.0).faces.is_empty());
     let (mut values, origin, spacing) = sample(n, |p| p.length() - 0.5);
     values[3] = f64::NAN;
-    let grid = ScalarGrid { values: &values, dims: [n; 3], origin, spacing };
+    let grid = ScalarGrid {
+        values: &values,
+        dims: [n; 3],
+        origin,
+        spacing,
+    };
     let mesh = marching_cubes(&grid, 0.0);
     assert!(mesh.positions.iter().all(|p| p.is_finite()));
 }

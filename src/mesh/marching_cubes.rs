@@ -24,7 +24,20 @@ const CORNERS: [[usize; 3]; 8] = [
     [0, 1, 1],
 ];
 /// The corners each of the 12 cell edges joins.
-const EDGES: [[usize; 2]; 12] = [[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4], [0, 4], [1, 5], [2, 6], [3, 7]];
+const EDGES: [[usize; 2]; 12] = [
+    [0, 1],
+    [1, 2],
+    [2, 3],
+    [3, 0],
+    [4, 5],
+    [5, 6],
+    [6, 7],
+    [7, 4],
+    [0, 4],
+    [1, 5],
+    [2, 6],
+    [3, 7],
+];
 
 /// A regular grid of samples: `values[x + nx·(y + ny·z)]` at `origin + spacing ∘ (x, y, z)`.
 pub struct ScalarGrid<'a> {
@@ -56,6 +69,8 @@ impl ScalarGrid<'_> {
 
 /// A grid edge: its lower grid point (flat index) and axis.
 type EdgeKey = (usize, u8);
+/// What one z-slab of cells yields: triangles as edge keys, and each crossed edge's point.
+type SlabOutput = (Vec<[EdgeKey; 3]>, Vec<(EdgeKey, DVec3)>);
 
 /// The crossing on the edge from grid point a to b (b = a + one step along an axis), computed
 /// from the lower end so every cell sharing the edge gets the same point.
@@ -79,14 +94,15 @@ pub fn marching_cubes(grid: &ScalarGrid, iso: f64) -> TriMesh {
         return TriMesh::default();
     }
     // Per z-slab of cells: triangles as edge keys, and the crossing of each new edge.
-    let slabs: Vec<(Vec<[EdgeKey; 3]>, Vec<(EdgeKey, DVec3)>)> = (0..nz - 1)
+    let slabs: Vec<SlabOutput> = (0..nz - 1)
         .into_par_iter()
         .map(|z| {
             let mut tris = Vec::new();
             let mut points = Vec::new();
             for y in 0..ny - 1 {
                 for x in 0..nx - 1 {
-                    let corner = |c: usize| [x + CORNERS[c][0], y + CORNERS[c][1], z + CORNERS[c][2]];
+                    let corner =
+                        |c: usize| [x + CORNERS[c][0], y + CORNERS[c][1], z + CORNERS[c][2]];
                     let mut case = 0usize;
                     for c in 0..8 {
                         if grid.value(corner(c)) < iso {
@@ -99,12 +115,14 @@ pub fn marching_cubes(grid: &ScalarGrid, iso: f64) -> TriMesh {
                     let key = |e: usize| -> EdgeKey {
                         let (a, b) = (corner(EDGES[e][0]), corner(EDGES[e][1]));
                         let lower = if a <= b { a } else { b };
-                        let axis = (0..3).find(|&k| a[k] != b[k]).expect("an edge spans one axis");
+                        let axis = (0..3)
+                            .find(|&k| a[k] != b[k])
+                            .expect("an edge spans one axis");
                         (grid.index(lower), axis as u8)
                     };
-                    for e in 0..12 {
+                    for (e, ends) in EDGES.iter().enumerate() {
                         if EDGE_TABLE[case] & (1 << e) != 0 {
-                            let (a, b) = (corner(EDGES[e][0]), corner(EDGES[e][1]));
+                            let (a, b) = (corner(ends[0]), corner(ends[1]));
                             let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
                             points.push((key(e), crossing(grid, lo, hi, iso)));
                         }

@@ -1,0 +1,198 @@
+//! Chamfer distance in the DTU protocol (Aanæs et al. 2016; the evaluation script used by IDR,
+//! NeuS and 2DGS):
+//! 1. a mesh is sampled at density d: its vertices plus, on each triangle with edge vectors
+//!    v₁, v₂ (lengths l₁, l₂, doubled area A₂), a lattice of n₁ × n₂ points
+//!    (n_i = ⌊l_i / t⌋, t = d √(l₁ l₂ / A₂)) at the cell centres inside the triangle;
+//! 2. the points are thinned to one per d-ball (seeded shuffle, then greedily keep a point and
+//!    drop every other point within d of it);
+//! 3. accuracy = mean distance from predicted to ground-truth points, completeness = mean
+//!    distance from ground truth to prediction, each averaging only the distances below
+//!    `max_dist`; overall = their mean.
+//!
+//! Without DTU's observation masks and ground-plane cut (not available here), optional culling
+//! by the scene's masks plays their part: a predicted point that any view sees outside its
+//! dilated mask is dropped, as NeuS and 2DGS do.
+
+use glam::DVec3;
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+
+use super::nearest::PointIndex;
+use crate::data::{Mask, Scene};
+use crate::mesh::TriMesh;
+
+/// Settings of the protocol; the defaults are DTU's (millimetre units).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ChamferOptions {
+    /// Sampling density d (and thinning radius), world units.
+    pub density: f64,
+    /// Distances at or above this are left out of the means.
+    pub max_dist: f64,
+    /// Seed of the thinning shuffle.
+    pub seed: u64,
+}
+
+impl Default for ChamferOptions {
+    fn default() -> Self {
+        ChamferOptions {
+            density: 0.2,
+            max_dist: 20.0,
+            seed: 0,
+        }
+    }
+}
+
+/// The result, in world units.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct ChamferResult {
+    /// Mean prediction → ground-truth distance (below max_dist); `None` if no distance is.
+    pub accuracy: Option<f64>,
+    /// Mean ground-truth → prediction distance (below max_dist); `None` if no distance is.
+    pub completeness: Option<f64>,
+    /// (accuracy + completeness) / 2.
+    pub overall: Option<f64>,
+    pub predicted_points: usize,
+    pub reference_points: usize,
+}
+
+/// Step 1 of the protocol: vertices and per-triangle lattice samples at density `d`.
+pub fn sample_mesh_dtu(mesh: &TriMesh, d: f64) -> Vec<DVec3> {
+    let mut points = mesh.positions.clone();
+    for f in 0..mesh.faces.len() {
+        let [a, b, c] = mesh.triangle(f);
+        let (v1, v2) = (b - a, c - a);
+        let (l1, l2) = (v1.length(), v2.length());
+        let area2 = v1.cross(v2).length();
+        if area2 <= 0.0 || !area2.is_finite() {
+            continue;
+        }
+        let t = d * (l1 * l2 / area2).sqrt();
+        let (n1, n2) = ((l1 / t).floor(), (l2 / t).floor());
+        // Cells of the lattice: (i + ½)/n₁, (j + ½)/n₂ for i ≤ n₁, j ≤ n₂, inside the triangle.
+        for i in 0..=(n1 as usize) {
+            for j in 0..=(n2 as usize) {
+                let s = (i as f64 + 0.5) / n1.max(1e-7);
+                let u = (j as f64 + 0.5) / n2.max(1e-7);
+                if s + u < 1.0 {
+                    points.push(a + s * v1 + u * v2);
+                }
+            }
+        }
+    }
+    points
+}
+
+/// Step 2: one point per `radius`-ball, in a seeded random order.
+pub fn thin_points(points: &[DVec3], radius: f64, seed: u64) -> Vec<DVec3> {
+    let mut shuffled = points.to_vec();
+    shuffled.shuffle(&mut rand::rngs::StdRng::seed_from_u64(seed));
+    let Some(index) = PointIndex::new(&shuffled) else {
+        return Vec::new();
+    };
+    let mut keep = vec![true; shuffled.len()];
+    for i in 0..shuffled.len() {
+        if keep[i] {
+            for j in index.within(shuffled[i], radius) {
+                keep[j] = false;
+            }
+            keep[i] = true;
+        }
+    }
+    shuffled
+        .into_iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(p))
+        .collect()
+}
+
+/// Steps 1 and 2 for a mesh; a point cloud (no faces) is used as it is.
+pub fn evaluation_points(mesh: &TriMesh, options: &ChamferOptions) -> Vec<DVec3> {
+    if mesh.faces.is_empty() {
+        return mesh.positions.clone();
+    }
+    thin_points(
+        &sample_mesh_dtu(mesh, options.density),
+        options.density,
+        options.seed,
+    )
+}
+
+/// Mean of the distances below `max_dist`; `None` if there are none.
+fn inlier_mean(distances: &[f64], max_dist: f64) -> Option<f64> {
+    let inliers: Vec<f64> = distances
+        .iter()
+        .copied()
+        .filter(|&d| d < max_dist)
+        .collect();
+    (!inliers.is_empty()).then(|| inliers.iter().sum::<f64>() / inliers.len() as f64)
+}
+
+/// Step 3 on two point sets.
+pub fn chamfer(predicted: &[DVec3], reference: &[DVec3], max_dist: f64) -> ChamferResult {
+    let (pred_index, ref_index) = (PointIndex::new(predicted), PointIndex::new(reference));
+    let accuracy = ref_index
+        .as_ref()
+        .and_then(|r| inlier_mean(&r.nearest_distances(predicted), max_dist));
+    let completeness = pred_index
+        .as_ref()
+        .and_then(|p| inlier_mean(&p.nearest_distances(reference), max_dist));
+    ChamferResult {
+        accuracy,
+        completeness,
+        overall: accuracy.zip(completeness).map(|(a, c)| 0.5 * (a + c)),
+        predicted_points: predicted.len(),
+        reference_points: reference.len(),
+    }
+}
+
+/// Square dilation of a mask by `radius` pixels (two passes of a running maximum).
+pub fn dilate(mask: &Mask, radius: u32) -> Mask {
+    let (w, h, r) = (mask.width as i64, mask.height as i64, radius as i64);
+    let pass = |src: &[bool], horizontal: bool| -> Vec<bool> {
+        (0..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .map(|(x, y)| {
+                (-r..=r).any(|o| {
+                    let (sx, sy) = if horizontal { (x + o, y) } else { (x, y + o) };
+                    sx >= 0 && sy >= 0 && sx < w && sy < h && src[(sy * w + sx) as usize]
+                })
+            })
+            .collect()
+    };
+    let data = pass(&pass(&mask.data, true), false);
+    Mask {
+        width: mask.width,
+        height: mask.height,
+        data,
+    }
+}
+
+/// Drops the world points that some view sees (in front of the camera, inside the image)
+/// outside its mask dilated by `dilation` pixels; views without masks cull nothing.
+pub fn cull_by_masks(points: &[DVec3], scene: &Scene, dilation: u32) -> Vec<DVec3> {
+    use rayon::prelude::*;
+    let to_normalised = scene.scale_mat.inverse();
+    let masks: Vec<Option<Mask>> = scene
+        .views
+        .iter()
+        .map(|v| v.mask.as_ref().map(|m| dilate(m, dilation)))
+        .collect();
+    points
+        .par_iter()
+        .copied()
+        .filter(|&p| {
+            let x = to_normalised.transform_point3(p);
+            scene.views.iter().zip(&masks).all(|(v, m)| {
+                let Some(m) = m else { return true };
+                let (px, depth) = v.camera.project(x);
+                let (c, r) = (px.x.round(), px.y.round());
+                let inside = depth > 0.0
+                    && c >= 0.0
+                    && r >= 0.0
+                    && c < m.width as f64
+                    && r < m.height as f64;
+                !inside || m.get(c as u32, r as u32)
+            })
+        })
+        .collect()
+}

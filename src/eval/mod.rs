@@ -1,0 +1,6 @@
+//! Evaluation: Chamfer distance in the DTU protocol, image metrics (PSNR, mask IoU), and the
+//! nearest-neighbour index they use.
+
+pub mod chamfer;
+pub mod metrics;
+pub mod nearest;

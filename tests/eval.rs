@@ -1,0 +1,256 @@
+//! Evaluation: nearest neighbours against brute force, the DTU Chamfer protocol on known
+//! geometry, PSNR on known noise, mask IoU, and mask culling.
+
+mod common;
+
+use common::Rng;
+use glam::DVec3;
+use idr::data::Grid;
+use idr::eval::chamfer::{
+    chamfer, cull_by_masks, dilate, evaluation_points, sample_mesh_dtu, ChamferOptions,
+};
+use idr::eval::metrics::{mask_iou, masked_psnr, psnr_from_mse};
+use idr::eval::nearest::PointIndex;
+use idr::mesh::shapes::sphere;
+use idr::mesh::subdivision::square_grid;
+use idr::mesh::TriMesh;
+
+#[test]
+fn kd_tree_matches_brute_force() {
+    let mut rng = Rng::new(31);
+    let points: Vec<DVec3> = (0..3000).map(|_| rng.vec3(-1.0, 1.0)).collect();
+    let index = PointIndex::new(&points).unwrap();
+    for _ in 0..300 {
+        let q = rng.vec3(-1.2, 1.2);
+        let (bi, bd) = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (i, (*p - q).length()))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .unwrap();
+        let (i, d) = index.nearest(q);
+        assert!((d - bd).abs() < 1e-12 && (i == bi || (points[i] - q).length() == bd));
+        let r = 0.15;
+        let mut within = index.within(q, r);
+        within.sort_unstable();
+        let brute: Vec<usize> = (0..points.len())
+            .filter(|&i| (points[i] - q).length() <= r)
+            .collect();
+        assert_eq!(within, brute);
+    }
+    assert!(PointIndex::new(&[]).is_none());
+}
+
+/// A flat square [0, s]² at z, subdivided into n × n cells.
+fn plane(s: f64, n: u32, z: f64) -> TriMesh {
+    let mut m = square_grid(n);
+    m.positions
+        .iter_mut()
+        .for_each(|p| *p = DVec3::new(p.x * s, p.y * s, z));
+    m
+}
+
+#[test]
+fn sampling_reaches_the_density_and_thinning_keeps_one_per_ball() {
+    let opts = ChamferOptions::default();
+    let m = plane(20.0, 4, 0.0);
+    let raw = sample_mesh_dtu(&m, opts.density);
+    // A d-lattice on 400 mm²: about 400 / 0.04 / 2 per triangle pair… at least (20/0.2)² points.
+    assert!(raw.len() >= 9000, "{}", raw.len());
+    let thinned = evaluation_points(&m, &opts);
+    let index = PointIndex::new(&thinned).unwrap();
+    for &p in thinned.iter().step_by(50) {
+        assert_eq!(
+            index.within(p, 0.999 * opts.density).len(),
+            1,
+            "no two kept points closer than d"
+        );
+    }
+    // Every raw point is within d of a kept one.
+    assert!(raw
+        .iter()
+        .step_by(37)
+        .all(|&p| index.nearest(p).1 <= opts.density + 1e-12));
+}
+
+#[test]
+fn chamfer_of_known_geometry() {
+    let opts = ChamferOptions::default();
+    // Against itself (two independent thinnings): below the sampling density.
+    let s = sphere(10.0, 4);
+    let a = evaluation_points(&s, &opts);
+    let b = evaluation_points(&s, &ChamferOptions { seed: 1, ..opts });
+    let r = chamfer(&a, &b, opts.max_dist);
+    assert!(r.overall.unwrap() < opts.density, "{r:?}");
+    // A plane shifted along its normal by δ.
+    let delta = 1.0;
+    let p0 = evaluation_points(&plane(30.0, 6, 0.0), &opts);
+    let p1 = evaluation_points(&plane(30.0, 6, delta), &opts);
+    let r = chamfer(&p0, &p1, opts.max_dist);
+    for v in [
+        r.accuracy.unwrap(),
+        r.completeness.unwrap(),
+        r.overall.unwrap(),
+    ] {
+        assert!((v - delta).abs() < 0.02 * delta, "{r:?}");
+    }
+    // Concentric spheres r and r + δ.
+    let outer = evaluation_points(&sphere(10.0 + delta, 5), &opts);
+    let inner = evaluation_points(&sphere(10.0, 5), &opts);
+    let r = chamfer(&inner, &outer, opts.max_dist);
+    assert!((r.overall.unwrap() - delta).abs() < 0.03 * delta, "{r:?}");
+    // max_dist: nothing below it gives no mean, part below it averages only that part.
+    assert_eq!(chamfer(&p0, &p1, 0.5 * delta).overall, None);
+    let mut far = p1.clone();
+    far.extend(p1.iter().map(|p| *p + DVec3::new(0.0, 0.0, 100.0)));
+    let r = chamfer(&far, &p0, opts.max_dist);
+    assert!(
+        (r.accuracy.unwrap() - delta).abs() < 0.02 * delta,
+        "outliers beyond max_dist are left out: {r:?}"
+    );
+    assert_eq!(chamfer(&[], &p0, 20.0).accuracy, None);
+}
+
+#[test]
+fn psnr_of_known_noise_and_iou_of_known_masks() {
+    let (w, h) = (200u32, 150u32);
+    let clean = Grid::filled(w, h, [0.5f32; 3]);
+    let mut noisy_px: Vec<[f64; 3]> = vec![[0.5; 3]; (w * h) as usize];
+    idr::raster::formation::add_noise(&mut noisy_px, 0.05, 3);
+    let noisy = Grid {
+        width: w,
+        height: h,
+        data: noisy_px.iter().map(|p| p.map(|v| v as f32)).collect(),
+    };
+    let all = Grid::filled(w, h, true);
+    let psnr = masked_psnr(&noisy, &clean, &all).unwrap();
+    let expected = -10.0 * (0.05f64 * 0.05).log10();
+    assert!((psnr - expected).abs() < 0.2, "{psnr} vs {expected}");
+    // Only masked pixels count: corrupt the unmasked half.
+    let mut half = Grid::filled(w, h, false);
+    let mut damaged = noisy.clone();
+    for (i, m) in half.data.iter_mut().enumerate() {
+        *m = (i as u32 % w) < w / 2;
+        if !*m {
+            damaged.data[i] = [1.0; 3];
+        }
+    }
+    assert!((masked_psnr(&damaged, &clean, &half).unwrap() - expected).abs() < 0.3);
+    assert_eq!(masked_psnr(&clean, &clean, &all), Some(f64::INFINITY));
+    assert_eq!(
+        masked_psnr(&clean, &clean, &Grid::filled(w, h, false)),
+        None,
+        "empty mask"
+    );
+    assert_eq!(
+        masked_psnr(&clean, &Grid::filled(w, h + 1, [0.5f32; 3]), &all),
+        None
+    );
+    assert_eq!(psnr_from_mse(0.01), 20.0);
+
+    // Rectangles [0,100)×[0,50) and [50,150)×[0,50): intersection 2500, union 7500.
+    let rect = |x0: u32, x1: u32| Grid {
+        width: w,
+        height: h,
+        data: (0..w * h)
+            .map(|i| (x0..x1).contains(&(i % w)) && i / w < 50)
+            .collect(),
+    };
+    assert!((mask_iou(&rect(0, 100), &rect(50, 150)).unwrap() - 1.0 / 3.0).abs() < 1e-12);
+    assert_eq!(
+        mask_iou(&Grid::filled(3, 3, false), &Grid::filled(3, 3, false)),
+        Some(1.0)
+    );
+    assert_eq!(
+        mask_iou(&Grid::filled(3, 3, false), &Grid::filled(3, 4, false)),
+        None
+    );
+}
+
+#[test]
+fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
+    let mesh = sphere(1.0, 4);
+    let settings = idr::synth::SynthSettings {
+        views: 6,
+        layout: idr::synth::CameraLayout::Full,
+        width: 80,
+        height: 60,
+        albedo: idr::synth::AlbedoPattern::Constant,
+        light: idr::raster::Light {
+            direction: DVec3::Z,
+            ambient: 0.5,
+            direct: 0.5,
+        },
+        shadows: false,
+        psf: 0.0,
+        noise: 0.0,
+        seed: 0,
+    };
+    let synth = idr::synth::synthesize(&mesh, &settings).unwrap();
+    let scene = idr::data::Scene {
+        format: idr::data::Format::Idr,
+        root: ".".into(),
+        camera_file: "cameras.npz".into(),
+        views: synth.views,
+        scale_mat: synth.scale_mat,
+        warnings: Vec::new(),
+    };
+    let on_surface = idr::mesh::sampling::sample_surface(&mesh, 2000, 1);
+    assert_eq!(
+        cull_by_masks(&on_surface, &scene, 1).len(),
+        on_surface.len()
+    );
+    let outside: Vec<DVec3> = on_surface.iter().map(|p| *p * 1.3).collect();
+    assert!(cull_by_masks(&outside, &scene, 1).len() < outside.len() / 10);
+    let m = Grid {
+        width: 5,
+        height: 5,
+        data: (0..25).map(|i| i == 12).collect(),
+    };
+    assert_eq!(dilate(&m, 1).data.iter().filter(|&&v| v).count(), 9);
+}
+
+#[test]
+fn eval_command_writes_json_and_refuses_to_overwrite() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_idr"))
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let (a, b) = (dir.path().join("a.ply"), dir.path().join("b.ply"));
+    idr::mesh::ply::write_ply(
+        &a,
+        &sphere(10.0, 4),
+        idr::mesh::ply::PlyEncoding::BinaryLittleEndian,
+    )
+    .unwrap();
+    idr::mesh::ply::write_ply(&b, &sphere(10.5, 4), idr::mesh::ply::PlyEncoding::Ascii).unwrap();
+    let out = dir.path().join("eval.json");
+    let args = [
+        "eval",
+        a.to_str().unwrap(),
+        "--gt",
+        b.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    let o = run(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let overall = json["chamfer"]["overall"].as_f64().unwrap();
+    assert!((overall - 0.5).abs() < 0.02, "{overall}");
+    let o = run(&args);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--overwrite"));
+    let o = run(&[
+        "eval",
+        a.to_str().unwrap(),
+        "--gt",
+        dir.path().join("missing.ply").to_str().unwrap(),
+        "--out",
+        dir.path().join("e2.json").to_str().unwrap(),
+    ]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
+}
