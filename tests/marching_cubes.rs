@@ -100,3 +100,48 @@ fn empty_and_nan_grids_are_handled() {
     let mesh = marching_cubes(&grid, 0.0);
     assert!(mesh.positions.iter().all(|p| p.is_finite()));
 }
+
+#[test]
+fn extraction_samples_in_chunks_and_maps_to_world() {
+    use idr::mesh::extract::{extract_isosurface, ExtractOptions};
+    let calls = std::sync::atomic::AtomicUsize::new(0);
+    let sdf = |pts: &[DVec3]| {
+        calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        pts.iter()
+            .map(|p| {
+                let big = p.length() - 0.6;
+                let stray = (*p - DVec3::splat(0.8)).length() - 0.1;
+                big.min(stray)
+            })
+            .collect()
+    };
+    let options = ExtractOptions {
+        resolution: 48,
+        min: DVec3::splat(-1.0),
+        max: DVec3::splat(1.0),
+        iso: 0.0,
+        largest_component: true,
+    };
+    let to_world = glam::DMat4::from_translation(DVec3::new(10.0, 0.0, 0.0))
+        * glam::DMat4::from_scale(DVec3::splat(5.0));
+    let mesh = extract_isosurface(sdf, &options, &to_world);
+    assert!(
+        calls.load(std::sync::atomic::Ordering::Relaxed) > 1,
+        "evaluated in chunks"
+    );
+    assert!(is_closed(&mesh) && face_components(&mesh).1 == 1);
+    let h = 5.0 * 2.0 / 47.0;
+    assert!(mesh
+        .positions
+        .iter()
+        .all(|p| ((*p - DVec3::new(10.0, 0.0, 0.0)).length() - 3.0).abs() < 0.5 * h));
+    let all = extract_isosurface(
+        sdf,
+        &ExtractOptions {
+            largest_component: false,
+            ..options
+        },
+        &to_world,
+    );
+    assert_eq!(face_components(&all).1, 2);
+}

@@ -4,6 +4,7 @@
 
 pub mod butterfly;
 pub mod bvh;
+pub mod extract;
 pub mod fractal;
 pub mod marching_cubes;
 pub mod measure;
