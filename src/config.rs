@@ -1,0 +1,335 @@
+//! Typed run configurations: every constant of the model, the ray tracer, the losses and the
+//! training schedule, read from TOML (`configs/*.toml`) with unknown keys refused and values
+//! validated, so a typo or an impossible setting stops the run before it starts.
+//!
+//! The defaults are IDR's released settings (`dtu_fixed_cameras.conf`): SDF network 8 × 512
+//! with a skip at layer 4, softplus β = 100, 6 encoding octaves, geometric initialisation to a
+//! sphere of radius 0.6; rendering network 4 × 512, mode `idr`, 4 view octaves; 256-d feature;
+//! 2048 pixels per step; Adam 1e-4 halved at 50% and 75% of training; α = 50 doubled five times
+//! (→ 1600) at 1/8 … 5/8 of training; loss = rgb + 100 mask + 0.1 eikonal.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// What the appearance network sees.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AppearanceMode {
+    /// x, view direction, normal, feature (IDR's surface light field).
+    Idr,
+    /// x, normal, feature.
+    NoViewDir,
+    /// x, view direction, feature.
+    NoNormal,
+}
+
+/// Output non-linearity of the appearance network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ColorOutput {
+    /// tanh, mapped to [0, 1] as (tanh + 1)/2 (IDR works in [−1, 1]).
+    Tanh,
+    Sigmoid,
+}
+
+/// The SDF network f(x; θ) → (sdf, feature).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SdfNetworkConfig {
+    /// Hidden layer widths.
+    pub hidden: Vec<usize>,
+    /// Hidden layers whose input is concatenated with the encoded point (scaled by 1/√2).
+    pub skip_in: Vec<usize>,
+    /// Fourier encoding octaves of x (0 = raw x only).
+    pub multires: usize,
+    /// Softplus sharpness β.
+    pub beta: f64,
+    /// IDR's geometric initialisation to a sphere.
+    pub geometric_init: bool,
+    /// Radius of that sphere.
+    pub init_radius: f64,
+    pub weight_norm: bool,
+}
+
+impl Default for SdfNetworkConfig {
+    fn default() -> Self {
+        SdfNetworkConfig {
+            hidden: vec![512; 8],
+            skip_in: vec![4],
+            multires: 6,
+            beta: 100.0,
+            geometric_init: true,
+            init_radius: 0.6,
+            weight_norm: true,
+        }
+    }
+}
+
+/// The appearance (surface light field) network.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AppearanceNetworkConfig {
+    pub mode: AppearanceMode,
+    pub hidden: Vec<usize>,
+    /// Fourier encoding octaves of the view direction.
+    pub multires_view: usize,
+    pub output: ColorOutput,
+    pub weight_norm: bool,
+}
+
+impl Default for AppearanceNetworkConfig {
+    fn default() -> Self {
+        AppearanceNetworkConfig {
+            mode: AppearanceMode::Idr,
+            hidden: vec![512; 4],
+            multires_view: 4,
+            output: ColorOutput::Tanh,
+            weight_norm: true,
+        }
+    }
+}
+
+/// Sphere tracing and its fallbacks.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RayTracerConfig {
+    /// Radius of the bounding sphere rays are traced in (normalised units).
+    pub bounding_sphere: f64,
+    /// |f| below which a ray has converged.
+    pub sdf_threshold: f64,
+    pub sphere_tracing_iters: usize,
+    /// Samples along the chord for rays that did not converge.
+    pub n_steps: usize,
+    pub n_secant_steps: usize,
+}
+
+impl Default for RayTracerConfig {
+    fn default() -> Self {
+        RayTracerConfig {
+            bounding_sphere: 1.0,
+            sdf_threshold: 5e-5,
+            sphere_tracing_iters: 10,
+            n_steps: 100,
+            n_secant_steps: 8,
+        }
+    }
+}
+
+/// Loss terms and the mask-loss α schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LossConfig {
+    pub rgb: bool,
+    pub rgb_weight: f64,
+    /// Turned off automatically for scenes without masks.
+    pub mask: bool,
+    pub mask_weight: f64,
+    pub eikonal: bool,
+    pub eikonal_weight: f64,
+    /// Initial α of the mask loss's sigmoid σ(−α · min f).
+    pub alpha: f64,
+    pub alpha_factor: f64,
+    /// Fractions of training at which α is multiplied by `alpha_factor`.
+    pub alpha_milestones: Vec<f64>,
+}
+
+impl Default for LossConfig {
+    fn default() -> Self {
+        LossConfig {
+            rgb: true,
+            rgb_weight: 1.0,
+            mask: true,
+            mask_weight: 100.0,
+            eikonal: true,
+            eikonal_weight: 0.1,
+            alpha: 50.0,
+            alpha_factor: 2.0,
+            alpha_milestones: vec![0.125, 0.25, 0.375, 0.5, 0.625],
+        }
+    }
+}
+
+/// Optimiser and schedule.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    pub steps: usize,
+    pub pixels_per_step: usize,
+    pub learning_rate: f64,
+    /// Fractions of training at which the learning rate is multiplied by `lr_factor`.
+    pub lr_milestones: Vec<f64>,
+    pub lr_factor: f64,
+    /// Per-view pose refinement and its learning rate.
+    pub train_cameras: bool,
+    pub camera_learning_rate: f64,
+    pub seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            steps: 100_000,
+            pixels_per_step: 2048,
+            learning_rate: 1e-4,
+            lr_milestones: vec![0.5, 0.75],
+            lr_factor: 0.5,
+            train_cameras: false,
+            camera_learning_rate: 1e-4,
+            seed: 0,
+        }
+    }
+}
+
+/// A whole run configuration; `Default` is IDR's released settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Size of the feature vector z passed from geometry to appearance (0 allowed).
+    pub feature_size: usize,
+    pub sdf: SdfNetworkConfig,
+    pub appearance: AppearanceNetworkConfig,
+    pub ray_tracer: RayTracerConfig,
+    pub loss: LossConfig,
+    pub train: TrainConfig,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            feature_size: 256,
+            sdf: SdfNetworkConfig::default(),
+            appearance: AppearanceNetworkConfig::default(),
+            ray_tracer: RayTracerConfig::default(),
+            loss: LossConfig::default(),
+            train: TrainConfig::default(),
+        }
+    }
+}
+
+impl RunConfig {
+    /// Parses TOML text (keys left out keep IDR's values) and validates it.
+    pub fn from_toml(text: &str) -> std::result::Result<Self, String> {
+        let config: RunConfig = toml::from_str(text).map_err(|e| e.to_string())?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Reads and validates a config file; the error names the file and the problem.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        RunConfig::from_toml(&text)
+            .map_err(|msg| Error::data(path, format!("invalid config: {msg}")))
+    }
+
+    /// The resolved configuration as TOML (written to RUN/config.toml).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("a config always serialises")
+    }
+
+    /// Checks every value that could make a run impossible or meaningless.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be > 0 (got {v})"))
+            }
+        };
+        let non_negative = |name: &str, v: f64| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be >= 0 (got {v})"))
+            }
+        };
+        let fractions = |name: &str, v: &[f64]| {
+            if v.iter().all(|f| (0.0..=1.0).contains(f)) && v.windows(2).all(|w| w[0] <= w[1]) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{name} must be increasing fractions of training in [0, 1] (got {v:?})"
+                ))
+            }
+        };
+        let widths = |name: &str, v: &[usize]| {
+            if !v.is_empty() && v.iter().all(|&w| w > 0) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "{name} needs at least one layer, every width > 0 (got {v:?})"
+                ))
+            }
+        };
+        widths("sdf.hidden", &self.sdf.hidden)?;
+        widths("appearance.hidden", &self.appearance.hidden)?;
+        if let Some(&k) = self
+            .sdf
+            .skip_in
+            .iter()
+            .find(|&&k| k == 0 || k >= self.sdf.hidden.len())
+        {
+            return Err(format!(
+                "sdf.skip_in has layer {k}; it must be between 1 and {}",
+                self.sdf.hidden.len() - 1
+            ));
+        }
+        positive("sdf.beta", self.sdf.beta)?;
+        positive("sdf.init_radius", self.sdf.init_radius)?;
+        let rt = &self.ray_tracer;
+        positive("ray_tracer.bounding_sphere", rt.bounding_sphere)?;
+        positive("ray_tracer.sdf_threshold", rt.sdf_threshold)?;
+        if rt.sphere_tracing_iters == 0 || rt.n_steps < 2 {
+            return Err(
+                "ray_tracer.sphere_tracing_iters must be >= 1 and ray_tracer.n_steps >= 2".into(),
+            );
+        }
+        let l = &self.loss;
+        for (name, w) in [
+            ("loss.rgb_weight", l.rgb_weight),
+            ("loss.mask_weight", l.mask_weight),
+            ("loss.eikonal_weight", l.eikonal_weight),
+        ] {
+            non_negative(name, w)?;
+        }
+        if !(l.rgb || l.mask || l.eikonal) {
+            return Err("every loss term is switched off: nothing to train".into());
+        }
+        positive("loss.alpha", l.alpha)?;
+        positive("loss.alpha_factor", l.alpha_factor)?;
+        fractions("loss.alpha_milestones", &l.alpha_milestones)?;
+        let t = &self.train;
+        if t.steps == 0 || t.pixels_per_step == 0 {
+            return Err("train.steps and train.pixels_per_step must be >= 1".into());
+        }
+        positive("train.learning_rate", t.learning_rate)?;
+        positive("train.camera_learning_rate", t.camera_learning_rate)?;
+        positive("train.lr_factor", t.lr_factor)?;
+        fractions("train.lr_milestones", &t.lr_milestones)?;
+        Ok(())
+    }
+
+    /// α of the mask loss after `progress` (fraction of training done): α₀ · factor^(milestones passed).
+    pub fn alpha_at(&self, progress: f64) -> f64 {
+        let passed = self
+            .loss
+            .alpha_milestones
+            .iter()
+            .filter(|&&m| progress >= m)
+            .count();
+        self.loss.alpha * self.loss.alpha_factor.powi(passed as i32)
+    }
+
+    /// Learning rate after `progress`: lr₀ · factor^(milestones passed).
+    pub fn learning_rate_at(&self, progress: f64) -> f64 {
+        let passed = self
+            .train
+            .lr_milestones
+            .iter()
+            .filter(|&&m| progress >= m)
+            .count();
+        self.train.learning_rate * self.train.lr_factor.powi(passed as i32)
+    }
+}

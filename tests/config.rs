@@ -1,0 +1,78 @@
+//! Run configurations: presets load, defaults are IDR's, bad keys and values are refused with
+//! the key named, schedules follow their milestones.
+
+use idr::config::{AppearanceMode, RunConfig};
+
+fn preset(name: &str) -> std::path::PathBuf {
+    std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("configs")
+        .join(name)
+}
+
+#[test]
+fn presets_load_and_idr_preset_equals_the_defaults() {
+    let idr = RunConfig::load(&preset("idr_dtu_fixed_cameras.toml")).unwrap();
+    let defaults = RunConfig::default();
+    assert_eq!(idr.sdf, defaults.sdf);
+    assert_eq!(idr.appearance, defaults.appearance);
+    assert_eq!(idr.loss, defaults.loss);
+    assert_eq!(idr.feature_size, 256);
+    assert_eq!(idr.sdf.hidden, vec![512; 8]);
+    assert_eq!(idr.appearance.mode, AppearanceMode::Idr);
+    let cpu = RunConfig::load(&preset("cpu.toml")).unwrap();
+    assert_eq!(cpu.sdf.hidden, vec![256; 4]);
+    assert_eq!(cpu.sdf.multires, 6, "unchanged keys keep IDR's values");
+    // The resolved config round-trips through TOML.
+    assert_eq!(RunConfig::from_toml(&cpu.to_toml()).unwrap(), cpu);
+}
+
+#[test]
+fn unknown_keys_and_impossible_values_are_refused() {
+    let err = RunConfig::from_toml("[sdf]\nhiden = [64]\n").unwrap_err();
+    assert!(err.contains("hiden"), "{err}");
+    let err = RunConfig::from_toml("learning_rate = 1.0\n").unwrap_err();
+    assert!(err.contains("learning_rate"), "{err}");
+    let cases = [
+        ("[sdf]\nhidden = []\n", "sdf.hidden"),
+        ("[sdf]\nskip_in = [8]\n", "sdf.skip_in"),
+        ("[sdf]\nbeta = 0.0\n", "sdf.beta"),
+        ("[train]\nlearning_rate = -1.0\n", "train.learning_rate"),
+        ("[train]\nsteps = 0\n", "train.steps"),
+        (
+            "[loss]\nalpha_milestones = [0.5, 0.25]\n",
+            "loss.alpha_milestones",
+        ),
+        ("[loss]\neikonal_weight = -0.1\n", "loss.eikonal_weight"),
+        (
+            "[loss]\nrgb = false\nmask = false\neikonal = false\n",
+            "nothing to train",
+        ),
+        ("[appearance]\nmode = \"nerf\"\n", "nerf"),
+        (
+            "[ray_tracer]\nsdf_threshold = 0.0\n",
+            "ray_tracer.sdf_threshold",
+        ),
+    ];
+    for (text, expected) in cases {
+        let err = RunConfig::from_toml(text).unwrap_err();
+        assert!(err.contains(expected), "{text:?}: {err}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, "[train]\nsteps = -5\n").unwrap();
+    let err = RunConfig::load(&path).unwrap_err().to_string();
+    assert!(err.contains("bad.toml") && err.contains("steps"), "{err}");
+}
+
+#[test]
+fn alpha_and_learning_rate_schedules() {
+    let c = RunConfig::default();
+    assert_eq!(c.alpha_at(0.0), 50.0);
+    assert_eq!(c.alpha_at(0.124), 50.0);
+    assert_eq!(c.alpha_at(0.125), 100.0);
+    assert_eq!(c.alpha_at(0.7), 1600.0);
+    assert_eq!(c.alpha_at(1.0), 1600.0, "α stops at 50·2⁵");
+    assert_eq!(c.learning_rate_at(0.49), 1e-4);
+    assert_eq!(c.learning_rate_at(0.5), 5e-5);
+    assert_eq!(c.learning_rate_at(0.8), 2.5e-5);
+}
