@@ -276,6 +276,17 @@ impl RunConfig {
                 self.sdf.hidden.len() - 1
             ));
         }
+        let encoding = 3 + 6 * self.sdf.multires;
+        for &k in &self.sdf.skip_in {
+            if self.sdf.hidden[k - 1] <= encoding {
+                return Err(format!(
+                    "sdf.hidden[{}] = {} must exceed the encoding width {encoding} (3 + 6 · sdf.multires): layer {} concatenates the encoded input",
+                    k - 1,
+                    self.sdf.hidden[k - 1],
+                    k
+                ));
+            }
+        }
         positive("sdf.beta", self.sdf.beta)?;
         positive("sdf.init_radius", self.sdf.init_radius)?;
         let rt = &self.ray_tracer;

@@ -14,6 +14,7 @@ pub mod config;
 pub mod data;
 pub mod error;
 pub mod eval;
+pub mod field;
 pub mod mesh;
 pub mod raster;
 pub mod synth;

@@ -36,6 +36,10 @@ fn unknown_keys_and_impossible_values_are_refused() {
         ("[sdf]\nhidden = []\n", "sdf.hidden"),
         ("[sdf]\nskip_in = [8]\n", "sdf.skip_in"),
         ("[sdf]\nbeta = 0.0\n", "sdf.beta"),
+        (
+            "[sdf]\nhidden = [32, 32, 32, 32]\nskip_in = [2]\n",
+            "must exceed the encoding width 39",
+        ),
         ("[train]\nlearning_rate = -1.0\n", "train.learning_rate"),
         ("[train]\nsteps = 0\n", "train.steps"),
         (

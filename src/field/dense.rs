@@ -1,0 +1,109 @@
+//! A fully connected layer y = x W + b (W is d_in × d_out, burn's layout) with optional weight
+//! normalisation (Salimans & Kingma 2016, as IDR uses): W = V · diag(g / ‖V‖), the norm taken
+//! over each output unit's column, g initialised to ‖V‖ so W starts equal to V.
+
+use burn::module::{Module, Param};
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// One layer of the networks.
+#[derive(Module, Debug)]
+pub struct Dense {
+    v: Param<Tensor<2>>,
+    g: Option<Param<Tensor<1>>>,
+    b: Param<Tensor<1>>,
+}
+
+impl Dense {
+    /// A layer from its initial weight (row-major d_in × d_out values) and bias.
+    pub fn from_values(
+        weight: Vec<f64>,
+        bias: Vec<f64>,
+        d_in: usize,
+        d_out: usize,
+        weight_norm: bool,
+        device: &Device,
+    ) -> Self {
+        assert_eq!(weight.len(), d_in * d_out);
+        assert_eq!(bias.len(), d_out);
+        let g = weight_norm.then(|| {
+            let norms: Vec<f64> = (0..d_out)
+                .map(|o| {
+                    (0..d_in)
+                        .map(|i| weight[i * d_out + o].powi(2))
+                        .sum::<f64>()
+                        .sqrt()
+                })
+                .collect();
+            Param::from_tensor(Tensor::<1>::from_data(
+                TensorData::new(norms, [d_out]),
+                device,
+            ))
+        });
+        Dense {
+            v: Param::from_tensor(Tensor::<2>::from_data(
+                TensorData::new(weight, [d_in, d_out]),
+                device,
+            )),
+            g,
+            b: Param::from_tensor(Tensor::<1>::from_data(
+                TensorData::new(bias, [d_out]),
+                device,
+            )),
+        }
+    }
+
+    /// The effective weight W.
+    pub fn weight(&self) -> Tensor<2> {
+        let v = self.v.val();
+        match &self.g {
+            None => v,
+            Some(g) => {
+                // ‖V‖ per column, guarded against a zero column.
+                let norm = v.clone().powi_scalar(2).sum_dim(0).sqrt().clamp_min(1e-12);
+                let scale = g.val().unsqueeze_dim::<2>(0).div(norm);
+                v.mul(scale)
+            }
+        }
+    }
+
+    /// x W + b.
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        x.matmul(self.weight())
+            .add(self.b.val().unsqueeze_dim::<2>(0))
+    }
+
+    /// The Jacobian blocks pass through the linear part only: J W.
+    pub fn forward_jacobian(&self, jacobian: Tensor<2>) -> Tensor<2> {
+        jacobian.matmul(self.weight())
+    }
+
+    pub fn dims(&self) -> [usize; 2] {
+        self.v.val().dims()
+    }
+
+    /// The parameter V (the weight itself without weight normalisation).
+    pub fn v(&self) -> &Param<Tensor<2>> {
+        &self.v
+    }
+
+    /// The layer with V[row, col] moved by `delta` (for finite-difference checks).
+    pub fn with_v_entry_moved(&self, row: usize, col: usize, delta: f64) -> Dense {
+        let v = self.v.val();
+        let [_, d_out] = v.dims();
+        let mut values: Vec<f64> = v
+            .into_data()
+            .convert::<f64>()
+            .try_to_vec()
+            .expect("float tensor");
+        values[row * d_out + col] += delta;
+        let device = self.b.val().device();
+        Dense {
+            v: Param::from_tensor(Tensor::<2>::from_data(
+                TensorData::new(values, self.dims()),
+                &device,
+            )),
+            g: self.g.clone(),
+            b: self.b.clone(),
+        }
+    }
+}

@@ -1,0 +1,196 @@
+//! The SDF network of IDR (its `ImplicitNetwork`): f(x; θ) → (sdf, feature z),
+//! h₀ = γ(x); h_{l+1} = softplus_β(W_l [h_l (, γ(x)) /√2 at skip layers] + b_l); the last layer is
+//! linear with 1 + |z| outputs. `forward_with_gradient` also carries ∂h/∂x forward (three row
+//! blocks, see [`super::encoding`]), so ∇ₓf — needed by the Eikonal loss and as the normal
+//! fed to the appearance network — is a differentiable function of θ for burn's first-order
+//! autodiff.
+//!
+//! Geometric initialisation (Atzmon & Lipman 2020, IDR's code): the last layer's weights
+//! ~ N(√π/√d, 1e-4) with bias −r, hidden layers ~ N(0, 2/d_out) with zero bias, and the encoding
+//! columns zeroed in the first layer and in the skip layers' encoded inputs, so that
+//! f(x) ≈ ‖x‖ − r at the start.
+
+use burn::module::Module;
+use burn::tensor::{Device, Tensor};
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal, Uniform};
+
+use super::dense::Dense;
+use super::encoding::{encoding_width, positional_encoding, positional_encoding_with_jacobian};
+use crate::config::SdfNetworkConfig;
+
+/// softplus_β(u) = (1/β) log(1 + e^{βu}), computed stably as max(u, 0) + (1/β) log(1 + e^{−β|u|}).
+pub fn softplus(u: Tensor<2>, beta: f64) -> Tensor<2> {
+    let tail = u
+        .clone()
+        .abs()
+        .mul_scalar(-beta)
+        .exp()
+        .add_scalar(1.0)
+        .log()
+        .div_scalar(beta);
+    u.clamp_min(0.0).add(tail)
+}
+
+/// softplus_β′(u) = σ(βu), as (tanh(βu/2) + 1)/2 (burn's sigmoid rounds through f32).
+pub fn softplus_derivative(u: Tensor<2>, beta: f64) -> Tensor<2> {
+    u.mul_scalar(0.5 * beta)
+        .tanh()
+        .add_scalar(1.0)
+        .mul_scalar(0.5)
+}
+
+/// The network.
+#[derive(Module, Debug)]
+pub struct SdfNetwork {
+    layers: Vec<Dense>,
+    #[module(skip)]
+    skip_in: Vec<usize>,
+    #[module(skip)]
+    octaves: usize,
+    #[module(skip)]
+    beta: f64,
+}
+
+/// sdf (N × 1), feature (N × |z|) and, when asked, ∇ₓf (N × 3).
+pub struct SdfOutput {
+    pub sdf: Tensor<2>,
+    pub feature: Tensor<2>,
+    pub gradient: Option<Tensor<2>>,
+}
+
+impl SdfNetwork {
+    /// Builds the network for `feature_size` features with seeded initial weights.
+    pub fn new(config: &SdfNetworkConfig, feature_size: usize, seed: u64, device: &Device) -> Self {
+        let d_in = encoding_width(config.multires);
+        let mut dims = vec![d_in];
+        dims.extend(&config.hidden);
+        dims.push(1 + feature_size);
+        let n = dims.len();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let layers = (0..n - 1)
+            .map(|l| {
+                let input = dims[l];
+                let output = if config.skip_in.contains(&(l + 1)) {
+                    dims[l + 1] - d_in
+                } else {
+                    dims[l + 1]
+                };
+                let mut w = vec![0.0; input * output];
+                let mut b = vec![0.0; output];
+                let mut fill = |w: &mut [f64], mean: f64, std: f64| {
+                    let normal = Normal::new(mean, std).expect("finite std");
+                    w.iter_mut().for_each(|v| *v = normal.sample(&mut rng));
+                };
+                if config.geometric_init {
+                    if l == n - 2 {
+                        fill(
+                            &mut w,
+                            std::f64::consts::PI.sqrt() / (input as f64).sqrt(),
+                            1e-4,
+                        );
+                        b.iter_mut().for_each(|v| *v = -config.init_radius);
+                    } else {
+                        fill(&mut w, 0.0, 2f64.sqrt() / (output as f64).sqrt());
+                        // Zero the encoded (non-raw-x) inputs: rows 3.. of the first layer, the last
+                        // d_in − 3 rows (the concatenated encoding) of a skip layer.
+                        let zero_rows: Vec<usize> = if l == 0 && config.multires > 0 {
+                            (3..input).collect()
+                        } else if config.skip_in.contains(&l) && config.multires > 0 {
+                            (input - (d_in - 3)..input).collect()
+                        } else {
+                            Vec::new()
+                        };
+                        for r in zero_rows {
+                            w[r * output..(r + 1) * output]
+                                .iter_mut()
+                                .for_each(|v| *v = 0.0);
+                        }
+                    }
+                } else {
+                    // PyTorch's default: U(−k, k), k = 1/√d_in.
+                    let k = 1.0 / (input as f64).sqrt();
+                    let uniform = Uniform::new_inclusive(-k, k).expect("k > 0");
+                    w.iter_mut().for_each(|v| *v = uniform.sample(&mut rng));
+                    b.iter_mut().for_each(|v| *v = uniform.sample(&mut rng));
+                }
+                Dense::from_values(w, b, input, output, config.weight_norm, device)
+            })
+            .collect();
+        SdfNetwork {
+            layers,
+            skip_in: config.skip_in.clone(),
+            octaves: config.multires,
+            beta: config.beta,
+        }
+    }
+
+    /// The layers, input to output.
+    pub fn layers(&self) -> &[Dense] {
+        &self.layers
+    }
+
+    /// The network with layer `l` replaced (for finite-difference checks).
+    pub fn with_layer(&self, l: usize, layer: Dense) -> SdfNetwork {
+        let mut layers = self.layers.clone();
+        layers[l] = layer;
+        SdfNetwork {
+            layers,
+            skip_in: self.skip_in.clone(),
+            octaves: self.octaves,
+            beta: self.beta,
+        }
+    }
+
+    fn split(&self, out: Tensor<2>, gradient: Option<Tensor<2>>) -> SdfOutput {
+        let width = out.dims()[1];
+        SdfOutput {
+            sdf: out.clone().narrow(1, 0, 1),
+            feature: out.narrow(1, 1, width - 1),
+            gradient,
+        }
+    }
+
+    /// f and z at N × 3 points.
+    pub fn forward(&self, x: Tensor<2>) -> SdfOutput {
+        let input = positional_encoding(x, self.octaves);
+        let mut h = input.clone();
+        let last = self.layers.len() - 1;
+        for (l, layer) in self.layers.iter().enumerate() {
+            if self.skip_in.contains(&l) {
+                h = Tensor::cat(vec![h, input.clone()], 1).div_scalar(2f64.sqrt());
+            }
+            h = layer.forward(h);
+            if l < last {
+                h = softplus(h, self.beta);
+            }
+        }
+        self.split(h, None)
+    }
+
+    /// f, z and ∇ₓf, all differentiable with respect to the parameters.
+    pub fn forward_with_gradient(&self, x: Tensor<2>) -> SdfOutput {
+        let n = x.dims()[0];
+        let (input, input_jacobian) = positional_encoding_with_jacobian(x, self.octaves);
+        let (mut h, mut jac) = (input.clone(), input_jacobian.clone());
+        let last = self.layers.len() - 1;
+        for (l, layer) in self.layers.iter().enumerate() {
+            if self.skip_in.contains(&l) {
+                h = Tensor::cat(vec![h, input.clone()], 1).div_scalar(2f64.sqrt());
+                jac = Tensor::cat(vec![jac, input_jacobian.clone()], 1).div_scalar(2f64.sqrt());
+            }
+            let u = layer.forward(h);
+            jac = layer.forward_jacobian(jac);
+            if l < last {
+                jac = jac.mul(softplus_derivative(u.clone(), self.beta).repeat(&[3, 1]));
+                h = softplus(u, self.beta);
+            } else {
+                h = u;
+            }
+        }
+        // Column 0 of each block is ∂f/∂x_j.
+        let df = jac.narrow(1, 0, 1);
+        let gradient = Tensor::cat((0..3).map(|j| df.clone().narrow(0, j * n, n)).collect(), 1);
+        self.split(h, Some(gradient))
+    }
+}

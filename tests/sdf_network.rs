@@ -1,0 +1,176 @@
+//! The SDF network in f64: ∇ₓf against central finite differences, the geometric
+//! initialisation against ‖x‖ − r, and d(Eikonal)/dθ (through ∇ₓf) against finite differences.
+
+mod common;
+
+use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use common::Rng;
+use idr::config::SdfNetworkConfig;
+use idr::field::device::cpu_device;
+use idr::field::sdf::SdfNetwork;
+
+fn device() -> Device {
+    cpu_device(FloatDType::F64).expect("f64 CPU device")
+}
+
+fn values(t: Tensor<2>) -> Vec<f64> {
+    t.into_data().convert::<f64>().try_to_vec().unwrap()
+}
+
+/// n random points in the unit ball.
+fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<f64>, Tensor<2>) {
+    let mut v = Vec::with_capacity(3 * n);
+    while v.len() < 3 * n {
+        let p = rng.vec3(-1.0, 1.0);
+        if p.length() <= 1.0 {
+            v.extend(p.to_array());
+        }
+    }
+    (
+        v.clone(),
+        Tensor::<2>::from_data(TensorData::new(v, [n, 3]), device),
+    )
+}
+
+fn small_config() -> SdfNetworkConfig {
+    SdfNetworkConfig {
+        hidden: vec![64, 64, 64, 64],
+        skip_in: vec![2],
+        multires: 6,
+        beta: 100.0,
+        geometric_init: false,
+        init_radius: 0.6,
+        weight_norm: true,
+    }
+}
+
+#[test]
+fn spatial_gradient_matches_finite_differences() {
+    let device = device();
+    let net = SdfNetwork::new(&small_config(), 8, 3, &device);
+    let mut rng = Rng::new(41);
+    let n = 16;
+    let (x, xt) = points(&mut rng, n, &device);
+    let out = net.forward_with_gradient(xt.clone());
+    let grad = values(out.gradient.unwrap());
+    let plain = values(net.forward(xt).sdf);
+    let with = values(
+        net.forward_with_gradient(Tensor::<2>::from_data(
+            TensorData::new(x.clone(), [n, 3]),
+            &device,
+        ))
+        .sdf,
+    );
+    assert!(
+        plain.iter().zip(&with).all(|(a, b)| (a - b).abs() < 1e-12),
+        "both forwards agree"
+    );
+    let h = 1e-6;
+    for axis in 0..3 {
+        let shifted = |s: f64| {
+            let mut v = x.clone();
+            (0..n).for_each(|i| v[3 * i + axis] += s);
+            values(
+                net.forward(Tensor::<2>::from_data(TensorData::new(v, [n, 3]), &device))
+                    .sdf,
+            )
+        };
+        let (plus, minus) = (shifted(h), shifted(-h));
+        for i in 0..n {
+            let fd = (plus[i] - minus[i]) / (2.0 * h);
+            let g = grad[3 * i + axis];
+            assert!(
+                (fd - g).abs() <= 1e-4 * g.abs().max(1e-2),
+                "point {i} axis {axis}: fd {fd} vs {g}"
+            );
+        }
+    }
+}
+
+#[test]
+fn geometric_initialisation_is_a_sphere() {
+    let device = device();
+    // With softplus close to ReLU (β = 10⁴) the initialisation is the sphere of Atzmon &
+    // Lipman up to the finite width: each 512-unit layer keeps ‖h‖ to a few per cent.
+    // (At IDR's β = 100 every unit adds up to log 2 / β ≈ 0.007 near zero pre-activation, and
+    // the last layer's positive mean weights sum those offsets into a bias of up to ~+0.2
+    // near the origin — measured 0.37 at worst inside the unit ball; IDR's own init has it too.)
+    let config = SdfNetworkConfig {
+        beta: 1e4,
+        ..SdfNetworkConfig::default()
+    };
+    let net = SdfNetwork::new(&config, 256, 0, &device);
+    let mut rng = Rng::new(42);
+    let n = 500;
+    let (x, xt) = points(&mut rng, n, &device);
+    let out = net.forward_with_gradient(xt);
+    let f = values(out.sdf);
+    let g = values(out.gradient.unwrap());
+    let mut worst: f64 = 0.0;
+    let mut worst_grad: f64 = 0.0;
+    let mut mean = 0.0;
+    for i in 0..n {
+        let r = (x[3 * i].powi(2) + x[3 * i + 1].powi(2) + x[3 * i + 2].powi(2)).sqrt();
+        worst = worst.max((f[i] - (r - 0.6)).abs());
+        mean += (f[i] - (r - 0.6)).abs() / n as f64;
+        let gn = (g[3 * i].powi(2) + g[3 * i + 1].powi(2) + g[3 * i + 2].powi(2)).sqrt();
+        worst_grad = worst_grad.max((gn - 1.0).abs());
+    }
+    // The initialisation is a sphere only in expectation over the random hidden weights: with
+    // 8 × 512 units the deviation measured here is a few hundredths; 0.1 leaves room for seeds.
+    eprintln!("geometric init: mean |f − (|x| − 0.6)| = {mean:.4}, max {worst:.4}, max |‖∇f‖ − 1| = {worst_grad:.4}");
+    // Bound: a random width-512 layer keeps ‖h‖ to ≈ 1/√512 ≈ 4.4%; eight in a row ≈ 12% of
+    // ‖x‖ ≤ 1 in quadrature, so the mean deviation stays under 0.1 and the worst of 500 points
+    // (about 2σ) under 0.25; ‖∇f‖ likewise within 0.3 of 1.
+    assert!(mean < 0.1, "mean |f − (‖x‖ − 0.6)| = {mean}");
+    assert!(worst < 0.25, "|f − (‖x‖ − 0.6)| up to {worst}");
+    assert!(worst_grad < 0.3, "‖∇f‖ − 1 up to {worst_grad}");
+}
+
+#[test]
+fn eikonal_gradient_matches_finite_differences() {
+    let device = device();
+    let net = SdfNetwork::new(&small_config(), 4, 5, &device);
+    let mut rng = Rng::new(43);
+    let n = 32;
+    let (x, _) = points(&mut rng, n, &device);
+    let eikonal = |net: &SdfNetwork| -> Tensor<1> {
+        let xt = Tensor::<2>::from_data(TensorData::new(x.clone(), [n, 3]), &device);
+        let g = net.forward_with_gradient(xt).gradient.unwrap();
+        let norm = g.powi_scalar(2).sum_dim(1).sqrt();
+        norm.sub_scalar(1.0).powi_scalar(2).mean().reshape([1])
+    };
+    let loss = eikonal(&net);
+    let grads = loss.backward();
+    let h = 1e-6;
+    for (l, row, col) in [
+        (0usize, 0usize, 3usize),
+        (0, 2, 10),
+        (1, 5, 7),
+        (2, 40, 1),
+        (3, 31, 0),
+        (4, 12, 0),
+    ] {
+        let layer = &net.layers()[l];
+        let g = values(
+            layer
+                .v()
+                .val()
+                .grad(&grads)
+                .expect("parameter has a gradient"),
+        );
+        let exact = g[row * layer.dims()[1] + col];
+        let e = |d: f64| {
+            eikonal(&net.with_layer(l, layer.with_v_entry_moved(row, col, d)))
+                .into_data()
+                .convert::<f64>()
+                .try_to_vec::<f64>()
+                .unwrap()[0]
+        };
+        let fd = (e(h) - e(-h)) / (2.0 * h);
+        assert!(
+            (fd - exact).abs() <= 1e-5 * (1.0 + exact.abs()) && (fd != 0.0 || exact == 0.0),
+            "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
+        );
+    }
+}
