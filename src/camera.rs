@@ -256,6 +256,16 @@ impl Camera {
         (DVec2::new(h.x / h.z, h.y / h.z), xc.z)
     }
 
+    /// The pixel (column, row) nearest to the projection of `x`, if `x` is in front of the
+    /// camera and projects inside a width × height image.
+    pub fn pixel_of(&self, x: DVec3, width: u32, height: u32) -> Option<(u32, u32)> {
+        let (p, depth) = self.project(x);
+        let (col, row) = (p.x.round(), p.y.round());
+        let inside =
+            depth > 0.0 && col >= 0.0 && row >= 0.0 && col < width as f64 && row < height as f64;
+        inside.then_some((col as u32, row as u32))
+    }
+
     /// Unit direction (world coordinates) of the ray from the centre through `pixel`:
     /// d ∝ Rᵀ K⁻¹ (u, v, 1)ᵀ.
     pub fn ray_direction(&self, pixel: DVec2) -> DVec3 {

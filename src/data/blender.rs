@@ -236,15 +236,8 @@ fn hull_radius_on_grid(views: &[(Camera, &Mask)], centre: DVec3, half_size: f64)
     let inside = |x: DVec3| {
         let mut seen = 0;
         for (cam, mask) in views {
-            let (p, depth) = cam.project(x);
-            let (col, row) = (p.x.round(), p.y.round());
-            let in_image = depth > 0.0
-                && col >= 0.0
-                && row >= 0.0
-                && col < mask.width as f64
-                && row < mask.height as f64;
-            if in_image {
-                if !mask.get(col as u32, row as u32) {
+            if let Some((col, row)) = cam.pixel_of(x, mask.width, mask.height) {
+                if !mask.get(col, row) {
                     return false;
                 }
                 seen += 1;

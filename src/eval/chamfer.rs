@@ -184,14 +184,9 @@ pub fn cull_by_masks(points: &[DVec3], scene: &Scene, dilation: u32) -> Vec<DVec
             let x = to_normalised.transform_point3(p);
             scene.views.iter().zip(&masks).all(|(v, m)| {
                 let Some(m) = m else { return true };
-                let (px, depth) = v.camera.project(x);
-                let (c, r) = (px.x.round(), px.y.round());
-                let inside = depth > 0.0
-                    && c >= 0.0
-                    && r >= 0.0
-                    && c < m.width as f64
-                    && r < m.height as f64;
-                !inside || m.get(c as u32, r as u32)
+                v.camera
+                    .pixel_of(x, m.width, m.height)
+                    .is_none_or(|(c, r)| m.get(c, r))
             })
         })
         .collect()
