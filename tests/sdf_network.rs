@@ -174,3 +174,78 @@ fn eikonal_gradient_matches_finite_differences() {
         );
     }
 }
+
+#[test]
+fn appearance_loss_gradient_through_the_normal_matches_finite_differences() {
+    use idr::config::{AppearanceMode, AppearanceNetworkConfig, ColorOutput};
+    use idr::field::appearance::AppearanceNetwork;
+    let device = device();
+    let feature = 4;
+    let sdf = SdfNetwork::new(&small_config(), feature, 7, &device);
+    let config = AppearanceNetworkConfig {
+        mode: AppearanceMode::Idr,
+        hidden: vec![32, 32],
+        multires_view: 4,
+        output: ColorOutput::Sigmoid,
+        weight_norm: true,
+    };
+    let app = AppearanceNetwork::new(&config, feature, 8, &device);
+    let mut rng = Rng::new(44);
+    let n = 24;
+    let (x, _) = points(&mut rng, n, &device);
+    let (v, _) = points(&mut rng, n, &device);
+    let target: Vec<f64> = (0..3 * n).map(|_| rng.uniform(0.0, 1.0)).collect();
+    let loss_of = |sdf: &SdfNetwork| -> Tensor<1> {
+        let t = |d: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(d.clone(), [n, 3]), &device);
+        let out = sdf.forward_with_gradient(t(&x));
+        let rgb = app.forward(t(&x), out.gradient.unwrap(), out.feature, t(&v));
+        rgb.sub(t(&target)).powi_scalar(2).mean().reshape([1])
+    };
+    let loss = loss_of(&sdf);
+    let grads = loss.backward();
+    let h = 1e-6;
+    let scalar = |t: Tensor<1>| t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()[0];
+    // Layers 0 and 2 reach the loss only through n = ∇ₓf and z; layer 4 (the output layer)
+    // through f's gradient column and the features.
+    for (l, row, col) in [
+        (0usize, 1usize, 5usize),
+        (2, 7, 3),
+        (3, 10, 20),
+        (4, 3, 0),
+        (4, 9, 2),
+    ] {
+        let layer = &sdf.layers()[l];
+        let g = values(
+            layer
+                .v()
+                .val()
+                .grad(&grads)
+                .expect("parameter has a gradient"),
+        );
+        let exact = g[row * layer.dims()[1] + col];
+        let e = |d: f64| {
+            scalar(loss_of(
+                &sdf.with_layer(l, layer.with_v_entry_moved(row, col, d)),
+            ))
+        };
+        let fd = (e(h) - e(-h)) / (2.0 * h);
+        assert!(
+            (fd - exact).abs() <= 1e-5 * (1.0 + exact.abs()) && fd != 0.0,
+            "SDF layer {l} V[{row},{col}]: fd {fd} vs {exact}"
+        );
+    }
+    // Colours are in [0, 1]; a feature size of 0 works.
+    let t = |d: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(d.clone(), [n, 3]), &device);
+    let no_feature = AppearanceNetwork::new(
+        &AppearanceNetworkConfig {
+            mode: AppearanceMode::NoViewDir,
+            ..config
+        },
+        0,
+        9,
+        &device,
+    );
+    let rgb = values(no_feature.forward(t(&x), t(&v), Tensor::<2>::zeros([n, 0], &device), t(&v)));
+    assert_eq!(rgb.len(), 3 * n);
+    assert!(rgb.iter().all(|c| (0.0..=1.0).contains(c)));
+}

@@ -1,6 +1,8 @@
-//! The neural fields of IDR: positional encoding, the SDF network f(x; θ) → (sdf, feature) with
-//! its spatial gradient carried forward, on burn.
+//! The neural fields of IDR on burn: positional encoding, the SDF network f(x; θ) → (sdf,
+//! feature) with its spatial gradient carried forward, and the appearance network (surface
+//! light field).
 
+pub mod appearance;
 pub mod dense;
 pub mod device;
 pub mod encoding;
