@@ -32,6 +32,39 @@ fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<f64>, Tensor<2>) {
     )
 }
 
+/// Checks d(loss)/dV of SDF-network layer entries (layer, row, col) from one backward pass
+/// against central finite differences of re-evaluating `loss_of` on a perturbed network.
+fn check_layer_gradients(
+    net: &SdfNetwork,
+    loss_of: impl Fn(&SdfNetwork) -> Tensor<1>,
+    entries: &[(usize, usize, usize)],
+) {
+    let grads = loss_of(net).backward();
+    let scalar = |t: Tensor<1>| t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()[0];
+    let h = 1e-6;
+    for &(l, row, col) in entries {
+        let layer = &net.layers()[l];
+        let g = values(
+            layer
+                .v()
+                .val()
+                .grad(&grads)
+                .expect("parameter has a gradient"),
+        );
+        let exact = g[row * layer.dims()[1] + col];
+        let e = |d: f64| {
+            scalar(loss_of(
+                &net.with_layer(l, layer.with_v_entry_moved(row, col, d)),
+            ))
+        };
+        let fd = (e(h) - e(-h)) / (2.0 * h);
+        assert!(
+            (fd - exact).abs() <= 1e-5 * (1.0 + exact.abs()) && fd != 0.0,
+            "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
+        );
+    }
+}
+
 fn small_config() -> SdfNetworkConfig {
     SdfNetworkConfig {
         hidden: vec![64, 64, 64, 64],
@@ -140,39 +173,18 @@ fn eikonal_gradient_matches_finite_differences() {
         let norm = g.powi_scalar(2).sum_dim(1).sqrt();
         norm.sub_scalar(1.0).powi_scalar(2).mean().reshape([1])
     };
-    let loss = eikonal(&net);
-    let grads = loss.backward();
-    let h = 1e-6;
-    for (l, row, col) in [
-        (0usize, 0usize, 3usize),
-        (0, 2, 10),
-        (1, 5, 7),
-        (2, 40, 1),
-        (3, 31, 0),
-        (4, 12, 0),
-    ] {
-        let layer = &net.layers()[l];
-        let g = values(
-            layer
-                .v()
-                .val()
-                .grad(&grads)
-                .expect("parameter has a gradient"),
-        );
-        let exact = g[row * layer.dims()[1] + col];
-        let e = |d: f64| {
-            eikonal(&net.with_layer(l, layer.with_v_entry_moved(row, col, d)))
-                .into_data()
-                .convert::<f64>()
-                .try_to_vec::<f64>()
-                .unwrap()[0]
-        };
-        let fd = (e(h) - e(-h)) / (2.0 * h);
-        assert!(
-            (fd - exact).abs() <= 1e-5 * (1.0 + exact.abs()) && (fd != 0.0 || exact == 0.0),
-            "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
-        );
-    }
+    check_layer_gradients(
+        &net,
+        eikonal,
+        &[
+            (0, 0, 3),
+            (0, 2, 10),
+            (1, 5, 7),
+            (2, 40, 1),
+            (3, 31, 0),
+            (4, 12, 0),
+        ],
+    );
 }
 
 #[test]
@@ -201,39 +213,13 @@ fn appearance_loss_gradient_through_the_normal_matches_finite_differences() {
         let rgb = app.forward(t(&x), out.gradient.unwrap(), out.feature, t(&v));
         rgb.sub(t(&target)).powi_scalar(2).mean().reshape([1])
     };
-    let loss = loss_of(&sdf);
-    let grads = loss.backward();
-    let h = 1e-6;
-    let scalar = |t: Tensor<1>| t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()[0];
     // Layers 0 and 2 reach the loss only through n = ∇ₓf and z; layer 4 (the output layer)
     // through f's gradient column and the features.
-    for (l, row, col) in [
-        (0usize, 1usize, 5usize),
-        (2, 7, 3),
-        (3, 10, 20),
-        (4, 3, 0),
-        (4, 9, 2),
-    ] {
-        let layer = &sdf.layers()[l];
-        let g = values(
-            layer
-                .v()
-                .val()
-                .grad(&grads)
-                .expect("parameter has a gradient"),
-        );
-        let exact = g[row * layer.dims()[1] + col];
-        let e = |d: f64| {
-            scalar(loss_of(
-                &sdf.with_layer(l, layer.with_v_entry_moved(row, col, d)),
-            ))
-        };
-        let fd = (e(h) - e(-h)) / (2.0 * h);
-        assert!(
-            (fd - exact).abs() <= 1e-5 * (1.0 + exact.abs()) && fd != 0.0,
-            "SDF layer {l} V[{row},{col}]: fd {fd} vs {exact}"
-        );
-    }
+    check_layer_gradients(
+        &sdf,
+        loss_of,
+        &[(0, 1, 5), (2, 7, 3), (3, 10, 20), (4, 3, 0), (4, 9, 2)],
+    );
     // Colours are in [0, 1]; a feature size of 0 works.
     let t = |d: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(d.clone(), [n, 3]), &device);
     let no_feature = AppearanceNetwork::new(
