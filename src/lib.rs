@@ -18,5 +18,6 @@ pub mod field;
 pub mod mesh;
 pub mod raster;
 pub mod synth;
+pub mod trace;
 
 pub use error::{Error, Result};

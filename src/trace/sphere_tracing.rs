@@ -1,0 +1,175 @@
+//! Ray–surface intersection without gradients (IDR's ray tracer), for any SDF given as a batch
+//! function from points to values:
+//! 1. clip each ray to its chord [t₀, t₁] through the bounding sphere;
+//! 2. sphere-trace from both ends — the front moves forward by f, the back backward by f — until
+//!    |f| < threshold (converged), the two ends cross (nothing in between), or the iterations
+//!    run out;
+//! 3. for rays that did not converge, sample the interval left between the two ends densely and
+//!    refine the first sign change (+ → −) by the secant method (regula falsi);
+//! 4. rays with no sign change report the sample of minimal f along the chord (what the mask
+//!    loss uses).
+//!
+//! A ray whose front already has f < 0 starts inside the surface; it is reported as a hit at
+//! its start, as IDR does (its tracer stops wherever f falls below the threshold).
+
+use glam::DVec3;
+
+use crate::config::RayTracerConfig;
+
+/// What tracing found along one ray (t is the ray parameter: point = origin + t · dir, dir unit).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Trace {
+    /// The ray never enters the bounding sphere.
+    OutsideSphere,
+    /// A surface point.
+    Hit { t: f64 },
+    /// No surface inside the sphere; `t` is the sample of minimal f.
+    Miss { t: f64, sdf: f64 },
+}
+
+impl Trace {
+    pub fn t(&self) -> Option<f64> {
+        match *self {
+            Trace::Hit { t } | Trace::Miss { t, .. } => Some(t),
+            Trace::OutsideSphere => None,
+        }
+    }
+}
+
+/// [t₀, t₁] of the ray inside the sphere of `radius` at the origin (t₀ ≥ 0), if any.
+pub fn sphere_chord(origin: DVec3, dir: DVec3, radius: f64) -> Option<(f64, f64)> {
+    let b = origin.dot(dir);
+    let c = origin.length_squared() - radius * radius;
+    let disc = b * b - c;
+    if disc <= 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    let (t0, t1) = (-b - s, -b + s);
+    (t1 > 0.0).then_some((t0.max(0.0), t1))
+}
+
+/// Traces every ray (unit directions) against `sdf`, which evaluates a batch of points.
+pub fn trace_rays(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    config: &RayTracerConfig,
+) -> Vec<Trace> {
+    let n = origins.len();
+    let mut result = vec![Trace::OutsideSphere; n];
+    let chords: Vec<Option<(f64, f64)>> = (0..n)
+        .map(|i| sphere_chord(origins[i], dirs[i], config.bounding_sphere))
+        .collect();
+    let mut front: Vec<f64> = chords.iter().map(|c| c.map_or(0.0, |c| c.0)).collect();
+    let mut back: Vec<f64> = chords.iter().map(|c| c.map_or(0.0, |c| c.1)).collect();
+    // Rays still being sphere-traced.
+    let mut active: Vec<usize> = (0..n).filter(|&i| chords[i].is_some()).collect();
+    let mut unresolved: Vec<usize> = Vec::new();
+    let eval = |idx: &[usize], t: &[f64]| -> Vec<f64> {
+        let pts: Vec<DVec3> = idx.iter().map(|&i| origins[i] + t[i] * dirs[i]).collect();
+        sdf(&pts)
+    };
+    for iter in 0..=config.sphere_tracing_iters {
+        if active.is_empty() {
+            break;
+        }
+        let f_front = eval(&active, &front);
+        let f_back = eval(&active, &back);
+        let mut still = Vec::with_capacity(active.len());
+        for (k, &i) in active.iter().enumerate() {
+            if f_front[k] < config.sdf_threshold {
+                // Converged (or started inside, f < 0).
+                result[i] = Trace::Hit { t: front[i] };
+            } else if front[i] >= back[i] {
+                unresolved.push(i);
+            } else if iter == config.sphere_tracing_iters {
+                unresolved.push(i);
+            } else {
+                front[i] += f_front[k];
+                if f_back[k] > 0.0 {
+                    back[i] -= f_back[k];
+                }
+                still.push(i);
+            }
+        }
+        active = still;
+    }
+    // Dense sampling of what is left of each unresolved ray: between its traced ends (sphere
+    // tracing skips no surface, so the first crossing lies there), or, where the ends crossed
+    // without finding one, the whole chord (for its minimal-f point).
+    if !unresolved.is_empty() {
+        let steps = config.n_steps.max(2);
+        let samples: Vec<(usize, f64)> = unresolved
+            .iter()
+            .flat_map(|&i| {
+                let (a, b) = if front[i] < back[i] {
+                    (front[i], back[i])
+                } else {
+                    chords[i].expect("inside")
+                };
+                (0..steps).map(move |s| (i, a + (b - a) * s as f64 / (steps - 1) as f64))
+            })
+            .collect();
+        let pts: Vec<DVec3> = samples
+            .iter()
+            .map(|&(i, t)| origins[i] + t * dirs[i])
+            .collect();
+        let values = sdf(&pts);
+        for (r, &i) in unresolved.iter().enumerate() {
+            let ts = &samples[r * steps..(r + 1) * steps];
+            let fs = &values[r * steps..(r + 1) * steps];
+            match (1..steps).find(|&s| fs[s - 1] > 0.0 && fs[s] <= 0.0) {
+                Some(s) => {
+                    let t = secant(
+                        sdf,
+                        origins[i],
+                        dirs[i],
+                        (ts[s - 1].1, fs[s - 1]),
+                        (ts[s].1, fs[s]),
+                        config.n_secant_steps,
+                    );
+                    result[i] = Trace::Hit { t };
+                }
+                None => {
+                    let (k, &f) = fs
+                        .iter()
+                        .enumerate()
+                        .min_by(|a, b| a.1.total_cmp(b.1))
+                        .expect("samples");
+                    result[i] = Trace::Miss { t: ts[k].1, sdf: f };
+                }
+            }
+        }
+    }
+    result
+}
+
+/// Secant refinement of a root of f along the ray inside the bracket (t_lo, f_lo > 0),
+/// (t_hi, f_hi ≤ 0), keeping the bracket (regula falsi); a flat bracket returns its midpoint.
+fn secant(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    o: DVec3,
+    d: DVec3,
+    lo: (f64, f64),
+    hi: (f64, f64),
+    steps: usize,
+) -> f64 {
+    let (mut lo, mut hi) = (lo, hi);
+    let mut t = 0.5 * (lo.0 + hi.0);
+    for _ in 0..steps {
+        let denom = lo.1 - hi.1;
+        t = if denom.abs() > 1e-300 {
+            lo.0 + (hi.0 - lo.0) * lo.1 / denom
+        } else {
+            0.5 * (lo.0 + hi.0)
+        };
+        let f = sdf(&[o + t * d])[0];
+        if f > 0.0 {
+            lo = (t, f);
+        } else {
+            hi = (t, f);
+        }
+    }
+    t
+}

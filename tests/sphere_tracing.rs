@@ -1,0 +1,161 @@
+//! Sphere tracing on analytic SDFs: hits within 1e-4 of the exact intersection (sphere, torus,
+//! thin box), the secant fallback, misses with their minimal-SDF point, rays starting inside,
+//! grazing rays and rays outside the bounding sphere.
+
+mod common;
+
+use common::Rng;
+use glam::{DVec2, DVec3};
+use idr::config::RayTracerConfig;
+use idr::trace::sphere_tracing::{trace_rays, Trace};
+
+fn sphere_sdf(r: f64) -> impl Fn(&[DVec3]) -> Vec<f64> {
+    move |p: &[DVec3]| p.iter().map(|x| x.length() - r).collect()
+}
+
+fn torus_sdf(big: f64, small: f64) -> impl Fn(&[DVec3]) -> Vec<f64> {
+    move |p: &[DVec3]| {
+        p.iter()
+            .map(|x| DVec2::new(DVec2::new(x.x, x.y).length() - big, x.z).length() - small)
+            .collect()
+    }
+}
+
+fn box_sdf(h: DVec3) -> impl Fn(&[DVec3]) -> Vec<f64> {
+    move |p: &[DVec3]| {
+        p.iter()
+            .map(|x| {
+                let q = x.abs() - h;
+                q.max(DVec3::ZERO).length() + q.max_element().min(0.0)
+            })
+            .collect()
+    }
+}
+
+/// First t where f crosses zero, by fine marching (1e-5) and bisection: the reference.
+fn reference_hit(f: &dyn Fn(&[DVec3]) -> Vec<f64>, o: DVec3, d: DVec3, t_max: f64) -> Option<f64> {
+    let step = 1e-5;
+    let mut t = 0.0;
+    let mut prev = f(&[o])[0];
+    while t < t_max {
+        let next = f(&[o + (t + step) * d])[0];
+        if prev > 0.0 && next <= 0.0 {
+            let (mut a, mut b) = (t, t + step);
+            for _ in 0..60 {
+                let m = 0.5 * (a + b);
+                if f(&[o + m * d])[0] > 0.0 {
+                    a = m;
+                } else {
+                    b = m;
+                }
+            }
+            return Some(0.5 * (a + b));
+        }
+        prev = next;
+        t += step;
+    }
+    None
+}
+
+fn rays(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
+    let mut rng = Rng::new(seed);
+    let o = DVec3::new(0.3, -0.4, 3.0);
+    let dirs = (0..n)
+        .map(|_| (DVec3::new(rng.uniform(-0.7, 0.7), rng.uniform(-0.7, 0.7), 0.0) - o).normalize())
+        .collect();
+    (vec![o; n], dirs)
+}
+
+#[test]
+fn hits_match_the_exact_intersections() {
+    let config = RayTracerConfig::default();
+    let shapes: Vec<(&str, Box<dyn Fn(&[DVec3]) -> Vec<f64>>)> = vec![
+        ("sphere", Box::new(sphere_sdf(0.5))),
+        ("torus", Box::new(torus_sdf(0.45, 0.15))),
+        ("thin box", Box::new(box_sdf(DVec3::new(0.5, 0.4, 0.02)))),
+    ];
+    for (name, f) in &shapes {
+        let (o, d) = rays(60, 51);
+        let traces = trace_rays(f.as_ref(), &o, &d, &config);
+        let (mut hits, mut misses) = (0, 0);
+        for i in 0..o.len() {
+            let exact = reference_hit(f.as_ref(), o[i], d[i], 6.0);
+            match (traces[i], exact) {
+                (Trace::Hit { t }, Some(e)) => {
+                    assert!((t - e).abs() < 1e-4, "{name} ray {i}: {t} vs {e}");
+                    hits += 1;
+                }
+                (Trace::Miss { sdf, .. }, None) => {
+                    assert!(sdf > 0.0);
+                    misses += 1;
+                }
+                (got, want) => panic!("{name} ray {i}: traced {got:?}, reference {want:?}"),
+            }
+        }
+        assert!(
+            hits > 5 && misses > 5,
+            "{name}: {hits} hits, {misses} misses"
+        );
+    }
+}
+
+#[test]
+fn secant_fallback_finds_what_sphere_tracing_cannot_reach() {
+    // One sphere-tracing step only: the hit must come from sampling + secant.
+    let config = RayTracerConfig {
+        sphere_tracing_iters: 1,
+        ..RayTracerConfig::default()
+    };
+    let f = sphere_sdf(0.5);
+    let (o, d) = rays(30, 52);
+    for (i, tr) in trace_rays(&f, &o, &d, &config).iter().enumerate() {
+        if let Some(e) = reference_hit(&f, o[i], d[i], 6.0) {
+            match tr {
+                Trace::Hit { t } => assert!((t - e).abs() < 1e-4, "ray {i}: {t} vs {e}"),
+                other => panic!("ray {i}: {other:?}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn misses_grazing_rays_inside_starts_and_outside_rays() {
+    let config = RayTracerConfig::default();
+    let f = sphere_sdf(0.5);
+    let o = DVec3::new(0.0, 0.0, 3.0);
+    // A miss: the minimal-SDF sample is near the ray's closest approach to the sphere.
+    let d_miss = (DVec3::new(0.7, 0.0, 0.0) - o).normalize();
+    // A grazing ray: passes 1e-6 outside the sphere.
+    let grazing_offset = 0.5 + 1e-6;
+    let d_graze = {
+        // Tangent direction from o to a circle of radius grazing_offset.
+        let s = grazing_offset / 3.0;
+        DVec3::new(s, 0.0, -(1.0 - s * s).sqrt())
+    };
+    // Starting inside the object; and a ray outside the bounding sphere.
+    let (o_inside, d_inside) = (DVec3::new(0.1, 0.0, 0.0), DVec3::X);
+    let d_out = DVec3::new(1.0, 0.0, 0.0);
+    let origins = [o, o, o_inside, o];
+    let dirs = [d_miss, d_graze, d_inside, d_out];
+    let traces = trace_rays(&f, &origins, &dirs, &config);
+    match traces[0] {
+        Trace::Miss { t, sdf } => {
+            let closest = o + t * d_miss;
+            assert!(sdf > 0.0 && (closest.length() - 0.5 - sdf).abs() < 1e-9);
+            let t_closest = -o.dot(d_miss);
+            assert!(
+                (t - t_closest).abs() < 0.05,
+                "min-SDF sample near the closest approach: {t} vs {t_closest}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    match traces[1] {
+        Trace::Miss { sdf, .. } => assert!(sdf > 0.0 && sdf < 1e-3, "grazing: {sdf}"),
+        Trace::Hit { t } => assert!(((o + t * d_graze).length() - 0.5).abs() < 1e-4),
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(traces[2], Trace::Hit { t: 0.0 }, "starts inside");
+    assert_eq!(traces[3], Trace::OutsideSphere);
+    assert!(traces.iter().all(|t| t.t().is_none_or(f64::is_finite)));
+}
