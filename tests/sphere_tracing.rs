@@ -57,6 +57,9 @@ fn reference_hit(f: &dyn Fn(&[DVec3]) -> Vec<f64>, o: DVec3, d: DVec3, t_max: f6
     None
 }
 
+/// A batched SDF.
+type Sdf = Box<dyn Fn(&[DVec3]) -> Vec<f64>>;
+
 fn rays(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
     let mut rng = Rng::new(seed);
     let o = DVec3::new(0.3, -0.4, 3.0);
@@ -69,7 +72,7 @@ fn rays(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
 #[test]
 fn hits_match_the_exact_intersections() {
     let config = RayTracerConfig::default();
-    let shapes: Vec<(&str, Box<dyn Fn(&[DVec3]) -> Vec<f64>>)> = vec![
+    let shapes: Vec<(&str, Sdf)> = vec![
         ("sphere", Box::new(sphere_sdf(0.5))),
         ("torus", Box::new(torus_sdf(0.45, 0.15))),
         ("thin box", Box::new(box_sdf(DVec3::new(0.5, 0.4, 0.02)))),

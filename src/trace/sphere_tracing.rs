@@ -81,9 +81,8 @@ pub fn trace_rays(
             if f_front[k] < config.sdf_threshold {
                 // Converged (or started inside, f < 0).
                 result[i] = Trace::Hit { t: front[i] };
-            } else if front[i] >= back[i] {
-                unresolved.push(i);
-            } else if iter == config.sphere_tracing_iters {
+            } else if front[i] >= back[i] || iter == config.sphere_tracing_iters {
+                // The ends crossed without a surface, or the iterations ran out.
                 unresolved.push(i);
             } else {
                 front[i] += f_front[k];
