@@ -235,3 +235,15 @@ fn appearance_loss_gradient_through_the_normal_matches_finite_differences() {
     assert_eq!(rgb.len(), 3 * n);
     assert!(rgb.iter().all(|c| (0.0..=1.0).contains(c)));
 }
+
+#[test]
+fn a_feature_size_of_zero_works() {
+    let device = device();
+    let net = SdfNetwork::new(&small_config(), 0, 13, &device);
+    let mut rng = Rng::new(46);
+    let (_, x) = points(&mut rng, 5, &device);
+    let out = net.forward_with_gradient(x);
+    assert_eq!(out.feature.dims(), [5, 0]);
+    assert_eq!(out.sdf.dims(), [5, 1]);
+    assert_eq!(out.gradient.unwrap().dims(), [5, 3]);
+}

@@ -143,10 +143,15 @@ impl SdfNetwork {
     }
 
     fn split(&self, out: Tensor<2>, gradient: Option<Tensor<2>>) -> SdfOutput {
-        let width = out.dims()[1];
+        let [n, width] = out.dims();
+        let feature = if width > 1 {
+            out.clone().narrow(1, 1, width - 1)
+        } else {
+            Tensor::<2>::zeros([n, 0], &out.device())
+        };
         SdfOutput {
-            sdf: out.clone().narrow(1, 0, 1),
-            feature: out.narrow(1, 1, width - 1),
+            sdf: out.narrow(1, 0, 1),
+            feature,
             gradient,
         }
     }
