@@ -103,6 +103,32 @@ fn hits_match_the_exact_intersections() {
 }
 
 #[test]
+fn steep_fields_that_make_steps_overshoot_still_give_the_first_crossing() {
+    // 2.5 (‖x‖ − r): sphere-tracing steps overshoot the surface by 2.5×.
+    let f = |p: &[DVec3]| {
+        p.iter()
+            .map(|x| 2.5 * (x.length() - 0.5))
+            .collect::<Vec<f64>>()
+    };
+    let (o, d) = rays(40, 53);
+    let mut hits = 0;
+    for (i, tr) in trace_rays(&f, &o, &d, &RayTracerConfig::default())
+        .iter()
+        .enumerate()
+    {
+        match (tr, reference_hit(&f, o[i], d[i], 6.0)) {
+            (Trace::Hit { t }, Some(e)) => {
+                assert!((t - e).abs() < 1e-4, "ray {i}: {t} vs first crossing {e}");
+                hits += 1;
+            }
+            (Trace::Miss { .. }, None) => {}
+            (got, want) => panic!("ray {i}: {got:?} vs {want:?}"),
+        }
+    }
+    assert!(hits > 5);
+}
+
+#[test]
 fn secant_fallback_finds_what_sphere_tracing_cannot_reach() {
     // One sphere-tracing step only: the hit must come from sampling + secant.
     let config = RayTracerConfig {

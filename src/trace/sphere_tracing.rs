@@ -9,8 +9,10 @@
 //! 4. rays with no sign change report the sample of minimal f along the chord (what the mask
 //!    loss uses).
 //!
-//! A ray whose front already has f < 0 starts inside the surface; it is reported as a hit at
-//! its start, as IDR does (its tracer stops wherever f falls below the threshold).
+//! A ray whose entry point already has f < 0 starts inside the surface; it is reported as a hit
+//! at its start. A step that lands at f < 0 (f steeper than a distance, as an untrained network
+//! is) crossed the surface: the front goes back to its last point outside and the ray is
+//! resolved by sampling + secant (IDR steps back by a line search for the same reason).
 
 use glam::DVec3;
 
@@ -70,6 +72,8 @@ pub fn trace_rays(
         let pts: Vec<DVec3> = idx.iter().map(|&i| origins[i] + t[i] * dirs[i]).collect();
         sdf(&pts)
     };
+    // The last front position known to be outside (f > 0), to fall back to after an overshoot.
+    let mut last_outside = front.clone();
     for iter in 0..=config.sphere_tracing_iters {
         if active.is_empty() {
             break;
@@ -78,13 +82,19 @@ pub fn trace_rays(
         let f_back = eval(&active, &back);
         let mut still = Vec::with_capacity(active.len());
         for (k, &i) in active.iter().enumerate() {
-            if f_front[k] < config.sdf_threshold {
-                // Converged (or started inside, f < 0).
+            if iter > 0 && f_front[k] < 0.0 {
+                // The step crossed the surface (f is not 1-Lipschitz there): go back to the last
+                // point outside and let sampling + secant find the crossing.
+                front[i] = last_outside[i];
+                unresolved.push(i);
+            } else if f_front[k] < config.sdf_threshold {
+                // Converged, or the ray starts inside (f < 0 at the sphere's entry point).
                 result[i] = Trace::Hit { t: front[i] };
             } else if front[i] >= back[i] || iter == config.sphere_tracing_iters {
                 // The ends crossed without a surface, or the iterations ran out.
                 unresolved.push(i);
             } else {
+                last_outside[i] = front[i];
                 front[i] += f_front[k];
                 if f_back[k] > 0.0 {
                     back[i] -= f_back[k];
