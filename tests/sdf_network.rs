@@ -247,3 +247,154 @@ fn a_feature_size_of_zero_works() {
     assert_eq!(out.sdf.dims(), [5, 1]);
     assert_eq!(out.gradient.unwrap().dims(), [5, 3]);
 }
+
+#[test]
+fn differentiable_intersection_has_the_derivative_of_the_traced_point() {
+    use glam::DVec3;
+    use idr::config::RayTracerConfig;
+    use idr::trace::intersection::differentiable_points;
+    use idr::trace::sphere_tracing::{trace_rays, Trace};
+    let device = device();
+    let config = SdfNetworkConfig {
+        geometric_init: true,
+        ..small_config()
+    };
+    let net = SdfNetwork::new(&config, 4, 11, &device);
+    // Traced tightly, so re-tracing after a nudge measures the true intersection.
+    let tracer = RayTracerConfig {
+        sdf_threshold: 1e-13,
+        sphere_tracing_iters: 60,
+        n_steps: 200,
+        n_secant_steps: 60,
+        ..RayTracerConfig::default()
+    };
+    let origin = DVec3::new(0.2, -0.3, 2.5);
+    let mut rng = Rng::new(45);
+    let dirs: Vec<DVec3> = (0..12)
+        .map(|_| (rng.vec3(-0.3, 0.3) - origin).normalize())
+        .collect();
+    let weights: Vec<f64> = (0..36).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let trace = |net: &SdfNetwork| -> Vec<f64> {
+        let f = |p: &[DVec3]| {
+            let flat: Vec<f64> = p.iter().flat_map(|x| x.to_array()).collect();
+            values(
+                net.forward(Tensor::<2>::from_data(
+                    TensorData::new(flat, [p.len(), 3]),
+                    &device,
+                ))
+                .sdf,
+            )
+        };
+        trace_rays(&f, &vec![origin; dirs.len()], &dirs, &tracer)
+            .iter()
+            .map(|t| match t {
+                Trace::Hit { t } => *t,
+                other => panic!("every test ray hits the initial surface: {other:?}"),
+            })
+            .collect()
+    };
+    let t0 = trace(&net);
+    let n = dirs.len();
+    let tensor =
+        |v: Vec<f64>, cols: usize| Tensor::<2>::from_data(TensorData::new(v, [n, cols]), &device);
+    let c = tensor((0..n).flat_map(|_| origin.to_array()).collect(), 3);
+    let v = tensor(dirs.iter().flat_map(|d| d.to_array()).collect(), 3);
+    let x_hat = differentiable_points(&net, c, v, tensor(t0.clone(), 1), 1e-6);
+    let xv = values(x_hat.clone());
+    for i in 0..n {
+        let traced = origin + t0[i] * dirs[i];
+        assert!(
+            (DVec3::new(xv[3 * i], xv[3 * i + 1], xv[3 * i + 2]) - traced).length() < 1e-12,
+            "value is the traced point"
+        );
+    }
+    let grads = x_hat.mul(tensor(weights.clone(), 3)).sum().backward();
+    let functional = |t: &[f64]| -> f64 {
+        (0..n)
+            .map(|i| {
+                (0..3)
+                    .map(|k| weights[3 * i + k] * (origin[k] + t[i] * dirs[i][k]))
+                    .sum::<f64>()
+            })
+            .sum()
+    };
+    let h = 1e-5;
+    for (l, row, col) in [(0usize, 0usize, 3usize), (1, 4, 9), (4, 7, 0)] {
+        let layer = &net.layers()[l];
+        let g = values(
+            layer
+                .v()
+                .val()
+                .grad(&grads)
+                .expect("parameter has a gradient"),
+        );
+        let exact = g[row * layer.dims()[1] + col];
+        let moved = |d: f64| {
+            functional(&trace(
+                &net.with_layer(l, layer.with_v_entry_moved(row, col, d)),
+            ))
+        };
+        let fd = (moved(h) - moved(-h)) / (2.0 * h);
+        assert!(
+            (fd - exact).abs() <= 1e-4 * (1.0 + exact.abs()) && fd != 0.0,
+            "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
+        );
+    }
+}
+
+#[test]
+fn grazing_rays_have_a_guarded_finite_derivative() {
+    use idr::trace::intersection::differentiable_points;
+    let device = device();
+    let net = SdfNetwork::new(
+        &SdfNetworkConfig {
+            geometric_init: true,
+            ..small_config()
+        },
+        0,
+        12,
+        &device,
+    );
+    let t = |v: Vec<f64>, c: usize| Tensor::<2>::from_data(TensorData::new(v, [1, c]), &device);
+    // A ray exactly perpendicular to ∇f at x₀ (∇f · v = 0 up to rounding).
+    let x0 = glam::DVec3::new(0.6, 0.0, 0.0);
+    let g0 = values(
+        net.forward_with_gradient(t(x0.to_array().to_vec(), 3))
+            .gradient
+            .unwrap(),
+    );
+    let v = glam::DVec3::new(g0[0], g0[1], g0[2])
+        .cross(glam::DVec3::Z)
+        .normalize();
+    // |∂f/∂θ| at x₀, the numerator of dt/dθ.
+    let df = net
+        .forward(t(x0.to_array().to_vec(), 3))
+        .sdf
+        .sum()
+        .backward();
+    let df_max = values(net.layers()[0].v().val().grad(&df).unwrap())
+        .iter()
+        .fold(0.0f64, |m, x| m.max(x.abs()));
+    let guard = 1e-3;
+    let x_hat = differentiable_points(
+        &net,
+        t((x0 - v).to_array().to_vec(), 3),
+        t(v.to_array().to_vec(), 3),
+        t(vec![1.0], 1),
+        guard,
+    );
+    let grads = x_hat.sum().backward();
+    let g = values(net.layers()[0].v().val().grad(&grads).expect("gradient"));
+    let g_max = g.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    // dx̂/dθ = −v (∂f/∂θ)/denominator with |denominator| ≥ guard; Σ over 3 coordinates of v.
+    assert!(g.iter().all(|x| x.is_finite()));
+    assert!(
+        g_max <= 3.0 * df_max / guard * (1.0 + 1e-9),
+        "{g_max} vs bound {}",
+        3.0 * df_max / guard
+    );
+    assert!(
+        g_max > 0.1 * df_max / guard,
+        "the guard, not the tiny dot product, sets the scale"
+    );
+}

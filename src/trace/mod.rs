@@ -1,3 +1,5 @@
-//! Rays against implicit surfaces: sphere tracing with secant fallback (no gradient).
+//! Rays against implicit surfaces: sphere tracing with secant fallback (no gradient) and the
+//! differentiable intersection built on its result.
 
+pub mod intersection;
 pub mod sphere_tracing;

@@ -1,0 +1,40 @@
+//! The differentiable ray–surface intersection of IDR: with x₀ = c + t₀v found by tracing
+//! (no gradient), the point
+//!   x̂(θ) = c + t(θ) v,   t(θ) = t₀ − (f(x₀; θ) − f₀) / (∇ₓf(x₀) · v),
+//! with f₀ = f(x₀; θ) and the denominator detached, equals x₀ in value and has the derivative
+//! of the exact intersection, dt/dθ = −(∂f/∂θ)/(∇ₓf · v) (implicit function theorem). The
+//! denominator is kept away from 0 for grazing rays (∇f ⊥ v) by |∇f·v| ≥ `guard`, sign kept.
+
+use burn::tensor::Tensor;
+
+use crate::field::sdf::SdfNetwork;
+
+/// x̂ (N × 3) for rays with origins `c`, unit directions `v` (N × 3) and traced depths `t0`
+/// (N × 1), all constants.
+pub fn differentiable_points(
+    net: &SdfNetwork,
+    c: Tensor<2>,
+    v: Tensor<2>,
+    t0: Tensor<2>,
+    guard: f64,
+) -> Tensor<2> {
+    let x0 = c.clone().add(v.clone().mul(t0.clone())).detach();
+    let out = net.forward_with_gradient(x0);
+    let f = out.sdf;
+    let f0 = f.clone().detach();
+    let gradient = out
+        .gradient
+        .expect("forward_with_gradient gives ∇f")
+        .detach();
+    let dot = gradient.mul(v.clone()).sum_dim(1);
+    // sign(d) · max(|d|, guard), with sign(0) = +1.
+    let sign = dot
+        .clone()
+        .greater_equal_elem(0.0)
+        .float()
+        .mul_scalar(2.0)
+        .sub_scalar(1.0);
+    let denom = dot.abs().clamp_min(guard).mul(sign);
+    let t = t0.sub(f.sub(f0).div(denom));
+    c.add(v.mul(t))
+}
