@@ -32,37 +32,38 @@ fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<f64>, Tensor<2>) {
     )
 }
 
-/// Checks d(loss)/dV of SDF-network layer entries (layer, row, col) from one backward pass
-/// against central finite differences of re-evaluating `loss_of` on a perturbed network.
+/// Checks the gradients `grads` with respect to V[row, col] of SDF-network layers against
+/// central finite differences (step `h`) of `value_of` on networks with that entry moved.
 fn check_layer_gradients(
     net: &SdfNetwork,
-    loss_of: impl Fn(&SdfNetwork) -> Tensor<1>,
+    grads: &burn::tensor::Gradients,
+    value_of: impl Fn(&SdfNetwork) -> f64,
     entries: &[(usize, usize, usize)],
+    h: f64,
+    tolerance: f64,
 ) {
-    let grads = loss_of(net).backward();
-    let scalar = |t: Tensor<1>| t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()[0];
-    let h = 1e-6;
     for &(l, row, col) in entries {
         let layer = &net.layers()[l];
         let g = values(
             layer
                 .v()
                 .val()
-                .grad(&grads)
+                .grad(grads)
                 .expect("parameter has a gradient"),
         );
         let exact = g[row * layer.dims()[1] + col];
-        let e = |d: f64| {
-            scalar(loss_of(
-                &net.with_layer(l, layer.with_v_entry_moved(row, col, d)),
-            ))
-        };
+        let e = |d: f64| value_of(&net.with_layer(l, layer.with_v_entry_moved(row, col, d)));
         let fd = (e(h) - e(-h)) / (2.0 * h);
         assert!(
-            (fd - exact).abs() <= 1e-5 * (1.0 + exact.abs()) && fd != 0.0,
+            (fd - exact).abs() <= tolerance * (1.0 + exact.abs()) && fd != 0.0,
             "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
         );
     }
+}
+
+/// The value of a one-element tensor.
+fn scalar(t: Tensor<1>) -> f64 {
+    t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()[0]
 }
 
 fn small_config() -> SdfNetworkConfig {
@@ -175,7 +176,8 @@ fn eikonal_gradient_matches_finite_differences() {
     };
     check_layer_gradients(
         &net,
-        eikonal,
+        &eikonal(&net).backward(),
+        |n| scalar(eikonal(n)),
         &[
             (0, 0, 3),
             (0, 2, 10),
@@ -184,6 +186,8 @@ fn eikonal_gradient_matches_finite_differences() {
             (3, 31, 0),
             (4, 12, 0),
         ],
+        1e-6,
+        1e-5,
     );
 }
 
@@ -217,8 +221,11 @@ fn appearance_loss_gradient_through_the_normal_matches_finite_differences() {
     // through f's gradient column and the features.
     check_layer_gradients(
         &sdf,
-        loss_of,
+        &loss_of(&sdf).backward(),
+        |n| scalar(loss_of(n)),
         &[(0, 1, 5), (2, 7, 3), (3, 10, 20), (4, 3, 0), (4, 9, 2)],
+        1e-6,
+        1e-5,
     );
     // Colours are in [0, 1]; a feature size of 0 works.
     let t = |d: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(d.clone(), [n, 3]), &device);
@@ -318,28 +325,15 @@ fn differentiable_intersection_has_the_derivative_of_the_traced_point() {
             })
             .sum()
     };
-    let h = 1e-5;
-    for (l, row, col) in [(0usize, 0usize, 3usize), (1, 4, 9), (4, 7, 0)] {
-        let layer = &net.layers()[l];
-        let g = values(
-            layer
-                .v()
-                .val()
-                .grad(&grads)
-                .expect("parameter has a gradient"),
-        );
-        let exact = g[row * layer.dims()[1] + col];
-        let moved = |d: f64| {
-            functional(&trace(
-                &net.with_layer(l, layer.with_v_entry_moved(row, col, d)),
-            ))
-        };
-        let fd = (moved(h) - moved(-h)) / (2.0 * h);
-        assert!(
-            (fd - exact).abs() <= 1e-4 * (1.0 + exact.abs()) && fd != 0.0,
-            "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
-        );
-    }
+    // Re-tracing is accurate to ~1e-12 in t, so h = 1e-5 and a 1e-4 tolerance.
+    check_layer_gradients(
+        &net,
+        &grads,
+        |n| functional(&trace(n)),
+        &[(0, 0, 3), (1, 4, 9), (4, 7, 0)],
+        1e-5,
+        1e-4,
+    );
 }
 
 #[test]
