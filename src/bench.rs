@@ -142,3 +142,83 @@ pub fn bench_chamfer() -> String {
         rayon::current_num_threads()
     )
 }
+
+/// Peak resident memory of this process so far (Linux VmHWM), in MiB.
+pub fn peak_memory_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
+/// the mean time of the tracing phase and of the whole step over `steps` steps after one
+/// warm-up step, and the peak memory.
+pub fn bench_step(
+    scene: &crate::data::Scene,
+    config: &crate::config::RunConfig,
+    steps: usize,
+    device: &burn::tensor::Device,
+) -> String {
+    use crate::field::inference::SdfInference;
+    use crate::field::model::IdrModel;
+    use crate::trace::ray_points::ray_points;
+    use crate::train::sampling::{sample_batch, sample_view};
+    use crate::train::step::step_loss;
+    use crate::train::trainer::loss_switches;
+    use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+    use rand::SeedableRng;
+
+    let mut model = IdrModel::new(config, device);
+    let mut optimizer: ModuleOptimizer = AdamConfig::new().init();
+    let switches = loss_switches(config, scene);
+    let (mut trace_s, mut step_s, mut surface) = (0.0, 0.0, 0usize);
+    for s in 0..=steps {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
+        let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
+        let batch = sample_batch(view, config.train.pixels_per_step, &mut rng);
+        let t0 = Instant::now();
+        let inference = SdfInference::from_network(&model.sdf);
+        std::hint::black_box(ray_points(
+            &|p| inference.sdf(p),
+            &batch.origins,
+            &batch.dirs,
+            &batch.mask,
+            &config.ray_tracer,
+        ));
+        let traced = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let loss = step_loss(
+            &model,
+            &batch,
+            config,
+            switches,
+            config.loss.alpha,
+            &mut rng,
+            device,
+        );
+        let grads = GradientsParams::from_grads(loss.total.backward(), &model);
+        model = optimizer.step(config.train.learning_rate, model, grads);
+        // The step traces again inside step_loss: its own time includes that trace.
+        let stepped = t1.elapsed().as_secs_f64();
+        if s > 0 {
+            trace_s += traced;
+            step_s += stepped;
+            surface += loss.surface_rays;
+        }
+    }
+    let n = steps.max(1) as f64;
+    format!(
+        "step: sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
+         (tracing {:.3} s of it), {:.0} surface rays/step, peak memory {:.0} MiB",
+        config.sdf.hidden,
+        config.appearance.hidden,
+        config.feature_size,
+        config.train.pixels_per_step,
+        rayon::current_num_threads(),
+        step_s / n,
+        trace_s / n,
+        surface as f64 / n,
+        peak_memory_mib().unwrap_or(f64::NAN)
+    )
+}

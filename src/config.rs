@@ -104,6 +104,8 @@ pub struct RayTracerConfig {
     /// Samples along the chord for rays that did not converge.
     pub n_steps: usize,
     pub n_secant_steps: usize,
+    /// Floor on |∇f · v| in the differentiable intersection's denominator (grazing rays).
+    pub grazing_guard: f64,
 }
 
 impl Default for RayTracerConfig {
@@ -114,6 +116,7 @@ impl Default for RayTracerConfig {
             sphere_tracing_iters: 10,
             n_steps: 100,
             n_secant_steps: 8,
+            grazing_guard: 1e-3,
         }
     }
 }
@@ -129,6 +132,9 @@ pub struct LossConfig {
     pub mask_weight: f64,
     pub eikonal: bool,
     pub eikonal_weight: f64,
+    /// Uniform Eikonal samples in [−r, r]³ per step, as a fraction of the sampled pixels (IDR:
+    /// half); the rays' own points are added to them.
+    pub eikonal_uniform_fraction: f64,
     /// Initial α of the mask loss's sigmoid σ(−α · min f).
     pub alpha: f64,
     pub alpha_factor: f64,
@@ -145,6 +151,7 @@ impl Default for LossConfig {
             mask_weight: 100.0,
             eikonal: true,
             eikonal_weight: 0.1,
+            eikonal_uniform_fraction: 0.5,
             alpha: 50.0,
             alpha_factor: 2.0,
             alpha_milestones: vec![0.125, 0.25, 0.375, 0.5, 0.625],
@@ -166,6 +173,20 @@ pub struct TrainConfig {
     pub train_cameras: bool,
     pub camera_learning_rate: f64,
     pub seed: u64,
+    /// A line of RUN/log.csv every this many steps.
+    pub log_every: usize,
+    /// A checkpoint every this many steps and at least every `checkpoint_seconds`.
+    pub checkpoint_every: usize,
+    pub checkpoint_seconds: f64,
+    /// Checkpoints kept (the oldest are removed).
+    pub checkpoints_kept: usize,
+    /// Renders (rgb, normals, mask) of view `render_view` every this many steps (0 = only at
+    /// the end), downscaled by `render_downscale`.
+    pub render_every: usize,
+    pub render_view: usize,
+    pub render_downscale: u32,
+    /// Training stops after this many steps in a row with a NaN/Inf loss or gradient.
+    pub max_bad_steps: usize,
 }
 
 impl Default for TrainConfig {
@@ -179,6 +200,14 @@ impl Default for TrainConfig {
             train_cameras: false,
             camera_learning_rate: 1e-4,
             seed: 0,
+            log_every: 10,
+            checkpoint_every: 5000,
+            checkpoint_seconds: 600.0,
+            checkpoints_kept: 3,
+            render_every: 5000,
+            render_view: 0,
+            render_downscale: 4,
+            max_bad_steps: 20,
         }
     }
 }
@@ -318,6 +347,18 @@ impl RunConfig {
         positive("train.learning_rate", t.learning_rate)?;
         positive("train.camera_learning_rate", t.camera_learning_rate)?;
         positive("train.lr_factor", t.lr_factor)?;
+        positive("train.checkpoint_seconds", t.checkpoint_seconds)?;
+        if t.log_every == 0 || t.checkpoint_every == 0 || t.checkpoints_kept == 0 {
+            return Err(
+                "train.log_every, train.checkpoint_every and train.checkpoints_kept must be >= 1"
+                    .into(),
+            );
+        }
+        if t.render_downscale == 0 || t.max_bad_steps == 0 {
+            return Err("train.render_downscale and train.max_bad_steps must be >= 1".into());
+        }
+        positive("ray_tracer.grazing_guard", rt.grazing_guard)?;
+        non_negative("loss.eikonal_uniform_fraction", l.eikonal_uniform_fraction)?;
         fractions("train.lr_milestones", &t.lr_milestones)?;
         Ok(())
     }

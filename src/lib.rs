@@ -17,7 +17,9 @@ pub mod eval;
 pub mod field;
 pub mod mesh;
 pub mod raster;
+pub mod render;
 pub mod synth;
 pub mod trace;
+pub mod train;
 
 pub use error::{Error, Result};

@@ -7,9 +7,14 @@ use std::time::Instant;
 use clap::{Args, Parser, Subcommand};
 use glam::DVec3;
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use idr::config::RunConfig;
 use idr::data::writer::ensure_writable_dir;
 use idr::data::{inspect::inspect, load_scene, Background, Format, LoadOptions};
 use idr::eval::chamfer::{chamfer, cull_by_masks, evaluation_points, ChamferOptions};
+use idr::field::device::cpu_device;
 use idr::mesh::fractal::{fractal_surface, FractalShape};
 use idr::mesh::measure::bounding_sphere;
 use idr::mesh::ply::{write_ply, PlyEncoding};
@@ -20,6 +25,8 @@ use idr::mesh::shapes;
 use idr::mesh::spectrum::{format_table, plot_spectra, spectrum, LevelSpectrum};
 use idr::raster::Light;
 use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
+use idr::train::run::{read_run_config, RunStart};
+use idr::train::trainer::{loss_switches, train, TrainOptions};
 use idr::Error;
 
 #[derive(Parser)]
@@ -63,6 +70,13 @@ enum Command {
     #[command(after_help = "Example:\n  idr synth --shape torus --out torus\n  \
                             idr eval torus/gt_mesh.ply --gt torus/gt_points.ply --density 0.01 --max-dist 1 --data torus")]
     Eval(EvalArgs),
+    /// Trains an IDR model (SDF + appearance networks) on posed images with masks and writes
+    /// the run folder: config.toml, run.json, log.csv, checkpoints/, renders/.
+    #[command(
+        after_help = "Examples:\n  idr train --data ../shared/data/dtu_scan65 --downscale 4 --config configs/cpu.toml --out runs/scan65 --time-limit 1800\n  \
+                            idr train --data ../shared/data/dtu_scan65 --out runs/scan65 --resume"
+    )]
+    Train(TrainArgs),
     /// Times the hot paths and prints what it measured.
     #[command(
         subcommand,
@@ -101,6 +115,44 @@ struct EvalArgs {
     overwrite: bool,
 }
 
+#[derive(Args)]
+struct TrainArgs {
+    /// Scene folder (IDR/DTU, NeuS or NeRF-synthetic layout).
+    #[arg(long)]
+    data: PathBuf,
+    /// Camera file, relative to the scene folder or absolute.
+    #[arg(long)]
+    cameras: Option<PathBuf>,
+    /// Integer downscaling of images, masks and intrinsics.
+    #[arg(long, default_value_t = 1)]
+    downscale: u32,
+    /// Background that transparent (RGBA) pixels are composited onto.
+    #[arg(long, value_enum, default_value_t = Background::Black)]
+    background: Background,
+    /// Run configuration (TOML; keys left out keep IDR's settings). Ignored with --resume,
+    /// which uses RUN/config.toml.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Run folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Length of training (sets train.steps; the schedules scale with it).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Stop cleanly after this many seconds.
+    #[arg(long)]
+    time_limit: Option<f64>,
+    /// Replace a previous run in --out.
+    #[arg(long, conflicts_with = "resume")]
+    overwrite: bool,
+    /// Continue the run in --out from its newest checkpoint.
+    #[arg(long)]
+    resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Loading a scene (PNG decode in parallel, masks, camera decomposition).
@@ -116,6 +168,18 @@ enum BenchCommand {
     Render {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+    },
+    /// Training steps (tracing, forward, backward, Adam) on a scene with a config: seconds per
+    /// step and peak memory.
+    Step {
+        #[command(flatten)]
+        scene: SceneArgs,
+        /// Run configuration (default: IDR's settings).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Timed steps (after one warm-up step).
+        #[arg(long, default_value_t = 5)]
+        steps: usize,
     },
     /// Subdivision, wavelet transform and spectrum of an icosphere.
     Wavelet {
@@ -312,6 +376,89 @@ fn remeshed_spectrum(
     Ok(spectrum(&srm, &positions))
 }
 
+fn train_command(args: TrainArgs) -> idr::Result<()> {
+    let load = LoadOptions {
+        format: None,
+        cameras: args.cameras.clone(),
+        downscale: args.downscale,
+        background: args.background,
+    };
+    let start = if args.resume {
+        RunStart::Resume
+    } else if args.overwrite {
+        RunStart::Overwrite
+    } else {
+        RunStart::Fresh
+    };
+    let mut config = match (&args.config, args.resume) {
+        (_, true) => read_run_config(&args.out)?,
+        (Some(path), false) => RunConfig::load(path)?,
+        (None, false) => RunConfig::default(),
+    };
+    if let Some(steps) = args.steps {
+        config.train.steps = steps;
+        config.validate().map_err(Error::Invalid)?;
+    }
+    let scene = load_scene(&args.data, &load)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let switches = loss_switches(&config, &scene);
+    if config.loss.mask && !switches.mask {
+        eprintln!("note: the scene has no masks: the mask loss is off (rgb loss on the network's own hits)");
+    }
+    let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);
+    println!(
+        "training {} views of {w}x{h} from {}: sdf {:?}, appearance {:?} ({:?}), {} px/step, {} steps; losses: {}",
+        scene.views.len(),
+        args.data.display(),
+        config.sdf.hidden,
+        config.appearance.hidden,
+        config.appearance.mode,
+        config.train.pixels_per_step,
+        config.train.steps,
+        [("rgb", switches.rgb), ("mask", switches.mask), ("eikonal", switches.eikonal)]
+            .iter()
+            .filter(|(_, on)| *on)
+            .map(|(n, _)| *n)
+            .collect::<Vec<_>>()
+            .join(" + ")
+    );
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    // A second handler cannot be set in one process; failing to set one only loses Ctrl-C.
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        eprintln!("warning: Ctrl-C will not stop training cleanly: {e}");
+    }
+    let options = TrainOptions {
+        time_limit: args.time_limit,
+        stop,
+        progress_bar: !args.quiet,
+    };
+    let device = training_device()?;
+    let summary = train(&scene, &load, &config, &args.out, start, &options, &device)?;
+    println!(
+        "{:?} at step {} (this session: steps {}..{}), {:.1} s of training in all{}; checkpoint {}",
+        summary.reason,
+        summary.end_step,
+        summary.start_step,
+        summary.end_step,
+        summary.seconds,
+        if summary.bad_steps > 0 {
+            format!(", {} steps skipped for NaN/Inf", summary.bad_steps)
+        } else {
+            String::new()
+        },
+        summary.final_checkpoint.display()
+    );
+    Ok(())
+}
+
+/// The f32 CPU training device.
+fn training_device() -> idr::Result<burn::tensor::Device> {
+    cpu_device(burn::tensor::FloatDType::F32).map_err(Error::Invalid)
+}
+
 fn refuse_existing_file(path: &std::path::Path, overwrite: bool) -> idr::Result<()> {
     if path.exists() && !overwrite {
         return Err(Error::data(path, "exists; pass --overwrite to replace it"));
@@ -364,6 +511,24 @@ fn run(cli: Cli) -> idr::Result<()> {
             println!(
                 "{}",
                 idr::bench::bench_load(&scene.dataset, &scene.options(), repeats)?
+            );
+            Ok(())
+        }
+        Command::Train(args) => train_command(args),
+        Command::Bench(BenchCommand::Step {
+            scene,
+            config,
+            steps,
+        }) => {
+            let config = match config {
+                Some(path) => RunConfig::load(&path)?,
+                None => RunConfig::default(),
+            };
+            let scene = load_scene(&scene.dataset, &scene.options())?;
+            let device = training_device()?;
+            println!(
+                "{}",
+                idr::bench::bench_step(&scene, &config, steps, &device)
             );
             Ok(())
         }

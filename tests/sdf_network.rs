@@ -306,7 +306,11 @@ fn differentiable_intersection_has_the_derivative_of_the_traced_point() {
         |v: Vec<f64>, cols: usize| Tensor::<2>::from_data(TensorData::new(v, [n, cols]), &device);
     let c = tensor((0..n).flat_map(|_| origin.to_array()).collect(), 3);
     let v = tensor(dirs.iter().flat_map(|d| d.to_array()).collect(), 3);
-    let x_hat = differentiable_points(&net, c, v, tensor(t0.clone(), 1), 1e-6);
+    let t0_tensor = tensor(t0.clone(), 1);
+    let x0 = c.clone().add(v.clone().mul(t0_tensor.clone()));
+    let at_x0 = net.forward_with_gradient(x0);
+    let gradient = at_x0.gradient.expect("∇f");
+    let x_hat = differentiable_points(at_x0.sdf, gradient, c, v, t0_tensor, 1e-6);
     let xv = values(x_hat.clone());
     for i in 0..n {
         let traced = origin + t0[i] * dirs[i];
@@ -370,8 +374,10 @@ fn grazing_rays_have_a_guarded_finite_derivative() {
         .iter()
         .fold(0.0f64, |m, x| m.max(x.abs()));
     let guard = 1e-3;
+    let at_x0 = net.forward_with_gradient(t(x0.to_array().to_vec(), 3));
     let x_hat = differentiable_points(
-        &net,
+        at_x0.sdf,
+        at_x0.gradient.expect("∇f"),
         t((x0 - v).to_array().to_vec(), 3),
         t(v.to_array().to_vec(), 3),
         t(vec![1.0], 1),

@@ -77,6 +77,20 @@ impl Dense {
         jacobian.matmul(self.weight())
     }
 
+    /// The effective weight W (row-major d_in × d_out) and the bias, as f64 values.
+    pub fn effective_values(&self) -> (Vec<f64>, Vec<f64>) {
+        let values = |t: Tensor<2>| -> Vec<f64> {
+            t.into_data()
+                .convert::<f64>()
+                .try_to_vec()
+                .expect("float tensor")
+        };
+        (
+            values(self.weight()),
+            values(self.b.val().unsqueeze_dim::<2>(0)),
+        )
+    }
+
     pub fn dims(&self) -> [usize; 2] {
         self.v.val().dims()
     }

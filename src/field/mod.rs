@@ -6,4 +6,6 @@ pub mod appearance;
 pub mod dense;
 pub mod device;
 pub mod encoding;
+pub mod inference;
+pub mod model;
 pub mod sdf;

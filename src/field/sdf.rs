@@ -130,6 +130,21 @@ impl SdfNetwork {
         &self.layers
     }
 
+    /// Hidden layers whose input is concatenated with γ(x).
+    pub fn skip_in(&self) -> &[usize] {
+        &self.skip_in
+    }
+
+    /// Octaves of the positional encoding.
+    pub fn octaves(&self) -> usize {
+        self.octaves
+    }
+
+    /// Softplus sharpness β.
+    pub fn beta(&self) -> f64 {
+        self.beta
+    }
+
     /// The network with layer `l` replaced (for finite-difference checks).
     pub fn with_layer(&self, l: usize, layer: Dense) -> SdfNetwork {
         let mut layers = self.layers.clone();

@@ -7,26 +7,19 @@
 
 use burn::tensor::Tensor;
 
-use crate::field::sdf::SdfNetwork;
-
 /// x̂ (N × 3) for rays with origins `c`, unit directions `v` (N × 3) and traced depths `t0`
-/// (N × 1), all constants.
+/// (N × 1), all constants, from f(x₀; θ) (`sdf`, N × 1, differentiable) and ∇ₓf(x₀) (`gradient`,
+/// N × 3, used as a constant) at x₀ = c + t₀v — IDR's `SampleNetwork`.
 pub fn differentiable_points(
-    net: &SdfNetwork,
+    sdf: Tensor<2>,
+    gradient: Tensor<2>,
     c: Tensor<2>,
     v: Tensor<2>,
     t0: Tensor<2>,
     guard: f64,
 ) -> Tensor<2> {
-    let x0 = c.clone().add(v.clone().mul(t0.clone())).detach();
-    let out = net.forward_with_gradient(x0);
-    let f = out.sdf;
-    let f0 = f.clone().detach();
-    let gradient = out
-        .gradient
-        .expect("forward_with_gradient gives ∇f")
-        .detach();
-    let dot = gradient.mul(v.clone()).sum_dim(1);
+    let f0 = sdf.clone().detach();
+    let dot = gradient.detach().mul(v.clone()).sum_dim(1);
     // sign(d) · max(|d|, guard), with sign(0) = +1.
     let sign = dot
         .clone()
@@ -35,6 +28,6 @@ pub fn differentiable_points(
         .mul_scalar(2.0)
         .sub_scalar(1.0);
     let denom = dot.abs().clamp_min(guard).mul(sign);
-    let t = t0.sub(f.sub(f0).div(denom));
+    let t = t0.sub(sdf.sub(f0).div(denom));
     c.add(v.mul(t))
 }

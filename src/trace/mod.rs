@@ -2,4 +2,5 @@
 //! differentiable intersection built on its result.
 
 pub mod intersection;
+pub mod ray_points;
 pub mod sphere_tracing;

@@ -38,6 +38,9 @@ impl Trace {
     }
 }
 
+/// A ray with a sign change: (ray index, (t, f > 0), (t, f ≤ 0)).
+type Bracket = (usize, (f64, f64), (f64, f64));
+
 /// [t₀, t₁] of the ray inside the sphere of `radius` at the origin (t₀ ≥ 0), if any.
 pub fn sphere_chord(origin: DVec3, dir: DVec3, radius: f64) -> Option<(f64, f64)> {
     let b = origin.dot(dir);
@@ -68,6 +71,7 @@ pub fn trace_rays(
     // Rays still being sphere-traced.
     let mut active: Vec<usize> = (0..n).filter(|&i| chords[i].is_some()).collect();
     let mut unresolved: Vec<usize> = Vec::new();
+    let mut crossed: Vec<usize> = Vec::new();
     let eval = |idx: &[usize], t: &[f64]| -> Vec<f64> {
         let pts: Vec<DVec3> = idx.iter().map(|&i| origins[i] + t[i] * dirs[i]).collect();
         sdf(&pts)
@@ -90,8 +94,10 @@ pub fn trace_rays(
             } else if f_front[k] < config.sdf_threshold {
                 // Converged, or the ray starts inside (f < 0 at the sphere's entry point).
                 result[i] = Trace::Hit { t: front[i] };
-            } else if front[i] >= back[i] || iter == config.sphere_tracing_iters {
-                // The ends crossed without a surface, or the iterations ran out.
+            } else if front[i] >= back[i] {
+                // The ends crossed without a surface.
+                crossed.push(i);
+            } else if iter == config.sphere_tracing_iters {
                 unresolved.push(i);
             } else {
                 last_outside[i] = front[i];
@@ -104,9 +110,27 @@ pub fn trace_rays(
         }
         active = still;
     }
-    // Dense sampling of what is left of each unresolved ray: between its traced ends (sphere
-    // tracing skips no surface, so the first crossing lies there), or, where the ends crossed
-    // without finding one, the whole chord (for its minimal-f point).
+    // Rays with no surface: their minimal-f point along the chord.
+    if !crossed.is_empty() {
+        let o: Vec<DVec3> = crossed.iter().map(|&i| origins[i]).collect();
+        let d: Vec<DVec3> = crossed.iter().map(|&i| dirs[i]).collect();
+        let chord: Vec<(f64, f64)> = crossed
+            .iter()
+            .map(|&i| chords[i].expect("inside"))
+            .collect();
+        let minima = minimal_sdf_points(sdf, &o, &d, &chord, config.n_steps);
+        for (&i, (t, f)) in crossed.iter().zip(minima) {
+            if f < 0.0 {
+                // A step jumped over the surface (f steeper than a distance): search the chord.
+                (front[i], back[i]) = chords[i].expect("inside");
+                unresolved.push(i);
+            } else {
+                result[i] = Trace::Miss { t, sdf: f };
+            }
+        }
+    }
+    // Dense sampling of what is left of each unresolved ray between its traced ends (sphere
+    // tracing skips no surface, so the first crossing lies there).
     if !unresolved.is_empty() {
         let steps = config.n_steps.max(2);
         let samples: Vec<(usize, f64)> = unresolved
@@ -125,21 +149,12 @@ pub fn trace_rays(
             .map(|&(i, t)| origins[i] + t * dirs[i])
             .collect();
         let values = sdf(&pts);
+        let mut brackets: Vec<Bracket> = Vec::new();
         for (r, &i) in unresolved.iter().enumerate() {
             let ts = &samples[r * steps..(r + 1) * steps];
             let fs = &values[r * steps..(r + 1) * steps];
             match (1..steps).find(|&s| fs[s - 1] > 0.0 && fs[s] <= 0.0) {
-                Some(s) => {
-                    let t = secant(
-                        sdf,
-                        origins[i],
-                        dirs[i],
-                        (ts[s - 1].1, fs[s - 1]),
-                        (ts[s].1, fs[s]),
-                        config.n_secant_steps,
-                    );
-                    result[i] = Trace::Hit { t };
-                }
+                Some(s) => brackets.push((i, (ts[s - 1].1, fs[s - 1]), (ts[s].1, fs[s]))),
                 None => {
                     let (k, &f) = fs
                         .iter()
@@ -150,35 +165,110 @@ pub fn trace_rays(
                 }
             }
         }
+        let ts = secant(sdf, origins, dirs, &mut brackets, config.n_secant_steps);
+        for ((i, _, _), t) in brackets.iter().zip(ts) {
+            result[*i] = Trace::Hit { t };
+        }
     }
     result
 }
 
-/// Secant refinement of a root of f along the ray inside the bracket (t_lo, f_lo > 0),
-/// (t_hi, f_hi ≤ 0), keeping the bracket (regula falsi); a flat bracket returns its midpoint.
+/// The point of minimal f on each ray's interval [a, b] as (t, f), searched at the resolution
+/// of `n` even samples (IDR's minimal-SDF sampling) with fewer evaluations: n/4 even samples,
+/// then 9 samples across the two coarse intervals around the best one (spacing (b − a)/(n − 4),
+/// about IDR's); a dip narrower than the coarse spacing can be missed.
+pub fn minimal_sdf_points(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    intervals: &[(f64, f64)],
+    n: usize,
+) -> Vec<(f64, f64)> {
+    const FINE: usize = 9;
+    let coarse = (n / 4).max(2);
+    let sample = |ranges: &[(f64, f64)], count: usize| -> (Vec<f64>, Vec<f64>) {
+        let ts: Vec<f64> = ranges
+            .iter()
+            .flat_map(|&(a, b)| {
+                (0..count).map(move |s| a + (b - a) * s as f64 / (count - 1) as f64)
+            })
+            .collect();
+        let points: Vec<DVec3> = ts
+            .iter()
+            .enumerate()
+            .map(|(k, &t)| origins[k / count] + t * dirs[k / count])
+            .collect();
+        let values = sdf(&points);
+        (ts, values)
+    };
+    let best = |ts: &[f64], fs: &[f64], r: usize, count: usize| -> (usize, f64, f64) {
+        let k = (r * count..(r + 1) * count)
+            .min_by(|&a, &b| fs[a].total_cmp(&fs[b]))
+            .expect("count >= 2");
+        (k - r * count, ts[k], fs[k])
+    };
+    let (ts, fs) = sample(intervals, coarse);
+    let mut result: Vec<(f64, f64)> = Vec::with_capacity(intervals.len());
+    let mut around: Vec<(f64, f64)> = Vec::with_capacity(intervals.len());
+    for (r, &(a, b)) in intervals.iter().enumerate() {
+        let (j, t, f) = best(&ts, &fs, r, coarse);
+        let h = (b - a) / (coarse - 1) as f64;
+        result.push((t, f));
+        around.push((
+            a + h * (j as f64 - 1.0).max(0.0),
+            a + h * ((j + 1).min(coarse - 1)) as f64,
+        ));
+    }
+    let (ts, fs) = sample(&around, FINE);
+    for (r, best_so_far) in result.iter_mut().enumerate() {
+        let (_, t, f) = best(&ts, &fs, r, FINE);
+        if f < best_so_far.1 {
+            *best_so_far = (t, f);
+        }
+    }
+    result
+}
+
+/// Secant refinement of a root of f along each ray (index, (t_lo, f_lo > 0), (t_hi, f_hi ≤ 0)),
+/// keeping the bracket (regula falsi), all rays evaluated together per iteration; a flat bracket
+/// takes its midpoint. Returns the final t of each ray.
 fn secant(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
-    o: DVec3,
-    d: DVec3,
-    lo: (f64, f64),
-    hi: (f64, f64),
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    brackets: &mut [Bracket],
     steps: usize,
-) -> f64 {
-    let (mut lo, mut hi) = (lo, hi);
-    let mut t = 0.5 * (lo.0 + hi.0);
-    for _ in 0..steps {
+) -> Vec<f64> {
+    let guess = |lo: (f64, f64), hi: (f64, f64)| {
         let denom = lo.1 - hi.1;
-        t = if denom.abs() > 1e-300 {
+        if denom.abs() > 1e-300 {
             lo.0 + (hi.0 - lo.0) * lo.1 / denom
         } else {
             0.5 * (lo.0 + hi.0)
-        };
-        let f = sdf(&[o + t * d])[0];
-        if f > 0.0 {
-            lo = (t, f);
-        } else {
-            hi = (t, f);
+        }
+    };
+    let mut ts: Vec<f64> = brackets
+        .iter()
+        .map(|&(_, lo, hi)| 0.5 * (lo.0 + hi.0))
+        .collect();
+    for _ in 0..steps {
+        if brackets.is_empty() {
+            break;
+        }
+        ts = brackets.iter().map(|&(_, lo, hi)| guess(lo, hi)).collect();
+        let points: Vec<DVec3> = brackets
+            .iter()
+            .zip(&ts)
+            .map(|(&(i, _, _), &t)| origins[i] + t * dirs[i])
+            .collect();
+        let values = sdf(&points);
+        for ((_, lo, hi), (&t, &f)) in brackets.iter_mut().zip(ts.iter().zip(&values)) {
+            if f > 0.0 {
+                *lo = (t, f);
+            } else {
+                *hi = (t, f);
+            }
         }
     }
-    t
+    ts
 }

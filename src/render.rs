@@ -1,0 +1,131 @@
+//! Rendering a trained model into a view: per pixel, the sphere-traced surface point (no
+//! gradient), its normal n = ∇ₓf/‖∇ₓf‖, depth along the ray, and the appearance network's
+//! colour M(x, ∇ₓf, z, −v). Rays go in chunks, each chunk traced in parallel; pixels whose ray
+//! finds no surface are background (black, zero normal, depth 0, mask false).
+
+use burn::module::Module;
+use burn::tensor::Tensor;
+use glam::DVec3;
+
+use crate::camera::Camera;
+use crate::config::RayTracerConfig;
+use crate::data::{Grid, Mask, RgbImage};
+use crate::field::appearance::AppearanceNetwork;
+use crate::field::inference::SdfInference;
+use crate::trace::sphere_tracing::{trace_rays, Trace};
+use crate::train::sampling::pixel_rays;
+use crate::train::step::{point_values, tensor_from};
+
+/// Rays per chunk.
+const CHUNK: usize = 8192;
+
+/// The images of one rendered view.
+#[derive(Clone, Debug)]
+pub struct RenderedView {
+    pub rgb: RgbImage,
+    /// Unit normals in normalised space (zero off the object).
+    pub normal: Grid<[f32; 3]>,
+    /// Distance along the (unit) ray in normalised units (0 off the object).
+    pub depth: Grid<f32>,
+    pub mask: Mask,
+}
+
+impl RenderedView {
+    /// Normals mapped to colours, (n + 1)/2 (black off the object).
+    pub fn normal_image(&self) -> RgbImage {
+        Grid {
+            width: self.normal.width,
+            height: self.normal.height,
+            data: self
+                .normal
+                .data
+                .iter()
+                .zip(&self.mask.data)
+                .map(|(n, &m)| {
+                    if m {
+                        n.map(|v| 0.5 * (v + 1.0))
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+                .collect(),
+        }
+    }
+}
+
+/// Renders `camera` at width × height with geometry `sdf` and appearance `appearance`.
+pub fn render_view(
+    sdf: &SdfInference,
+    appearance: &AppearanceNetwork,
+    camera: &Camera,
+    width: u32,
+    height: u32,
+    tracer: &RayTracerConfig,
+) -> RenderedView {
+    let count = width as usize * height as usize;
+    let appearance = appearance.valid();
+    let device = appearance.layers()[0].v().val().device();
+    let mut rgb = Grid::filled(width, height, [0.0f32; 3]);
+    let mut normal = Grid::filled(width, height, [0.0f32; 3]);
+    let mut depth = Grid::filled(width, height, 0.0f32);
+    let mut mask = Grid::filled(width, height, false);
+    let pixels: Vec<usize> = (0..count).collect();
+    for chunk in pixels.chunks(CHUNK) {
+        let (origins, dirs) = pixel_rays(camera, width, chunk);
+        let traces = trace_rays(&|p| sdf.sdf(p), &origins, &dirs, tracer);
+        let hits: Vec<(usize, f64)> = traces
+            .iter()
+            .enumerate()
+            .filter_map(|(k, t)| match *t {
+                Trace::Hit { t } => Some((k, t)),
+                _ => None,
+            })
+            .collect();
+        if hits.is_empty() {
+            continue;
+        }
+        let points: Vec<DVec3> = hits
+            .iter()
+            .map(|&(k, t)| origins[k] + t * dirs[k])
+            .collect();
+        let eval = sdf.evaluate(&points, true, true);
+        let fs = sdf.feature_size();
+        let view: Vec<f32> = hits
+            .iter()
+            .flat_map(|&(k, _)| (-dirs[k]).as_vec3().to_array())
+            .collect();
+        let colours = appearance.forward(
+            tensor_from(point_values(&points), 3, &device),
+            tensor_from(
+                eval.gradient.iter().flatten().copied().collect(),
+                3,
+                &device,
+            ),
+            if fs > 0 {
+                tensor_from(eval.feature.clone(), fs, &device)
+            } else {
+                Tensor::<2>::zeros([points.len(), 0], &device)
+            },
+            tensor_from(view, 3, &device),
+        );
+        let colours: Vec<f32> = colours
+            .into_data()
+            .convert::<f32>()
+            .try_to_vec()
+            .expect("float tensor");
+        for (j, &(k, t)) in hits.iter().enumerate() {
+            let p = chunk[k];
+            let g = DVec3::from_array(eval.gradient[j].map(f64::from));
+            rgb.data[p] = [colours[3 * j], colours[3 * j + 1], colours[3 * j + 2]];
+            normal.data[p] = g.normalize_or_zero().as_vec3().to_array();
+            depth.data[p] = t as f32;
+            mask.data[p] = true;
+        }
+    }
+    RenderedView {
+        rgb,
+        normal,
+        depth,
+        mask,
+    }
+}

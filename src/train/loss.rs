@@ -1,0 +1,47 @@
+//! IDR's loss (its `IDRLoss`), for a batch of N sampled pixels:
+//!   L = w_rgb · L_rgb + w_mask · L_mask + w_eik · L_eik,
+//! - L_rgb = (1/N) Σ_{p ∈ S} ‖c_p − ĉ_p‖₁ over the pixels S that are object in both the
+//!   network's and the GT mask, colours on IDR's [−1, 1] scale (so 2 × the difference of
+//!   [0, 1] values, and IDR's weights keep their balance);
+//! - L_mask = (1/(α N)) Σ_{p ∉ S} BCE(σ(−α f_p), m_p), f_p the SDF at the ray's loss point
+//!   (its minimum along the ray), as binary cross-entropy with logits −α f_p;
+//! - L_eik = mean over the Eikonal points of (‖∇ₓf‖ − 1)².
+//!
+//! A term over an empty set is absent (IDR counts it as 0).
+
+use burn::tensor::Tensor;
+
+/// Floor under ‖∇f‖² before the square root: d√s/ds is unbounded at s = 0.
+const NORM_FLOOR: f64 = 1e-12;
+
+/// L_rgb for rgb (M × 3) against the GT (M × 3), both in [0, 1], over `n_pixels` sampled pixels.
+pub fn rgb_loss(rgb: Tensor<2>, rgb_gt: Tensor<2>, n_pixels: usize) -> Tensor<1> {
+    rgb.sub(rgb_gt)
+        .abs()
+        .sum()
+        .mul_scalar(2.0 / n_pixels as f64)
+}
+
+/// L_mask for SDF values (K × 1) and GT mask values (K × 1, 0 or 1).
+pub fn mask_loss(sdf: Tensor<2>, mask_gt: Tensor<2>, alpha: f64, n_pixels: usize) -> Tensor<1> {
+    // BCE with logits z: max(z, 0) − z·y + ln(1 + e^{−|z|}).
+    let z = sdf.mul_scalar(-alpha);
+    let bce = z
+        .clone()
+        .clamp_min(0.0)
+        .sub(z.clone().mul(mask_gt))
+        .add(z.abs().neg().exp().add_scalar(1.0).log());
+    bce.sum().mul_scalar(1.0 / (alpha * n_pixels as f64))
+}
+
+/// L_eik for ∇ₓf (P × 3).
+pub fn eikonal_loss(gradient: Tensor<2>) -> Tensor<1> {
+    gradient
+        .powi_scalar(2)
+        .sum_dim(1)
+        .clamp_min(NORM_FLOOR)
+        .sqrt()
+        .sub_scalar(1.0)
+        .powi_scalar(2)
+        .mean()
+}

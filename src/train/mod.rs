@@ -1,0 +1,9 @@
+//! Training IDR: pixel sampling, the step's forward pass and losses, the loop with Adam and
+//! IDR's schedules, checkpoints and the run folder.
+
+pub mod checkpoint;
+pub mod loss;
+pub mod run;
+pub mod sampling;
+pub mod step;
+pub mod trainer;

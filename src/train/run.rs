@@ -1,0 +1,179 @@
+//! The run folder (DESIGN.md "Outputs of a run"): `config.toml` (resolved), `run.json` (which
+//! data, how it was read, its normalisation), `log.csv`, `checkpoints/`, `renders/`, and the
+//! rules for starting: a fresh run needs an absent or empty folder, `--overwrite` replaces a
+//! previous run's files (and only a run's), `--resume` continues from the newest checkpoint.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::RunConfig;
+use crate::data::{load_scene, Background, Format, LoadOptions, Scene};
+use crate::error::{Error, Result};
+
+/// How `idr train` treats an existing RUN folder.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum RunStart {
+    /// RUN must be absent or empty.
+    Fresh,
+    /// Replace a previous run in RUN.
+    Overwrite,
+    /// Continue the run in RUN.
+    Resume,
+}
+
+/// What a run was trained on, so that later jobs can reload it.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunInfo {
+    /// The scene folder, absolute.
+    pub data: PathBuf,
+    pub cameras: Option<PathBuf>,
+    pub downscale: u32,
+    pub background: String,
+    /// Normalised → world, column-major (IDR's scale_mat).
+    pub scale_mat: [f64; 16],
+}
+
+/// Files and folders a run writes (what `--overwrite` removes).
+const RUN_ENTRIES: &[&str] = &[
+    "config.toml",
+    "run.json",
+    "log.csv",
+    "eval.csv",
+    "eval.png",
+    "checkpoints",
+    "renders",
+];
+
+impl RunInfo {
+    pub fn new(scene: &Scene, options: &LoadOptions) -> Self {
+        let data = std::fs::canonicalize(&scene.root).unwrap_or_else(|_| scene.root.clone());
+        RunInfo {
+            data,
+            cameras: options.cameras.clone(),
+            downscale: options.downscale,
+            background: match options.background {
+                Background::Black => "black".into(),
+                Background::White => "white".into(),
+            },
+            scale_mat: scene.scale_mat.to_cols_array(),
+        }
+    }
+
+    /// The options to read the scene as the run did.
+    pub fn load_options(&self) -> LoadOptions {
+        LoadOptions {
+            format: None::<Format>,
+            cameras: self.cameras.clone(),
+            downscale: self.downscale,
+            background: if self.background == "white" {
+                Background::White
+            } else {
+                Background::Black
+            },
+        }
+    }
+
+    /// Reads the run's scene again (at `downscale` if given, else the run's).
+    pub fn load_scene(&self, downscale: Option<u32>) -> Result<Scene> {
+        let mut options = self.load_options();
+        if let Some(d) = downscale {
+            options.downscale = d;
+        }
+        load_scene(&self.data, &options)
+    }
+
+    pub fn read(run: &Path) -> Result<Self> {
+        let path = run.join("run.json");
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            if e.kind() == std::io::ErrorKind::NotFound {
+                Error::data(run, "not a run folder of `idr train` (no run.json)")
+            } else {
+                Error::io(&path, e)
+            }
+        })?;
+        serde_json::from_str(&text).map_err(|e| Error::data(&path, e.to_string()))
+    }
+
+    pub fn write(&self, run: &Path) -> Result<()> {
+        let path = run.join("run.json");
+        let json = serde_json::to_string_pretty(self).expect("run info serialises");
+        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+    }
+}
+
+/// The resolved config of a run.
+pub fn read_run_config(run: &Path) -> Result<RunConfig> {
+    RunConfig::load(&run.join("config.toml"))
+}
+
+/// Prepares RUN for `start`: checks the rules of the module doc and creates the folder.
+pub fn prepare_run_dir(run: &Path, start: RunStart) -> Result<()> {
+    let entries: Vec<PathBuf> = if run.exists() {
+        std::fs::read_dir(run)
+            .map_err(|e| Error::io(run, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .collect()
+    } else {
+        Vec::new()
+    };
+    match start {
+        RunStart::Fresh if !entries.is_empty() => Err(Error::data(
+            run,
+            "run folder is not empty; pass --resume to continue it or --overwrite to replace it",
+        )),
+        RunStart::Overwrite if !entries.is_empty() => {
+            if !run.join("config.toml").is_file() {
+                return Err(Error::data(
+                    run,
+                    "not a run folder (no config.toml): --overwrite only replaces a previous run",
+                ));
+            }
+            for name in RUN_ENTRIES {
+                let p = run.join(name);
+                if p.is_dir() {
+                    std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                } else if p.exists() {
+                    std::fs::remove_file(&p).map_err(|e| Error::io(&p, e))?;
+                }
+            }
+            Ok(())
+        }
+        RunStart::Resume if !run.join("config.toml").is_file() => Err(Error::data(
+            run,
+            "nothing to resume: no config.toml (start the run without --resume)",
+        )),
+        _ => std::fs::create_dir_all(run).map_err(|e| Error::io(run, e)),
+    }
+}
+
+/// A CSV file written row by row (header first when the file is new), flushed on every row so
+/// that a killed run loses nothing.
+pub struct CsvLog {
+    file: std::fs::File,
+    path: PathBuf,
+}
+
+impl CsvLog {
+    pub fn open(path: &Path, header: &str) -> Result<Self> {
+        let new = !path.exists();
+        let mut file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+            .map_err(|e| Error::io(path, e))?;
+        if new {
+            writeln!(file, "{header}").map_err(|e| Error::io(path, e))?;
+        }
+        Ok(CsvLog {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+
+    pub fn row(&mut self, fields: &[String]) -> Result<()> {
+        writeln!(self.file, "{}", fields.join(",")).map_err(|e| Error::io(&self.path, e))?;
+        self.file.flush().map_err(|e| Error::io(&self.path, e))
+    }
+}

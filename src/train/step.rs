@@ -1,0 +1,188 @@
+//! One training step's forward pass (IDR's `IDRNetwork.forward` in training, with its loss):
+//! 1. loss points of the sampled rays by gradient-free tracing ([`ray_points`]);
+//! 2. f(x; θ) at the surface points S (hit ∩ GT mask) and at the other rays' points;
+//! 3. the differentiable surface points x̂ (implicit intersection) on S;
+//! 4. ∇ₓf, carried forward, at x̂, at uniform samples of [−r, r]³ and at the other rays'
+//!    points — the normals n fed to the appearance network and the Eikonal points;
+//! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`].
+//!
+//! Deviation from IDR, for one fewer network pass: the Eikonal term at surface rays uses x̂
+//! (which equals the traced point in value) instead of a detached copy, so it also carries the
+//! (second-order small) gradient through x̂(θ).
+
+use burn::tensor::{Device, Tensor, TensorData};
+use glam::DVec3;
+use rand::rngs::StdRng;
+use rand::Rng;
+
+use super::loss::{eikonal_loss, mask_loss, rgb_loss};
+use super::sampling::PixelBatch;
+use crate::config::RunConfig;
+use crate::field::inference::SdfInference;
+use crate::field::model::IdrModel;
+use crate::trace::intersection::differentiable_points;
+use crate::trace::ray_points::ray_points;
+
+/// Which loss terms this run uses (the config's switches, with the mask loss off for scenes
+/// without masks).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LossSwitches {
+    pub rgb: bool,
+    pub mask: bool,
+    pub eikonal: bool,
+}
+
+/// The loss of one step: the weighted total (for backward) and each term.
+pub struct StepLoss {
+    pub total: Tensor<1>,
+    /// (name, unweighted value) of each term present.
+    pub terms: Vec<(&'static str, Tensor<1>)>,
+    /// Rays in S (hit by the network and inside the GT mask).
+    pub surface_rays: usize,
+}
+
+/// An N × cols tensor from f32 values.
+pub fn tensor_from(values: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
+    let n = values.len() / cols.max(1);
+    Tensor::<2>::from_data(TensorData::new(values, [n, cols]), device)
+}
+
+/// Points as f32 rows.
+pub fn point_values(points: &[DVec3]) -> Vec<f32> {
+    points
+        .iter()
+        .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
+        .collect()
+}
+
+/// The forward pass and loss of one step on `batch`.
+pub fn step_loss(
+    model: &IdrModel,
+    batch: &PixelBatch,
+    config: &RunConfig,
+    switches: LossSwitches,
+    alpha: f64,
+    rng: &mut StdRng,
+    device: &Device,
+) -> StepLoss {
+    let n = batch.origins.len();
+    let inference = SdfInference::from_network(&model.sdf);
+    let sdf = |p: &[DVec3]| inference.sdf(p);
+    let points = ray_points(
+        &sdf,
+        &batch.origins,
+        &batch.dirs,
+        &batch.mask,
+        &config.ray_tracer,
+    );
+    let (surface, rest): (Vec<usize>, Vec<usize>) =
+        (0..n).partition(|&i| points[i].hit && batch.mask[i]);
+    let point = |i: usize| batch.origins[i] + points[i].t * batch.dirs[i];
+    let x_surface: Vec<DVec3> = surface.iter().map(|&i| point(i)).collect();
+    let x_rest: Vec<DVec3> = rest.iter().map(|&i| point(i)).collect();
+    let (m, k) = (surface.len(), rest.len());
+    let mut terms = Vec::new();
+    let gather = |idx: &[usize], f: &dyn Fn(usize) -> [f32; 3]| -> Vec<f32> {
+        idx.iter().flat_map(|&i| f(i)).collect()
+    };
+    let dir_of = |i: usize| batch.dirs[i].as_vec3().to_array();
+
+    // f(x; θ) at S and at the mask-loss points, in one pass.
+    let use_mask = switches.mask && k > 0;
+    let mut sdf_points = x_surface.clone();
+    if use_mask {
+        sdf_points.extend(&x_rest);
+    }
+    let sdf_all = if sdf_points.is_empty() {
+        None
+    } else {
+        Some(
+            model
+                .sdf
+                .forward(tensor_from(point_values(&sdf_points), 3, device))
+                .sdf,
+        )
+    };
+    if use_mask {
+        let f_rest = sdf_all.clone().expect("points").narrow(0, m, k);
+        let gt: Vec<f32> = rest
+            .iter()
+            .map(|&i| f32::from(u8::from(batch.mask[i])))
+            .collect();
+        terms.push((
+            "mask",
+            mask_loss(f_rest, tensor_from(gt, 1, device), alpha, n),
+        ));
+    }
+
+    // x̂ on S, then ∇ₓf at [x̂, uniform samples, other rays' points].
+    let x_hat = (m > 0).then(|| {
+        let grad0 = inference.evaluate(&x_surface, false, true).gradient;
+        let c = tensor_from(
+            gather(&surface, &|i| batch.origins[i].as_vec3().to_array()),
+            3,
+            device,
+        );
+        let v = tensor_from(gather(&surface, &dir_of), 3, device);
+        let t0 = tensor_from(
+            surface.iter().map(|&i| points[i].t as f32).collect(),
+            1,
+            device,
+        );
+        differentiable_points(
+            sdf_all.clone().expect("points").narrow(0, 0, m),
+            tensor_from(grad0.into_iter().flatten().collect(), 3, device),
+            c,
+            v,
+            t0,
+            config.ray_tracer.grazing_guard,
+        )
+    });
+    let r = config.ray_tracer.bounding_sphere as f32;
+    let n_uniform = if switches.eikonal {
+        ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
+    } else {
+        0
+    };
+    let uniform: Vec<f32> = (0..3 * n_uniform)
+        .map(|_| rng.random_range(-r..r))
+        .collect();
+    let mut parts: Vec<Tensor<2>> = x_hat.iter().cloned().collect();
+    if switches.eikonal {
+        parts.push(tensor_from(uniform, 3, device));
+        if k > 0 {
+            parts.push(tensor_from(point_values(&x_rest), 3, device));
+        }
+    }
+    let rows: usize = parts.iter().map(|p| p.dims()[0]).sum();
+    if rows > 0 {
+        let out = model.sdf.forward_with_gradient(Tensor::cat(parts, 0));
+        let gradient = out.gradient.expect("∇f");
+        if switches.eikonal {
+            terms.push(("eikonal", eikonal_loss(gradient.clone())));
+        }
+        if let (Some(x_hat), true) = (x_hat, switches.rgb) {
+            let normals = gradient.narrow(0, 0, m);
+            let feature = out.feature.narrow(0, 0, m);
+            let view = tensor_from(gather(&surface, &dir_of), 3, device).neg();
+            let rgb = model.appearance.forward(x_hat, normals, feature, view);
+            let gt = tensor_from(gather(&surface, &|i| batch.rgb[i]), 3, device);
+            terms.push(("rgb", rgb_loss(rgb, gt, n)));
+        }
+    }
+    let weight = |name: &str| match name {
+        "rgb" => config.loss.rgb_weight,
+        "mask" => config.loss.mask_weight,
+        _ => config.loss.eikonal_weight,
+    };
+    let total = terms
+        .iter()
+        .map(|(name, t)| t.clone().mul_scalar(weight(name)))
+        .reduce(|a, b| a.add(b))
+        .unwrap_or_else(|| Tensor::<1>::zeros([1], device));
+    StepLoss {
+        total,
+        terms,
+        surface_rays: m,
+    }
+}

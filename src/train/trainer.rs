@@ -1,0 +1,337 @@
+//! The training loop of IDR: per step one view, N random pixels, the loss of [`super::step`],
+//! backward, Adam with IDR's schedule (learning rate and mask-loss α by fraction of training);
+//! RUN/log.csv, checkpoints, renders of a chosen view; a NaN or Inf in any loss term or
+//! parameter gradient skips the step (named in the message) and keeps the last good state, so
+//! it never reaches a checkpoint. `steps`, a time limit or a stop flag (Ctrl-C) end training
+//! cleanly with a final checkpoint, final renders and the log flushed.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use burn::module::{Module, ModuleVisitor, ParamId};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+use super::checkpoint::{
+    latest_checkpoint, load_model, load_optimizer, load_state, save_checkpoint, TrainState,
+};
+use super::run::{prepare_run_dir, CsvLog, RunInfo, RunStart};
+use super::sampling::{sample_batch, sample_view};
+use super::step::{step_loss, LossSwitches};
+use crate::config::RunConfig;
+use crate::data::image::{write_mask_png, write_rgb_png};
+use crate::data::{LoadOptions, Scene};
+use crate::error::{Error, Result};
+use crate::field::inference::SdfInference;
+use crate::field::model::IdrModel;
+use crate::render::render_view;
+
+/// How a training session runs.
+#[derive(Clone, Debug, Default)]
+pub struct TrainOptions {
+    /// Stop after this many wall-clock seconds of this session.
+    pub time_limit: Option<f64>,
+    /// Set from outside (Ctrl-C) to stop after the current step.
+    pub stop: Arc<AtomicBool>,
+    /// Draw a progress bar (off in tests).
+    pub progress_bar: bool,
+}
+
+/// Why training ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StopReason {
+    /// All `train.steps` done.
+    Finished,
+    TimeLimit,
+    Interrupted,
+}
+
+/// What a session did.
+#[derive(Clone, Debug)]
+pub struct TrainSummary {
+    pub start_step: usize,
+    pub end_step: usize,
+    /// Total training seconds of the run (all sessions).
+    pub seconds: f64,
+    pub reason: StopReason,
+    /// Steps skipped for a NaN/Inf.
+    pub bad_steps: usize,
+    pub final_checkpoint: PathBuf,
+    /// The loss terms each step uses (mask off for scenes without masks).
+    pub switches: LossSwitches,
+}
+
+/// Seed of step `step`'s pixel and Eikonal samples: training is reproducible and a resumed
+/// run draws what an uninterrupted one would.
+fn step_seed(seed: u64, step: usize) -> u64 {
+    seed ^ (step as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+/// The loss terms a scene supports.
+pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
+    LossSwitches {
+        rgb: config.loss.rgb,
+        mask: config.loss.mask && scene.has_masks(),
+        eikonal: config.loss.eikonal,
+    }
+}
+
+/// The first parameter whose gradient holds a NaN or Inf.
+struct NonFiniteGradient<'a> {
+    grads: &'a GradientsParams,
+    found: Option<String>,
+}
+
+impl ModuleVisitor for NonFiniteGradient<'_> {
+    fn visit_float_with_path<const D: usize>(
+        &mut self,
+        path: &[String],
+        id: ParamId,
+        _value: &Tensor<D>,
+    ) {
+        if self.found.is_some() {
+            return;
+        }
+        if let Some(g) = self.grads.get::<D>(id) {
+            let sum: f64 = g.abs().sum().into_scalar::<f64>();
+            if !sum.is_finite() {
+                self.found = Some(path.join("."));
+            }
+        }
+    }
+}
+
+/// Trains `scene` (read with `load`) into `run`.
+pub fn train(
+    scene: &Scene,
+    load: &LoadOptions,
+    config: &RunConfig,
+    run: &Path,
+    start: RunStart,
+    options: &TrainOptions,
+    device: &Device,
+) -> Result<TrainSummary> {
+    if scene.views.is_empty() {
+        return Err(Error::data(&scene.root, "the scene has no views"));
+    }
+    prepare_run_dir(run, start)?;
+    let (config, mut model, mut optimizer, state) = if start == RunStart::Resume {
+        let config = super::run::read_run_config(run)?;
+        let optimizer: ModuleOptimizer = AdamConfig::new().init();
+        match latest_checkpoint(run)? {
+            Some(dir) => (
+                config.clone(),
+                load_model(&dir, &config, device)?,
+                load_optimizer(&dir, optimizer)?,
+                load_state(&dir)?,
+            ),
+            None => (
+                config.clone(),
+                IdrModel::new(&config, device),
+                optimizer,
+                TrainState {
+                    step: 0,
+                    seconds: 0.0,
+                },
+            ),
+        }
+    } else {
+        let path = run.join("config.toml");
+        std::fs::write(&path, config.to_toml()).map_err(|e| Error::io(&path, e))?;
+        RunInfo::new(scene, load).write(run)?;
+        (
+            config.clone(),
+            IdrModel::new(config, device),
+            AdamConfig::new().init(),
+            TrainState {
+                step: 0,
+                seconds: 0.0,
+            },
+        )
+    };
+    let switches = loss_switches(&config, scene);
+    let t = &config.train;
+    let mut log = CsvLog::open(
+        &run.join("log.csv"),
+        "step,seconds,loss,rgb_loss,mask_loss,eikonal_loss,alpha,learning_rate,surface_rays",
+    )?;
+    let bar = if options.progress_bar {
+        let bar = ProgressBar::new(t.steps as u64);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
+            )
+            .expect("valid template")
+            .progress_chars("=> "),
+        );
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    bar.set_position(state.step as u64);
+    let session = Instant::now();
+    let seconds = |s: &Instant| state.seconds + s.elapsed().as_secs_f64();
+    let start_step = state.step;
+    let mut step = state.step;
+    let mut last_checkpoint = Instant::now();
+    let (mut bad_steps, mut bad_in_a_row) = (0, 0);
+    let reason = loop {
+        if step >= t.steps {
+            break StopReason::Finished;
+        }
+        if options.stop.load(Ordering::Relaxed) {
+            break StopReason::Interrupted;
+        }
+        if options
+            .time_limit
+            .is_some_and(|limit| session.elapsed().as_secs_f64() >= limit)
+        {
+            break StopReason::TimeLimit;
+        }
+        let progress = step as f64 / t.steps as f64;
+        let alpha = config.alpha_at(progress);
+        let lr = config.learning_rate_at(progress);
+        let mut rng = StdRng::seed_from_u64(step_seed(t.seed, step));
+        let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
+        let batch = sample_batch(view, t.pixels_per_step, &mut rng);
+        let loss = step_loss(&model, &batch, &config, switches, alpha, &mut rng, device);
+        let values: Vec<(&str, f64)> = loss
+            .terms
+            .iter()
+            .map(|(name, v)| (*name, v.clone().into_scalar::<f64>()))
+            .collect();
+        let mut problem = values
+            .iter()
+            .find(|(_, v)| !v.is_finite())
+            .map(|(name, v)| format!("{name} loss is {v}"));
+        let mut grads = None;
+        if problem.is_none() && !values.is_empty() {
+            let g = GradientsParams::from_grads(loss.total.backward(), &model);
+            let mut check = NonFiniteGradient {
+                grads: &g,
+                found: None,
+            };
+            model.visit(&mut check);
+            problem = check
+                .found
+                .map(|p| format!("the gradient of {p} has a NaN or Inf"));
+            grads = Some(g);
+        }
+        if let Some(problem) = problem {
+            bad_steps += 1;
+            bad_in_a_row += 1;
+            bar.suspend(|| {
+                eprintln!(
+                    "step {step}: {problem}; step skipped, parameters kept from the last good step"
+                )
+            });
+            if bad_in_a_row >= t.max_bad_steps {
+                bar.finish_and_clear();
+                return Err(Error::Invalid(format!(
+                    "training stopped at step {step}: {bad_in_a_row} steps in a row with a NaN or Inf ({problem}); the checkpoints in {} hold the last good state",
+                    super::checkpoint::checkpoints_dir(run).display()
+                )));
+            }
+            continue;
+        }
+        bad_in_a_row = 0;
+        if let Some(grads) = grads {
+            model = optimizer.step(lr, model, grads);
+        }
+        step += 1;
+        bar.set_position(step as u64);
+        let term = |name: &str| values.iter().find(|(n, _)| *n == name).map(|(_, v)| *v);
+        let total: f64 = values
+            .iter()
+            .map(|(name, v)| {
+                v * match *name {
+                    "rgb" => config.loss.rgb_weight,
+                    "mask" => config.loss.mask_weight,
+                    _ => config.loss.eikonal_weight,
+                }
+            })
+            .sum();
+        bar.set_message(format!(
+            "loss {total:.4} rgb {:.4} mask {:.4} eik {:.4} α {alpha}",
+            term("rgb").unwrap_or(0.0),
+            term("mask").unwrap_or(0.0),
+            term("eikonal").unwrap_or(0.0)
+        ));
+        if step % t.log_every == 0 || step == t.steps {
+            let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.6}"));
+            log.row(&[
+                step.to_string(),
+                format!("{:.3}", seconds(&session)),
+                format!("{total:.6}"),
+                opt(term("rgb")),
+                opt(term("mask")),
+                opt(term("eikonal")),
+                alpha.to_string(),
+                lr.to_string(),
+                loss.surface_rays.to_string(),
+            ])?;
+        }
+        let state = TrainState {
+            step,
+            seconds: seconds(&session),
+        };
+        if step % t.checkpoint_every == 0
+            || last_checkpoint.elapsed().as_secs_f64() >= t.checkpoint_seconds
+        {
+            save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
+            last_checkpoint = Instant::now();
+        }
+        if t.render_every > 0 && step % t.render_every == 0 && step < t.steps {
+            write_renders(run, scene, &model, &config, step)?;
+        }
+    };
+    bar.finish_and_clear();
+    let state = TrainState {
+        step,
+        seconds: seconds(&session),
+    };
+    let final_checkpoint = save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
+    write_renders(run, scene, &model, &config, step)?;
+    Ok(TrainSummary {
+        start_step,
+        end_step: step,
+        seconds: state.seconds,
+        reason,
+        bad_steps,
+        final_checkpoint,
+        switches,
+    })
+}
+
+/// RUN/renders/step_NNNNNNN_{rgb,normal,mask}.png of the config's render view.
+pub fn write_renders(
+    run: &Path,
+    scene: &Scene,
+    model: &IdrModel,
+    config: &RunConfig,
+    step: usize,
+) -> Result<()> {
+    let dir = run.join("renders");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let view = &scene.views[config.train.render_view.min(scene.views.len() - 1)];
+    let factor = config.train.render_downscale;
+    let camera = view.camera.downscaled(factor);
+    let (w, h) = (view.image.width / factor, view.image.height / factor);
+    let rendered = render_view(
+        &SdfInference::from_network(&model.sdf),
+        &model.appearance,
+        &camera,
+        w.max(1),
+        h.max(1),
+        &config.ray_tracer,
+    );
+    let name = |kind: &str| dir.join(format!("step_{step:07}_{kind}.png"));
+    write_rgb_png(&name("rgb"), &rendered.rgb)?;
+    write_rgb_png(&name("normal"), &rendered.normal_image())?;
+    write_mask_png(&name("mask"), &rendered.mask)
+}
