@@ -19,6 +19,7 @@ pub mod mesh;
 pub mod raster;
 pub mod render;
 pub mod synth;
+pub mod synth_sdf;
 pub mod trace;
 pub mod train;
 

@@ -188,3 +188,21 @@ fn misses_grazing_rays_inside_starts_and_outside_rays() {
     assert_eq!(traces[3], Trace::OutsideSphere);
     assert!(traces.iter().all(|t| t.t().is_none_or(f64::is_finite)));
 }
+
+#[test]
+fn minimal_sdf_search_finds_the_minimum_at_fine_resolution() {
+    use idr::trace::sphere_tracing::minimal_sdf_points;
+    // Ray k starts at (0, 0, t*_k) along x; f(x) = (x − z)² + 0.1 is (t − t*_k)² + 0.1 along it,
+    // minimal at t*_k. The search over [0, 2] must match 100 even samples' resolution.
+    let mut rng = Rng::new(5);
+    let stars: Vec<f64> = (0..50).map(|_| rng.uniform(0.0, 2.0)).collect();
+    let origins: Vec<DVec3> = stars.iter().map(|&s| DVec3::new(0.0, 0.0, s)).collect();
+    let dirs = vec![DVec3::X; stars.len()];
+    let f = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| (x.x - x.z).powi(2) + 0.1).collect() };
+    let intervals = vec![(0.0, 2.0); stars.len()];
+    let found = minimal_sdf_points(&f, &origins, &dirs, &intervals, 100);
+    for ((t, v), s) in found.iter().zip(&stars) {
+        assert!((t - s).abs() <= 2.0 / 96.0, "t {t} vs t* {s}");
+        assert!(*v >= 0.1 && *v - 0.1 < 1e-3, "f {v}");
+    }
+}

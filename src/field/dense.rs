@@ -66,6 +66,11 @@ impl Dense {
         }
     }
 
+    /// The bias b.
+    pub fn bias(&self) -> Tensor<1> {
+        self.b.val()
+    }
+
     /// x W + b.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
         x.matmul(self.weight())

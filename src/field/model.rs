@@ -3,7 +3,7 @@
 //! fields, so one run's geometry can be paired with another run's appearance.
 
 use burn::module::Module;
-use burn::tensor::Device;
+use burn::tensor::{Device, Tensor};
 
 use super::appearance::AppearanceNetwork;
 use super::sdf::SdfNetwork;
@@ -29,5 +29,23 @@ impl IdrModel {
                 device,
             ),
         }
+    }
+}
+
+impl IdrModel {
+    /// The first layer whose effective weight (weight normalisation applied) or bias holds a
+    /// NaN or Inf, named like `sdf layer 3`.
+    pub fn non_finite_weight(&self) -> Option<String> {
+        let finite = |t: Tensor<2>| t.abs().sum().into_scalar::<f64>().is_finite();
+        let networks = [
+            ("sdf", self.sdf.layers()),
+            ("appearance", self.appearance.layers()),
+        ];
+        networks.iter().find_map(|(name, layers)| {
+            layers.iter().enumerate().find_map(|(l, layer)| {
+                let ok = finite(layer.weight()) && finite(layer.bias().unsqueeze_dim::<2>(0));
+                (!ok).then(|| format!("{name} layer {l}"))
+            })
+        })
     }
 }

@@ -106,6 +106,14 @@ impl ModuleVisitor for NonFiniteGradient<'_> {
     }
 }
 
+/// The error that ends a run after `count` bad steps in a row.
+fn stopped(step: usize, count: usize, problem: &str, run: &Path) -> Error {
+    Error::Invalid(format!(
+        "training stopped at step {step}: {count} steps in a row with a NaN or Inf ({problem}); the checkpoints in {} hold the last good state",
+        super::checkpoint::checkpoints_dir(run).display()
+    ))
+}
+
 /// Trains `scene` (read with `load`) into `run`.
 pub fn train(
     scene: &Scene,
@@ -232,17 +240,32 @@ pub fn train(
             });
             if bad_in_a_row >= t.max_bad_steps {
                 bar.finish_and_clear();
-                return Err(Error::Invalid(format!(
-                    "training stopped at step {step}: {bad_in_a_row} steps in a row with a NaN or Inf ({problem}); the checkpoints in {} hold the last good state",
-                    super::checkpoint::checkpoints_dir(run).display()
-                )));
+                return Err(stopped(step, bad_in_a_row, &problem, run));
             }
             continue;
         }
-        bad_in_a_row = 0;
         if let Some(grads) = grads {
+            // The update itself can overflow (a stiff or exploding run): keep the state before
+            // it, and go back to it if any parameter is no longer finite.
+            let (previous_model, previous_optimizer) = (model.clone(), optimizer.clone());
             model = optimizer.step(lr, model, grads);
+            if let Some(p) = model.non_finite_weight() {
+                model = previous_model;
+                optimizer = previous_optimizer;
+                bad_steps += 1;
+                bad_in_a_row += 1;
+                let problem = format!("the update made {p} NaN or Inf");
+                bar.suspend(|| {
+                    eprintln!("step {step}: {problem}; the last good state is restored")
+                });
+                if bad_in_a_row >= t.max_bad_steps {
+                    bar.finish_and_clear();
+                    return Err(stopped(step, bad_in_a_row, &problem, run));
+                }
+                continue;
+            }
         }
+        bad_in_a_row = 0;
         step += 1;
         bar.set_position(step as u64);
         let term = |name: &str| values.iter().find(|(n, _)| *n == name).map(|(_, v)| *v);

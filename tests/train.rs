@@ -1,0 +1,300 @@
+//! The trainer in f32 (as `idr train` runs): loss terms on hand-computed inputs, convergence on
+//! a ray-cast torus, the NaN/Inf guard, and the run-folder rules (fresh, resume, overwrite).
+
+mod common;
+
+use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use glam::DVec3;
+use idr::config::RunConfig;
+use idr::data::LoadOptions;
+use idr::eval::metrics::mask_iou;
+use idr::field::device::cpu_device;
+use idr::field::inference::SdfInference;
+use idr::render::render_view;
+use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
+use idr::train::checkpoint::{latest_checkpoint, load_model, load_state};
+use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss};
+use idr::train::run::RunStart;
+use idr::train::trainer::{train, TrainOptions};
+
+fn device() -> Device {
+    cpu_device(FloatDType::F32).expect("f32 CPU device")
+}
+
+fn t2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
+    let n = v.len() / cols;
+    Tensor::<2>::from_data(TensorData::new(v, [n, cols]), device)
+}
+
+fn scalar(t: Tensor<1>) -> f64 {
+    t.into_scalar::<f64>()
+}
+
+#[test]
+fn loss_terms_on_hand_computed_inputs() {
+    let d = device();
+    // rgb: |0.5−0.25| + |0.5−0.5| + |1−0| = 1.25 and |0|·3: sum 1.25, ×2 ([−1,1] scale) / N=4.
+    let rgb = rgb_loss(
+        t2(vec![0.5, 0.5, 1.0, 0.2, 0.2, 0.2], 3, &d),
+        t2(vec![0.25, 0.5, 0.0, 0.2, 0.2, 0.2], 3, &d),
+        4,
+    );
+    assert!((scalar(rgb) - 2.0 * 1.25 / 4.0).abs() < 1e-6);
+    // mask: f = (0.01, −0.02), gt = (1, 0), α = 50: logits z = (−0.5, 1);
+    // BCE(z, y) = ln(1 + e^{−z}) for y = 1, ln(1 + e^{z}) for y = 0; total/(α N), N = 2.
+    let alpha = 50.0;
+    let expected = ((1.0 + 0.5f64.exp()).ln() + (1.0 + 1f64.exp()).ln()) / (alpha * 2.0);
+    let mask = mask_loss(
+        t2(vec![0.01, -0.02], 1, &d),
+        t2(vec![1.0, 0.0], 1, &d),
+        alpha,
+        2,
+    );
+    assert!((scalar(mask) - expected).abs() < 1e-6, "{expected}");
+    // Large logits stay finite (the stable form): f = −1, α = 1600, gt = 0 → z = 1600.
+    let big = mask_loss(t2(vec![-1.0], 1, &d), t2(vec![0.0], 1, &d), 1600.0, 1);
+    assert!((scalar(big) - 1600.0 / 1600.0).abs() < 1e-4);
+    // eikonal: ‖(3,4,0)‖ = 5 → 16; ‖(0,0,1)‖ = 1 → 0; ‖0‖ → 1 (floored norm); mean = 17/3.
+    let g = t2(vec![3.0, 4.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 3, &d);
+    let eik = eikonal_loss(g.clone().require_grad());
+    assert!((scalar(eik) - 17.0 / 3.0).abs() < 1e-5);
+    // The floor keeps d(eikonal)/d∇f finite at ∇f = 0.
+    let g = g.require_grad();
+    let grads = eikonal_loss(g.clone()).backward();
+    let dg: Vec<f32> = g
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .unwrap();
+    assert!(dg.iter().all(|v| v.is_finite()), "{dg:?}");
+}
+
+/// A config small enough for tests: 4 × 64 SDF, 1 × 64 appearance.
+fn small_config(steps: usize) -> RunConfig {
+    let mut c = RunConfig::default();
+    c.feature_size = 16;
+    c.sdf.hidden = vec![64; 4];
+    c.sdf.skip_in = vec![2];
+    c.sdf.multires = 4;
+    c.appearance.hidden = vec![64];
+    c.train.steps = steps;
+    c.train.pixels_per_step = 512;
+    c.train.learning_rate = 1e-3;
+    c.train.render_every = 0;
+    c.train.checkpoint_every = steps;
+    c.validate().unwrap();
+    c
+}
+
+fn torus() -> AnalyticShape {
+    AnalyticShape::Torus {
+        major: 0.5,
+        minor: 0.2,
+    }
+}
+
+/// Points on the torus surface, evenly in its parameters.
+fn torus_points(major: f64, minor: f64) -> Vec<DVec3> {
+    let n = 40;
+    (0..n * n)
+        .map(|k| {
+            let (u, v) = (
+                (k / n) as f64 / n as f64 * std::f64::consts::TAU,
+                (k % n) as f64 / n as f64 * std::f64::consts::TAU,
+            );
+            let ring = major + minor * v.cos();
+            DVec3::new(ring * u.cos(), ring * u.sin(), minor * v.sin())
+        })
+        .collect()
+}
+
+#[test]
+fn training_on_a_ray_cast_torus_converges() {
+    let d = device();
+    let scene = raycast_scene(torus(), &RaycastSettings::default());
+    let config = small_config(700);
+    let run = tempfile::tempdir().unwrap();
+    let summary = train(
+        &scene,
+        &LoadOptions::default(),
+        &config,
+        run.path(),
+        RunStart::Fresh,
+        &TrainOptions::default(),
+        &d,
+    )
+    .unwrap();
+    assert_eq!(summary.end_step, 700);
+    assert_eq!(summary.bad_steps, 0);
+    let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
+    let sdf = SdfInference::from_network(&model.sdf);
+    let at_surface = sdf.sdf(&torus_points(0.5, 0.2));
+    let mean_abs = at_surface.iter().map(|f| f.abs()).sum::<f64>() / at_surface.len() as f64;
+    // At the start f ≈ ‖x‖ − 0.6: mean |f| ≈ 0.13 on the torus. 0.03 is 15% of the tube radius
+    // (3 pixels at this resolution: the masks cannot place the surface much better).
+    let mut ious = Vec::new();
+    for view in scene.views.iter().step_by(4) {
+        let r = render_view(
+            &sdf,
+            &model.appearance,
+            &view.camera,
+            view.image.width,
+            view.image.height,
+            &config.ray_tracer,
+        );
+        ious.push(mask_iou(&r.mask, view.mask.as_ref().unwrap()).unwrap());
+    }
+    let iou = ious.iter().sum::<f64>() / ious.len() as f64;
+    eprintln!("torus: mean |f| at the surface {mean_abs:.4}, mask IoU {iou:.3} ({ious:?})");
+    assert!(mean_abs < 0.03, "mean |f| at the true surface {mean_abs}");
+    assert!(iou > 0.9, "mask IoU {iou}");
+    let log = std::fs::read_to_string(run.path().join("log.csv")).unwrap();
+    assert_eq!(
+        log.lines().count(),
+        1 + 70,
+        "header + one line per 10 steps"
+    );
+}
+
+#[test]
+fn nan_is_caught_named_and_kept_out_of_checkpoints() {
+    let d = device();
+    let scene = raycast_scene(
+        torus(),
+        &RaycastSettings {
+            views: 4,
+            width: 32,
+            height: 24,
+            ..RaycastSettings::default()
+        },
+    );
+    // An absurd learning rate blows the parameters up to where the forward pass overflows.
+    let mut config = small_config(50);
+    config.train.learning_rate = 1e30;
+    config.train.checkpoint_every = 1;
+    config.train.max_bad_steps = 3;
+    let run = tempfile::tempdir().unwrap();
+    let err = train(
+        &scene,
+        &LoadOptions::default(),
+        &config,
+        run.path(),
+        RunStart::Fresh,
+        &TrainOptions::default(),
+        &d,
+    )
+    .expect_err("training must stop");
+    let msg = err.to_string();
+    assert!(msg.contains("NaN or Inf"), "{msg}");
+    let last = latest_checkpoint(run.path())
+        .unwrap()
+        .expect("good steps were checkpointed");
+    let state = load_state(&last).unwrap();
+    assert!(state.step >= 1 && state.step < 50, "{state:?}");
+    let model = load_model(&last, &config, &d).unwrap();
+    for layer in model.sdf.layers() {
+        let (w, b) = layer.effective_values();
+        assert!(
+            w.iter().chain(&b).all(|v| v.is_finite()),
+            "checkpoint holds a non-finite weight"
+        );
+    }
+}
+
+#[test]
+fn a_nan_loss_term_is_named() {
+    let d = device();
+    let mut scene = raycast_scene(
+        torus(),
+        &RaycastSettings {
+            views: 2,
+            width: 32,
+            height: 24,
+            ..RaycastSettings::default()
+        },
+    );
+    for view in &mut scene.views {
+        view.image.data.iter_mut().for_each(|p| *p = [f32::NAN; 3]);
+    }
+    let mut config = small_config(10);
+    config.train.max_bad_steps = 2;
+    let run = tempfile::tempdir().unwrap();
+    let err = train(
+        &scene,
+        &LoadOptions::default(),
+        &config,
+        run.path(),
+        RunStart::Fresh,
+        &TrainOptions::default(),
+        &d,
+    )
+    .expect_err("NaN colours");
+    assert!(err.to_string().contains("rgb loss is NaN"), "{err}");
+    assert!(
+        latest_checkpoint(run.path()).unwrap().is_none(),
+        "no good step, no checkpoint"
+    );
+}
+
+#[test]
+fn run_folder_rules_fresh_resume_overwrite() {
+    let d = device();
+    let scene = raycast_scene(
+        torus(),
+        &RaycastSettings {
+            views: 4,
+            width: 32,
+            height: 24,
+            ..RaycastSettings::default()
+        },
+    );
+    let config = small_config(20);
+    let run = tempfile::tempdir().unwrap();
+    let go = |start: RunStart, config: &RunConfig| {
+        train(
+            &scene,
+            &LoadOptions::default(),
+            config,
+            run.path(),
+            start,
+            &TrainOptions::default(),
+            &d,
+        )
+    };
+    go(RunStart::Fresh, &config).unwrap();
+    let err = go(RunStart::Fresh, &config).expect_err("non-empty run folder");
+    assert!(err.to_string().contains("--resume"), "{err}");
+    // Resume with a longer schedule in RUN/config.toml: continues at step 20.
+    let mut longer = config.clone();
+    longer.train.steps = 30;
+    std::fs::write(run.path().join("config.toml"), longer.to_toml()).unwrap();
+    let resumed = go(RunStart::Resume, &config).unwrap();
+    assert_eq!((resumed.start_step, resumed.end_step), (20, 30));
+    let log = std::fs::read_to_string(run.path().join("log.csv")).unwrap();
+    let steps: Vec<usize> = log
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(steps, vec![10, 20, 30], "the log continues");
+    // Overwrite starts again from 0.
+    let again = go(RunStart::Overwrite, &config).unwrap();
+    assert_eq!((again.start_step, again.end_step), (0, 20));
+    // --overwrite refuses a folder that is not a run.
+    let other = tempfile::tempdir().unwrap();
+    std::fs::write(other.path().join("precious.txt"), "keep").unwrap();
+    let err = train(
+        &scene,
+        &LoadOptions::default(),
+        &config,
+        other.path(),
+        RunStart::Overwrite,
+        &TrainOptions::default(),
+        &d,
+    )
+    .expect_err("not a run");
+    assert!(err.to_string().contains("not a run folder"), "{err}");
+    assert!(other.path().join("precious.txt").exists());
+}
