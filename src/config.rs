@@ -187,6 +187,13 @@ pub struct TrainConfig {
     pub render_downscale: u32,
     /// Training stops after this many steps in a row with a NaN/Inf loss or gradient.
     pub max_bad_steps: usize,
+    /// Error against run time (RUN/eval.csv): an evaluation at least every `eval_seconds`
+    /// (0 = none) on `eval_views` views downscaled by `eval_downscale`, with a Chamfer distance
+    /// of a `eval_resolution`³ extraction when ground truth is given.
+    pub eval_seconds: f64,
+    pub eval_views: usize,
+    pub eval_downscale: u32,
+    pub eval_resolution: usize,
 }
 
 impl Default for TrainConfig {
@@ -208,6 +215,10 @@ impl Default for TrainConfig {
             render_view: 0,
             render_downscale: 4,
             max_bad_steps: 20,
+            eval_seconds: 60.0,
+            eval_views: 4,
+            eval_downscale: 2,
+            eval_resolution: 64,
         }
     }
 }
@@ -358,6 +369,13 @@ impl RunConfig {
             return Err("train.render_downscale and train.max_bad_steps must be >= 1".into());
         }
         positive("ray_tracer.grazing_guard", rt.grazing_guard)?;
+        non_negative("train.eval_seconds", t.eval_seconds)?;
+        if t.eval_views == 0 || t.eval_downscale == 0 || t.eval_resolution < 8 {
+            return Err(
+                "train.eval_views and train.eval_downscale must be >= 1, train.eval_resolution >= 8"
+                    .into(),
+            );
+        }
         non_negative("loss.eikonal_uniform_fraction", l.eikonal_uniform_fraction)?;
         fractions("train.lr_milestones", &t.lr_milestones)?;
         Ok(())

@@ -16,6 +16,7 @@ pub mod error;
 pub mod eval;
 pub mod field;
 pub mod mesh;
+pub mod plot;
 pub mod raster;
 pub mod render;
 pub mod synth;

@@ -10,11 +10,17 @@ use glam::DVec3;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
+use glam::DMat4;
 use idr::config::RunConfig;
 use idr::data::writer::ensure_writable_dir;
+use idr::data::writer::write_idr_scene;
 use idr::data::{inspect::inspect, load_scene, Background, Format, LoadOptions};
 use idr::eval::chamfer::{chamfer, cull_by_masks, evaluation_points, ChamferOptions};
+use idr::eval::run_eval::{
+    extract_surface, load_run, mean_of, read_eval_csv, view_metrics, LoadedRun,
+};
 use idr::field::device::cpu_device;
+use idr::field::inference::SdfInference;
 use idr::mesh::fractal::{fractal_surface, FractalShape};
 use idr::mesh::measure::bounding_sphere;
 use idr::mesh::ply::{write_ply, PlyEncoding};
@@ -23,8 +29,11 @@ use idr::mesh::read_mesh;
 use idr::mesh::remesh::{remesh, Projection, Remeshed};
 use idr::mesh::shapes;
 use idr::mesh::spectrum::{format_table, plot_spectra, spectrum, LevelSpectrum};
+use idr::plot::plot_eval_curves;
 use idr::raster::Light;
+use idr::render::surface_colours;
 use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
+use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 use idr::train::run::{read_run_config, RunStart};
 use idr::train::trainer::{loss_switches, train, TrainOptions};
 use idr::Error;
@@ -77,6 +86,17 @@ enum Command {
                             idr train --data ../shared/data/dtu_scan65 --out runs/scan65 --resume"
     )]
     Train(TrainArgs),
+    /// Extracts a trained run's surface as a mesh (world coordinates): SDF on a grid in
+    /// parallel chunks, marching cubes, largest component.
+    #[command(
+        after_help = "Example:\n  idr extract runs/scan65 --resolution 512 --color --out runs/scan65/mesh.ply"
+    )]
+    Extract(ExtractArgs),
+    /// Generates a small synthetic scene (a ray-cast torus, 24 views at 96x72), trains on it for
+    /// a few minutes with configs/demo.toml, and leaves the mesh, renders, logs and the
+    /// error-against-time record in DIR/run.
+    #[command(after_help = "Example:\n  idr demo --out demo --time-limit 180")]
+    Demo(DemoArgs),
     /// Times the hot paths and prints what it measured.
     #[command(
         subcommand,
@@ -87,11 +107,25 @@ enum Command {
 
 #[derive(Args)]
 struct EvalArgs {
-    /// Predicted mesh (.ply or .obj), world coordinates.
-    mesh: PathBuf,
+    /// Predicted mesh (.ply or .obj, world coordinates), or a run folder of `idr train`
+    /// (its surface is extracted and its views rendered for PSNR and mask IoU). With --curve:
+    /// the run folders whose error-against-time curves to draw.
+    #[arg(required = true, num_args = 1..)]
+    inputs: Vec<PathBuf>,
     /// Ground truth: a mesh (sampled like the prediction) or a point cloud (used as is).
     #[arg(long)]
-    gt: PathBuf,
+    gt: Option<PathBuf>,
+    /// Draw RUN/eval.csv of each run (PSNR, mask IoU, Chamfer against seconds) into one PNG
+    /// (--out, default curves.png).
+    #[arg(long)]
+    curve: bool,
+    /// For a run: which views to render (`all`, or a comma list of indices); default every
+    /// 8th.
+    #[arg(long)]
+    views: Option<String>,
+    /// For a run: grid resolution of the extraction.
+    #[arg(long, default_value_t = 256)]
+    resolution: usize,
     /// Scene whose masks cull the predicted points (a point seen outside a dilated mask is dropped).
     #[arg(long)]
     data: Option<PathBuf>,
@@ -107,9 +141,9 @@ struct EvalArgs {
     /// Distances at or above this are left out of the means (DTU: 20 mm).
     #[arg(long, default_value_t = 20.0)]
     max_dist: f64,
-    /// Where to write the JSON result.
-    #[arg(long, default_value = "eval.json")]
-    out: PathBuf,
+    /// Where to write the JSON result (or the PNG with --curve).
+    #[arg(long)]
+    out: Option<PathBuf>,
     /// Replace an existing result file.
     #[arg(long)]
     overwrite: bool,
@@ -151,6 +185,50 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+    /// Ground truth (mesh or point cloud, world coordinates) for the Chamfer column of
+    /// RUN/eval.csv.
+    #[arg(long)]
+    gt: Option<PathBuf>,
+    /// Chamfer sampling density for --gt (world units; DTU: 0.2 mm).
+    #[arg(long, default_value_t = 0.2)]
+    gt_density: f64,
+    /// Chamfer distance cut-off for --gt (DTU: 20 mm).
+    #[arg(long, default_value_t = 20.0)]
+    gt_max_dist: f64,
+}
+
+/// Extracts the surface of a trained run.
+#[derive(Args)]
+struct ExtractArgs {
+    /// Run folder of `idr train`.
+    run: PathBuf,
+    /// Grid points per axis over the bounding cube.
+    #[arg(long, default_value_t = 512)]
+    resolution: usize,
+    /// Vertex colours from the appearance network (view direction = −normal).
+    #[arg(long)]
+    color: bool,
+    /// Keep every component (default: the largest only).
+    #[arg(long)]
+    all_components: bool,
+    /// Output mesh (.ply).
+    #[arg(long)]
+    out: PathBuf,
+    #[arg(long)]
+    overwrite: bool,
+}
+
+#[derive(Args)]
+struct DemoArgs {
+    /// Folder for the generated scene (DIR/scene) and the run (DIR/run).
+    #[arg(long, default_value = "demo")]
+    out: PathBuf,
+    /// Training time, seconds.
+    #[arg(long, default_value_t = 180.0)]
+    time_limit: f64,
+    /// Replace a previous demo in --out.
+    #[arg(long)]
+    overwrite: bool,
 }
 
 #[derive(Subcommand)]
@@ -430,10 +508,23 @@ fn train_command(args: TrainArgs) -> idr::Result<()> {
     if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
         eprintln!("warning: Ctrl-C will not stop training cleanly: {e}");
     }
+    let gt = match &args.gt {
+        Some(path) => {
+            let chamfer_options = ChamferOptions {
+                density: args.gt_density,
+                max_dist: args.gt_max_dist,
+                seed: 0,
+            };
+            let mesh = read_mesh(path, true)?;
+            Some((evaluation_points(&mesh, &chamfer_options), chamfer_options))
+        }
+        None => None,
+    };
     let options = TrainOptions {
         time_limit: args.time_limit,
         stop,
         progress_bar: !args.quiet,
+        gt,
     };
     let device = training_device()?;
     let summary = train(&scene, &load, &config, &args.out, start, &options, &device)?;
@@ -450,6 +541,338 @@ fn train_command(args: TrainArgs) -> idr::Result<()> {
             String::new()
         },
         summary.final_checkpoint.display()
+    );
+    Ok(())
+}
+
+/// Chamfer of a mesh against a GT file in the DTU protocol, culled by `data`'s masks if given;
+/// prints the figures and returns them as JSON.
+fn chamfer_report(
+    predicted: &idr::mesh::TriMesh,
+    gt: &std::path::Path,
+    args: &EvalArgs,
+) -> idr::Result<serde_json::Value> {
+    let options = ChamferOptions {
+        density: args.density,
+        max_dist: args.max_dist,
+        seed: 0,
+    };
+    let reference = read_mesh(gt, true)?;
+    let mut points = evaluation_points(predicted, &options);
+    let sampled = points.len();
+    if let Some(dir) = &args.data {
+        let scene = load_scene(
+            dir,
+            &LoadOptions {
+                cameras: args.cameras.clone(),
+                ..Default::default()
+            },
+        )?;
+        if !scene.has_masks() {
+            eprintln!("warning: {} has no masks: no culling", dir.display());
+        }
+        points = cull_by_masks(&points, &scene, args.dilation);
+    }
+    let gt_points = evaluation_points(&reference, &options);
+    let result = chamfer(&points, &gt_points, args.max_dist);
+    let radius = bounding_sphere(&gt_points).radius;
+    let percent = |v: Option<f64>| v.filter(|_| radius > 0.0).map(|v| 100.0 * v / radius);
+    let fmt = |v: Option<f64>| {
+        v.map_or_else(
+            || "n/a (no distance below max-dist)".to_string(),
+            |v| format!("{v:.4}"),
+        )
+    };
+    println!(
+        "predicted points {} (of {sampled} after thinning{}), reference points {}",
+        points.len(),
+        if args.data.is_some() {
+            " and culling"
+        } else {
+            ""
+        },
+        gt_points.len()
+    );
+    println!("accuracy      {}", fmt(result.accuracy));
+    println!("completeness  {}", fmt(result.completeness));
+    println!(
+        "overall       {}  ({} % of the reference's bounding radius {radius:.4})",
+        fmt(result.overall),
+        fmt(percent(result.overall))
+    );
+    Ok(serde_json::json!({
+        "gt": gt.display().to_string(),
+        "density": args.density,
+        "max_dist": args.max_dist,
+        "culled_by": args.data.as_ref().map(|d| d.display().to_string()),
+        "chamfer": result,
+        "overall_percent_of_radius": percent(result.overall),
+    }))
+}
+
+fn eval_command(args: EvalArgs) -> idr::Result<()> {
+    let start = Instant::now();
+    if args.curve {
+        let out = args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("curves.png"));
+        refuse_existing_file(&out, args.overwrite)?;
+        let mut runs = Vec::new();
+        for run in &args.inputs {
+            let rows = read_eval_csv(&run.join("eval.csv"))?;
+            let name = run.file_name().map_or_else(
+                || run.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            );
+            if let Some(last) = rows.last() {
+                let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.4}"));
+                println!(
+                    "{name}: {} evaluations; last at {:.0} s (step {}): PSNR {}, mask IoU {}, Chamfer {}",
+                    rows.len(),
+                    last.seconds,
+                    last.step,
+                    opt(last.psnr),
+                    opt(last.mask_iou),
+                    opt(last.chamfer)
+                );
+            }
+            runs.push((name, rows));
+        }
+        plot_eval_curves(&out, &runs)?;
+        println!("written {}", out.display());
+        return Ok(());
+    }
+    let [input] = args.inputs.as_slice() else {
+        return Err(Error::Invalid(
+            "give one mesh or run folder (several only with --curve)".into(),
+        ));
+    };
+    if !(args.density > 0.0 && args.max_dist > 0.0) {
+        return Err(Error::Invalid(
+            "--density and --max-dist must be > 0".into(),
+        ));
+    }
+    let is_run = input.join("run.json").is_file();
+    let out = args.out.clone().unwrap_or_else(|| {
+        if is_run {
+            input.join("eval.json")
+        } else {
+            PathBuf::from("eval.json")
+        }
+    });
+    refuse_existing_file(&out, args.overwrite)?;
+    let mut json = serde_json::json!({ "input": input.display().to_string() });
+    let mesh = if is_run {
+        let device = training_device()?;
+        let run = load_run(input, &device)?;
+        let scene = run.info.load_scene(None)?;
+        let views: Vec<usize> = match args.views.as_deref() {
+            None => (0..scene.views.len()).step_by(8).collect(),
+            Some("all") => (0..scene.views.len()).collect(),
+            Some(list) => list
+                .split(',')
+                .map(|v| {
+                    v.trim()
+                        .parse::<usize>()
+                        .ok()
+                        .filter(|&i| i < scene.views.len())
+                })
+                .collect::<Option<Vec<_>>>()
+                .ok_or_else(|| {
+                    Error::Invalid(format!(
+                        "--views: expected `all` or indices below {}, got `{list}`",
+                        scene.views.len()
+                    ))
+                })?,
+        };
+        let metrics = view_metrics(&run.model, &run.config, &scene, &views);
+        for m in &metrics {
+            let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
+            println!(
+                "view {}: PSNR {} dB, mask IoU {}",
+                m.view,
+                opt(m.psnr),
+                opt(m.mask_iou)
+            );
+        }
+        let (psnr, iou) = (
+            mean_of(metrics.iter().map(|m| m.psnr)),
+            mean_of(metrics.iter().map(|m| m.mask_iou)),
+        );
+        println!(
+            "{} (step {}): mean PSNR {:.3} dB, mean mask IoU {:.4} over {} views",
+            run.checkpoint.display(),
+            run.state.step,
+            psnr.unwrap_or(f64::NAN),
+            iou.unwrap_or(f64::NAN),
+            metrics.len()
+        );
+        json["step"] = run.state.step.into();
+        json["views"] = serde_json::to_value(&metrics).expect("plain data");
+        json["psnr"] = psnr.into();
+        json["mask_iou"] = iou.into();
+        args.gt.as_ref().map(|_| {
+            extract_surface(
+                &run.model,
+                &run.config,
+                &scene.scale_mat,
+                args.resolution,
+                true,
+            )
+        })
+    } else {
+        Some(read_mesh(input, true)?)
+    };
+    match (&args.gt, mesh) {
+        (Some(gt), Some(mesh)) => json["chamfer"] = chamfer_report(&mesh, gt, &args)?,
+        (None, _) if !is_run => {
+            return Err(Error::Invalid("a mesh is evaluated against --gt GT".into()))
+        }
+        _ => {}
+    }
+    json["seconds"] = start.elapsed().as_secs_f64().into();
+    std::fs::write(
+        &out,
+        serde_json::to_string_pretty(&json).expect("plain JSON") + "\n",
+    )
+    .map_err(|e| Error::io(&out, e))?;
+    println!(
+        "written {}  ({:.2} s)",
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Vertex colours of a world-space mesh from a run's appearance network.
+fn vertex_colours(run: &LoadedRun, mesh: &idr::mesh::TriMesh, scale_mat: &DMat4) -> Vec<[u8; 3]> {
+    let to_normalised = scale_mat.inverse();
+    let points: Vec<DVec3> = mesh
+        .positions
+        .iter()
+        .map(|&p| to_normalised.transform_point3(p))
+        .collect();
+    surface_colours(
+        &SdfInference::from_network(&run.model.sdf),
+        &run.model.appearance,
+        &points,
+    )
+}
+
+/// The demo's configuration (configs/demo.toml, built into the binary).
+const DEMO_CONFIG: &str = include_str!("../configs/demo.toml");
+
+fn demo_command(args: DemoArgs) -> idr::Result<()> {
+    let (scene_dir, run_dir) = (args.out.join("scene"), args.out.join("run"));
+    if args.out.exists()
+        && !args.overwrite
+        && std::fs::read_dir(&args.out)
+            .map_err(|e| Error::io(&args.out, e))?
+            .next()
+            .is_some()
+    {
+        return Err(Error::data(
+            &args.out,
+            "demo folder is not empty; pass --overwrite to replace it",
+        ));
+    }
+    let config = RunConfig::from_toml(DEMO_CONFIG).map_err(Error::Invalid)?;
+    let start = Instant::now();
+    let shape = AnalyticShape::Torus {
+        major: 0.5,
+        minor: 0.2,
+    };
+    let settings = RaycastSettings {
+        views: 24,
+        width: 96,
+        height: 72,
+        ..RaycastSettings::default()
+    };
+    let synthetic = raycast_scene(shape, &settings);
+    write_idr_scene(
+        &scene_dir,
+        &synthetic.views,
+        &synthetic.scale_mat,
+        args.overwrite,
+    )?;
+    let gt_mesh = shapes::torus(0.5, 0.2, 128, 64);
+    write_ply(
+        &scene_dir.join("gt_mesh.ply"),
+        &gt_mesh,
+        PlyEncoding::BinaryLittleEndian,
+    )?;
+    println!(
+        "scene: a torus (R 0.5, r 0.2) ray-cast into {} views of {}x{} in {:.1} s -> {}",
+        settings.views,
+        settings.width,
+        settings.height,
+        start.elapsed().as_secs_f64(),
+        scene_dir.display()
+    );
+    let load = LoadOptions::default();
+    let scene = load_scene(&scene_dir, &load)?;
+    let chamfer_options = ChamferOptions {
+        density: 0.01,
+        max_dist: 0.5,
+        seed: 0,
+    };
+    let gt_points = evaluation_points(&gt_mesh, &chamfer_options);
+    let options = TrainOptions {
+        time_limit: Some(args.time_limit),
+        progress_bar: true,
+        gt: Some((gt_points.clone(), chamfer_options)),
+        ..TrainOptions::default()
+    };
+    let device = training_device()?;
+    let start_kind = if run_dir.exists() {
+        RunStart::Overwrite
+    } else {
+        RunStart::Fresh
+    };
+    println!(
+        "training for up to {:.0} s (configs/demo.toml) -> {}",
+        args.time_limit,
+        run_dir.display()
+    );
+    let summary = train(
+        &scene, &load, &config, &run_dir, start_kind, &options, &device,
+    )?;
+    let run = load_run(&run_dir, &device)?;
+    let mut mesh = extract_surface(&run.model, &run.config, &scene.scale_mat, 128, true);
+    mesh.colors = Some(vertex_colours(&run, &mesh, &scene.scale_mat));
+    write_ply(
+        &run_dir.join("mesh.ply"),
+        &mesh,
+        PlyEncoding::BinaryLittleEndian,
+    )?;
+    let points = evaluation_points(&mesh, &chamfer_options);
+    let result = chamfer(&points, &gt_points, chamfer_options.max_dist);
+    let metrics = view_metrics(
+        &run.model,
+        &run.config,
+        &scene,
+        &(0..scene.views.len()).collect::<Vec<_>>(),
+    );
+    plot_eval_curves(
+        &run_dir.join("eval.png"),
+        &[(
+            "demo".to_string(),
+            read_eval_csv(&run_dir.join("eval.csv"))?,
+        )],
+    )?;
+    println!(
+        "{} steps in {:.0} s; Chamfer {} (normalised units; torus tube radius 0.2), PSNR {:.2} dB, mask IoU {:.3} over the {} training views",
+        summary.end_step,
+        summary.seconds,
+        result.overall.map_or("n/a".into(), |v| format!("{v:.4}")),
+        mean_of(metrics.iter().map(|m| m.psnr)).unwrap_or(f64::NAN),
+        mean_of(metrics.iter().map(|m| m.mask_iou)).unwrap_or(f64::NAN),
+        metrics.len()
+    );
+    println!(
+        "wrote {}: mesh.ply (coloured), renders/, log.csv, eval.csv + eval.png (error against time), checkpoints/",
+        run_dir.display()
     );
     Ok(())
 }
@@ -515,6 +938,42 @@ fn run(cli: Cli) -> idr::Result<()> {
             Ok(())
         }
         Command::Train(args) => train_command(args),
+        Command::Extract(args) => {
+            refuse_existing_file(&args.out, args.overwrite)?;
+            let device = training_device()?;
+            let run = load_run(&args.run, &device)?;
+            let start = Instant::now();
+            let scale_mat = DMat4::from_cols_array(&run.info.scale_mat);
+            let mut mesh = extract_surface(
+                &run.model,
+                &run.config,
+                &scale_mat,
+                args.resolution,
+                !args.all_components,
+            );
+            let extracted = start.elapsed().as_secs_f64();
+            if mesh.faces.is_empty() {
+                return Err(Error::data(
+                    &args.run,
+                    "the SDF has no zero level set inside the bounding sphere",
+                ));
+            }
+            if args.color {
+                mesh.colors = Some(vertex_colours(&run, &mesh, &scale_mat));
+            }
+            write_ply(&args.out, &mesh, PlyEncoding::BinaryLittleEndian)?;
+            println!(
+                "{}: step {}, {}^3 grid: {} vertices, {} faces in {extracted:.2} s; written {}",
+                run.checkpoint.display(),
+                run.state.step,
+                args.resolution,
+                mesh.positions.len(),
+                mesh.faces.len(),
+                args.out.display()
+            );
+            Ok(())
+        }
+        Command::Demo(args) => demo_command(args),
         Command::Bench(BenchCommand::Step {
             scene,
             config,
@@ -536,85 +995,7 @@ fn run(cli: Cli) -> idr::Result<()> {
             println!("{}", idr::bench::bench_chamfer());
             Ok(())
         }
-        Command::Eval(args) => {
-            if !(args.density > 0.0 && args.max_dist > 0.0) {
-                return Err(Error::Invalid(
-                    "--density and --max-dist must be > 0".into(),
-                ));
-            }
-            refuse_existing_file(&args.out, args.overwrite)?;
-            let start = Instant::now();
-            let options = ChamferOptions {
-                density: args.density,
-                max_dist: args.max_dist,
-                seed: 0,
-            };
-            let predicted = read_mesh(&args.mesh, true)?;
-            let reference = read_mesh(&args.gt, true)?;
-            let mut points = evaluation_points(&predicted, &options);
-            let sampled = points.len();
-            if let Some(dir) = &args.data {
-                let scene = load_scene(
-                    dir,
-                    &LoadOptions {
-                        cameras: args.cameras.clone(),
-                        ..Default::default()
-                    },
-                )?;
-                if !scene.has_masks() {
-                    eprintln!("warning: {} has no masks: no culling", dir.display());
-                }
-                points = cull_by_masks(&points, &scene, args.dilation);
-            }
-            let gt_points = evaluation_points(&reference, &options);
-            let result = chamfer(&points, &gt_points, args.max_dist);
-            let radius = bounding_sphere(&gt_points).radius;
-            let percent = |v: Option<f64>| v.filter(|_| radius > 0.0).map(|v| 100.0 * v / radius);
-            let fmt = |v: Option<f64>| {
-                v.map_or_else(
-                    || "n/a (no distance below max-dist)".to_string(),
-                    |v| format!("{v:.4}"),
-                )
-            };
-            println!(
-                "predicted points {} (of {sampled} after thinning{}), reference points {}",
-                points.len(),
-                if args.data.is_some() {
-                    " and culling"
-                } else {
-                    ""
-                },
-                gt_points.len()
-            );
-            println!("accuracy      {}", fmt(result.accuracy));
-            println!("completeness  {}", fmt(result.completeness));
-            println!(
-                "overall       {}  ({} % of the reference's bounding radius {radius:.4})",
-                fmt(result.overall),
-                fmt(percent(result.overall))
-            );
-            let json = serde_json::json!({
-                "mesh": args.mesh.display().to_string(),
-                "gt": args.gt.display().to_string(),
-                "density": args.density,
-                "max_dist": args.max_dist,
-                "culled_by": args.data.as_ref().map(|d| d.display().to_string()),
-                "chamfer": result,
-                "overall_percent_of_radius": percent(result.overall),
-                "seconds": start.elapsed().as_secs_f64(),
-            });
-            std::fs::write(
-                &args.out,
-                serde_json::to_string_pretty(&json).expect("plain JSON") + "\n",
-            )
-            .map_err(|e| Error::io(&args.out, e))?;
-            println!(
-                "written {}  ({:.2} s)",
-                args.out.display(),
-                start.elapsed().as_secs_f64()
-            );
-            Ok(())
-        }
+        Command::Eval(args) => eval_command(args),
         Command::Bench(BenchCommand::Render { repeats }) => {
             println!("{}", idr::bench::bench_render(repeats));
             Ok(())

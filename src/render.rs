@@ -11,7 +11,7 @@ use crate::camera::Camera;
 use crate::config::RayTracerConfig;
 use crate::data::{Grid, Mask, RgbImage};
 use crate::field::appearance::AppearanceNetwork;
-use crate::field::inference::SdfInference;
+use crate::field::inference::{SdfEvaluation, SdfInference};
 use crate::trace::sphere_tracing::{trace_rays, Trace};
 use crate::train::sampling::pixel_rays;
 use crate::train::step::{point_values, tensor_from};
@@ -53,6 +53,64 @@ impl RenderedView {
     }
 }
 
+/// The appearance network's colours M(x, ∇ₓf, z, v) at points x (normalised space) with their
+/// SDF evaluation (feature and gradient) and the network's view input v (= −ray direction), as
+/// flat rgb values. `appearance` should be a `valid()` copy (no autodiff graph).
+pub fn shade(
+    appearance: &AppearanceNetwork,
+    points: &[DVec3],
+    eval: &SdfEvaluation,
+    view: &[DVec3],
+) -> Vec<f32> {
+    let device = appearance.layers()[0].v().val().device();
+    let fs = eval.feature.len() / points.len().max(1);
+    let feature = if fs > 0 {
+        tensor_from(eval.feature.clone(), fs, &device)
+    } else {
+        Tensor::<2>::zeros([points.len(), 0], &device)
+    };
+    appearance
+        .forward(
+            tensor_from(point_values(points), 3, &device),
+            tensor_from(
+                eval.gradient.iter().flatten().copied().collect(),
+                3,
+                &device,
+            ),
+            feature,
+            tensor_from(point_values(view), 3, &device),
+        )
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .expect("float tensor")
+}
+
+/// Vertex colours of a surface (points in normalised space): the view input is the normal,
+/// i.e. each point seen head-on along −n (what NeuS users do for coloured meshes).
+pub fn surface_colours(
+    sdf: &SdfInference,
+    appearance: &AppearanceNetwork,
+    points: &[DVec3],
+) -> Vec<[u8; 3]> {
+    let appearance = appearance.valid();
+    points
+        .chunks(CHUNK)
+        .flat_map(|chunk| {
+            let eval = sdf.evaluate(chunk, true, true);
+            let normals: Vec<DVec3> = eval
+                .gradient
+                .iter()
+                .map(|g| DVec3::from_array(g.map(f64::from)).normalize_or_zero())
+                .collect();
+            let rgb = shade(&appearance, chunk, &eval, &normals);
+            rgb.chunks(3)
+                .map(|c| std::array::from_fn(|i| (c[i].clamp(0.0, 1.0) * 255.0).round() as u8))
+                .collect::<Vec<[u8; 3]>>()
+        })
+        .collect()
+}
+
 /// Renders `camera` at width × height with geometry `sdf` and appearance `appearance`.
 pub fn render_view(
     sdf: &SdfInference,
@@ -64,7 +122,6 @@ pub fn render_view(
 ) -> RenderedView {
     let count = width as usize * height as usize;
     let appearance = appearance.valid();
-    let device = appearance.layers()[0].v().val().device();
     let mut rgb = Grid::filled(width, height, [0.0f32; 3]);
     let mut normal = Grid::filled(width, height, [0.0f32; 3]);
     let mut depth = Grid::filled(width, height, 0.0f32);
@@ -89,30 +146,8 @@ pub fn render_view(
             .map(|&(k, t)| origins[k] + t * dirs[k])
             .collect();
         let eval = sdf.evaluate(&points, true, true);
-        let fs = sdf.feature_size();
-        let view: Vec<f32> = hits
-            .iter()
-            .flat_map(|&(k, _)| (-dirs[k]).as_vec3().to_array())
-            .collect();
-        let colours = appearance.forward(
-            tensor_from(point_values(&points), 3, &device),
-            tensor_from(
-                eval.gradient.iter().flatten().copied().collect(),
-                3,
-                &device,
-            ),
-            if fs > 0 {
-                tensor_from(eval.feature.clone(), fs, &device)
-            } else {
-                Tensor::<2>::zeros([points.len(), 0], &device)
-            },
-            tensor_from(view, 3, &device),
-        );
-        let colours: Vec<f32> = colours
-            .into_data()
-            .convert::<f32>()
-            .try_to_vec()
-            .expect("float tensor");
+        let view: Vec<DVec3> = hits.iter().map(|&(k, _)| -dirs[k]).collect();
+        let colours = shade(&appearance, &points, &eval, &view);
         for (j, &(k, t)) in hits.iter().enumerate() {
             let p = chunk[k];
             let g = DVec3::from_array(eval.gradient[j].map(f64::from));

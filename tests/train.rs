@@ -8,6 +8,7 @@ use glam::DVec3;
 use idr::config::RunConfig;
 use idr::data::LoadOptions;
 use idr::eval::metrics::mask_iou;
+use idr::eval::run_eval::read_eval_csv;
 use idr::field::device::cpu_device;
 use idr::field::inference::SdfInference;
 use idr::render::render_view;
@@ -114,7 +115,8 @@ fn torus_points(major: f64, minor: f64) -> Vec<DVec3> {
 fn training_on_a_ray_cast_torus_converges() {
     let d = device();
     let scene = raycast_scene(torus(), &RaycastSettings::default());
-    let config = small_config(700);
+    let mut config = small_config(700);
+    config.train.eval_seconds = 5.0;
     let run = tempfile::tempdir().unwrap();
     let summary = train(
         &scene,
@@ -155,6 +157,22 @@ fn training_on_a_ray_cast_torus_converges() {
         log.lines().count(),
         1 + 70,
         "header + one line per 10 steps"
+    );
+    // Error against run time: the time column is monotone and PSNR rises.
+    let rows = read_eval_csv(&run.path().join("eval.csv")).unwrap();
+    assert!(rows.len() >= 3, "{} evaluations", rows.len());
+    assert!(rows
+        .windows(2)
+        .all(|w| w[1].seconds > w[0].seconds && w[1].step >= w[0].step));
+    let (first, last) = (rows[0].psnr.unwrap(), rows.last().unwrap().psnr.unwrap());
+    eprintln!("eval.csv: {} rows, PSNR {first:.2} -> {last:.2} dB", rows.len());
+    assert!(last > first + 3.0, "PSNR {first} -> {last}");
+    assert_eq!(rows.last().unwrap().step, 700);
+    // Evaluation stays a small part of the run (the 9x spacing rule, plus the forced last one).
+    let eval_time: f64 = rows.iter().map(|r| r.eval_seconds).sum();
+    assert!(
+        eval_time < 0.25 * rows.last().unwrap().seconds,
+        "{eval_time} s of evaluation"
     );
 }
 

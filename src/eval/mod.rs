@@ -4,3 +4,4 @@
 pub mod chamfer;
 pub mod metrics;
 pub mod nearest;
+pub mod run_eval;

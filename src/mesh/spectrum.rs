@@ -5,8 +5,8 @@
 
 use std::path::Path;
 
+use crate::plot::{plot_panels, Series};
 use glam::DVec3;
-use plotters::prelude::*;
 
 use super::subdivision::SemiRegularMesh;
 use super::wavelet::{forward, local_details};
@@ -151,81 +151,33 @@ pub fn format_table(test: &[LevelSpectrum], reference: Option<&[LevelSpectrum]>)
 /// The fraction of the reference's detail below which a level counts as lost.
 pub const DETAIL_LOSS_THRESHOLD: f64 = 0.5;
 
-/// Registers the embedded DejaVu Sans as plotters' "sans-serif" (once per process).
-pub(crate) fn register_plot_font() {
-    static ONCE: std::sync::Once = std::sync::Once::new();
-    ONCE.call_once(|| {
-        // The font is a valid TTF shipped by the `dejavu` crate; failure would be a packaging bug.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-    });
-}
-
 /// Writes a log–log plot of mean |normal detail| against mean local scale, one line per
 /// named spectrum, to a PNG.
 pub fn plot_spectra(path: &Path, spectra: &[(&str, &[LevelSpectrum])]) -> Result<()> {
-    register_plot_font();
-    let err = |e: String| Error::data(path, format!("cannot draw the plot: {e}"));
-    let points: Vec<Vec<(f64, f64)>> = spectra
+    let series: Vec<Series> = spectra
         .iter()
-        .map(|(_, s)| {
-            s.iter()
+        .map(|(name, s)| {
+            let pts = s
+                .iter()
                 .filter(|l| l.mean_abs_normal > 0.0 && l.mean_scale > 0.0)
                 .map(|l| (l.mean_scale.log10(), l.mean_abs_normal.log10()))
-                .collect()
+                .collect();
+            (name.to_string(), pts)
         })
         .collect();
-    let all: Vec<&(f64, f64)> = points.iter().flatten().collect();
-    if all.is_empty() {
+    if series.iter().all(|(_, p)| p.is_empty()) {
         return Err(Error::data(
             path,
             "no level has a non-zero detail: nothing to plot",
         ));
     }
-    let (x0, x1) = all
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.0), b.max(p.0)));
-    let (y0, y1) = all
-        .iter()
-        .fold((f64::MAX, f64::MIN), |(a, b), p| (a.min(p.1), b.max(p.1)));
-    let root = BitMapBackend::new(path, (800, 600)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption("detail spectrum", ("sans-serif", 28))
-        .margin(20)
-        .x_label_area_size(50)
-        .y_label_area_size(70)
-        .build_cartesian_2d((x0 - 0.1)..(x1 + 0.1), (y0 - 0.2)..(y1 + 0.2))
-        .map_err(|e| err(e.to_string()))?;
-    chart
-        .configure_mesh()
-        .x_desc("log10 local scale ℓ")
-        .y_desc("log10 mean |normal detail|")
-        .label_style(("sans-serif", 16))
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    for (k, ((name, _), pts)) in spectra.iter().zip(&points).enumerate() {
-        let color = Palette99::pick(k).to_rgba();
-        chart
-            .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-            .map_err(|e| err(e.to_string()))?
-            .label(*name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-            });
-        chart
-            .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
-            .map_err(|e| err(e.to_string()))?;
-    }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .label_font(("sans-serif", 16))
-        .draw()
-        .map_err(|e| err(e.to_string()))?;
-    root.present().map_err(|e| err(e.to_string()))
+    plot_panels(
+        path,
+        &[(
+            "detail spectrum",
+            "log10 local scale ℓ",
+            "log10 mean |normal detail|",
+            series,
+        )],
+    )
 }

@@ -27,6 +27,8 @@ use crate::config::RunConfig;
 use crate::data::image::{write_mask_png, write_rgb_png};
 use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
+use crate::eval::chamfer::ChamferOptions;
+use crate::eval::run_eval::{spread_views, PeriodicEval};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::render::render_view;
@@ -40,6 +42,9 @@ pub struct TrainOptions {
     pub stop: Arc<AtomicBool>,
     /// Draw a progress bar (off in tests).
     pub progress_bar: bool,
+    /// Ground-truth surface points (world coordinates) and Chamfer settings for the
+    /// error-against-time record.
+    pub gt: Option<(Vec<glam::DVec3>, ChamferOptions)>,
 }
 
 /// Why training ended.
@@ -182,6 +187,18 @@ pub fn train(
         ProgressBar::hidden()
     };
     bar.set_position(state.step as u64);
+    let mut evaluator = (t.eval_seconds > 0.0).then(|| {
+        let mut eval_scene = scene.clone();
+        crate::data::downscale_views(&mut eval_scene.views, t.eval_downscale);
+        let views = spread_views(eval_scene.views.len(), t.eval_views);
+        PeriodicEval::new(
+            t.eval_seconds,
+            eval_scene,
+            views,
+            options.gt.clone(),
+            t.eval_resolution,
+        )
+    });
     let session = Instant::now();
     let seconds = |s: &Instant| state.seconds + s.elapsed().as_secs_f64();
     let start_step = state.step;
@@ -309,6 +326,9 @@ pub fn train(
             save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
             last_checkpoint = Instant::now();
         }
+        if let Some(e) = evaluator.as_mut() {
+            e.maybe_run(run, &model, &config, step, seconds(&session), false)?;
+        }
         if t.render_every > 0 && step % t.render_every == 0 && step < t.steps {
             write_renders(run, scene, &model, &config, step)?;
         }
@@ -319,6 +339,9 @@ pub fn train(
         seconds: seconds(&session),
     };
     let final_checkpoint = save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
+    if let Some(e) = evaluator.as_mut() {
+        e.maybe_run(run, &model, &config, step, state.seconds, true)?;
+    }
     write_renders(run, scene, &model, &config, step)?;
     Ok(TrainSummary {
         start_step,
