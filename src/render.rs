@@ -12,7 +12,7 @@ use crate::config::RayTracerConfig;
 use crate::data::{Grid, Mask, RgbImage};
 use crate::field::appearance::AppearanceNetwork;
 use crate::field::inference::{SdfEvaluation, SdfInference};
-use crate::trace::sphere_tracing::{trace_rays, Trace};
+use crate::trace::sphere_tracing::{trace_surface, Trace};
 use crate::train::sampling::pixel_rays;
 use crate::train::step::{point_values, tensor_from};
 
@@ -129,7 +129,7 @@ pub fn render_view(
     let pixels: Vec<usize> = (0..count).collect();
     for chunk in pixels.chunks(CHUNK) {
         let (origins, dirs) = pixel_rays(camera, width, chunk);
-        let traces = trace_rays(&|p| sdf.sdf(p), &origins, &dirs, tracer);
+        let traces = trace_surface(&|p| sdf.sdf(p), &origins, &dirs, tracer);
         let hits: Vec<(usize, f64)> = traces
             .iter()
             .enumerate()

@@ -12,7 +12,7 @@ use crate::config::RayTracerConfig;
 use crate::data::{Format, Grid, Scene, View};
 use crate::raster::Light;
 use crate::synth::{synth_cameras, AlbedoPattern, CameraLayout};
-use crate::trace::sphere_tracing::{trace_rays, Trace};
+use crate::trace::sphere_tracing::{trace_surface, Trace};
 
 /// Analytic shapes inside the unit sphere.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -100,7 +100,7 @@ pub fn raycast_scene(shape: AnalyticShape, settings: &RaycastSettings) -> Scene 
                 .map(|(col, row)| camera.ray_direction(DVec2::new(col as f64, row as f64)))
                 .collect();
             let origins = vec![camera.pose.centre; dirs.len()];
-            let traces = trace_rays(&sdf, &origins, &dirs, &tracer);
+            let traces = trace_surface(&sdf, &origins, &dirs, &tracer);
             let mut image = Grid::filled(w, h, [0.0f32; 3]);
             let mut mask = Grid::filled(w, h, false);
             for (k, trace) in traces.iter().enumerate() {

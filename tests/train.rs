@@ -74,8 +74,10 @@ fn loss_terms_on_hand_computed_inputs() {
 
 /// A config small enough for tests: 4 × 64 SDF, 1 × 64 appearance.
 fn small_config(steps: usize) -> RunConfig {
-    let mut c = RunConfig::default();
-    c.feature_size = 16;
+    let mut c = RunConfig {
+        feature_size: 16,
+        ..RunConfig::default()
+    };
     c.sdf.hidden = vec![64; 4];
     c.sdf.skip_in = vec![2];
     c.sdf.multires = 4;
@@ -165,7 +167,10 @@ fn training_on_a_ray_cast_torus_converges() {
         .windows(2)
         .all(|w| w[1].seconds > w[0].seconds && w[1].step >= w[0].step));
     let (first, last) = (rows[0].psnr.unwrap(), rows.last().unwrap().psnr.unwrap());
-    eprintln!("eval.csv: {} rows, PSNR {first:.2} -> {last:.2} dB", rows.len());
+    eprintln!(
+        "eval.csv: {} rows, PSNR {first:.2} -> {last:.2} dB",
+        rows.len()
+    );
     assert!(last > first + 3.0, "PSNR {first} -> {last}");
     assert_eq!(rows.last().unwrap().step, 700);
     // Evaluation stays a small part of the run (the 9x spacing rule, plus the forced last one).

@@ -54,12 +54,34 @@ pub fn sphere_chord(origin: DVec3, dir: DVec3, radius: f64) -> Option<(f64, f64)
     (t1 > 0.0).then_some((t0.max(0.0), t1))
 }
 
-/// Traces every ray (unit directions) against `sdf`, which evaluates a batch of points.
+/// Traces every ray (unit directions) against `sdf`, which evaluates a batch of points; a miss
+/// reports its minimal-f point along the chord (what the mask loss needs).
 pub fn trace_rays(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     origins: &[DVec3],
     dirs: &[DVec3],
     config: &RayTracerConfig,
+) -> Vec<Trace> {
+    trace(sdf, origins, dirs, config, true)
+}
+
+/// [`trace_rays`] for rendering: a ray whose two ends crossed is a miss at once (its `t`, `sdf`
+/// are the last front point), without the minimal-f search.
+pub fn trace_surface(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    config: &RayTracerConfig,
+) -> Vec<Trace> {
+    trace(sdf, origins, dirs, config, false)
+}
+
+fn trace(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    config: &RayTracerConfig,
+    minima: bool,
 ) -> Vec<Trace> {
     let n = origins.len();
     let mut result = vec![Trace::OutsideSphere; n];
@@ -96,7 +118,14 @@ pub fn trace_rays(
                 result[i] = Trace::Hit { t: front[i] };
             } else if front[i] >= back[i] {
                 // The ends crossed without a surface.
-                crossed.push(i);
+                if minima {
+                    crossed.push(i);
+                } else {
+                    result[i] = Trace::Miss {
+                        t: front[i],
+                        sdf: f_front[k],
+                    };
+                }
             } else if iter == config.sphere_tracing_iters {
                 unresolved.push(i);
             } else {
