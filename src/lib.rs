@@ -10,6 +10,7 @@
 
 pub mod bench;
 pub mod camera;
+pub mod camera_path;
 pub mod config;
 pub mod data;
 pub mod error;

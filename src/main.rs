@@ -11,6 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 use glam::DMat4;
+use idr::camera_path::{camera_path, PathKind};
 use idr::config::RunConfig;
 use idr::data::writer::ensure_writable_dir;
 use idr::data::writer::write_idr_scene;
@@ -31,7 +32,7 @@ use idr::mesh::shapes;
 use idr::mesh::spectrum::{format_table, plot_spectra, spectrum, LevelSpectrum};
 use idr::plot::plot_eval_curves;
 use idr::raster::Light;
-use idr::render::surface_colours;
+use idr::render::{check_swap, render_view, surface_colours, write_rendered};
 use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 use idr::train::run::{read_run_config, RunStart};
@@ -97,6 +98,19 @@ enum Command {
     /// error-against-time record in DIR/run.
     #[command(after_help = "Example:\n  idr demo --out demo --time-limit 180")]
     Demo(DemoArgs),
+    /// Renders a trained run: rgb, normals (PNG + EXR), depth (EXR) and mask of training views
+    /// or of a novel-view path (orbit, or a spline through chosen views).
+    #[command(
+        after_help = "Examples:\n  idr render runs/scan65 --views 0,12,24 --out renders\n  \
+                            idr render runs/scan65 --views 0,8,16,24 --path spline --frames 90 --out video"
+    )]
+    Render(RenderArgs),
+    /// Renders one run's geometry with another run's appearance network (IDR's disentanglement),
+    /// over the geometry run's views or a novel path.
+    #[command(
+        after_help = "Example:\n  idr swap --geometry runs/a --appearance runs/b --path orbit --frames 60 --out swap"
+    )]
+    Swap(SwapArgs),
     /// Times the hot paths and prints what it measured.
     #[command(
         subcommand,
@@ -216,6 +230,50 @@ struct ExtractArgs {
     out: PathBuf,
     #[arg(long)]
     overwrite: bool,
+}
+
+/// Which cameras to render.
+#[derive(Args)]
+struct FrameArgs {
+    /// Views: `train` or `all` (every view of the run's scene) or a comma list of indices; with
+    /// --path, the key views of the path.
+    #[arg(long, default_value = "train")]
+    views: String,
+    /// A novel-view path through/around the chosen views instead of the views themselves.
+    #[arg(long, value_enum)]
+    path: Option<PathKind>,
+    /// Frames of the path.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+    /// Integer downscaling of the run's image size.
+    #[arg(long, default_value_t = 1)]
+    downscale: u32,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Replace the contents of a non-empty --out.
+    #[arg(long)]
+    overwrite: bool,
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// Run folder of `idr train`.
+    run: PathBuf,
+    #[command(flatten)]
+    frames: FrameArgs,
+}
+
+#[derive(Args)]
+struct SwapArgs {
+    /// Run whose geometry (SDF network and its feature) and cameras are used.
+    #[arg(long)]
+    geometry: PathBuf,
+    /// Run whose appearance network shades it.
+    #[arg(long)]
+    appearance: PathBuf,
+    #[command(flatten)]
+    frames: FrameArgs,
 }
 
 #[derive(Args)]
@@ -745,6 +803,79 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
     Ok(())
 }
 
+/// Renders the cameras `args` selects of `run`'s scene with `run`'s geometry and `appearance`
+/// into `args.out`, printing the time per frame.
+fn render_frames(
+    run: &LoadedRun,
+    appearance: &idr::field::appearance::AppearanceNetwork,
+    args: &FrameArgs,
+) -> idr::Result<()> {
+    if args.downscale == 0 || args.frames == 0 {
+        return Err(Error::Invalid(
+            "--downscale and --frames must be >= 1".into(),
+        ));
+    }
+    let scene = run.info.load_scene(None)?;
+    let count = scene.views.len();
+    let indices: Vec<usize> = match args.views.as_str() {
+        "train" | "all" => (0..count).collect(),
+        list => list
+            .split(',')
+            .map(|v| v.trim().parse::<usize>().ok().filter(|&i| i < count))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "--views: expected train, all or indices below {count}, got `{list}`"
+                ))
+            })?,
+    };
+    if args.path == Some(PathKind::Spline) && indices.len() < 2 {
+        return Err(Error::Invalid(
+            "--path spline needs at least two --views".into(),
+        ));
+    }
+    ensure_writable_dir(&args.out, args.overwrite)?;
+    let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);
+    let cameras: Vec<(String, idr::camera::Camera)> = match args.path {
+        None => indices
+            .iter()
+            .map(|&i| (scene.views[i].name.clone(), scene.views[i].camera))
+            .collect(),
+        Some(kind) => {
+            let keys: Vec<_> = indices.iter().map(|&i| scene.views[i].camera).collect();
+            camera_path(kind, &keys, args.frames)
+                .into_iter()
+                .enumerate()
+                .map(|(f, c)| (format!("frame_{f:04}"), c))
+                .collect()
+        }
+    };
+    let sdf = SdfInference::from_network(&run.model.sdf);
+    let start = Instant::now();
+    for (name, camera) in &cameras {
+        let camera = camera.downscaled(args.downscale);
+        let rendered = render_view(
+            &sdf,
+            appearance,
+            &camera,
+            (w / args.downscale).max(1),
+            (h / args.downscale).max(1),
+            &run.config.ray_tracer,
+        );
+        write_rendered(&args.out, name, &rendered)?;
+    }
+    let seconds = start.elapsed().as_secs_f64();
+    println!(
+        "{} frames of {}x{} in {seconds:.2} s ({:.3} s per frame, rendering and writing) -> {}",
+        cameras.len(),
+        (w / args.downscale).max(1),
+        (h / args.downscale).max(1),
+        seconds / cameras.len().max(1) as f64,
+        args.out.display()
+    );
+    Ok(())
+}
+
 /// Vertex colours of a world-space mesh from a run's appearance network.
 fn vertex_colours(run: &LoadedRun, mesh: &idr::mesh::TriMesh, scale_mat: &DMat4) -> Vec<[u8; 3]> {
     let to_normalised = scale_mat.inverse();
@@ -974,6 +1105,24 @@ fn run(cli: Cli) -> idr::Result<()> {
             Ok(())
         }
         Command::Demo(args) => demo_command(args),
+        Command::Render(args) => {
+            let device = training_device()?;
+            let run = load_run(&args.run, &device)?;
+            render_frames(&run, &run.model.appearance, &args.frames)
+        }
+        Command::Swap(args) => {
+            let device = training_device()?;
+            let geometry = load_run(&args.geometry, &device)?;
+            let appearance = load_run(&args.appearance, &device)?;
+            check_swap(&geometry.config, &appearance.config).map_err(|msg| {
+                Error::Invalid(format!(
+                    "{} cannot be shaded by {}: {msg}",
+                    args.geometry.display(),
+                    args.appearance.display()
+                ))
+            })?;
+            render_frames(&geometry, &appearance.model.appearance, &args.frames)
+        }
         Command::Bench(BenchCommand::Step {
             scene,
             config,

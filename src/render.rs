@@ -8,8 +8,10 @@ use burn::tensor::Tensor;
 use glam::DVec3;
 
 use crate::camera::Camera;
-use crate::config::RayTracerConfig;
+use crate::config::{RayTracerConfig, RunConfig};
+use crate::data::image::{write_exr_rgb, write_exr_scalar, write_mask_png, write_rgb_png};
 use crate::data::{Grid, Mask, RgbImage};
+use crate::error::Result;
 use crate::field::appearance::AppearanceNetwork;
 use crate::field::inference::{SdfEvaluation, SdfInference};
 use crate::trace::sphere_tracing::{trace_surface, Trace};
@@ -163,4 +165,29 @@ pub fn render_view(
         depth,
         mask,
     }
+}
+
+/// Writes DIR/NAME_rgb.png, NAME_normal.png, NAME_normal.exr, NAME_depth.exr, NAME_mask.png.
+pub fn write_rendered(dir: &std::path::Path, name: &str, view: &RenderedView) -> Result<()> {
+    let path = |kind: &str| dir.join(format!("{name}_{kind}"));
+    let (w, h) = (view.rgb.width, view.rgb.height);
+    write_rgb_png(&path("rgb.png"), &view.rgb)?;
+    write_rgb_png(&path("normal.png"), &view.normal_image())?;
+    write_exr_rgb(&path("normal.exr"), w, h, &view.normal.data)?;
+    write_exr_scalar(&path("depth.exr"), w, h, "Z", &view.depth.data)?;
+    write_mask_png(&path("mask.png"), &view.mask)
+}
+
+/// Whether the appearance network of run B can shade the geometry of run A: it reads A's
+/// feature vector z, so the feature sizes must agree (x, n and v are the same quantities in
+/// every run; B's own view encoding and mode go with B's network). The message names the
+/// setting that differs.
+pub fn check_swap(geometry: &RunConfig, appearance: &RunConfig) -> std::result::Result<(), String> {
+    if geometry.feature_size != appearance.feature_size {
+        return Err(format!(
+            "feature_size differs: the geometry run has {} features, the appearance network reads {}",
+            geometry.feature_size, appearance.feature_size
+        ));
+    }
+    Ok(())
 }

@@ -3,24 +3,17 @@
 
 mod common;
 
-use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use common::training::{device, run_training, small_config};
+
+use burn::tensor::{Device, Tensor, TensorData};
 use glam::DVec3;
 use idr::config::RunConfig;
-use idr::data::LoadOptions;
-use idr::eval::metrics::mask_iou;
-use idr::eval::run_eval::read_eval_csv;
-use idr::field::device::cpu_device;
+use idr::eval::run_eval::{read_eval_csv, view_metrics};
 use idr::field::inference::SdfInference;
-use idr::render::render_view;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 use idr::train::checkpoint::{latest_checkpoint, load_model, load_state};
 use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss};
 use idr::train::run::RunStart;
-use idr::train::trainer::{train, TrainOptions};
-
-fn device() -> Device {
-    cpu_device(FloatDType::F32).expect("f32 CPU device")
-}
 
 fn t2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
     let n = v.len() / cols;
@@ -72,23 +65,17 @@ fn loss_terms_on_hand_computed_inputs() {
     assert!(dg.iter().all(|v| v.is_finite()), "{dg:?}");
 }
 
-/// A config small enough for tests: 4 × 64 SDF, 1 × 64 appearance.
-fn small_config(steps: usize) -> RunConfig {
-    let mut c = RunConfig {
-        feature_size: 16,
-        ..RunConfig::default()
-    };
-    c.sdf.hidden = vec![64; 4];
-    c.sdf.skip_in = vec![2];
-    c.sdf.multires = 4;
-    c.appearance.hidden = vec![64];
-    c.train.steps = steps;
-    c.train.pixels_per_step = 512;
-    c.train.learning_rate = 1e-3;
-    c.train.render_every = 0;
-    c.train.checkpoint_every = steps;
-    c.validate().unwrap();
-    c
+/// A small ray-cast torus scene of `views` views at 32×24.
+fn small_scene(views: usize) -> idr::data::Scene {
+    raycast_scene(
+        torus(),
+        &RaycastSettings {
+            views,
+            width: 32,
+            height: 24,
+            ..RaycastSettings::default()
+        },
+    )
 }
 
 fn torus() -> AnalyticShape {
@@ -120,16 +107,7 @@ fn training_on_a_ray_cast_torus_converges() {
     let mut config = small_config(700);
     config.train.eval_seconds = 5.0;
     let run = tempfile::tempdir().unwrap();
-    let summary = train(
-        &scene,
-        &LoadOptions::default(),
-        &config,
-        run.path(),
-        RunStart::Fresh,
-        &TrainOptions::default(),
-        &d,
-    )
-    .unwrap();
+    let summary = run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
     assert_eq!(summary.end_step, 700);
     assert_eq!(summary.bad_steps, 0);
     let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
@@ -138,18 +116,9 @@ fn training_on_a_ray_cast_torus_converges() {
     let mean_abs = at_surface.iter().map(|f| f.abs()).sum::<f64>() / at_surface.len() as f64;
     // At the start f ≈ ‖x‖ − 0.6: mean |f| ≈ 0.13 on the torus. 0.03 is 15% of the tube radius
     // (3 pixels at this resolution: the masks cannot place the surface much better).
-    let mut ious = Vec::new();
-    for view in scene.views.iter().step_by(4) {
-        let r = render_view(
-            &sdf,
-            &model.appearance,
-            &view.camera,
-            view.image.width,
-            view.image.height,
-            &config.ray_tracer,
-        );
-        ious.push(mask_iou(&r.mask, view.mask.as_ref().unwrap()).unwrap());
-    }
+    let views: Vec<usize> = (0..scene.views.len()).step_by(4).collect();
+    let metrics = view_metrics(&model, &config, &scene, &views);
+    let ious: Vec<f64> = metrics.iter().map(|m| m.mask_iou.unwrap()).collect();
     let iou = ious.iter().sum::<f64>() / ious.len() as f64;
     eprintln!("torus: mean |f| at the surface {mean_abs:.4}, mask IoU {iou:.3} ({ious:?})");
     assert!(mean_abs < 0.03, "mean |f| at the true surface {mean_abs}");
@@ -184,31 +153,15 @@ fn training_on_a_ray_cast_torus_converges() {
 #[test]
 fn nan_is_caught_named_and_kept_out_of_checkpoints() {
     let d = device();
-    let scene = raycast_scene(
-        torus(),
-        &RaycastSettings {
-            views: 4,
-            width: 32,
-            height: 24,
-            ..RaycastSettings::default()
-        },
-    );
+    let scene = small_scene(4);
     // An absurd learning rate blows the parameters up to where the forward pass overflows.
     let mut config = small_config(50);
     config.train.learning_rate = 1e30;
     config.train.checkpoint_every = 1;
     config.train.max_bad_steps = 3;
     let run = tempfile::tempdir().unwrap();
-    let err = train(
-        &scene,
-        &LoadOptions::default(),
-        &config,
-        run.path(),
-        RunStart::Fresh,
-        &TrainOptions::default(),
-        &d,
-    )
-    .expect_err("training must stop");
+    let err =
+        run_training(&scene, &config, run.path(), RunStart::Fresh).expect_err("training must stop");
     let msg = err.to_string();
     assert!(msg.contains("NaN or Inf"), "{msg}");
     let last = latest_checkpoint(run.path())
@@ -228,32 +181,14 @@ fn nan_is_caught_named_and_kept_out_of_checkpoints() {
 
 #[test]
 fn a_nan_loss_term_is_named() {
-    let d = device();
-    let mut scene = raycast_scene(
-        torus(),
-        &RaycastSettings {
-            views: 2,
-            width: 32,
-            height: 24,
-            ..RaycastSettings::default()
-        },
-    );
+    let mut scene = small_scene(2);
     for view in &mut scene.views {
         view.image.data.iter_mut().for_each(|p| *p = [f32::NAN; 3]);
     }
     let mut config = small_config(10);
     config.train.max_bad_steps = 2;
     let run = tempfile::tempdir().unwrap();
-    let err = train(
-        &scene,
-        &LoadOptions::default(),
-        &config,
-        run.path(),
-        RunStart::Fresh,
-        &TrainOptions::default(),
-        &d,
-    )
-    .expect_err("NaN colours");
+    let err = run_training(&scene, &config, run.path(), RunStart::Fresh).expect_err("NaN colours");
     assert!(err.to_string().contains("rgb loss is NaN"), "{err}");
     assert!(
         latest_checkpoint(run.path()).unwrap().is_none(),
@@ -263,29 +198,10 @@ fn a_nan_loss_term_is_named() {
 
 #[test]
 fn run_folder_rules_fresh_resume_overwrite() {
-    let d = device();
-    let scene = raycast_scene(
-        torus(),
-        &RaycastSettings {
-            views: 4,
-            width: 32,
-            height: 24,
-            ..RaycastSettings::default()
-        },
-    );
+    let scene = small_scene(4);
     let config = small_config(20);
     let run = tempfile::tempdir().unwrap();
-    let go = |start: RunStart, config: &RunConfig| {
-        train(
-            &scene,
-            &LoadOptions::default(),
-            config,
-            run.path(),
-            start,
-            &TrainOptions::default(),
-            &d,
-        )
-    };
+    let go = |start: RunStart, config: &RunConfig| run_training(&scene, config, run.path(), start);
     go(RunStart::Fresh, &config).unwrap();
     let err = go(RunStart::Fresh, &config).expect_err("non-empty run folder");
     assert!(err.to_string().contains("--resume"), "{err}");
@@ -308,16 +224,8 @@ fn run_folder_rules_fresh_resume_overwrite() {
     // --overwrite refuses a folder that is not a run.
     let other = tempfile::tempdir().unwrap();
     std::fs::write(other.path().join("precious.txt"), "keep").unwrap();
-    let err = train(
-        &scene,
-        &LoadOptions::default(),
-        &config,
-        other.path(),
-        RunStart::Overwrite,
-        &TrainOptions::default(),
-        &d,
-    )
-    .expect_err("not a run");
+    let err =
+        run_training(&scene, &config, other.path(), RunStart::Overwrite).expect_err("not a run");
     assert!(err.to_string().contains("not a run folder"), "{err}");
     assert!(other.path().join("precious.txt").exists());
 }

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests: the shared data folder and a small seeded RNG.
 #![allow(dead_code)]
 
+pub mod training;
+
 use std::path::PathBuf;
 
 use glam::{DMat3, DQuat, DVec3};
