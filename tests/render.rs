@@ -82,7 +82,7 @@ fn swapping_appearance_takes_the_colour_of_b_and_the_shape_of_a() {
     run_training_with(
         &disk_a,
         &load,
-        &small_config(400),
+        &small_config(250),
         dir_a.path(),
         RunStart::Fresh,
     )
