@@ -121,6 +121,7 @@ fn extraction_samples_in_chunks_and_maps_to_world() {
         max: DVec3::splat(1.0),
         iso: 0.0,
         largest_component: true,
+        lipschitz: None,
     };
     let to_world = glam::DMat4::from_translation(DVec3::new(10.0, 0.0, 0.0))
         * glam::DMat4::from_scale(DVec3::splat(5.0));
@@ -144,4 +145,45 @@ fn extraction_samples_in_chunks_and_maps_to_world() {
         &to_world,
     );
     assert_eq!(face_components(&all).1, 2);
+}
+
+#[test]
+fn banded_extraction_of_a_distance_gives_the_dense_mesh() {
+    use idr::mesh::extract::{extract_isosurface, ExtractOptions};
+    let evaluated = std::sync::atomic::AtomicUsize::new(0);
+    let sdf = |pts: &[DVec3]| {
+        evaluated.fetch_add(pts.len(), std::sync::atomic::Ordering::Relaxed);
+        pts.iter()
+            .map(|p| {
+                glam::DVec2::new(glam::DVec2::new(p.x, p.y).length() - 0.5, p.z).length() - 0.2
+            })
+            .collect::<Vec<f64>>()
+    };
+    let options = ExtractOptions {
+        resolution: 97,
+        min: DVec3::splat(-1.0),
+        max: DVec3::splat(1.0),
+        iso: 0.0,
+        largest_component: false,
+        lipschitz: None,
+    };
+    let identity = glam::DMat4::IDENTITY;
+    let dense = extract_isosurface(sdf, &options, &identity);
+    let dense_count = evaluated.swap(0, std::sync::atomic::Ordering::Relaxed);
+    let banded = extract_isosurface(
+        sdf,
+        &ExtractOptions {
+            lipschitz: Some(1.0),
+            ..options
+        },
+        &identity,
+    );
+    let banded_count = evaluated.load(std::sync::atomic::Ordering::Relaxed);
+    assert_eq!(dense_count, 97 * 97 * 97);
+    assert!(
+        banded_count < dense_count / 2,
+        "{banded_count} of {dense_count} evaluated"
+    );
+    assert_eq!(dense.faces, banded.faces, "same triangles");
+    assert_eq!(dense.positions, banded.positions, "same vertices");
 }

@@ -65,6 +65,8 @@ pub fn extract_surface(
             max: DVec3::splat(r),
             iso: 0.0,
             largest_component,
+            // The Eikonal term keeps |∇f| near 1; 2 leaves room (and the band doubles it).
+            lipschitz: Some(2.0),
         },
         scale_mat,
     )
