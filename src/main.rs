@@ -316,6 +316,9 @@ enum BenchCommand {
         /// Timed steps (after one warm-up step).
         #[arg(long, default_value_t = 5)]
         steps: usize,
+        /// Pixels per step (default: the config's).
+        #[arg(long)]
+        pixels: Option<usize>,
     },
     /// Subdivision, wavelet transform and spectrum of an icosphere.
     Wavelet {
@@ -1127,11 +1130,16 @@ fn run(cli: Cli) -> idr::Result<()> {
             scene,
             config,
             steps,
+            pixels,
         }) => {
-            let config = match config {
+            let mut config = match config {
                 Some(path) => RunConfig::load(&path)?,
                 None => RunConfig::default(),
             };
+            if let Some(p) = pixels {
+                config.train.pixels_per_step = p;
+                config.validate().map_err(Error::Invalid)?;
+            }
             let scene = load_scene(&scene.dataset, &scene.options())?;
             let device = training_device()?;
             println!(

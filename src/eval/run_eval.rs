@@ -130,8 +130,8 @@ pub fn spread_views(total: usize, count: usize) -> Vec<usize> {
 /// The error-against-time evaluation during training (RUN/eval.csv): every `every_seconds`,
 /// PSNR and mask IoU on a few views at reduced resolution and, with ground-truth points, the
 /// Chamfer distance of a coarse extraction. Kept cheap by (1) few views, downscaled; (2) a
-/// coarse grid; (3) waiting at least 9× the last evaluation's own duration before the next, so
-/// evaluation takes at most ~10% of the wall-clock time however slow it is.
+/// coarse grid; (3) waiting at least 9× the last evaluation's own duration after it ends before
+/// the next, so evaluation takes at most 10% of the wall-clock time however slow it is.
 pub struct PeriodicEval {
     pub every_seconds: f64,
     /// The evaluation scene (the training scene, usually downscaled).
@@ -224,7 +224,8 @@ impl PeriodicEval {
             opt(row.chamfer),
             format!("{eval_seconds:.3}"),
         ])?;
-        self.next_at = seconds + self.every_seconds.max(9.0 * eval_seconds);
+        // The next one waits until this one is at most a tenth of the time since it started.
+        self.next_at = seconds + eval_seconds + self.every_seconds.max(9.0 * eval_seconds);
         Ok(Some(row))
     }
 }
