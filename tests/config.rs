@@ -24,6 +24,13 @@ fn presets_load_and_idr_preset_equals_the_defaults() {
     assert_eq!(cpu.sdf.multires, 6, "unchanged keys keep IDR's values");
     // The resolved config round-trips through TOML.
     assert_eq!(RunConfig::from_toml(&cpu.to_toml()).unwrap(), cpu);
+    // Every preset loads.
+    for entry in std::fs::read_dir(preset("")).unwrap() {
+        let path = entry.unwrap().path();
+        RunConfig::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    }
+    let small = RunConfig::load(&preset("idr_small.toml")).unwrap();
+    assert_eq!((small.feature_size, small.train.pixels_per_step), (256, 2048));
 }
 
 #[test]
@@ -42,6 +49,9 @@ fn unknown_keys_and_impossible_values_are_refused() {
         ),
         ("[train]\nlearning_rate = -1.0\n", "train.learning_rate"),
         ("[train]\nsteps = 0\n", "train.steps"),
+        ("[train]\ntrain_cameras = true\n", "not implemented"),
+        ("[train]\neval_resolution = 4\n", "train.eval_resolution"),
+        ("[ray_tracer]\ngrazing_guard = 0.0\n", "ray_tracer.grazing_guard"),
         (
             "[loss]\nalpha_milestones = [0.5, 0.25]\n",
             "loss.alpha_milestones",
