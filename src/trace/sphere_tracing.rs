@@ -5,9 +5,12 @@
 //!    |f| < threshold (converged), the two ends cross (nothing in between), or the iterations
 //!    run out;
 //! 3. for rays that did not converge, sample the interval left between the two ends densely and
-//!    refine the first sign change (+ → −) by the secant method (regula falsi);
-//! 4. rays with no sign change report the sample of minimal f along the chord (what the mask
-//!    loss uses).
+//!    refine the first sign change (+ → −) by the secant method (regula falsi), all rays
+//!    together per iteration; without a sign change, the sample of minimal f;
+//! 4. rays whose two ends crossed (nothing in between) report the point of minimal f along the
+//!    chord (what the mask loss uses; [`minimal_sdf_points`], coarse-to-fine), unless that
+//!    minimum is negative — a step jumped the surface — when they go to step 3 over the chord.
+//!    [`trace_surface`] (rendering) skips this search.
 //!
 //! A ray whose entry point already has f < 0 starts inside the surface; it is reported as a hit
 //! at its start. A step that lands at f < 0 (f steeper than a distance, as an untrained network
