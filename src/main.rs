@@ -988,13 +988,6 @@ fn demo_command(args: DemoArgs) -> idr::Result<()> {
         &scene,
         &(0..scene.views.len()).collect::<Vec<_>>(),
     );
-    plot_eval_curves(
-        &run_dir.join("eval.png"),
-        &[(
-            "demo".to_string(),
-            read_eval_csv(&run_dir.join("eval.csv"))?,
-        )],
-    )?;
     println!(
         "{} steps in {:.0} s; Chamfer {} (normalised units; torus tube radius 0.2), PSNR {:.2} dB, mask IoU {:.3} over the {} training views",
         summary.end_step,

@@ -30,7 +30,10 @@ fn presets_load_and_idr_preset_equals_the_defaults() {
         RunConfig::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     }
     let small = RunConfig::load(&preset("idr_small.toml")).unwrap();
-    assert_eq!((small.feature_size, small.train.pixels_per_step), (256, 2048));
+    assert_eq!(
+        (small.feature_size, small.train.pixels_per_step),
+        (256, 2048)
+    );
 }
 
 #[test]
@@ -51,7 +54,10 @@ fn unknown_keys_and_impossible_values_are_refused() {
         ("[train]\nsteps = 0\n", "train.steps"),
         ("[train]\ntrain_cameras = true\n", "not implemented"),
         ("[train]\neval_resolution = 4\n", "train.eval_resolution"),
-        ("[ray_tracer]\ngrazing_guard = 0.0\n", "ray_tracer.grazing_guard"),
+        (
+            "[ray_tracer]\ngrazing_guard = 0.0\n",
+            "ray_tracer.grazing_guard",
+        ),
         (
             "[loss]\nalpha_milestones = [0.5, 0.25]\n",
             "loss.alpha_milestones",

@@ -131,6 +131,10 @@ fn training_on_a_ray_cast_torus_converges() {
     );
     // Error against run time: the time column is monotone and PSNR rises.
     let rows = read_eval_csv(&run.path().join("eval.csv")).unwrap();
+    assert!(
+        run.path().join("eval.png").is_file(),
+        "the curves are drawn at the end"
+    );
     assert!(rows.len() >= 3, "{} evaluations", rows.len());
     assert!(rows
         .windows(2)

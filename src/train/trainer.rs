@@ -341,6 +341,11 @@ pub fn train(
     let final_checkpoint = save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
     if let Some(e) = evaluator.as_mut() {
         e.maybe_run(run, &model, &config, step, state.seconds, true)?;
+        let rows = crate::eval::run_eval::read_eval_csv(&run.join("eval.csv"))?;
+        let name = run
+            .file_name()
+            .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
+        crate::plot::plot_eval_curves(&run.join("eval.png"), &[(name, rows)])?;
     }
     write_renders(run, scene, &model, &config, step)?;
     Ok(TrainSummary {
