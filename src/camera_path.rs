@@ -4,6 +4,7 @@
 //! - `spline`: through chosen training views in order, rotations by slerp of unit quaternions
 //!   and centres by slerp of their directions and linear interpolation of their distances, each
 //!   segment eased with smoothstep so the motion has no velocity jumps at the keys.
+//!
 //! Every frame keeps the first key view's intrinsics.
 
 use glam::{DQuat, DVec3};

@@ -786,7 +786,13 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
         Some(read_mesh(input, true)?)
     };
     match (&args.gt, mesh) {
-        (Some(gt), Some(mesh)) => json["chamfer"] = chamfer_report(&mesh, gt, &args)?,
+        (Some(gt), Some(mesh)) => {
+            if let serde_json::Value::Object(fields) = chamfer_report(&mesh, gt, &args)? {
+                for (key, value) in fields {
+                    json[key] = value;
+                }
+            }
+        }
         (None, _) if !is_run => {
             return Err(Error::Invalid("a mesh is evaluated against --gt GT".into()))
         }

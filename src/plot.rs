@@ -94,8 +94,13 @@ pub fn draw_lines(
 pub fn plot_panels(path: &Path, panels: &[(&str, &str, &str, Vec<Series>)]) -> Result<()> {
     register_plot_font();
     let err = |e: String| Error::data(path, format!("cannot draw the plot: {e}"));
-    let width = 640 * panels.len().max(1) as u32;
-    let root = BitMapBackend::new(path, (width, 480)).into_drawing_area();
+    // One panel: 800 × 600; several: 640 × 480 each, side by side.
+    let (w, h) = if panels.len() <= 1 {
+        (800, 600)
+    } else {
+        (640, 480)
+    };
+    let root = BitMapBackend::new(path, (w * panels.len().max(1) as u32, h)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
     let areas = root.split_evenly((1, panels.len().max(1)));
     for (area, (caption, x, y, series)) in areas.iter().zip(panels) {
