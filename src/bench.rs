@@ -152,7 +152,7 @@ pub fn peak_memory_mib() -> Option<f64> {
 }
 
 /// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
-/// the mean time of the tracing phase and of the whole step over `steps` steps after one
+/// the mean time of the whole step and of its tracing phase over `steps` steps after one
 /// warm-up step, and the peak memory.
 pub fn bench_step(
     scene: &crate::data::Scene,
@@ -160,9 +160,7 @@ pub fn bench_step(
     steps: usize,
     device: &burn::tensor::Device,
 ) -> String {
-    use crate::field::inference::SdfInference;
     use crate::field::model::IdrModel;
-    use crate::trace::ray_points::ray_points;
     use crate::train::sampling::{sample_batch, sample_view};
     use crate::train::step::step_loss;
     use crate::train::trainer::loss_switches;
@@ -177,16 +175,6 @@ pub fn bench_step(
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
         let batch = sample_batch(view, config.train.pixels_per_step, &mut rng);
-        let t0 = Instant::now();
-        let inference = SdfInference::from_network(&model.sdf);
-        std::hint::black_box(ray_points(
-            &|p| inference.sdf(p),
-            &batch.origins,
-            &batch.dirs,
-            &batch.mask,
-            &config.ray_tracer,
-        ));
-        let traced = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
         let loss = step_loss(
             &model,
@@ -199,10 +187,9 @@ pub fn bench_step(
         );
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
         model = optimizer.step(config.train.learning_rate, model, grads);
-        // The step traces again inside step_loss: its own time includes that trace.
         let stepped = t1.elapsed().as_secs_f64();
         if s > 0 {
-            trace_s += traced;
+            trace_s += loss.trace_seconds;
             step_s += stepped;
             surface += loss.surface_rays;
         }

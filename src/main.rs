@@ -133,7 +133,7 @@ struct EvalArgs {
     /// (--out, default curves.png).
     #[arg(long)]
     curve: bool,
-    /// For a run: which views to render (`all`, or a comma list of indices); default every
+    /// For a run: which views to render (`all` or `train`, or a comma list of indices); default every
     /// 8th.
     #[arg(long)]
     views: Option<String>,
@@ -730,22 +730,7 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
         let scene = run.info.load_scene(None)?;
         let views: Vec<usize> = match args.views.as_deref() {
             None => (0..scene.views.len()).step_by(8).collect(),
-            Some("all") => (0..scene.views.len()).collect(),
-            Some(list) => list
-                .split(',')
-                .map(|v| {
-                    v.trim()
-                        .parse::<usize>()
-                        .ok()
-                        .filter(|&i| i < scene.views.len())
-                })
-                .collect::<Option<Vec<_>>>()
-                .ok_or_else(|| {
-                    Error::Invalid(format!(
-                        "--views: expected `all` or indices below {}, got `{list}`",
-                        scene.views.len()
-                    ))
-                })?,
+            Some(spec) => view_indices(spec, scene.views.len())?,
         };
         let metrics = view_metrics(&run.model, &run.config, &scene, &views);
         for m in &metrics {
@@ -812,6 +797,23 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
     Ok(())
 }
 
+/// The view indices of `--views`: `train` or `all` (every view of `count`), or a comma list of
+/// indices below `count`.
+fn view_indices(spec: &str, count: usize) -> idr::Result<Vec<usize>> {
+    match spec {
+        "train" | "all" => Ok((0..count).collect()),
+        list => list
+            .split(',')
+            .map(|v| v.trim().parse::<usize>().ok().filter(|&i| i < count))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "--views: expected train, all or indices below {count}, got `{list}`"
+                ))
+            }),
+    }
+}
+
 /// Renders the cameras `args` selects of `run`'s scene with `run`'s geometry and `appearance`
 /// into `args.out`, printing the time per frame.
 fn render_frames(
@@ -826,18 +828,7 @@ fn render_frames(
     }
     let scene = run.info.load_scene(None)?;
     let count = scene.views.len();
-    let indices: Vec<usize> = match args.views.as_str() {
-        "train" | "all" => (0..count).collect(),
-        list => list
-            .split(',')
-            .map(|v| v.trim().parse::<usize>().ok().filter(|&i| i < count))
-            .collect::<Option<Vec<_>>>()
-            .ok_or_else(|| {
-                Error::Invalid(format!(
-                    "--views: expected train, all or indices below {count}, got `{list}`"
-                ))
-            })?,
-    };
+    let indices = view_indices(&args.views, count)?;
     if args.path == Some(PathKind::Spline) && indices.len() < 2 {
         return Err(Error::Invalid(
             "--path spline needs at least two --views".into(),

@@ -209,12 +209,14 @@ fn run_folder_rules_fresh_resume_overwrite() {
     go(RunStart::Fresh, &config).unwrap();
     let err = go(RunStart::Fresh, &config).expect_err("non-empty run folder");
     assert!(err.to_string().contains("--resume"), "{err}");
-    // Resume with a longer schedule in RUN/config.toml: continues at step 20.
+    // Resume with a longer schedule (as `idr train --resume --steps 30`): continues at step 20,
+    // and RUN/config.toml records the new length.
     let mut longer = config.clone();
     longer.train.steps = 30;
-    std::fs::write(run.path().join("config.toml"), longer.to_toml()).unwrap();
-    let resumed = go(RunStart::Resume, &config).unwrap();
+    let resumed = go(RunStart::Resume, &longer).unwrap();
     assert_eq!((resumed.start_step, resumed.end_step), (20, 30));
+    let recorded = idr::train::run::read_run_config(run.path()).unwrap();
+    assert_eq!(recorded.train.steps, 30);
     let log = std::fs::read_to_string(run.path().join("log.csv")).unwrap();
     let steps: Vec<usize> = log
         .lines()

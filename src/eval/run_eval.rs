@@ -140,7 +140,6 @@ pub struct PeriodicEval {
     /// Ground-truth points (world) and the Chamfer settings, when the data has them.
     pub gt: Option<(Vec<DVec3>, ChamferOptions)>,
     pub resolution: usize,
-    pub scale_mat: glam::DMat4,
     log: Option<CsvLog>,
     next_at: f64,
 }
@@ -167,14 +166,12 @@ impl PeriodicEval {
         gt: Option<(Vec<DVec3>, ChamferOptions)>,
         resolution: usize,
     ) -> Self {
-        let scale_mat = scene.scale_mat;
         PeriodicEval {
             every_seconds,
             scene,
             views,
             gt,
             resolution,
-            scale_mat,
             log: None,
             next_at: 0.0,
         }
@@ -196,7 +193,7 @@ impl PeriodicEval {
         let start = std::time::Instant::now();
         let metrics = view_metrics(model, config, &self.scene, &self.views);
         let chamfer_distance = self.gt.as_ref().and_then(|(gt, options)| {
-            let mesh = extract_surface(model, config, &self.scale_mat, self.resolution, true);
+            let mesh = extract_surface(model, config, &self.scene.scale_mat, self.resolution, true);
             if mesh.faces.is_empty() {
                 return None;
             }

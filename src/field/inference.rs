@@ -264,7 +264,7 @@ impl SdfInference {
             debug_assert_eq!(width, layer.d_in);
             if l == last && !want_feature {
                 // Only f: one column of the output layer.
-                let sdf = h
+                h = h
                     .chunks(layer.d_in)
                     .map(|row| {
                         row.iter()
@@ -274,16 +274,8 @@ impl SdfInference {
                             + layer.b[0]
                     })
                     .collect();
-                let gradient = if want_gradient {
-                    self.backward(points, &derivatives, &widths_before_skip, n, d_enc)
-                } else {
-                    Vec::new()
-                };
-                return SdfEvaluation {
-                    sdf,
-                    feature: Vec::new(),
-                    gradient,
-                };
+                width = 1;
+                break;
             }
             let mut u = vec![0f32; n * layer.d_out];
             matmul(&h, &layer.w, &mut u, n, layer.d_in, layer.d_out, false);

@@ -165,35 +165,26 @@ fn trace(
     // tracing skips no surface, so the first crossing lies there).
     if !unresolved.is_empty() {
         let steps = config.n_steps.max(2);
-        let samples: Vec<(usize, f64)> = unresolved
+        let intervals: Vec<(f64, f64)> = unresolved
             .iter()
-            .flat_map(|&i| {
-                let (a, b) = if front[i] < back[i] {
+            .map(|&i| {
+                if front[i] < back[i] {
                     (front[i], back[i])
                 } else {
                     chords[i].expect("inside")
-                };
-                (0..steps).map(move |s| (i, a + (b - a) * s as f64 / (steps - 1) as f64))
+                }
             })
             .collect();
-        let pts: Vec<DVec3> = samples
-            .iter()
-            .map(|&(i, t)| origins[i] + t * dirs[i])
-            .collect();
-        let values = sdf(&pts);
+        let ray = |r: usize| (origins[unresolved[r]], dirs[unresolved[r]]);
+        let (ts, fs) = sample_intervals(sdf, ray, &intervals, steps);
         let mut brackets: Vec<Bracket> = Vec::new();
         for (r, &i) in unresolved.iter().enumerate() {
-            let ts = &samples[r * steps..(r + 1) * steps];
-            let fs = &values[r * steps..(r + 1) * steps];
-            match (1..steps).find(|&s| fs[s - 1] > 0.0 && fs[s] <= 0.0) {
-                Some(s) => brackets.push((i, (ts[s - 1].1, fs[s - 1]), (ts[s].1, fs[s]))),
+            let at = |s: usize| (ts[r * steps + s], fs[r * steps + s]);
+            match (1..steps).find(|&s| at(s - 1).1 > 0.0 && at(s).1 <= 0.0) {
+                Some(s) => brackets.push((i, at(s - 1), at(s))),
                 None => {
-                    let (k, &f) = fs
-                        .iter()
-                        .enumerate()
-                        .min_by(|a, b| a.1.total_cmp(b.1))
-                        .expect("samples");
-                    result[i] = Trace::Miss { t: ts[k].1, sdf: f };
+                    let (_, t, f) = minimum_of(&ts, &fs, r, steps);
+                    result[i] = Trace::Miss { t, sdf: f };
                 }
             }
         }
@@ -203,6 +194,38 @@ fn trace(
         }
     }
     result
+}
+
+/// `count` even samples of each interval [a, b] along its ray `ray(r)` = (origin, direction):
+/// their t and f, `count` per interval, in one batch.
+fn sample_intervals(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    ray: impl Fn(usize) -> (DVec3, DVec3),
+    intervals: &[(f64, f64)],
+    count: usize,
+) -> (Vec<f64>, Vec<f64>) {
+    let ts: Vec<f64> = intervals
+        .iter()
+        .flat_map(|&(a, b)| (0..count).map(move |s| a + (b - a) * s as f64 / (count - 1) as f64))
+        .collect();
+    let points: Vec<DVec3> = ts
+        .iter()
+        .enumerate()
+        .map(|(k, &t)| {
+            let (o, d) = ray(k / count);
+            o + t * d
+        })
+        .collect();
+    let values = sdf(&points);
+    (ts, values)
+}
+
+/// The sample of minimal f among interval r's `count` samples: (its index in the interval, t, f).
+fn minimum_of(ts: &[f64], fs: &[f64], r: usize, count: usize) -> (usize, f64, f64) {
+    let k = (r * count..(r + 1) * count)
+        .min_by(|&a, &b| fs[a].total_cmp(&fs[b]))
+        .expect("count >= 2");
+    (k - r * count, ts[k], fs[k])
 }
 
 /// The point of minimal f on each ray's interval [a, b] as (t, f), searched at the resolution
@@ -218,32 +241,12 @@ pub fn minimal_sdf_points(
 ) -> Vec<(f64, f64)> {
     const FINE: usize = 9;
     let coarse = (n / 4).max(2);
-    let sample = |ranges: &[(f64, f64)], count: usize| -> (Vec<f64>, Vec<f64>) {
-        let ts: Vec<f64> = ranges
-            .iter()
-            .flat_map(|&(a, b)| {
-                (0..count).map(move |s| a + (b - a) * s as f64 / (count - 1) as f64)
-            })
-            .collect();
-        let points: Vec<DVec3> = ts
-            .iter()
-            .enumerate()
-            .map(|(k, &t)| origins[k / count] + t * dirs[k / count])
-            .collect();
-        let values = sdf(&points);
-        (ts, values)
-    };
-    let best = |ts: &[f64], fs: &[f64], r: usize, count: usize| -> (usize, f64, f64) {
-        let k = (r * count..(r + 1) * count)
-            .min_by(|&a, &b| fs[a].total_cmp(&fs[b]))
-            .expect("count >= 2");
-        (k - r * count, ts[k], fs[k])
-    };
-    let (ts, fs) = sample(intervals, coarse);
+    let ray = |r: usize| (origins[r], dirs[r]);
+    let (ts, fs) = sample_intervals(sdf, ray, intervals, coarse);
     let mut result: Vec<(f64, f64)> = Vec::with_capacity(intervals.len());
     let mut around: Vec<(f64, f64)> = Vec::with_capacity(intervals.len());
     for (r, &(a, b)) in intervals.iter().enumerate() {
-        let (j, t, f) = best(&ts, &fs, r, coarse);
+        let (j, t, f) = minimum_of(&ts, &fs, r, coarse);
         let h = (b - a) / (coarse - 1) as f64;
         result.push((t, f));
         around.push((
@@ -251,9 +254,9 @@ pub fn minimal_sdf_points(
             a + h * ((j + 1).min(coarse - 1)) as f64,
         ));
     }
-    let (ts, fs) = sample(&around, FINE);
+    let (ts, fs) = sample_intervals(sdf, ray, &around, FINE);
     for (r, best_so_far) in result.iter_mut().enumerate() {
-        let (_, t, f) = best(&ts, &fs, r, FINE);
+        let (_, t, f) = minimum_of(&ts, &fs, r, FINE);
         if f < best_so_far.1 {
             *best_so_far = (t, f);
         }

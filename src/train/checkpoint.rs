@@ -17,7 +17,7 @@ use crate::error::{Error, Result};
 use crate::field::model::IdrModel;
 
 /// Where training stands.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct TrainState {
     /// Steps done.
     pub step: usize,

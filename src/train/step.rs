@@ -39,6 +39,8 @@ pub struct StepLoss {
     pub terms: Vec<(&'static str, Tensor<1>)>,
     /// Rays in S (hit by the network and inside the GT mask).
     pub surface_rays: usize,
+    /// Wall-clock seconds of the gradient-free tracing (step 1).
+    pub trace_seconds: f64,
 }
 
 /// An N × cols tensor from f32 values.
@@ -66,6 +68,7 @@ pub fn step_loss(
     device: &Device,
 ) -> StepLoss {
     let n = batch.origins.len();
+    let trace_start = std::time::Instant::now();
     let inference = SdfInference::from_network(&model.sdf);
     let sdf = |p: &[DVec3]| inference.sdf(p);
     let points = ray_points(
@@ -75,6 +78,7 @@ pub fn step_loss(
         &batch.mask,
         &config.ray_tracer,
     );
+    let trace_seconds = trace_start.elapsed().as_secs_f64();
     let (surface, rest): (Vec<usize>, Vec<usize>) =
         (0..n).partition(|&i| points[i].hit && batch.mask[i]);
     let point = |i: usize| batch.origins[i] + points[i].t * batch.dirs[i];
@@ -184,5 +188,6 @@ pub fn step_loss(
         total,
         terms,
         surface_rays: m,
+        trace_seconds,
     }
 }

@@ -11,7 +11,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::module::{Module, ModuleVisitor, ParamId};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsParams};
 use burn::tensor::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
@@ -133,41 +133,32 @@ pub fn train(
         return Err(Error::data(&scene.root, "the scene has no views"));
     }
     prepare_run_dir(run, start)?;
-    let (config, mut model, mut optimizer, state) = if start == RunStart::Resume {
-        let config = super::run::read_run_config(run)?;
-        let optimizer: ModuleOptimizer = AdamConfig::new().init();
-        match latest_checkpoint(run)? {
-            Some(dir) => (
-                config.clone(),
-                load_model(&dir, &config, device)?,
-                load_optimizer(&dir, optimizer)?,
-                load_state(&dir)?,
-            ),
-            None => (
-                config.clone(),
-                IdrModel::new(&config, device),
-                optimizer,
-                TrainState {
-                    step: 0,
-                    seconds: 0.0,
-                },
-            ),
-        }
+    // On resume, the newest checkpoint of RUN (loaded with `config`, the run's own config as the
+    // caller read it, possibly with a longer schedule).
+    let checkpoint = if start == RunStart::Resume {
+        latest_checkpoint(run)?
     } else {
-        let path = run.join("config.toml");
-        std::fs::write(&path, config.to_toml()).map_err(|e| Error::io(&path, e))?;
-        RunInfo::new(scene, load).write(run)?;
-        (
-            config.clone(),
+        None
+    };
+    let (mut model, mut optimizer, state) = match checkpoint {
+        Some(dir) => (
+            load_model(&dir, config, device)?,
+            load_optimizer(&dir, AdamConfig::new().init())?,
+            load_state(&dir)?,
+        ),
+        None => (
             IdrModel::new(config, device),
             AdamConfig::new().init(),
-            TrainState {
-                step: 0,
-                seconds: 0.0,
-            },
-        )
+            TrainState::default(),
+        ),
     };
-    let switches = loss_switches(&config, scene);
+    // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
+    let path = run.join("config.toml");
+    std::fs::write(&path, config.to_toml()).map_err(|e| Error::io(&path, e))?;
+    if start != RunStart::Resume {
+        RunInfo::new(scene, load).write(run)?;
+    }
+    let switches = loss_switches(config, scene);
     let t = &config.train;
     let mut log = CsvLog::open(
         &run.join("log.csv"),
@@ -224,78 +215,62 @@ pub fn train(
         let mut rng = StdRng::seed_from_u64(step_seed(t.seed, step));
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
         let batch = sample_batch(view, t.pixels_per_step, &mut rng);
-        let loss = step_loss(&model, &batch, &config, switches, alpha, &mut rng, device);
+        let loss = step_loss(&model, &batch, config, switches, alpha, &mut rng, device);
+        let total = loss.total.clone().into_scalar::<f64>();
         let values: Vec<(&str, f64)> = loss
             .terms
             .iter()
             .map(|(name, v)| (*name, v.clone().into_scalar::<f64>()))
             .collect();
-        let mut problem = values
-            .iter()
-            .find(|(_, v)| !v.is_finite())
-            .map(|(name, v)| format!("{name} loss is {v}"));
-        let mut grads = None;
-        if problem.is_none() && !values.is_empty() {
-            let g = GradientsParams::from_grads(loss.total.backward(), &model);
-            let mut check = NonFiniteGradient {
-                grads: &g,
-                found: None,
+        // A problem found, and what was done about it.
+        let problem: Option<(String, &str)> =
+            if let Some((name, v)) = values.iter().find(|(_, v)| !v.is_finite()) {
+                Some((
+                    format!("{name} loss is {v}"),
+                    "step skipped, parameters kept from the last good step",
+                ))
+            } else if values.is_empty() {
+                None
+            } else {
+                let grads = GradientsParams::from_grads(loss.total.clone().backward(), &model);
+                let mut check = NonFiniteGradient {
+                    grads: &grads,
+                    found: None,
+                };
+                model.visit(&mut check);
+                if let Some(p) = check.found {
+                    Some((
+                        format!("the gradient of {p} has a NaN or Inf"),
+                        "step skipped, parameters kept from the last good step",
+                    ))
+                } else {
+                    // The update itself can overflow (a stiff or exploding run): keep the state
+                    // before it, and go back to it if any weight is no longer finite.
+                    let previous = (model.clone(), optimizer.clone());
+                    model = optimizer.step(lr, model, grads);
+                    model.non_finite_weight().map(|p| {
+                        (model, optimizer) = previous;
+                        (
+                            format!("the update made {p} NaN or Inf"),
+                            "the last good state is restored",
+                        )
+                    })
+                }
             };
-            model.visit(&mut check);
-            problem = check
-                .found
-                .map(|p| format!("the gradient of {p} has a NaN or Inf"));
-            grads = Some(g);
-        }
-        if let Some(problem) = problem {
+        if let Some((problem, remedy)) = problem {
             bad_steps += 1;
             bad_in_a_row += 1;
-            bar.suspend(|| {
-                eprintln!(
-                    "step {step}: {problem}; step skipped, parameters kept from the last good step"
-                )
-            });
+            bar.suspend(|| eprintln!("step {step}: {problem}; {remedy}"));
             if bad_in_a_row >= t.max_bad_steps {
                 bar.finish_and_clear();
                 return Err(stopped(step, bad_in_a_row, &problem, run));
             }
             continue;
         }
-        if let Some(grads) = grads {
-            // The update itself can overflow (a stiff or exploding run): keep the state before
-            // it, and go back to it if any parameter is no longer finite.
-            let (previous_model, previous_optimizer) = (model.clone(), optimizer.clone());
-            model = optimizer.step(lr, model, grads);
-            if let Some(p) = model.non_finite_weight() {
-                model = previous_model;
-                optimizer = previous_optimizer;
-                bad_steps += 1;
-                bad_in_a_row += 1;
-                let problem = format!("the update made {p} NaN or Inf");
-                bar.suspend(|| {
-                    eprintln!("step {step}: {problem}; the last good state is restored")
-                });
-                if bad_in_a_row >= t.max_bad_steps {
-                    bar.finish_and_clear();
-                    return Err(stopped(step, bad_in_a_row, &problem, run));
-                }
-                continue;
-            }
-        }
         bad_in_a_row = 0;
         step += 1;
         bar.set_position(step as u64);
         let term = |name: &str| values.iter().find(|(n, _)| *n == name).map(|(_, v)| *v);
-        let total: f64 = values
-            .iter()
-            .map(|(name, v)| {
-                v * match *name {
-                    "rgb" => config.loss.rgb_weight,
-                    "mask" => config.loss.mask_weight,
-                    _ => config.loss.eikonal_weight,
-                }
-            })
-            .sum();
         bar.set_message(format!(
             "loss {total:.4} rgb {:.4} mask {:.4} eik {:.4} α {alpha}",
             term("rgb").unwrap_or(0.0),
@@ -327,10 +302,10 @@ pub fn train(
             last_checkpoint = Instant::now();
         }
         if let Some(e) = evaluator.as_mut() {
-            e.maybe_run(run, &model, &config, step, seconds(&session), false)?;
+            e.maybe_run(run, &model, config, step, seconds(&session), false)?;
         }
         if t.render_every > 0 && step % t.render_every == 0 && step < t.steps {
-            write_renders(run, scene, &model, &config, step)?;
+            write_renders(run, scene, &model, config, step)?;
         }
     };
     bar.finish_and_clear();
@@ -340,14 +315,14 @@ pub fn train(
     };
     let final_checkpoint = save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
     if let Some(e) = evaluator.as_mut() {
-        e.maybe_run(run, &model, &config, step, state.seconds, true)?;
+        e.maybe_run(run, &model, config, step, state.seconds, true)?;
         let rows = crate::eval::run_eval::read_eval_csv(&run.join("eval.csv"))?;
         let name = run
             .file_name()
             .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
         crate::plot::plot_eval_curves(&run.join("eval.png"), &[(name, rows)])?;
     }
-    write_renders(run, scene, &model, &config, step)?;
+    write_renders(run, scene, &model, config, step)?;
     Ok(TrainSummary {
         start_step,
         end_step: step,
