@@ -162,7 +162,7 @@ pub fn bench_step(
 ) -> String {
     use crate::field::model::IdrModel;
     use crate::train::sampling::{sample_batch, sample_view};
-    use crate::train::step::step_loss;
+    use crate::train::step::{step_loss, RayTensors};
     use crate::train::trainer::loss_switches;
     use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
     use rand::SeedableRng;
@@ -174,11 +174,12 @@ pub fn bench_step(
     for s in 0..=steps {
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
-        let batch = sample_batch(view, config.train.pixels_per_step, &mut rng);
+        let batch = sample_batch(view, &view.camera, config.train.pixels_per_step, &mut rng);
         let t1 = Instant::now();
         let loss = step_loss(
             &model,
             &batch,
+            RayTensors::constant(&batch, device),
             config,
             switches,
             config.loss.alpha,

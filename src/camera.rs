@@ -96,6 +96,31 @@ pub fn rotation_from_axis_angle(omega: DVec3) -> DMat3 {
     }
 }
 
+/// The rotation of the quaternion q = (1, ω/2)/‖(1, ω/2)‖ — the Cayley map of the Gibbs vector
+/// ω/2: the rotation by 2·atan(‖ω‖/2) about ω/‖ω‖, equal to exp([ω]×) to second order, smooth
+/// everywhere (no division by ‖ω‖). Camera refinement parametrises pose increments with it:
+/// for q = (w, x, y, z) with n² = w² + x² + y² + z²,
+///   R = (1/n²) [[w²+x²−y²−z², 2(xy−wz), 2(xz+wy)], [2(xy+wz), w²−x²+y²−z², 2(yz−wx)],
+///               [2(xz−wy), 2(yz+wx), w²−x²−y²+z²]].
+pub fn rotation_increment(omega: DVec3) -> DMat3 {
+    let [x, y, z] = (omega / 2.0).to_array();
+    let n2 = 1.0 + x * x + y * y + z * z;
+    // Rows of R; glam's from_cols takes columns, hence the transpose.
+    DMat3::from_cols_array(&[
+        1.0 + x * x - y * y - z * z,
+        2.0 * (x * y - z),
+        2.0 * (x * z + y),
+        2.0 * (x * y + z),
+        1.0 - x * x + y * y - z * z,
+        2.0 * (y * z - x),
+        2.0 * (x * z - y),
+        2.0 * (y * z + x),
+        1.0 - x * x - y * y + z * z,
+    ])
+    .transpose()
+        * (1.0 / n2)
+}
+
 /// The rotation nearest to `m` (its orthogonal polar factor), by the Newton iteration
 /// M ← ½ (M + M⁻ᵀ), which converges quadratically from a near-orthogonal start; `None` if `m` is
 /// not finite, singular or a reflection (det ≤ 0). Camera files store rotations in f32, whose

@@ -357,11 +357,6 @@ impl RunConfig {
         }
         positive("train.learning_rate", t.learning_rate)?;
         positive("train.camera_learning_rate", t.camera_learning_rate)?;
-        if t.train_cameras {
-            return Err(
-                "train.train_cameras = true: camera refinement is not implemented yet".into(),
-            );
-        }
         positive("train.lr_factor", t.lr_factor)?;
         positive("train.checkpoint_seconds", t.checkpoint_seconds)?;
         if t.log_every == 0 || t.checkpoint_every == 0 || t.checkpoints_kept == 0 {

@@ -35,7 +35,8 @@ use idr::raster::Light;
 use idr::render::{check_swap, render_view, surface_colours, write_rendered};
 use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
-use idr::train::run::{read_run_config, RunStart};
+use idr::train::cameras::{matching_poses, perturbed_poses};
+use idr::train::run::{read_run_config, CameraReference, RunStart};
 use idr::train::trainer::{loss_switches, train, TrainOptions};
 use idr::Error;
 
@@ -140,6 +141,10 @@ struct EvalArgs {
     /// For a run: grid resolution of the extraction.
     #[arg(long, default_value_t = 256)]
     resolution: usize,
+    /// For a run: the camera file (in the run's scene folder, or a path) to measure its poses
+    /// against (default: the reference of a run that refined its cameras).
+    #[arg(long)]
+    cameras_ref: Option<PathBuf>,
     /// Scene whose masks cull the predicted points (a point seen outside a dilated mask is dropped).
     #[arg(long)]
     data: Option<PathBuf>,
@@ -163,14 +168,37 @@ struct EvalArgs {
     overwrite: bool,
 }
 
+/// `ROT_DEG,TRANS` of --camera-noise.
+fn parse_camera_noise(text: &str) -> Result<(f64, f64), String> {
+    let parts: Vec<Option<f64>> = text.split(',').map(|p| p.trim().parse().ok()).collect();
+    match parts.as_slice() {
+        [Some(r), Some(t)] if *r >= 0.0 && *t >= 0.0 && r.is_finite() && t.is_finite() => {
+            Ok((*r, *t))
+        }
+        _ => Err(format!(
+            "expected ROT_DEG,TRANS (two numbers >= 0, e.g. 3,0.03), got `{text}`"
+        )),
+    }
+}
+
 #[derive(Args)]
 struct TrainArgs {
     /// Scene folder (IDR/DTU, NeuS or NeRF-synthetic layout).
     #[arg(long)]
     data: PathBuf,
-    /// Camera file, relative to the scene folder or absolute.
+    /// Camera file, relative to the scene folder or absolute. With camera refinement: the
+    /// reference the pose errors are measured against.
     #[arg(long)]
     cameras: Option<PathBuf>,
+    /// Refine the cameras (train.train_cameras = true) starting from this camera file's poses
+    /// and intrinsics, e.g. cameras_linear_init.npz.
+    #[arg(long)]
+    init_cameras: Option<PathBuf>,
+    /// Refine the cameras starting from the given ones perturbed: each rotated by ROT_DEG
+    /// degrees about a random axis and its centre moved by TRANS (normalised units, object
+    /// sphere radius 1) in a random direction, seeded by train.seed.
+    #[arg(long, value_name = "ROT_DEG,TRANS", value_parser = parse_camera_noise)]
+    camera_noise: Option<(f64, f64)>,
     /// Integer downscaling of images, masks and intrinsics.
     #[arg(long, default_value_t = 1)]
     downscale: u32,
@@ -518,7 +546,7 @@ fn remeshed_spectrum(
 fn train_command(args: TrainArgs) -> idr::Result<()> {
     let load = LoadOptions {
         format: None,
-        cameras: args.cameras.clone(),
+        cameras: args.init_cameras.clone().or(args.cameras.clone()),
         downscale: args.downscale,
         background: args.background,
     };
@@ -538,10 +566,61 @@ fn train_command(args: TrainArgs) -> idr::Result<()> {
         config.train.steps = steps;
         config.validate().map_err(Error::Invalid)?;
     }
-    let scene = load_scene(&args.data, &load)?;
+    if (args.init_cameras.is_some() || args.camera_noise.is_some()) && !config.train.train_cameras {
+        println!("note: --init-cameras/--camera-noise: camera refinement on (train.train_cameras = true)");
+        config.train.train_cameras = true;
+    }
+    let mut scene = load_scene(&args.data, &load)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
+    let (reference_poses, camera_reference) = if config.train.train_cameras {
+        let reference = match &args.init_cameras {
+            Some(_) => matching_poses(
+                &scene,
+                &load_scene(
+                    &args.data,
+                    &LoadOptions {
+                        cameras: args.cameras.clone(),
+                        ..load.clone()
+                    },
+                )?,
+            )?,
+            None => scene.views.iter().map(|v| v.camera.pose).collect(),
+        };
+        if let (Some((degrees, shift)), false) = (args.camera_noise, args.resume) {
+            let poses: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+            let noisy = perturbed_poses(&poses, degrees, shift, config.train.seed);
+            for (view, pose) in scene.views.iter_mut().zip(noisy) {
+                view.camera.pose = pose;
+            }
+        }
+        println!(
+            "camera refinement: initial poses from {}{}, pose errors against {}",
+            args.init_cameras
+                .as_ref()
+                .or(args.cameras.as_ref())
+                .map_or("the layout's camera file".into(), |p| p
+                    .display()
+                    .to_string()),
+            args.camera_noise.map_or(String::new(), |(r, t)| format!(
+                " perturbed by {r}° and {t}"
+            )),
+            args.cameras
+                .as_ref()
+                .map_or("the layout's camera file".into(), |p| p
+                    .display()
+                    .to_string()),
+        );
+        (
+            Some(reference),
+            Some(CameraReference {
+                cameras: args.cameras.clone(),
+            }),
+        )
+    } else {
+        (None, None)
+    };
     let switches = loss_switches(&config, &scene);
     if config.loss.mask && !switches.mask {
         eprintln!("note: the scene has no masks: the mask loss is off (rgb loss on the network's own hits)");
@@ -586,6 +665,8 @@ fn train_command(args: TrainArgs) -> idr::Result<()> {
         stop,
         progress_bar: !args.quiet,
         gt,
+        reference_poses,
+        camera_reference,
     };
     let device = training_device()?;
     let summary = train(&scene, &load, &config, &args.out, start, &options, &device)?;
@@ -727,7 +808,7 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
     let mesh = if is_run {
         let device = training_device()?;
         let run = load_run(input, &device)?;
-        let scene = run.info.load_scene(None)?;
+        let scene = run.scene(None)?;
         let views: Vec<usize> = match args.views.as_deref() {
             None => (0..scene.views.len()).step_by(8).collect(),
             Some(spec) => view_indices(spec, scene.views.len())?,
@@ -756,6 +837,9 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
         );
         json["step"] = run.state.step.into();
         json["views"] = serde_json::to_value(&metrics).expect("plain data");
+        if let Some(errors) = run_pose_errors(&run, &scene, args.cameras_ref.as_deref())? {
+            json["pose_errors"] = serde_json::to_value(&errors).expect("plain data");
+        }
         json["psnr"] = psnr.into();
         json["mask_iou"] = iou.into();
         args.gt.as_ref().map(|_| {
@@ -797,6 +881,52 @@ fn eval_command(args: EvalArgs) -> idr::Result<()> {
     Ok(())
 }
 
+/// The pose errors of `run`'s cameras (refined, or the fixed ones it used) against `reference`
+/// (a camera file of the run's scene) or the run's own reference; printed per view and overall.
+fn run_pose_errors(
+    run: &LoadedRun,
+    scene: &idr::data::Scene,
+    reference: Option<&std::path::Path>,
+) -> idr::Result<Option<idr::eval::pose::PoseErrors>> {
+    let reference_scene = match reference {
+        Some(file) => Some(load_scene(
+            &run.info.data,
+            &LoadOptions {
+                cameras: Some(file.to_path_buf()),
+                ..run.info.load_options()
+            },
+        )?),
+        None => run.info.load_reference_scene()?,
+    };
+    let Some(reference_scene) = reference_scene else {
+        return Ok(None);
+    };
+    let poses: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    let names: Vec<String> = scene.views.iter().map(|v| v.name.clone()).collect();
+    let reference_poses = matching_poses(scene, &reference_scene)?;
+    let Some(errors) = idr::eval::pose::pose_errors(&poses, &reference_poses, &names) else {
+        eprintln!("warning: no pose errors: the alignment needs 3 or more distinct camera centres");
+        return Ok(None);
+    };
+    for v in &errors.views {
+        println!(
+            "view {}: rotation error {:.3}°, centre error {:.4}",
+            v.view, v.rotation_deg, v.centre_error
+        );
+    }
+    println!(
+        "cameras ({}) against {}: {}",
+        if run.poses.is_some() {
+            "refined"
+        } else {
+            "fixed"
+        },
+        reference_scene.camera_file.display(),
+        errors.summary()
+    );
+    Ok(Some(errors))
+}
+
 /// The view indices of `--views`: `train` or `all` (every view of `count`), or a comma list of
 /// indices below `count`.
 fn view_indices(spec: &str, count: usize) -> idr::Result<Vec<usize>> {
@@ -826,7 +956,7 @@ fn render_frames(
             "--downscale and --frames must be >= 1".into(),
         ));
     }
-    let scene = run.info.load_scene(None)?;
+    let scene = run.scene(None)?;
     let count = scene.views.len();
     let indices = view_indices(&args.views, count)?;
     if args.path == Some(PathKind::Spline) && indices.len() < 2 {

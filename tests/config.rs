@@ -52,7 +52,10 @@ fn unknown_keys_and_impossible_values_are_refused() {
         ),
         ("[train]\nlearning_rate = -1.0\n", "train.learning_rate"),
         ("[train]\nsteps = 0\n", "train.steps"),
-        ("[train]\ntrain_cameras = true\n", "not implemented"),
+        (
+            "[train]\ncamera_learning_rate = 0.0\n",
+            "train.camera_learning_rate",
+        ),
         ("[train]\neval_resolution = 4\n", "train.eval_resolution"),
         (
             "[ray_tracer]\ngrazing_guard = 0.0\n",

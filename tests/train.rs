@@ -235,3 +235,50 @@ fn run_folder_rules_fresh_resume_overwrite() {
     assert!(err.to_string().contains("not a run folder"), "{err}");
     assert!(other.path().join("precious.txt").exists());
 }
+
+#[test]
+fn camera_refinement_halves_the_rotation_error() {
+    use idr::train::cameras::perturbed_poses;
+    use idr::train::trainer::{train, TrainOptions};
+    let steps: usize = std::env::var("CAM_STEPS").map_or(800, |s| s.parse().unwrap());
+    let lr: f64 = std::env::var("CAM_LR").map_or(3e-3, |s| s.parse().unwrap());
+    let views: usize = std::env::var("CAM_VIEWS").map_or(16, |s| s.parse().unwrap());
+    let mut scene = raycast_scene(
+        torus(),
+        &RaycastSettings {
+            views,
+            ..RaycastSettings::default()
+        },
+    );
+    let reference: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    let noisy = perturbed_poses(&reference, 3.0, 0.03, 7);
+    for (view, pose) in scene.views.iter_mut().zip(noisy) {
+        view.camera.pose = pose;
+    }
+    let mut config = small_config(steps);
+    config.train.train_cameras = true;
+    config.train.camera_learning_rate = lr;
+    config.train.eval_seconds = 5.0;
+    let run = tempfile::tempdir().unwrap();
+    let options = TrainOptions {
+        reference_poses: Some(reference),
+        ..TrainOptions::default()
+    };
+    let summary = train(
+        &scene,
+        &idr::data::LoadOptions::default(),
+        &config,
+        run.path(),
+        RunStart::Fresh,
+        &options,
+        &device(),
+    )
+    .unwrap();
+    let (start, end) = summary.pose_errors.expect("reference given");
+    eprintln!("start: {}\nend: {}", start.summary(), end.summary());
+    eprintln!(
+        "{}",
+        std::fs::read_to_string(run.path().join("eval.csv")).unwrap()
+    );
+    assert!(end.rotation_mean_deg < 0.5 * start.rotation_mean_deg);
+}

@@ -11,6 +11,8 @@ use glam::DVec3;
 
 use super::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use super::metrics::{mask_iou, masked_psnr};
+use super::pose::pose_errors;
+use crate::camera::Pose;
 use crate::config::RunConfig;
 use crate::data::Scene;
 use crate::error::{Error, Result};
@@ -19,7 +21,9 @@ use crate::field::model::IdrModel;
 use crate::mesh::extract::{extract_isosurface, ExtractOptions};
 use crate::mesh::TriMesh;
 use crate::render::render_view;
-use crate::train::checkpoint::{latest_checkpoint, load_model, load_state, TrainState};
+use crate::train::checkpoint::{
+    latest_checkpoint, load_model, load_refined_poses, load_state, TrainState,
+};
 use crate::train::run::{read_run_config, CsvLog, RunInfo};
 
 /// A run's newest checkpoint, ready to evaluate.
@@ -29,6 +33,32 @@ pub struct LoadedRun {
     pub model: IdrModel,
     pub state: TrainState,
     pub checkpoint: PathBuf,
+    /// The checkpoint's refined poses when the run trained its cameras.
+    pub poses: Option<Vec<Pose>>,
+}
+
+impl LoadedRun {
+    /// The run's scene (at `downscale` if given, else the run's), with the refined poses when
+    /// the run trained its cameras.
+    pub fn scene(&self, downscale: Option<u32>) -> Result<Scene> {
+        let mut scene = self.info.load_scene(downscale)?;
+        if let Some(poses) = &self.poses {
+            if poses.len() != scene.views.len() {
+                return Err(Error::data(
+                    &self.checkpoint,
+                    format!(
+                        "poses.json has {} views, the run's scene {}",
+                        poses.len(),
+                        scene.views.len()
+                    ),
+                ));
+            }
+            for (view, pose) in scene.views.iter_mut().zip(poses) {
+                view.camera.pose = *pose;
+            }
+        }
+        Ok(scene)
+    }
 }
 
 /// Loads RUN's config, run.json and newest checkpoint.
@@ -40,6 +70,7 @@ pub fn load_run(run: &Path, device: &Device) -> Result<LoadedRun> {
     Ok(LoadedRun {
         model: load_model(&checkpoint, &config, device)?,
         state: load_state(&checkpoint)?,
+        poses: load_refined_poses(&checkpoint)?,
         config,
         info,
         checkpoint,
@@ -140,6 +171,8 @@ pub struct PeriodicEval {
     /// Ground-truth points (world) and the Chamfer settings, when the data has them.
     pub gt: Option<(Vec<DVec3>, ChamferOptions)>,
     pub resolution: usize,
+    /// Reference poses (the training scene's views, in order) for the pose-error columns.
+    pub reference_poses: Option<Vec<Pose>>,
     log: Option<CsvLog>,
     next_at: f64,
 }
@@ -152,11 +185,15 @@ pub struct EvalRow {
     pub psnr: Option<f64>,
     pub mask_iou: Option<f64>,
     pub chamfer: Option<f64>,
+    /// Mean and median rotation error (degrees) and mean centre error of refined cameras.
+    pub rotation_mean_deg: Option<f64>,
+    pub rotation_median_deg: Option<f64>,
+    pub centre_mean: Option<f64>,
     /// How long this evaluation took.
     pub eval_seconds: f64,
 }
 
-pub const EVAL_HEADER: &str = "seconds,step,psnr,mask_iou,chamfer,eval_seconds";
+pub const EVAL_HEADER: &str = "seconds,step,psnr,mask_iou,chamfer,rotation_mean_deg,rotation_median_deg,centre_mean,eval_seconds";
 
 impl PeriodicEval {
     pub fn new(
@@ -165,6 +202,7 @@ impl PeriodicEval {
         views: Vec<usize>,
         gt: Option<(Vec<DVec3>, ChamferOptions)>,
         resolution: usize,
+        reference_poses: Option<Vec<Pose>>,
     ) -> Self {
         PeriodicEval {
             every_seconds,
@@ -172,17 +210,22 @@ impl PeriodicEval {
             views,
             gt,
             resolution,
+            reference_poses,
             log: None,
             next_at: 0.0,
         }
     }
 
-    /// Evaluates when due (`seconds` of training so far); appends to RUN/eval.csv.
+    /// Evaluates when due (`seconds` of training so far); appends to RUN/eval.csv. `poses`: the
+    /// refined poses of all views when cameras are trained (renders use them; with reference
+    /// poses they give the pose-error columns).
+    #[allow(clippy::too_many_arguments)]
     pub fn maybe_run(
         &mut self,
         run: &Path,
         model: &IdrModel,
         config: &RunConfig,
+        poses: Option<&[Pose]>,
         step: usize,
         seconds: f64,
         force: bool,
@@ -191,6 +234,15 @@ impl PeriodicEval {
             return Ok(None);
         }
         let start = std::time::Instant::now();
+        if let Some(poses) = poses {
+            for (view, pose) in self.scene.views.iter_mut().zip(poses) {
+                view.camera.pose = *pose;
+            }
+        }
+        let names: Vec<String> = self.scene.views.iter().map(|v| v.name.clone()).collect();
+        let errors = poses
+            .zip(self.reference_poses.as_deref())
+            .and_then(|(p, r)| pose_errors(p, r, &names));
         let metrics = view_metrics(model, config, &self.scene, &self.views);
         let chamfer_distance = self.gt.as_ref().and_then(|(gt, options)| {
             let mesh = extract_surface(model, config, &self.scene.scale_mat, self.resolution, true);
@@ -207,6 +259,9 @@ impl PeriodicEval {
             psnr: mean_of(metrics.iter().map(|m| m.psnr)),
             mask_iou: mean_of(metrics.iter().map(|m| m.mask_iou)),
             chamfer: chamfer_distance,
+            rotation_mean_deg: errors.as_ref().map(|e| e.rotation_mean_deg),
+            rotation_median_deg: errors.as_ref().map(|e| e.rotation_median_deg),
+            centre_mean: errors.as_ref().map(|e| e.centre_mean),
             eval_seconds,
         };
         if self.log.is_none() {
@@ -219,6 +274,9 @@ impl PeriodicEval {
             opt(row.psnr),
             opt(row.mask_iou),
             opt(row.chamfer),
+            opt(row.rotation_mean_deg),
+            opt(row.rotation_median_deg),
+            opt(row.centre_mean),
             format!("{eval_seconds:.3}"),
         ])?;
         // The next one waits until this one is at most a tenth of the time since it started.
@@ -242,7 +300,7 @@ pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>> {
         .map(|(k, line)| {
             let bad = || Error::data(path, format!("line {}: malformed row `{line}`", k + 2));
             let f: Vec<&str> = line.split(',').collect();
-            if f.len() != 6 {
+            if f.len() != 9 {
                 return Err(bad());
             }
             let opt = |s: &str| -> Result<Option<f64>> {
@@ -258,7 +316,10 @@ pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>> {
                 psnr: opt(f[2])?,
                 mask_iou: opt(f[3])?,
                 chamfer: opt(f[4])?,
-                eval_seconds: f[5].parse().map_err(|_| bad())?,
+                rotation_mean_deg: opt(f[5])?,
+                rotation_median_deg: opt(f[6])?,
+                centre_mean: opt(f[7])?,
+                eval_seconds: f[8].parse().map_err(|_| bad())?,
             })
         })
         .collect()

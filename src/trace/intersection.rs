@@ -4,12 +4,17 @@
 //! with f₀ = f(x₀; θ) and the denominator detached, equals x₀ in value and has the derivative
 //! of the exact intersection, dt/dθ = −(∂f/∂θ)/(∇ₓf · v) (implicit function theorem). The
 //! denominator is kept away from 0 for grazing rays (∇f ⊥ v) by |∇f·v| ≥ `guard`, sign kept.
+//! When the ray itself depends on parameters (camera refinement: c and v tensors of the pose),
+//! f is evaluated at x₀ = c + t₀v built from them, and the same formula gives the derivative of
+//! the exact intersection with respect to the ray too:
+//!   dx̂ = (I − v ∇fᵀ/(∇f·v)) (dc + t₀ dv).
 
 use burn::tensor::Tensor;
 
-/// x̂ (N × 3) for rays with origins `c`, unit directions `v` (N × 3) and traced depths `t0`
-/// (N × 1), all constants, from f(x₀; θ) (`sdf`, N × 1, differentiable) and ∇ₓf(x₀) (`gradient`,
-/// N × 3, used as a constant) at x₀ = c + t₀v — IDR's `SampleNetwork`.
+/// x̂ (N × 3) for rays with origins `c`, unit directions `v` (N × 3, constants or tensors of the
+/// pose) and traced depths `t0` (N × 1, constant), from f(x₀; θ) (`sdf`, N × 1, differentiable,
+/// evaluated at x₀ = c + t₀v) and ∇ₓf(x₀) (`gradient`, N × 3, used as a constant) — IDR's
+/// `SampleNetwork`.
 pub fn differentiable_points(
     sdf: Tensor<2>,
     gradient: Tensor<2>,

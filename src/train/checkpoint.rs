@@ -1,6 +1,8 @@
 //! Checkpoints: `RUN/checkpoints/step_NNNNNNN/` holding the networks (`model.bpk`, burn's
 //! burnpack record), the Adam state (`optimizer.bpk`) and the schedule position
-//! (`state.json`: step, elapsed seconds). A checkpoint is written into a temporary folder and
+//! (`state.json`: step, elapsed seconds); with camera refinement also the pose corrections
+//! (`cameras.bpk`), their Adam state (`camera_optimizer.bpk`) and the poses in plain JSON
+//! (`poses.json`: initial and refined, normalised space). A checkpoint is written into a temporary folder and
 //! renamed into place, so an interrupted save never leaves a half checkpoint; the oldest are
 //! removed beyond the number kept.
 
@@ -12,6 +14,8 @@ use burn::store::ModuleRecord;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
+use super::cameras::CameraRefinement;
+use crate::camera::Pose;
 use crate::config::RunConfig;
 use crate::error::{Error, Result};
 use crate::field::model::IdrModel;
@@ -29,6 +33,52 @@ const PREFIX: &str = "step_";
 const MODEL: &str = "model.bpk";
 const OPTIMIZER: &str = "optimizer.bpk";
 const STATE: &str = "state.json";
+const CAMERAS: &str = "cameras.bpk";
+const CAMERA_OPTIMIZER: &str = "camera_optimizer.bpk";
+const POSES: &str = "poses.json";
+
+/// A pose in poses.json: camera-to-world rotation (rows) and centre.
+#[derive(Clone, Copy, Debug, Serialize, Deserialize)]
+struct PoseRecord {
+    rotation: [[f64; 3]; 3],
+    centre: [f64; 3],
+}
+
+impl From<&Pose> for PoseRecord {
+    fn from(p: &Pose) -> Self {
+        let rows = p.rotation.transpose();
+        PoseRecord {
+            rotation: [
+                rows.x_axis.to_array(),
+                rows.y_axis.to_array(),
+                rows.z_axis.to_array(),
+            ],
+            centre: p.centre.to_array(),
+        }
+    }
+}
+
+impl From<&PoseRecord> for Pose {
+    fn from(p: &PoseRecord) -> Self {
+        Pose {
+            rotation: glam::DMat3::from_cols_array_2d(&p.rotation).transpose(),
+            centre: glam::DVec3::from_array(p.centre),
+        }
+    }
+}
+
+/// poses.json.
+#[derive(Debug, Serialize, Deserialize)]
+struct PosesFile {
+    initial: Vec<PoseRecord>,
+    refined: Vec<PoseRecord>,
+}
+
+/// The refined cameras of a run and their optimiser.
+pub struct CameraCheckpoint<'a> {
+    pub refinement: &'a CameraRefinement,
+    pub optimizer: &'a ModuleOptimizer,
+}
 
 /// RUN/checkpoints.
 pub fn checkpoints_dir(run: &Path) -> PathBuf {
@@ -44,6 +94,7 @@ pub fn save_checkpoint(
     run: &Path,
     model: &IdrModel,
     optimizer: &ModuleOptimizer,
+    cameras: Option<CameraCheckpoint>,
     state: &TrainState,
     keep: usize,
 ) -> Result<PathBuf> {
@@ -64,6 +115,31 @@ pub fn save_checkpoint(
     optimizer
         .save(&optim_path)
         .map_err(|e| record_error(&optim_path, e))?;
+    if let Some(cameras) = cameras {
+        let path = tmp.join(CAMERAS);
+        cameras
+            .refinement
+            .clone()
+            .save_file(&path)
+            .map_err(|e| record_error(&path, e))?;
+        let path = tmp.join(CAMERA_OPTIMIZER);
+        cameras
+            .optimizer
+            .save(&path)
+            .map_err(|e| record_error(&path, e))?;
+        let poses = PosesFile {
+            initial: cameras
+                .refinement
+                .initial()
+                .iter()
+                .map(Into::into)
+                .collect(),
+            refined: cameras.refinement.poses().iter().map(Into::into).collect(),
+        };
+        let path = tmp.join(POSES);
+        let json = serde_json::to_string_pretty(&poses).expect("poses serialise");
+        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))?;
+    }
     let state_path = tmp.join(STATE);
     let json = serde_json::to_string_pretty(state).expect("state serialises");
     std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
@@ -129,6 +205,51 @@ pub fn load_state(dir: &Path) -> Result<TrainState> {
 
 /// The optimiser state of a checkpoint folder, loaded into `optimizer`.
 pub fn load_optimizer(dir: &Path, optimizer: ModuleOptimizer) -> Result<ModuleOptimizer> {
-    let path = dir.join(OPTIMIZER);
-    optimizer.load(&path).map_err(|e| record_error(&path, e))
+    load_optimizer_file(&dir.join(OPTIMIZER), optimizer)
+}
+
+fn load_optimizer_file(path: &Path, optimizer: ModuleOptimizer) -> Result<ModuleOptimizer> {
+    optimizer.load(path).map_err(|e| record_error(path, e))
+}
+
+fn read_poses(dir: &Path) -> Result<Option<PosesFile>> {
+    let path = dir.join(POSES);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let poses: PosesFile = serde_json::from_str(&text).map_err(|e| record_error(&path, e))?;
+    if poses.initial.len() != poses.refined.len() {
+        return Err(record_error(
+            &path,
+            "`initial` and `refined` list different numbers of views",
+        ));
+    }
+    Ok(Some(poses))
+}
+
+/// The refined poses of a checkpoint (`None` for a run with fixed cameras).
+pub fn load_refined_poses(dir: &Path) -> Result<Option<Vec<Pose>>> {
+    Ok(read_poses(dir)?.map(|p| p.refined.iter().map(Into::into).collect()))
+}
+
+/// The camera refinement of a checkpoint and its optimiser (`None` for fixed cameras).
+pub fn load_cameras(
+    dir: &Path,
+    device: &Device,
+) -> Result<Option<(CameraRefinement, ModuleOptimizer)>> {
+    let Some(poses) = read_poses(dir)? else {
+        return Ok(None);
+    };
+    let initial = poses.initial.iter().map(Into::into).collect();
+    let path = dir.join(CAMERAS);
+    let record = ModuleRecord::load(&path).map_err(|e| record_error(&path, e))?;
+    let refinement = CameraRefinement::new(initial, device)
+        .try_load_record(record)
+        .map_err(|e| record_error(&path, e))?;
+    let optimizer = load_optimizer_file(
+        &dir.join(CAMERA_OPTIMIZER),
+        burn::optim::AdamConfig::new().init(),
+    )?;
+    Ok(Some((refinement, optimizer)))
 }

@@ -33,6 +33,16 @@ pub struct RunInfo {
     pub background: String,
     /// Normalised → world, column-major (IDR's scale_mat).
     pub scale_mat: [f64; 16],
+    /// With camera refinement: the camera file the pose errors are measured against.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera_reference: Option<CameraReference>,
+}
+
+/// The reference cameras of a run that refines its cameras.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CameraReference {
+    /// The camera file (`None`: the layout's default).
+    pub cameras: Option<PathBuf>,
 }
 
 /// Files and folders a run writes (what `--overwrite` removes).
@@ -58,7 +68,20 @@ impl RunInfo {
                 Background::White => "white".into(),
             },
             scale_mat: scene.scale_mat.to_cols_array(),
+            camera_reference: None,
         }
+    }
+
+    /// The run's scene read with its reference cameras instead (None without a reference).
+    pub fn load_reference_scene(&self) -> Result<Option<Scene>> {
+        let Some(reference) = &self.camera_reference else {
+            return Ok(None);
+        };
+        let options = LoadOptions {
+            cameras: reference.cameras.clone(),
+            ..self.load_options()
+        };
+        load_scene(&self.data, &options).map(Some)
     }
 
     /// The options to read the scene as the run did.

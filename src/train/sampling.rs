@@ -40,11 +40,12 @@ pub fn pixel_rays(camera: &Camera, width: u32, pixels: &[usize]) -> (Vec<DVec3>,
     (vec![camera.pose.centre; pixels.len()], dirs)
 }
 
-/// A batch of `n` pixels of `view`.
-pub fn sample_batch(view: &View, n: usize, rng: &mut StdRng) -> PixelBatch {
+/// A batch of `n` pixels of `view`, their rays from `camera` (the view's camera, or its refined
+/// pose when cameras are trained).
+pub fn sample_batch(view: &View, camera: &Camera, n: usize, rng: &mut StdRng) -> PixelBatch {
     let image = &view.image;
     let pixels = sample_pixel_indices(image.data.len(), n, rng);
-    let (origins, dirs) = pixel_rays(&view.camera, image.width, &pixels);
+    let (origins, dirs) = pixel_rays(camera, image.width, &pixels);
     PixelBatch {
         origins,
         dirs,

@@ -10,7 +10,7 @@
 //! (which equals the traced point in value) instead of a detached copy, so it also carries the
 //! (second-order small) gradient through x̂(θ).
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Element, Int, Tensor, TensorData};
 use glam::DVec3;
 use rand::rngs::StdRng;
 use rand::Rng;
@@ -21,7 +21,7 @@ use crate::config::RunConfig;
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::trace::intersection::differentiable_points;
-use crate::trace::ray_points::ray_points;
+use crate::trace::ray_points::{ray_points, RayPoint};
 
 /// Which loss terms this run uses (the config's switches, with the mask loss off for scenes
 /// without masks).
@@ -43,31 +43,56 @@ pub struct StepLoss {
     pub trace_seconds: f64,
 }
 
-/// An N × cols tensor from f32 values.
-pub fn tensor_from(values: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
+/// An N × cols tensor from f32 or f64 values (stored in the device's float type).
+pub fn tensor_from<E: Element>(values: Vec<E>, cols: usize, device: &Device) -> Tensor<2> {
     let n = values.len() / cols.max(1);
     Tensor::<2>::from_data(TensorData::new(values, [n, cols]), device)
 }
 
-/// Points as f32 rows.
-pub fn point_values(points: &[DVec3]) -> Vec<f32> {
-    points
-        .iter()
-        .flat_map(|p| [p.x as f32, p.y as f32, p.z as f32])
-        .collect()
+/// Points as rows (f64: an f64 device keeps them exact; f32 devices round once).
+pub fn point_values(points: &[DVec3]) -> Vec<f64> {
+    points.iter().flat_map(|p| p.to_array()).collect()
 }
 
-/// The forward pass and loss of one step on `batch`.
+/// The rays of a batch as tensors (N × 3 each): constants, or functions of the pose
+/// corrections when cameras are refined ([`super::cameras`]).
+pub struct RayTensors {
+    pub origins: Tensor<2>,
+    pub dirs: Tensor<2>,
+}
+
+impl RayTensors {
+    /// The batch's rays as constants.
+    pub fn constant(batch: &PixelBatch, device: &Device) -> Self {
+        RayTensors {
+            origins: tensor_from(point_values(&batch.origins), 3, device),
+            dirs: tensor_from(point_values(&batch.dirs), 3, device),
+        }
+    }
+}
+
+/// Rows `rows` of `t`.
+fn rows_of(t: &Tensor<2>, rows: &[usize], device: &Device) -> Tensor<2> {
+    let index: Vec<i64> = rows.iter().map(|&i| i as i64).collect();
+    let n = index.len();
+    t.clone().select(
+        0,
+        Tensor::<1, Int>::from_data(TensorData::new(index, [n]), device),
+    )
+}
+
+/// The forward pass and loss of one step on `batch` (its rays as `rays`).
+#[allow(clippy::too_many_arguments)]
 pub fn step_loss(
     model: &IdrModel,
     batch: &PixelBatch,
+    rays: RayTensors,
     config: &RunConfig,
     switches: LossSwitches,
     alpha: f64,
     rng: &mut StdRng,
     device: &Device,
 ) -> StepLoss {
-    let n = batch.origins.len();
     let trace_start = std::time::Instant::now();
     let inference = SdfInference::from_network(&model.sdf);
     let sdf = |p: &[DVec3]| inference.sdf(p);
@@ -79,6 +104,29 @@ pub fn step_loss(
         &config.ray_tracer,
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
+    let mut loss = loss_at_points(
+        model, &inference, batch, rays, &points, config, switches, alpha, rng, device,
+    );
+    loss.trace_seconds = trace_seconds;
+    loss
+}
+
+/// Steps 2–5 of the module doc for traced `points` (one per ray of `batch`); `inference` is the
+/// f32 copy of `model.sdf` that gives ∇ₓf at the traced surface points.
+#[allow(clippy::too_many_arguments)]
+pub fn loss_at_points(
+    model: &IdrModel,
+    inference: &SdfInference,
+    batch: &PixelBatch,
+    rays: RayTensors,
+    points: &[RayPoint],
+    config: &RunConfig,
+    switches: LossSwitches,
+    alpha: f64,
+    rng: &mut StdRng,
+    device: &Device,
+) -> StepLoss {
+    let n = batch.origins.len();
     let (surface, rest): (Vec<usize>, Vec<usize>) =
         (0..n).partition(|&i| points[i].hit && batch.mask[i]);
     let point = |i: usize| batch.origins[i] + points[i].t * batch.dirs[i];
@@ -86,27 +134,40 @@ pub fn step_loss(
     let x_rest: Vec<DVec3> = rest.iter().map(|&i| point(i)).collect();
     let (m, k) = (surface.len(), rest.len());
     let mut terms = Vec::new();
-    let gather = |idx: &[usize], f: &dyn Fn(usize) -> [f32; 3]| -> Vec<f32> {
-        idx.iter().flat_map(|&i| f(i)).collect()
+    let depths = |idx: &[usize]| {
+        tensor_from(
+            idx.iter().map(|&i| points[i].t).collect::<Vec<f64>>(),
+            1,
+            device,
+        )
     };
-    let dir_of = |i: usize| batch.dirs[i].as_vec3().to_array();
+    // c, v and x = c + t v (t detached, as IDR's traced points) at S and at the other rays.
+    let (c_surface, v_surface) = (
+        rows_of(&rays.origins, &surface, device),
+        rows_of(&rays.dirs, &surface, device),
+    );
+    let t_surface = depths(&surface);
+    let along = |c: Tensor<2>, v: Tensor<2>, t: Tensor<2>| c.add(v.mul(t));
 
     // f(x; θ) at S and at the mask-loss points, in one pass.
     let use_mask = switches.mask && k > 0;
-    let mut sdf_points = x_surface.clone();
-    if use_mask {
-        sdf_points.extend(&x_rest);
+    let mut sdf_points = Vec::new();
+    if m > 0 {
+        sdf_points.push(along(
+            c_surface.clone(),
+            v_surface.clone(),
+            t_surface.clone(),
+        ));
     }
-    let sdf_all = if sdf_points.is_empty() {
-        None
-    } else {
-        Some(
-            model
-                .sdf
-                .forward(tensor_from(point_values(&sdf_points), 3, device))
-                .sdf,
-        )
-    };
+    if use_mask {
+        sdf_points.push(along(
+            rows_of(&rays.origins, &rest, device),
+            rows_of(&rays.dirs, &rest, device),
+            depths(&rest),
+        ));
+    }
+    let sdf_all =
+        (!sdf_points.is_empty()).then(|| model.sdf.forward(Tensor::cat(sdf_points, 0)).sdf);
     if use_mask {
         let f_rest = sdf_all.clone().expect("points").narrow(0, m, k);
         let gt: Vec<f32> = rest
@@ -122,23 +183,12 @@ pub fn step_loss(
     // x̂ on S, then ∇ₓf at [x̂, uniform samples, other rays' points].
     let x_hat = (m > 0).then(|| {
         let grad0 = inference.evaluate(&x_surface, false, true).gradient;
-        let c = tensor_from(
-            gather(&surface, &|i| batch.origins[i].as_vec3().to_array()),
-            3,
-            device,
-        );
-        let v = tensor_from(gather(&surface, &dir_of), 3, device);
-        let t0 = tensor_from(
-            surface.iter().map(|&i| points[i].t as f32).collect(),
-            1,
-            device,
-        );
         differentiable_points(
             sdf_all.clone().expect("points").narrow(0, 0, m),
             tensor_from(grad0.into_iter().flatten().collect(), 3, device),
-            c,
-            v,
-            t0,
+            c_surface,
+            v_surface.clone(),
+            t_surface,
             config.ray_tracer.grazing_guard,
         )
     });
@@ -168,9 +218,10 @@ pub fn step_loss(
         if let (Some(x_hat), true) = (x_hat, switches.rgb) {
             let normals = gradient.narrow(0, 0, m);
             let feature = out.feature.narrow(0, 0, m);
-            let view = tensor_from(gather(&surface, &dir_of), 3, device).neg();
+            let view = v_surface.neg();
             let rgb = model.appearance.forward(x_hat, normals, feature, view);
-            let gt = tensor_from(gather(&surface, &|i| batch.rgb[i]), 3, device);
+            let gt: Vec<f32> = surface.iter().flat_map(|&i| batch.rgb[i]).collect();
+            let gt = tensor_from(gt, 3, device);
             terms.push(("rgb", rgb_loss(rgb, gt, n)));
         }
     }
@@ -188,6 +239,6 @@ pub fn step_loss(
         total,
         terms,
         surface_rays: m,
-        trace_seconds,
+        trace_seconds: 0.0,
     }
 }

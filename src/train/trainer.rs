@@ -1,6 +1,9 @@
 //! The training loop of IDR: per step one view, N random pixels, the loss of [`super::step`],
 //! backward, Adam with IDR's schedule (learning rate and mask-loss α by fraction of training);
-//! RUN/log.csv, checkpoints, renders of a chosen view; a NaN or Inf in any loss term or
+//! RUN/log.csv, checkpoints, renders of a chosen view; with `train.train_cameras` the poses of
+//! [`super::cameras`] are a second module with their own Adam (constant learning rate, as IDR),
+//! and with reference poses their errors are reported at the start, in RUN/eval.csv and at the
+//! end; a NaN or Inf in any loss term or
 //! parameter gradient skips the step (named in the message) and keeps the last good state, so
 //! it never reaches a checkpoint. `steps`, a time limit or a stop flag (Ctrl-C) end training
 //! cleanly with a final checkpoint, final renders and the log flushed.
@@ -11,23 +14,27 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::module::{Module, ModuleVisitor, ParamId};
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 
+use super::cameras::CameraRefinement;
 use super::checkpoint::{
-    latest_checkpoint, load_model, load_optimizer, load_state, save_checkpoint, TrainState,
+    latest_checkpoint, load_cameras, load_model, load_optimizer, load_state, save_checkpoint,
+    CameraCheckpoint, TrainState,
 };
-use super::run::{prepare_run_dir, CsvLog, RunInfo, RunStart};
+use super::run::{prepare_run_dir, CameraReference, CsvLog, RunInfo, RunStart};
 use super::sampling::{sample_batch, sample_view};
-use super::step::{step_loss, LossSwitches};
+use super::step::{step_loss, LossSwitches, RayTensors};
+use crate::camera::{Camera, Pose};
 use crate::config::RunConfig;
 use crate::data::image::{write_mask_png, write_rgb_png};
 use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
 use crate::eval::chamfer::ChamferOptions;
+use crate::eval::pose::{pose_errors, PoseErrors};
 use crate::eval::run_eval::{spread_views, PeriodicEval};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
@@ -45,6 +52,10 @@ pub struct TrainOptions {
     /// Ground-truth surface points (world coordinates) and Chamfer settings for the
     /// error-against-time record.
     pub gt: Option<(Vec<glam::DVec3>, ChamferOptions)>,
+    /// Reference poses of the scene's views (in order) for the pose-error report.
+    pub reference_poses: Option<Vec<Pose>>,
+    /// Where those came from (written to run.json for `idr eval`).
+    pub camera_reference: Option<CameraReference>,
 }
 
 /// Why training ended.
@@ -69,6 +80,29 @@ pub struct TrainSummary {
     pub final_checkpoint: PathBuf,
     /// The loss terms each step uses (mask off for scenes without masks).
     pub switches: LossSwitches,
+    /// Pose errors against the reference at the start and the end of this session.
+    pub pose_errors: Option<(PoseErrors, PoseErrors)>,
+}
+
+/// The refined cameras of a run and their Adam state.
+type Cameras = (CameraRefinement, ModuleOptimizer);
+
+/// View `view`'s camera: the scene's, with the refined pose when cameras are trained.
+fn camera_of(scene: &Scene, cameras: Option<&Cameras>, view: usize) -> Camera {
+    let mut camera = scene.views[view].camera;
+    if let Some((refinement, _)) = cameras {
+        camera.pose = refinement.pose(view);
+    }
+    camera
+}
+
+fn checkpoint_of(cameras: &Option<Cameras>) -> Option<CameraCheckpoint<'_>> {
+    cameras
+        .as_ref()
+        .map(|(refinement, optimizer)| CameraCheckpoint {
+            refinement,
+            optimizer,
+        })
 }
 
 /// Seed of step `step`'s pixel and Eikonal samples: training is reproducible and a resumed
@@ -140,23 +174,63 @@ pub fn train(
     } else {
         None
     };
-    let (mut model, mut optimizer, state) = match checkpoint {
+    let (mut model, mut optimizer, state, loaded_cameras) = match &checkpoint {
         Some(dir) => (
-            load_model(&dir, config, device)?,
-            load_optimizer(&dir, AdamConfig::new().init())?,
-            load_state(&dir)?,
+            load_model(dir, config, device)?,
+            load_optimizer(dir, AdamConfig::new().init())?,
+            load_state(dir)?,
+            load_cameras(dir, device)?,
         ),
         None => (
             IdrModel::new(config, device),
             AdamConfig::new().init(),
             TrainState::default(),
+            None,
         ),
     };
+    // Refinement starts from the scene's poses, or continues a checkpoint's.
+    let mut cameras: Option<Cameras> = match (config.train.train_cameras, loaded_cameras) {
+        (false, _) => None,
+        (true, Some(loaded)) if loaded.0.len() != scene.views.len() => {
+            return Err(Error::data(
+                checkpoint.as_deref().unwrap_or(run),
+                format!(
+                    "the checkpoint refines {} cameras, the scene has {} views",
+                    loaded.0.len(),
+                    scene.views.len()
+                ),
+            ));
+        }
+        (true, Some(loaded)) => Some(loaded),
+        (true, None) => Some((
+            CameraRefinement::new(scene.views.iter().map(|v| v.camera.pose).collect(), device),
+            AdamConfig::new().init(),
+        )),
+    };
+    let current_poses = |cameras: &Option<Cameras>| -> Vec<Pose> {
+        match cameras {
+            Some((refinement, _)) => refinement.poses(),
+            None => scene.views.iter().map(|v| v.camera.pose).collect(),
+        }
+    };
+    let names: Vec<String> = scene.views.iter().map(|v| v.name.clone()).collect();
+    let report = |cameras: &Option<Cameras>| {
+        options
+            .reference_poses
+            .as_ref()
+            .and_then(|r| pose_errors(&current_poses(cameras), r, &names))
+    };
+    let start_errors = report(&cameras);
+    if let Some(e) = &start_errors {
+        println!("camera poses at the start: {}", e.summary());
+    }
     // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
     let path = run.join("config.toml");
     std::fs::write(&path, config.to_toml()).map_err(|e| Error::io(&path, e))?;
     if start != RunStart::Resume {
-        RunInfo::new(scene, load).write(run)?;
+        let mut info = RunInfo::new(scene, load);
+        info.camera_reference = options.camera_reference.clone();
+        info.write(run)?;
     }
     let switches = loss_switches(config, scene);
     let t = &config.train;
@@ -188,6 +262,7 @@ pub fn train(
             views,
             options.gt.clone(),
             t.eval_resolution,
+            options.reference_poses.clone(),
         )
     });
     let session = Instant::now();
@@ -213,9 +288,17 @@ pub fn train(
         let alpha = config.alpha_at(progress);
         let lr = config.learning_rate_at(progress);
         let mut rng = StdRng::seed_from_u64(step_seed(t.seed, step));
-        let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
-        let batch = sample_batch(view, t.pixels_per_step, &mut rng);
-        let loss = step_loss(&model, &batch, config, switches, alpha, &mut rng, device);
+        let view_index = sample_view(scene.views.len(), &mut rng);
+        let view = &scene.views[view_index];
+        let camera = camera_of(scene, cameras.as_ref(), view_index);
+        let batch = sample_batch(view, &camera, t.pixels_per_step, &mut rng);
+        let rays = match &cameras {
+            Some((refinement, _)) => refinement.ray_tensors(view_index, &batch, device),
+            None => RayTensors::constant(&batch, device),
+        };
+        let loss = step_loss(
+            &model, &batch, rays, config, switches, alpha, &mut rng, device,
+        );
         let total = loss.total.clone().into_scalar::<f64>();
         let values: Vec<(&str, f64)> = loss
             .terms
@@ -232,12 +315,26 @@ pub fn train(
             } else if values.is_empty() {
                 None
             } else {
-                let grads = GradientsParams::from_grads(loss.total.clone().backward(), &model);
+                let mut all = loss.total.clone().backward();
+                let grads = GradientsParams::from_module(&mut all, &model);
+                let camera_grads = cameras
+                    .as_ref()
+                    .map(|(refinement, _)| GradientsParams::from_module(&mut all, refinement));
                 let mut check = NonFiniteGradient {
                     grads: &grads,
                     found: None,
                 };
                 model.visit(&mut check);
+                if let (Some(g), Some((refinement, _))) = (&camera_grads, &cameras) {
+                    let mut camera_check = NonFiniteGradient {
+                        grads: g,
+                        found: None,
+                    };
+                    refinement.visit(&mut camera_check);
+                    check.found = check
+                        .found
+                        .or(camera_check.found.map(|p| format!("cameras.{p}")));
+                }
                 if let Some(p) = check.found {
                     Some((
                         format!("the gradient of {p} has a NaN or Inf"),
@@ -246,10 +343,17 @@ pub fn train(
                 } else {
                     // The update itself can overflow (a stiff or exploding run): keep the state
                     // before it, and go back to it if any weight is no longer finite.
-                    let previous = (model.clone(), optimizer.clone());
+                    let previous = (model.clone(), optimizer.clone(), cameras.clone());
                     model = optimizer.step(lr, model, grads);
-                    model.non_finite_weight().map(|p| {
-                        (model, optimizer) = previous;
+                    if let (Some((refinement, camera_optimizer)), Some(g)) =
+                        (cameras.as_mut(), camera_grads)
+                    {
+                        *refinement =
+                            camera_optimizer.step(t.camera_learning_rate, refinement.clone(), g);
+                    }
+                    let bad_pose = cameras.as_ref().and_then(|(r, _)| r.non_finite_view());
+                    model.non_finite_weight().or(bad_pose).map(|p| {
+                        (model, optimizer, cameras) = previous;
                         (
                             format!("the update made {p} NaN or Inf"),
                             "the last good state is restored",
@@ -298,14 +402,30 @@ pub fn train(
         if step % t.checkpoint_every == 0
             || last_checkpoint.elapsed().as_secs_f64() >= t.checkpoint_seconds
         {
-            save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
+            save_checkpoint(
+                run,
+                &model,
+                &optimizer,
+                checkpoint_of(&cameras),
+                &state,
+                t.checkpoints_kept,
+            )?;
             last_checkpoint = Instant::now();
         }
         if let Some(e) = evaluator.as_mut() {
-            e.maybe_run(run, &model, config, step, seconds(&session), false)?;
+            let poses = cameras.as_ref().map(|(r, _)| r.poses());
+            e.maybe_run(
+                run,
+                &model,
+                config,
+                poses.as_deref(),
+                step,
+                seconds(&session),
+                false,
+            )?;
         }
         if t.render_every > 0 && step % t.render_every == 0 && step < t.steps {
-            write_renders(run, scene, &model, config, step)?;
+            write_renders(run, scene, cameras.as_ref(), &model, config, step)?;
         }
     };
     bar.finish_and_clear();
@@ -313,16 +433,36 @@ pub fn train(
         step,
         seconds: seconds(&session),
     };
-    let final_checkpoint = save_checkpoint(run, &model, &optimizer, &state, t.checkpoints_kept)?;
+    let final_checkpoint = save_checkpoint(
+        run,
+        &model,
+        &optimizer,
+        checkpoint_of(&cameras),
+        &state,
+        t.checkpoints_kept,
+    )?;
+    let end_errors = report(&cameras);
+    if let (Some(e), true) = (&end_errors, cameras.is_some()) {
+        println!("camera poses at the end: {}", e.summary());
+    }
     if let Some(e) = evaluator.as_mut() {
-        e.maybe_run(run, &model, config, step, state.seconds, true)?;
+        let poses = cameras.as_ref().map(|(r, _)| r.poses());
+        e.maybe_run(
+            run,
+            &model,
+            config,
+            poses.as_deref(),
+            step,
+            state.seconds,
+            true,
+        )?;
         let rows = crate::eval::run_eval::read_eval_csv(&run.join("eval.csv"))?;
         let name = run
             .file_name()
             .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
         crate::plot::plot_eval_curves(&run.join("eval.png"), &[(name, rows)])?;
     }
-    write_renders(run, scene, &model, config, step)?;
+    write_renders(run, scene, cameras.as_ref(), &model, config, step)?;
     Ok(TrainSummary {
         start_step,
         end_step: step,
@@ -331,22 +471,26 @@ pub fn train(
         bad_steps,
         final_checkpoint,
         switches,
+        pose_errors: start_errors.zip(end_errors),
     })
 }
 
-/// RUN/renders/step_NNNNNNN_{rgb,normal,mask}.png of the config's render view.
-pub fn write_renders(
+/// RUN/renders/step_NNNNNNN_{rgb,normal,mask}.png of the config's render view (at its refined
+/// pose when cameras are trained).
+fn write_renders(
     run: &Path,
     scene: &Scene,
+    cameras: Option<&Cameras>,
     model: &IdrModel,
     config: &RunConfig,
     step: usize,
 ) -> Result<()> {
     let dir = run.join("renders");
     std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-    let view = &scene.views[config.train.render_view.min(scene.views.len() - 1)];
+    let index = config.train.render_view.min(scene.views.len() - 1);
+    let view = &scene.views[index];
     let factor = config.train.render_downscale;
-    let camera = view.camera.downscaled(factor);
+    let camera = camera_of(scene, cameras, index).downscaled(factor);
     let (w, h) = (view.image.width / factor, view.image.height / factor);
     let rendered = render_view(
         &SdfInference::from_network(&model.sdf),
