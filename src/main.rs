@@ -199,6 +199,10 @@ struct TrainArgs {
     /// sphere radius 1) in a random direction, seeded by train.seed.
     #[arg(long, value_name = "ROT_DEG,TRANS", value_parser = parse_camera_noise)]
     camera_noise: Option<(f64, f64)>,
+    /// Adam learning rate of the poses (sets train.camera_learning_rate; IDR: 1e-4 over its
+    /// 2000 epochs, short runs need more).
+    #[arg(long)]
+    camera_lr: Option<f64>,
     /// Integer downscaling of images, masks and intrinsics.
     #[arg(long, default_value_t = 1)]
     downscale: u32,
@@ -564,8 +568,11 @@ fn train_command(args: TrainArgs) -> idr::Result<()> {
     };
     if let Some(steps) = args.steps {
         config.train.steps = steps;
-        config.validate().map_err(Error::Invalid)?;
     }
+    if let Some(lr) = args.camera_lr {
+        config.train.camera_learning_rate = lr;
+    }
+    config.validate().map_err(Error::Invalid)?;
     if (args.init_cameras.is_some() || args.camera_noise.is_some()) && !config.train.train_cameras {
         println!("note: --init-cameras/--camera-noise: camera refinement on (train.train_cameras = true)");
         config.train.train_cameras = true;

@@ -1,4 +1,5 @@
-//! The `idr` binary: help texts, `inspect` on the shared scenes, and a clean failure on bad input.
+//! The `idr` binary: help texts, `inspect` on the shared scenes, a clean failure on bad input,
+//! and camera refinement from the command line (train with --init-cameras, eval --cameras-ref).
 
 mod common;
 
@@ -84,4 +85,80 @@ fn inspect_fails_cleanly_on_bad_input() {
         "{err}"
     );
     assert!(!err.contains("panicked"));
+}
+
+/// A config with tiny networks, for runs of a few steps.
+const TINY_CONFIG: &str = "feature_size = 8\n[sdf]\nhidden = [32, 32]\nskip_in = []\nmultires = 2\n\
+[appearance]\nhidden = [32]\n[train]\npixels_per_step = 256\nrender_every = 0\neval_seconds = 0.0\n";
+
+#[test]
+fn train_refines_cameras_from_an_init_file_and_eval_reports_pose_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(&config, TINY_CONFIG).unwrap();
+    let run = dir.path().join("run");
+    let dtu = common::dtu();
+    let base = [
+        "train",
+        "--data",
+        dtu.to_str().unwrap(),
+        "--downscale",
+        "8",
+        "--config",
+        config.to_str().unwrap(),
+        "--steps",
+        "3",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ];
+    let with = |extra: &[&str]| -> Vec<String> {
+        base.iter().chain(extra).map(|s| s.to_string()).collect()
+    };
+    let args = with(&["--init-cameras", "cameras_linear_init.npz"]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (ok, out, err) = idr(&args);
+    assert!(ok, "{err}");
+    assert!(out.contains("camera refinement on"), "{out}");
+    // cameras_linear_init.npz against cameras.npz (measured: mean 1.79°, median 1.52°).
+    let start = out
+        .lines()
+        .find(|l| l.starts_with("camera poses at the start: rotation error mean 1.7"));
+    assert!(start.is_some(), "{out}");
+    assert!(out.contains("camera poses at the end"), "{out}");
+    let checkpoint = run.join("checkpoints/step_0000003");
+    for file in ["poses.json", "cameras.bpk", "camera_optimizer.bpk"] {
+        assert!(checkpoint.join(file).is_file(), "{file}");
+    }
+    let info = std::fs::read_to_string(run.join("run.json")).unwrap();
+    assert!(info.contains("camera_reference"), "{info}");
+    // The run's own reference, and another camera file: 3 steps at lr 1e-4 barely move the
+    // poses, so they are still within 0.05° of the linear initialisation.
+    let (ok, out, err) = idr(&["eval", run.to_str().unwrap(), "--views", "0"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("cameras (refined) against") && out.contains("cameras.npz"), "{out}");
+    let json = run.join("linear.json");
+    let (ok, out, err) = idr(&[
+        "eval",
+        run.to_str().unwrap(),
+        "--views",
+        "0",
+        "--cameras-ref",
+        "cameras_linear_init.npz",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("view 000000: rotation error"), "{out}");
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let mean = value["pose_errors"]["rotation_mean_deg"].as_f64().unwrap();
+    assert!(mean < 0.05, "{mean}");
+    // A malformed --camera-noise is refused before anything is written.
+    let other = dir.path().join("other");
+    let args = with(&["--camera-noise", "3deg", "--out", other.to_str().unwrap()]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let (ok, _, err) = idr(&args);
+    assert!(!ok && err.contains("ROT_DEG,TRANS"), "{err}");
+    assert!(!other.exists());
 }

@@ -1,5 +1,6 @@
 //! The trainer in f32 (as `idr train` runs): loss terms on hand-computed inputs, convergence on
-//! a ray-cast torus, the NaN/Inf guard, and the run-folder rules (fresh, resume, overwrite).
+//! a ray-cast torus, camera refinement from perturbed poses, the NaN/Inf guard, and the
+//! run-folder rules (fresh, resume, overwrite).
 
 mod common;
 
@@ -236,29 +237,32 @@ fn run_folder_rules_fresh_resume_overwrite() {
     assert!(other.path().join("precious.txt").exists());
 }
 
+/// Budget: 16 views of 128×96 (finer pixels than the convergence test: 1 px ≈ 0.5°), 800 steps
+/// of 512 pixels, camera learning rate 1e-2 (IDR's 1e-4 is for 2000 epochs). Measured: mean
+/// rotation error 2.99° → 1.13° (median 1.10°), centre error 0.029 → 0.035 (the centres absorb
+/// part of the rotation: a turn by δ and a sideways shift by d·δ look alike from distance d).
 #[test]
 fn camera_refinement_halves_the_rotation_error() {
     use idr::train::cameras::perturbed_poses;
     use idr::train::trainer::{train, TrainOptions};
-    let steps: usize = std::env::var("CAM_STEPS").map_or(800, |s| s.parse().unwrap());
-    let lr: f64 = std::env::var("CAM_LR").map_or(3e-3, |s| s.parse().unwrap());
-    let views: usize = std::env::var("CAM_VIEWS").map_or(16, |s| s.parse().unwrap());
     let mut scene = raycast_scene(
         torus(),
         &RaycastSettings {
-            views,
+            width: 128,
+            height: 96,
             ..RaycastSettings::default()
         },
     );
     let reference: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    // 3° about a random axis and 3% of the object sphere's radius, per view.
     let noisy = perturbed_poses(&reference, 3.0, 0.03, 7);
     for (view, pose) in scene.views.iter_mut().zip(noisy) {
         view.camera.pose = pose;
     }
-    let mut config = small_config(steps);
+    let mut config = small_config(800);
     config.train.train_cameras = true;
-    config.train.camera_learning_rate = lr;
-    config.train.eval_seconds = 5.0;
+    config.train.camera_learning_rate = 1e-2;
+    config.train.eval_seconds = 10.0;
     let run = tempfile::tempdir().unwrap();
     let options = TrainOptions {
         reference_poses: Some(reference),
@@ -276,9 +280,29 @@ fn camera_refinement_halves_the_rotation_error() {
     .unwrap();
     let (start, end) = summary.pose_errors.expect("reference given");
     eprintln!("start: {}\nend: {}", start.summary(), end.summary());
-    eprintln!(
+    assert!(
+        (start.rotation_mean_deg - 3.0).abs() < 0.3,
         "{}",
-        std::fs::read_to_string(run.path().join("eval.csv")).unwrap()
+        start.summary()
     );
-    assert!(end.rotation_mean_deg < 0.5 * start.rotation_mean_deg);
+    assert!(
+        end.rotation_mean_deg < 0.5 * start.rotation_mean_deg,
+        "{} -> {}",
+        start.summary(),
+        end.summary()
+    );
+    // The error-against-time record has the pose columns, from the start to the end value.
+    let rows = read_eval_csv(&run.path().join("eval.csv")).unwrap();
+    let (first, last) = (&rows[0], rows.last().unwrap());
+    assert!((first.rotation_mean_deg.unwrap() - start.rotation_mean_deg).abs() < 0.2);
+    assert!((last.rotation_mean_deg.unwrap() - end.rotation_mean_deg).abs() < 1e-4);
+    assert_eq!(last.step, 800);
+    // The checkpoint holds the refined poses: a loaded run renders with them.
+    let loaded = idr::eval::run_eval::load_run(run.path(), &device()).unwrap();
+    let poses = loaded.poses.expect("poses.json");
+    assert_eq!(poses.len(), scene.views.len());
+    let errors =
+        idr::eval::pose::pose_errors(&poses, options.reference_poses.as_ref().unwrap(), &[])
+            .unwrap();
+    assert!((errors.rotation_mean_deg - end.rotation_mean_deg).abs() < 1e-9);
 }

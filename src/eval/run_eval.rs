@@ -175,6 +175,7 @@ pub struct PeriodicEval {
     pub reference_poses: Option<Vec<Pose>>,
     log: Option<CsvLog>,
     next_at: f64,
+    last_step: Option<usize>,
 }
 
 /// One row of eval.csv.
@@ -213,6 +214,7 @@ impl PeriodicEval {
             reference_poses,
             log: None,
             next_at: 0.0,
+            last_step: None,
         }
     }
 
@@ -231,6 +233,10 @@ impl PeriodicEval {
         force: bool,
     ) -> Result<Option<EvalRow>> {
         if !force && seconds < self.next_at {
+            return Ok(None);
+        }
+        if force && self.last_step == Some(step) {
+            // The final evaluation of a run whose last periodic one was at this very step.
             return Ok(None);
         }
         let start = std::time::Instant::now();
@@ -281,6 +287,7 @@ impl PeriodicEval {
         ])?;
         // The next one waits until this one is at most a tenth of the time since it started.
         self.next_at = seconds + eval_seconds + self.every_seconds.max(9.0 * eval_seconds);
+        self.last_step = Some(step);
         Ok(Some(row))
     }
 }
