@@ -109,8 +109,8 @@ pub fn plot_panels(path: &Path, panels: &[(&str, &str, &str, Vec<Series>)]) -> R
     root.present().map_err(|e| err(e.to_string()))
 }
 
-/// Error against run time of one or more runs: PSNR, mask IoU and (where recorded) Chamfer
-/// against wall-clock seconds.
+/// Error against run time of one or more runs: PSNR, mask IoU and (where recorded) Chamfer and
+/// the mean camera rotation error against wall-clock seconds.
 pub fn plot_eval_curves(path: &Path, runs: &[(String, Vec<EvalRow>)]) -> Result<()> {
     let series = |value: fn(&EvalRow) -> Option<f64>| -> Vec<Series> {
         runs.iter()
@@ -127,9 +127,18 @@ pub fn plot_eval_curves(path: &Path, runs: &[(String, Vec<EvalRow>)]) -> Result<
         ("PSNR", "seconds", "dB", series(|r| r.psnr)),
         ("mask IoU", "seconds", "IoU", series(|r| r.mask_iou)),
     ];
-    let chamfer = series(|r| r.chamfer);
-    if chamfer.iter().any(|(_, p)| !p.is_empty()) {
-        panels.push(("Chamfer", "seconds", "distance (world units)", chamfer));
+    let optional = [
+        ("Chamfer", "distance (world units)", series(|r| r.chamfer)),
+        (
+            "camera rotation error (mean)",
+            "degrees",
+            series(|r| r.rotation_mean_deg),
+        ),
+    ];
+    for (title, unit, values) in optional {
+        if values.iter().any(|(_, p)| !p.is_empty()) {
+            panels.push((title, "seconds", unit, values));
+        }
     }
     plot_panels(path, &panels)
 }

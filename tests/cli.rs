@@ -136,7 +136,10 @@ fn train_refines_cameras_from_an_init_file_and_eval_reports_pose_errors() {
     // poses, so they are still within 0.05° of the linear initialisation.
     let (ok, out, err) = idr(&["eval", run.to_str().unwrap(), "--views", "0"]);
     assert!(ok, "{err}");
-    assert!(out.contains("cameras (refined) against") && out.contains("cameras.npz"), "{out}");
+    assert!(
+        out.contains("cameras (refined) against") && out.contains("cameras.npz"),
+        "{out}"
+    );
     let json = run.join("linear.json");
     let (ok, out, err) = idr(&[
         "eval",

@@ -306,3 +306,55 @@ fn camera_refinement_halves_the_rotation_error() {
             .unwrap();
     assert!((errors.rotation_mean_deg - end.rotation_mean_deg).abs() < 1e-9);
 }
+
+#[test]
+fn refined_cameras_resume_from_the_checkpoint() {
+    use idr::train::cameras::perturbed_poses;
+    use idr::train::checkpoint::load_cameras;
+    let d = device();
+    let mut scene = small_scene(4);
+    let truth: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    for (view, pose) in scene
+        .views
+        .iter_mut()
+        .zip(perturbed_poses(&truth, 2.0, 0.02, 1))
+    {
+        view.camera.pose = pose;
+    }
+    let initial: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    let mut config = small_config(10);
+    config.train.train_cameras = true;
+    config.train.camera_learning_rate = 1e-2;
+    let run = tempfile::tempdir().unwrap();
+    run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
+    let first = latest_checkpoint(run.path()).unwrap().unwrap();
+    let (after_10, _) = load_cameras(&first, &d).unwrap().expect("cameras saved");
+    assert_eq!(after_10.initial(), initial.as_slice());
+    let moved = after_10
+        .poses()
+        .iter()
+        .zip(&initial)
+        .filter(|(a, b)| a != b)
+        .count();
+    assert!(moved > 0, "10 steps move the sampled views' poses");
+    // Resuming continues from the refined poses (the scene passed in is not used for them).
+    let mut longer = config.clone();
+    longer.train.steps = 20;
+    let resumed = run_training(&small_scene(4), &longer, run.path(), RunStart::Resume).unwrap();
+    assert_eq!(resumed.start_step, 10);
+    let (after_20, _) = load_cameras(&resumed.final_checkpoint, &d)
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        after_20.initial(),
+        initial.as_slice(),
+        "the initial poses are kept"
+    );
+    assert_ne!(after_20.poses(), after_10.poses());
+    // A run with fixed cameras saves none.
+    let fixed = tempfile::tempdir().unwrap();
+    let summary = run_training(&scene, &small_config(2), fixed.path(), RunStart::Fresh).unwrap();
+    assert!(load_cameras(&summary.final_checkpoint, &d)
+        .unwrap()
+        .is_none());
+}
