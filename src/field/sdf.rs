@@ -26,18 +26,18 @@ pub fn softplus(u: Tensor<2>, beta: f64) -> Tensor<2> {
         .abs()
         .mul_scalar(-beta)
         .exp()
-        .add_scalar(1.0)
-        .log()
+        .log1p()
         .div_scalar(beta);
     u.clamp_min(0.0).add(tail)
 }
 
-/// softplus_β′(u) = σ(βu), as (tanh(βu/2) + 1)/2 (burn's sigmoid rounds through f32).
-pub fn softplus_derivative(u: Tensor<2>, beta: f64) -> Tensor<2> {
-    u.mul_scalar(0.5 * beta)
-        .tanh()
-        .add_scalar(1.0)
-        .mul_scalar(0.5)
+/// softplus_β′(u) = σ(βu) from h = softplus_β(u): since e^{−βh} = 1/(1 + e^{βu}) = 1 − σ(βu),
+///   σ(βu) = 1 − e^{−βh},
+/// one exp on a value already computed (the tanh form calls libm's f64 tanh: ~7% of a training
+/// step in a perf profile). For u ≪ 0 the result is e^{βu} to an absolute error of one ulp of
+/// 1, which is what multiplies the Jacobian.
+pub fn softplus_derivative_from_value(h: Tensor<2>, beta: f64) -> Tensor<2> {
+    h.mul_scalar(-beta).exp().sub_scalar(1.0).neg()
 }
 
 /// The network.
@@ -202,8 +202,14 @@ impl SdfNetwork {
             let u = layer.forward(h);
             jac = layer.forward_jacobian(jac);
             if l < last {
-                jac = jac.mul(softplus_derivative(u.clone(), self.beta).repeat(&[3, 1]));
+                // The three Jacobian blocks times σ(βu), broadcast over the blocks (no copies).
+                let width = u.dims()[1];
                 h = softplus(u, self.beta);
+                let slope = softplus_derivative_from_value(h.clone(), self.beta);
+                jac = jac
+                    .reshape([3, n, width])
+                    .mul(slope.unsqueeze_dim::<3>(0))
+                    .reshape([3 * n, width]);
             } else {
                 h = u;
             }
