@@ -265,6 +265,40 @@ pub fn train(
             options.reference_poses.clone(),
         )
     });
+    // A checkpoint of the current state, and an evaluation (when due, or `force`d).
+    let checkpoint_now = |model: &IdrModel,
+                          optimizer: &ModuleOptimizer,
+                          cameras: &Option<Cameras>,
+                          state: &TrainState| {
+        save_checkpoint(
+            run,
+            model,
+            optimizer,
+            checkpoint_of(cameras),
+            state,
+            t.checkpoints_kept,
+        )
+    };
+    let evaluate = |evaluator: &mut Option<PeriodicEval>,
+                    model: &IdrModel,
+                    cameras: &Option<Cameras>,
+                    state: &TrainState,
+                    force: bool|
+     -> Result<()> {
+        if let Some(e) = evaluator.as_mut() {
+            let poses = cameras.as_ref().map(|(r, _)| r.poses());
+            e.maybe_run(
+                run,
+                model,
+                config,
+                poses.as_deref(),
+                state.step,
+                state.seconds,
+                force,
+            )?;
+        }
+        Ok(())
+    };
     let session = Instant::now();
     let seconds = |s: &Instant| state.seconds + s.elapsed().as_secs_f64();
     let start_step = state.step;
@@ -402,28 +436,10 @@ pub fn train(
         if step % t.checkpoint_every == 0
             || last_checkpoint.elapsed().as_secs_f64() >= t.checkpoint_seconds
         {
-            save_checkpoint(
-                run,
-                &model,
-                &optimizer,
-                checkpoint_of(&cameras),
-                &state,
-                t.checkpoints_kept,
-            )?;
+            checkpoint_now(&model, &optimizer, &cameras, &state)?;
             last_checkpoint = Instant::now();
         }
-        if let Some(e) = evaluator.as_mut() {
-            let poses = cameras.as_ref().map(|(r, _)| r.poses());
-            e.maybe_run(
-                run,
-                &model,
-                config,
-                poses.as_deref(),
-                step,
-                seconds(&session),
-                false,
-            )?;
-        }
+        evaluate(&mut evaluator, &model, &cameras, &state, false)?;
         if t.render_every > 0 && step % t.render_every == 0 && step < t.steps {
             write_renders(run, scene, cameras.as_ref(), &model, config, step)?;
         }
@@ -433,29 +449,13 @@ pub fn train(
         step,
         seconds: seconds(&session),
     };
-    let final_checkpoint = save_checkpoint(
-        run,
-        &model,
-        &optimizer,
-        checkpoint_of(&cameras),
-        &state,
-        t.checkpoints_kept,
-    )?;
+    let final_checkpoint = checkpoint_now(&model, &optimizer, &cameras, &state)?;
     let end_errors = report(&cameras);
     if let (Some(e), true) = (&end_errors, cameras.is_some()) {
         println!("camera poses at the end: {}", e.summary());
     }
-    if let Some(e) = evaluator.as_mut() {
-        let poses = cameras.as_ref().map(|(r, _)| r.poses());
-        e.maybe_run(
-            run,
-            &model,
-            config,
-            poses.as_deref(),
-            step,
-            state.seconds,
-            true,
-        )?;
+    evaluate(&mut evaluator, &model, &cameras, &state, true)?;
+    if evaluator.is_some() {
         let rows = crate::eval::run_eval::read_eval_csv(&run.join("eval.csv"))?;
         let name = run
             .file_name()
