@@ -678,14 +678,17 @@ fn render_fragments<R: Real + Send + Sync>(
                 }
             };
             let normal = t.normal.value();
-            let ambient = input.ambient.clone();
-            let ambient_shading = PieceShading {
-                radiance: &|c| albedo_at(c).map(|a| a * ambient.clone()),
-                depth_at: &depth_at,
-                normal,
-                with_coverage: true,
+            // Pieces lit with radiance albedo · weight (coverage recorded by the ambient pass).
+            let shade = |pieces: &[Polygon<R>], weight: R, with_coverage: bool, out: &mut _| {
+                let shading = PieceShading {
+                    radiance: &|c| albedo_at(c).map(|a| a * weight.clone()),
+                    depth_at: &depth_at,
+                    normal,
+                    with_coverage,
+                };
+                rasterize(pieces, (width, height), &shading, out);
             };
-            rasterize(&visible, (width, height), &ambient_shading, &mut out);
+            shade(&visible, input.ambient.clone(), true, &mut out);
 
             let n_dot_l = t.normal.dot(&l);
             if input.direct.value() != 0.0 && n_dot_l.value() > 0.0 {
@@ -731,14 +734,7 @@ fn render_fragments<R: Real + Send + Sync>(
                     }
                     _ => visible.clone(),
                 };
-                let weight = input.direct.clone() * n_dot_l;
-                let direct_shading = PieceShading {
-                    radiance: &|c| albedo_at(c).map(|a| a * weight.clone()),
-                    depth_at: &depth_at,
-                    normal,
-                    with_coverage: false,
-                };
-                rasterize(&lit, (width, height), &direct_shading, &mut out);
+                shade(&lit, input.direct.clone() * n_dot_l, false, &mut out);
             }
             out.into_iter()
         })
