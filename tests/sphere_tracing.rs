@@ -206,3 +206,55 @@ fn minimal_sdf_search_finds_the_minimum_at_fine_resolution() {
         assert!(*v >= 0.1 && *v - 0.1 < 1e-3, "f {v}");
     }
 }
+
+#[test]
+fn rays_that_miss_report_the_minimal_sdf_along_the_chord() {
+    // Misses of a torus at various distances: the reported f (from the sphere-traced samples and
+    // 9 refining ones) against 20 000 even samples of the chord. Enough iterations that the
+    // two ends meet (rays that run out of iterations keep IDR's sampler minimum between the
+    // ends, which is a different search).
+    let f = torus_sdf(0.5, 0.2);
+    let config = RayTracerConfig {
+        sphere_tracing_iters: 200,
+        ..RayTracerConfig::default()
+    };
+    let mut rng = Rng::new(17);
+    let (mut excess, mut idr_total, mut worst) = (Vec::new(), 0.0, 0.0f64);
+    for _ in 0..400 {
+        let o = rng.vec3(-1.0, 1.0).normalize() * 2.5;
+        let d = (rng.vec3(-0.9, 0.9) - o).normalize();
+        let Trace::Miss { t, sdf } = trace_rays(&f, &[o], &[d], &config)[0] else {
+            continue;
+        };
+        let (a, b) = idr::trace::sphere_tracing::sphere_chord(o, d, 1.0).unwrap();
+        let dense: Vec<DVec3> = (0..=20_000)
+            .map(|k| o + (a + (b - a) * k as f64 / 20_000.0) * d)
+            .collect();
+        let truth = f(&dense).into_iter().fold(f64::INFINITY, f64::min);
+        // IDR's search: the least of 100 even samples of the chord.
+        let idr: Vec<DVec3> = (0..100)
+            .map(|k| o + (a + (b - a) * k as f64 / 99.0) * d)
+            .collect();
+        let idr_excess = f(&idr).into_iter().fold(f64::INFINITY, f64::min) - truth;
+        assert!((f(&[o + t * d])[0] - sdf).abs() < 1e-12, "sdf is f at t");
+        assert!(
+            sdf >= truth - 1e-6,
+            "found {sdf} below the dense minimum {truth}"
+        );
+        assert!(
+            sdf - truth <= 3.0 * idr_excess + 0.01 * truth + 1e-5,
+            "found {sdf}, minimum {truth}, IDR's sampling {}",
+            truth + idr_excess
+        );
+        worst = worst.max(sdf - truth);
+        excess.push(sdf - truth);
+        idr_total += idr_excess;
+    }
+    let checked = excess.len();
+    assert!(checked > 100, "{checked} misses");
+    eprintln!(
+        "{checked} misses: mean excess over the minimum {:.2e} (IDR's 100 samples {:.2e}), worst {worst:.2e}",
+        excess.iter().sum::<f64>() / checked as f64,
+        idr_total / checked as f64
+    );
+}

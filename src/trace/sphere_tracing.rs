@@ -8,8 +8,15 @@
 //!    refine the first sign change (+ → −) by the secant method (regula falsi), all rays
 //!    together per iteration; without a sign change, the sample of minimal f;
 //! 4. rays whose two ends crossed (nothing in between) report the point of minimal f along the
-//!    chord (what the mask loss uses; [`minimal_sdf_points`], coarse-to-fine), unless that
-//!    minimum is negative — a step jumped the surface — when they go to step 3 over the chord.
+//!    chord (what the mask loss uses), unless that minimum is negative — a step jumped the
+//!    surface — when they go to step 3 over the chord. The search reuses the points sphere
+//!    tracing visited: their smallest f, then 9 samples between its two neighbours
+//!    ([`refine_minima`]). Sphere-tracing steps are as long as f, so the samples are dense
+//!    where f is small — near the surface, where the mask loss's σ(−αf) has its gradient — and
+//!    if f is 1-Lipschitz the minimum over a step from tᵢ to tᵢ₊₁ is at least fᵢ₊₁/2, so the
+//!    visited minimum bounds where the true one can be. (IDR takes 100 even samples of the
+//!    chord; this costs 9 evaluations per ray instead.) A network steeper than a distance can
+//!    hide a dip inside a step that neither search would see reliably.
 //!    [`trace_surface`] (rendering) skips this search.
 //!
 //! A ray whose entry point already has f < 0 starts inside the surface; it is reported as a hit
@@ -103,6 +110,8 @@ fn trace(
     };
     // The last front position known to be outside (f > 0), to fall back to after an overshoot.
     let mut last_outside = front.clone();
+    // The points each ray's two ends visited, (t, f), for the minimal-f search.
+    let mut visited: Vec<Vec<(f64, f64)>> = vec![Vec::new(); if minima { n } else { 0 }];
     for iter in 0..=config.sphere_tracing_iters {
         if active.is_empty() {
             break;
@@ -111,6 +120,10 @@ fn trace(
         let f_back = eval(&active, &back);
         let mut still = Vec::with_capacity(active.len());
         for (k, &i) in active.iter().enumerate() {
+            if minima {
+                visited[i].push((front[i], f_front[k]));
+                visited[i].push((back[i], f_back[k]));
+            }
             if iter > 0 && f_front[k] < 0.0 {
                 // The step crossed the surface (f is not 1-Lipschitz there): go back to the last
                 // point outside and let sampling + secant find the crossing.
@@ -144,13 +157,16 @@ fn trace(
     }
     // Rays with no surface: their minimal-f point along the chord.
     if !crossed.is_empty() {
-        let o: Vec<DVec3> = crossed.iter().map(|&i| origins[i]).collect();
-        let d: Vec<DVec3> = crossed.iter().map(|&i| dirs[i]).collect();
+        let samples: Vec<Vec<(f64, f64)>> = crossed
+            .iter()
+            .map(|&i| std::mem::take(&mut visited[i]))
+            .collect();
         let chord: Vec<(f64, f64)> = crossed
             .iter()
             .map(|&i| chords[i].expect("inside"))
             .collect();
-        let minima = minimal_sdf_points(sdf, &o, &d, &chord, config.n_steps);
+        let ray = |r: usize| (origins[crossed[r]], dirs[crossed[r]]);
+        let minima = refine_minima(sdf, ray, samples, &chord);
         for (&i, (t, f)) in crossed.iter().zip(minima) {
             if f < 0.0 {
                 // A step jumped over the surface (f steeper than a distance): search the chord.
@@ -239,20 +255,45 @@ pub fn minimal_sdf_points(
     intervals: &[(f64, f64)],
     n: usize,
 ) -> Vec<(f64, f64)> {
-    const FINE: usize = 9;
     let coarse = (n / 4).max(2);
     let ray = |r: usize| (origins[r], dirs[r]);
     let (ts, fs) = sample_intervals(sdf, ray, intervals, coarse);
-    let mut result: Vec<(f64, f64)> = Vec::with_capacity(intervals.len());
-    let mut around: Vec<(f64, f64)> = Vec::with_capacity(intervals.len());
-    for (r, &(a, b)) in intervals.iter().enumerate() {
-        let (j, t, f) = minimum_of(&ts, &fs, r, coarse);
-        let h = (b - a) / (coarse - 1) as f64;
-        result.push((t, f));
-        around.push((
-            a + h * (j as f64 - 1.0).max(0.0),
-            a + h * ((j + 1).min(coarse - 1)) as f64,
-        ));
+    let samples = (0..intervals.len())
+        .map(|r| {
+            let k = r * coarse..(r + 1) * coarse;
+            ts[k.clone()]
+                .iter()
+                .copied()
+                .zip(fs[k].iter().copied())
+                .collect()
+        })
+        .collect();
+    refine_minima(sdf, ray, samples, intervals)
+}
+
+/// For each ray r: the sample of `samples[r]` ((t, f) pairs; those outside `intervals[r]` are
+/// dropped, and the interval's two ends must be among them) with the smallest f, improved by 9 even samples between its two neighbours in t (the interval's ends
+/// at the ends); returns (t, f) of the smallest value seen.
+pub fn refine_minima(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    ray: impl Fn(usize) -> (DVec3, DVec3),
+    samples: Vec<Vec<(f64, f64)>>,
+    intervals: &[(f64, f64)],
+) -> Vec<(f64, f64)> {
+    const FINE: usize = 9;
+    let mut result: Vec<(f64, f64)> = Vec::with_capacity(samples.len());
+    let mut around: Vec<(f64, f64)> = Vec::with_capacity(samples.len());
+    for (mut s, &(a, b)) in samples.into_iter().zip(intervals) {
+        // A last sphere-tracing step can pass the interval's end.
+        s.retain(|x| x.0 >= a && x.0 <= b);
+        s.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let j = (0..s.len())
+            .min_by(|&x, &y| s[x].1.total_cmp(&s[y].1))
+            .expect("at least one sample per ray");
+        let lo = if j > 0 { s[j - 1].0 } else { a };
+        let hi = s.get(j + 1).map_or(b, |x| x.0);
+        result.push(s[j]);
+        around.push((lo, hi.max(lo)));
     }
     let (ts, fs) = sample_intervals(sdf, ray, &around, FINE);
     for (r, best_so_far) in result.iter_mut().enumerate() {
