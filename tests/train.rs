@@ -305,6 +305,14 @@ fn camera_refinement_halves_the_rotation_error() {
         idr::eval::pose::pose_errors(&poses, options.reference_poses.as_ref().unwrap(), &[])
             .unwrap();
     assert!((errors.rotation_mean_deg - end.rotation_mean_deg).abs() < 1e-9);
+    // Per view at the start and the end, in RUN/pose_errors.json.
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run.path().join("pose_errors.json")).unwrap(),
+    )
+    .unwrap();
+    assert_eq!(json["end"]["views"].as_array().unwrap().len(), 16);
+    let first_view = json["start"]["views"][0]["rotation_deg"].as_f64().unwrap();
+    assert!((first_view - start.views[0].rotation_deg).abs() < 1e-9);
 }
 
 #[test]

@@ -52,6 +52,7 @@ const RUN_ENTRIES: &[&str] = &[
     "log.csv",
     "eval.csv",
     "eval.png",
+    "pose_errors.json",
     "checkpoints",
     "renders",
 ];

@@ -451,8 +451,16 @@ pub fn train(
     };
     let final_checkpoint = checkpoint_now(&model, &optimizer, &cameras, &state)?;
     let end_errors = report(&cameras);
-    if let (Some(e), true) = (&end_errors, cameras.is_some()) {
-        println!("camera poses at the end: {}", e.summary());
+    if let (Some(start), Some(end), true) = (&start_errors, &end_errors, cameras.is_some()) {
+        println!("camera poses at the end: {}", end.summary());
+        // Per view, at the start of this session and now.
+        let path = run.join("pose_errors.json");
+        let json = serde_json::json!({ "step": step, "start": start, "end": end });
+        std::fs::write(
+            &path,
+            serde_json::to_string_pretty(&json).expect("plain data"),
+        )
+        .map_err(|e| Error::io(&path, e))?;
     }
     evaluate(&mut evaluator, &model, &cameras, &state, true)?;
     if evaluator.is_some() {
