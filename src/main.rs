@@ -602,22 +602,18 @@ fn train_command(args: TrainArgs) -> idr::Result<()> {
                 view.camera.pose = pose;
             }
         }
+        let file = |p: Option<&PathBuf>| {
+            p.map_or("the layout's camera file".into(), |p| {
+                p.display().to_string()
+            })
+        };
         println!(
             "camera refinement: initial poses from {}{}, pose errors against {}",
-            args.init_cameras
-                .as_ref()
-                .or(args.cameras.as_ref())
-                .map_or("the layout's camera file".into(), |p| p
-                    .display()
-                    .to_string()),
+            file(args.init_cameras.as_ref().or(args.cameras.as_ref())),
             args.camera_noise.map_or(String::new(), |(r, t)| format!(
                 " perturbed by {r}° and {t}"
             )),
-            args.cameras
-                .as_ref()
-                .map_or("the layout's camera file".into(), |p| p
-                    .display()
-                    .to_string()),
+            file(args.cameras.as_ref()),
         );
         (
             Some(reference),
@@ -896,13 +892,7 @@ fn run_pose_errors(
     reference: Option<&std::path::Path>,
 ) -> idr::Result<Option<idr::eval::pose::PoseErrors>> {
     let reference_scene = match reference {
-        Some(file) => Some(load_scene(
-            &run.info.data,
-            &LoadOptions {
-                cameras: Some(file.to_path_buf()),
-                ..run.info.load_options()
-            },
-        )?),
+        Some(file) => Some(run.info.load_scene_with_cameras(Some(file.to_path_buf()))?),
         None => run.info.load_reference_scene()?,
     };
     let Some(reference_scene) = reference_scene else {

@@ -218,6 +218,17 @@ impl PeriodicEval {
         }
     }
 
+    /// Whether an evaluation at `seconds` of training (and `step`) is due: the spacing rule, or
+    /// `force`d unless the last one was at this very step (the end of a run whose last periodic
+    /// evaluation fell on its final step).
+    pub fn is_due(&self, step: usize, seconds: f64, force: bool) -> bool {
+        if force {
+            self.last_step != Some(step)
+        } else {
+            seconds >= self.next_at
+        }
+    }
+
     /// Evaluates when due (`seconds` of training so far); appends to RUN/eval.csv. `poses`: the
     /// refined poses of all views when cameras are trained (renders use them; with reference
     /// poses they give the pose-error columns).
@@ -232,11 +243,7 @@ impl PeriodicEval {
         seconds: f64,
         force: bool,
     ) -> Result<Option<EvalRow>> {
-        if !force && seconds < self.next_at {
-            return Ok(None);
-        }
-        if force && self.last_step == Some(step) {
-            // The final evaluation of a run whose last periodic one was at this very step.
+        if !self.is_due(step, seconds, force) {
             return Ok(None);
         }
         let start = std::time::Instant::now();

@@ -272,8 +272,9 @@ pub fn minimal_sdf_points(
 }
 
 /// For each ray r: the sample of `samples[r]` ((t, f) pairs; those outside `intervals[r]` are
-/// dropped, and the interval's two ends must be among them) with the smallest f, improved by 9 even samples between its two neighbours in t (the interval's ends
-/// at the ends); returns (t, f) of the smallest value seen.
+/// dropped, and the interval's two ends must be among them) with the smallest f, improved by 9
+/// even samples between its two neighbours in t (the interval's ends at the ends); returns
+/// (t, f) of the smallest value seen.
 pub fn refine_minima(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     ray: impl Fn(usize) -> (DVec3, DVec3),

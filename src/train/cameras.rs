@@ -122,11 +122,10 @@ impl CameraRefinement {
         Some(std::array::from_fn(|k| v[k]))
     }
 
-    /// The first view whose correction holds a NaN or Inf, named like `camera of view 3`.
-    pub fn non_finite_view(&self) -> Option<String> {
-        (0..self.len())
-            .find(|&v| !self.correction(v).iter().all(|x| x.is_finite()))
-            .map(|v| format!("camera of view {v}"))
+    /// `camera of view N` if view `view`'s correction holds a NaN or Inf.
+    pub fn non_finite_view(&self, view: usize) -> Option<String> {
+        (!self.correction(view).iter().all(|x| x.is_finite()))
+            .then(|| format!("camera of view {view}"))
     }
 
     /// The refined pose of every view.

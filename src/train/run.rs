@@ -73,16 +73,21 @@ impl RunInfo {
         }
     }
 
-    /// The run's scene read with its reference cameras instead (None without a reference).
-    pub fn load_reference_scene(&self) -> Result<Option<Scene>> {
-        let Some(reference) = &self.camera_reference else {
-            return Ok(None);
-        };
+    /// The run's scene read with camera file `cameras` instead (`None`: the layout's default).
+    pub fn load_scene_with_cameras(&self, cameras: Option<PathBuf>) -> Result<Scene> {
         let options = LoadOptions {
-            cameras: reference.cameras.clone(),
+            cameras,
             ..self.load_options()
         };
-        load_scene(&self.data, &options).map(Some)
+        load_scene(&self.data, &options)
+    }
+
+    /// The run's scene read with its reference cameras instead (None without a reference).
+    pub fn load_reference_scene(&self) -> Result<Option<Scene>> {
+        self.camera_reference
+            .as_ref()
+            .map(|r| self.load_scene_with_cameras(r.cameras.clone()))
+            .transpose()
     }
 
     /// The options to read the scene as the run did.

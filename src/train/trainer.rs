@@ -285,7 +285,10 @@ pub fn train(
                     state: &TrainState,
                     force: bool|
      -> Result<()> {
-        if let Some(e) = evaluator.as_mut() {
+        if let Some(e) = evaluator
+            .as_mut()
+            .filter(|e| e.is_due(state.step, state.seconds, force))
+        {
             let poses = cameras.as_ref().map(|(r, _)| r.poses());
             e.maybe_run(
                 run,
@@ -385,7 +388,10 @@ pub fn train(
                         *refinement =
                             camera_optimizer.step(t.camera_learning_rate, refinement.clone(), g);
                     }
-                    let bad_pose = cameras.as_ref().and_then(|(r, _)| r.non_finite_view());
+                    // Only the sampled view's pose had a gradient, so only it can have changed.
+                    let bad_pose = cameras
+                        .as_ref()
+                        .and_then(|(r, _)| r.non_finite_view(view_index));
                     model.non_finite_weight().or(bad_pose).map(|p| {
                         (model, optimizer, cameras) = previous;
                         (
