@@ -151,6 +151,17 @@ pub fn peak_memory_mib() -> Option<f64> {
     Some(kib / 1024.0)
 }
 
+/// CPU seconds (user + system, all threads) this process has used (Linux /proc/self/stat,
+/// clock ticks of 1/100 s). Unlike wall time it does not count time the machine gave to others.
+pub fn cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name: state is field 3, utime 14, stime 15.
+    let after = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = after.split_whitespace().collect();
+    let ticks = |k: usize| fields.get(k - 3)?.parse::<f64>().ok();
+    Some((ticks(14)? + ticks(15)?) / 100.0)
+}
+
 /// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
 /// the mean time of the whole step and of its tracing phase over `steps` steps after one
 /// warm-up step, and the peak memory.
@@ -170,8 +181,12 @@ pub fn bench_step(
     let mut model = IdrModel::new(config, device);
     let mut optimizer: ModuleOptimizer = AdamConfig::new().init();
     let switches = loss_switches(config, scene);
-    let (mut trace_s, mut step_s, mut surface) = (0.0, 0.0, 0usize);
+    let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
+    let mut cpu_start = None;
     for s in 0..=steps {
+        if s == 1 {
+            cpu_start = cpu_seconds();
+        }
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
         let batch = sample_batch(view, &view.camera, config.train.pixels_per_step, &mut rng);
@@ -193,12 +208,17 @@ pub fn bench_step(
             trace_s += loss.trace_seconds;
             step_s += stepped;
             surface += loss.surface_rays;
+            traced += loss.trace_points;
         }
     }
     let n = steps.max(1) as f64;
+    let cpu = cpu_seconds()
+        .zip(cpu_start)
+        .map_or(f64::NAN, |(b, a)| (b - a) / n);
     format!(
         "step: sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
-         (tracing {:.3} s of it), {:.0} surface rays/step, peak memory {:.0} MiB",
+         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray), {:.0} surface rays/step, peak \
+         memory {:.0} MiB",
         config.sdf.hidden,
         config.appearance.hidden,
         config.feature_size,
@@ -206,6 +226,7 @@ pub fn bench_step(
         rayon::current_num_threads(),
         step_s / n,
         trace_s / n,
+        traced as f64 / (n * config.train.pixels_per_step as f64),
         surface as f64 / n,
         peak_memory_mib().unwrap_or(f64::NAN)
     )

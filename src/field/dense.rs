@@ -73,13 +73,12 @@ impl Dense {
 
     /// x W + b.
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        x.matmul(self.weight())
-            .add(self.b.val().unsqueeze_dim::<2>(0))
+        self.forward_with_weight(x, self.weight())
     }
 
-    /// The Jacobian blocks pass through the linear part only: J W.
-    pub fn forward_jacobian(&self, jacobian: Tensor<2>) -> Tensor<2> {
-        jacobian.matmul(self.weight())
+    /// x W + b with W = [`Self::weight`] computed once by the caller (who also needs it).
+    pub fn forward_with_weight(&self, x: Tensor<2>, weight: Tensor<2>) -> Tensor<2> {
+        x.matmul(weight).add(self.b.val().unsqueeze_dim::<2>(0))
     }
 
     /// The effective weight W (row-major d_in × d_out) and the bias, as f64 values.

@@ -13,8 +13,10 @@ use rayon::prelude::*;
 use super::encoding::encoding_width;
 use super::sdf::SdfNetwork;
 
-/// Points per parallel work item.
+/// Most points per parallel work item (larger ones gain nothing in sgemm).
 const CHUNK: usize = 512;
+/// Fewest points per work item a batch is split into for the threads.
+const MIN_CHUNK: usize = 32;
 
 /// One layer: W (d_in × d_out, row-major) and b.
 #[derive(Clone, Debug)]
@@ -164,6 +166,14 @@ fn activate(u: &mut [f32], d: &mut [f32], beta: f32) {
     activate_generic(u, d, beta)
 }
 
+/// Points per work item for a batch of `n`: about four items per thread, within
+/// [`MIN_CHUNK`, `CHUNK`], so that the small batches of sphere tracing's last iterations still
+/// use every thread.
+fn chunk_size(n: usize) -> usize {
+    n.div_ceil(4 * rayon::current_num_threads())
+        .clamp(MIN_CHUNK, CHUNK)
+}
+
 impl SdfInference {
     /// Copies the effective weights of `net`.
     pub fn from_network(net: &SdfNetwork) -> Self {
@@ -206,7 +216,7 @@ impl SdfInference {
     /// f (and z, ∇ₓf when asked) at each point, in parallel chunks.
     pub fn evaluate(&self, points: &[DVec3], feature: bool, gradient: bool) -> SdfEvaluation {
         let parts: Vec<SdfEvaluation> = points
-            .par_chunks(CHUNK)
+            .par_chunks(chunk_size(points.len()))
             .map(|chunk| self.evaluate_chunk(chunk, feature, gradient))
             .collect();
         let mut all = SdfEvaluation::default();

@@ -1,9 +1,13 @@
 //! The SDF network of IDR (its `ImplicitNetwork`): f(x; θ) → (sdf, feature z),
 //! h₀ = γ(x); h_{l+1} = softplus_β(W_l [h_l (, γ(x)) /√2 at skip layers] + b_l); the last layer is
-//! linear with 1 + |z| outputs. `forward_with_gradient` also carries ∂h/∂x forward (three row
-//! blocks, see [`super::encoding`]), so ∇ₓf — needed by the Eikonal loss and as the normal
-//! fed to the appearance network — is a differentiable function of θ for burn's first-order
-//! autodiff.
+//! linear with 1 + |z| outputs. `forward_with_gradient` also writes out the reverse sweep for
+//! ∇ₓf — needed by the Eikonal loss and as the normal fed to the appearance network — as
+//! ordinary tensor operations, so that ∇ₓf is a differentiable function of θ (and x) for burn's
+//! first-order autodiff (what PyTorch's `grad(create_graph=True)` records):
+//!   g_L = W_L[:, 0]ᵀ,  ∂f/∂u_l = ∂f/∂h_{l+1} ⊙ σ(βu_l),  ∂f/∂h_l = (∂f/∂u_l) W_lᵀ,
+//! split at skip layers ([h, γ(x)]/√2) and pulled back through γ. One product with W_lᵀ per layer
+//! instead of the three of carrying ∂h/∂x forward (one per coordinate): half the matrix work of
+//! the forward pass and of its backward.
 //!
 //! Geometric initialisation (Atzmon & Lipman 2020, IDR's code): the last layer's weights
 //! ~ N(√π/√d, 1e-4) with bias −r, hidden layers ~ N(0, 2/d_out) with zero bias, and the encoding
@@ -16,7 +20,10 @@ use rand::SeedableRng;
 use rand_distr::{Distribution, Normal, Uniform};
 
 use super::dense::Dense;
-use super::encoding::{encoding_width, positional_encoding, positional_encoding_with_jacobian};
+use super::encoding::{
+    encoding_width, positional_encoding, positional_encoding_with_derivative,
+    pull_back_through_encoding,
+};
 use crate::config::SdfNetworkConfig;
 
 /// softplus_β(u) = (1/β) log(1 + e^{βu}), computed stably as max(u, 0) + (1/β) log(1 + e^{−β|u|}).
@@ -188,35 +195,54 @@ impl SdfNetwork {
         self.split(h, None)
     }
 
-    /// f, z and ∇ₓf, all differentiable with respect to the parameters.
+    /// f, z and ∇ₓf, all differentiable with respect to the parameters and x.
     pub fn forward_with_gradient(&self, x: Tensor<2>) -> SdfOutput {
-        let n = x.dims()[0];
-        let (input, input_jacobian) = positional_encoding_with_jacobian(x, self.octaves);
-        let (mut h, mut jac) = (input.clone(), input_jacobian.clone());
+        let (input, input_derivative) = positional_encoding_with_derivative(x, self.octaves);
+        let skip_scale = 2f64.sqrt();
+        let weights: Vec<Tensor<2>> = self.layers.iter().map(Dense::weight).collect();
         let last = self.layers.len() - 1;
+        // Forward, keeping σ(βu_l) of each hidden layer.
+        let mut slopes = Vec::with_capacity(last);
+        let mut h = input.clone();
         for (l, layer) in self.layers.iter().enumerate() {
             if self.skip_in.contains(&l) {
-                h = Tensor::cat(vec![h, input.clone()], 1).div_scalar(2f64.sqrt());
-                jac = Tensor::cat(vec![jac, input_jacobian.clone()], 1).div_scalar(2f64.sqrt());
+                h = Tensor::cat(vec![h, input.clone()], 1).div_scalar(skip_scale);
             }
-            let u = layer.forward(h);
-            jac = layer.forward_jacobian(jac);
+            let u = layer.forward_with_weight(h, weights[l].clone());
             if l < last {
-                // The three Jacobian blocks times σ(βu), broadcast over the blocks (no copies).
-                let width = u.dims()[1];
                 h = softplus(u, self.beta);
-                let slope = softplus_derivative_from_value(h.clone(), self.beta);
-                jac = jac
-                    .reshape([3, n, width])
-                    .mul(slope.unsqueeze_dim::<3>(0))
-                    .reshape([3 * n, width]);
+                slopes.push(softplus_derivative_from_value(h.clone(), self.beta));
             } else {
                 h = u;
             }
         }
-        // Column 0 of each block is ∂f/∂x_j.
-        let df = jac.narrow(1, 0, 1);
-        let gradient = Tensor::cat((0..3).map(|j| df.clone().narrow(0, j * n, n)).collect(), 1);
+        // Reverse: g = ∂f/∂(input of layer l), a 1 × d row (broadcast over the points) at the
+        // output layer.
+        let d_enc = input.dims()[1];
+        let mut g = weights[last].clone().narrow(1, 0, 1).transpose();
+        let mut g_encoding: Option<Tensor<2>> = None;
+        let mut add_to_encoding = |part: Tensor<2>| {
+            g_encoding = Some(match g_encoding.take() {
+                None => part,
+                Some(sum) => sum.add(part),
+            });
+        };
+        for l in (0..=last).rev() {
+            if self.skip_in.contains(&l) {
+                let before = g.dims()[1] - d_enc;
+                add_to_encoding(g.clone().narrow(1, before, d_enc).div_scalar(skip_scale));
+                g = g.narrow(1, 0, before).div_scalar(skip_scale);
+            }
+            if l == 0 {
+                break;
+            }
+            g = g
+                .mul(slopes[l - 1].clone())
+                .matmul(weights[l - 1].clone().transpose());
+        }
+        add_to_encoding(g);
+        let g_encoding = g_encoding.expect("the first layer's input is γ(x)");
+        let gradient = pull_back_through_encoding(g_encoding, input_derivative);
         self.split(h, Some(gradient))
     }
 }

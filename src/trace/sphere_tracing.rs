@@ -104,20 +104,33 @@ fn trace(
     let mut active: Vec<usize> = (0..n).filter(|&i| chords[i].is_some()).collect();
     let mut unresolved: Vec<usize> = Vec::new();
     let mut crossed: Vec<usize> = Vec::new();
-    let eval = |idx: &[usize], t: &[f64]| -> Vec<f64> {
-        let pts: Vec<DVec3> = idx.iter().map(|&i| origins[i] + t[i] * dirs[i]).collect();
-        sdf(&pts)
+    // f at the front and the back of the rays `idx`, in one batch.
+    let eval = |idx: &[usize], front: &[f64], back: &[f64]| -> (Vec<f64>, Vec<f64>) {
+        let pts: Vec<DVec3> = [front, back]
+            .iter()
+            .flat_map(|t| idx.iter().map(|&i| origins[i] + t[i] * dirs[i]))
+            .collect();
+        let mut f = sdf(&pts);
+        let f_back = f.split_off(idx.len());
+        (f, f_back)
     };
-    // The last front position known to be outside (f > 0), to fall back to after an overshoot.
+    // The last front position known to be outside (f > 0) and its f: a step that lands at
+    // f < 0 crossed the surface between the two.
     let mut last_outside = front.clone();
+    let mut f_last_outside = vec![0.0; n];
+    let mut brackets: Vec<Bracket> = Vec::new();
+    // The least step of each ray after the sphere-tracing iterations: the spacing of n_steps
+    // even samples of what was left of its chord then.
+    let mut floor = vec![0.0; n];
+    let grid = config.n_steps.max(2);
+    let last_iter = config.sphere_tracing_iters + grid;
     // The points each ray's two ends visited, (t, f), for the minimal-f search.
     let mut visited: Vec<Vec<(f64, f64)>> = vec![Vec::new(); if minima { n } else { 0 }];
-    for iter in 0..=config.sphere_tracing_iters {
+    for iter in 0..=last_iter {
         if active.is_empty() {
             break;
         }
-        let f_front = eval(&active, &front);
-        let f_back = eval(&active, &back);
+        let (f_front, f_back) = eval(&active, &front, &back);
         let mut still = Vec::with_capacity(active.len());
         for (k, &i) in active.iter().enumerate() {
             if minima {
@@ -125,12 +138,18 @@ fn trace(
                 visited[i].push((back[i], f_back[k]));
             }
             if iter > 0 && f_front[k] < 0.0 {
-                // The step crossed the surface (f is not 1-Lipschitz there): go back to the last
-                // point outside and let sampling + secant find the crossing.
-                front[i] = last_outside[i];
-                unresolved.push(i);
-            } else if f_front[k] < config.sdf_threshold {
-                // Converged, or the ray starts inside (f < 0 at the sphere's entry point).
+                // The step crossed the surface (f is not 1-Lipschitz there, or the step was the
+                // floor): the crossing lies in the step, refined by the secant method.
+                brackets.push((
+                    i,
+                    (last_outside[i], f_last_outside[i]),
+                    (front[i], f_front[k]),
+                ));
+            } else if f_front[k] < config.sdf_threshold
+                && (iter <= config.sphere_tracing_iters || f_front[k] == 0.0)
+            {
+                // Converged, or the ray starts inside (f < 0 at the sphere's entry point). After
+                // the sphere-tracing iterations only a sign change counts (IDR's sampler).
                 result[i] = Trace::Hit { t: front[i] };
             } else if front[i] >= back[i] {
                 // The ends crossed without a surface.
@@ -142,19 +161,27 @@ fn trace(
                         sdf: f_front[k],
                     };
                 }
-            } else if iter == config.sphere_tracing_iters {
+            } else if iter == last_iter {
                 unresolved.push(i);
             } else {
+                if iter == config.sphere_tracing_iters {
+                    floor[i] = (back[i] - front[i]) / (grid - 1) as f64;
+                }
                 last_outside[i] = front[i];
-                front[i] += f_front[k];
+                f_last_outside[i] = f_front[k];
+                front[i] += f_front[k].max(floor[i]);
                 if f_back[k] > 0.0 {
-                    back[i] -= f_back[k];
+                    back[i] -= f_back[k].max(floor[i]);
                 }
                 still.push(i);
             }
         }
         active = still;
     }
+    // A step that crossed the surface may have crossed more than once (a long step of a steep
+    // f): the first sign change in it at the resolution of n_steps samples of the chord.
+    let spacing = |i: usize| chords[i].map_or(0.0, |(a, b)| (b - a) / (grid - 1) as f64);
+    let mut brackets = first_crossings(sdf, origins, dirs, &brackets, spacing);
     // Rays with no surface: their minimal-f point along the chord.
     if !crossed.is_empty() {
         let samples: Vec<Vec<(f64, f64)>> = crossed
@@ -180,7 +207,7 @@ fn trace(
     // Dense sampling of what is left of each unresolved ray between its traced ends (sphere
     // tracing skips no surface, so the first crossing lies there).
     if !unresolved.is_empty() {
-        let steps = config.n_steps.max(2);
+        let steps = grid;
         let intervals: Vec<(f64, f64)> = unresolved
             .iter()
             .map(|&i| {
@@ -193,7 +220,6 @@ fn trace(
             .collect();
         let ray = |r: usize| (origins[unresolved[r]], dirs[unresolved[r]]);
         let (ts, fs) = sample_intervals(sdf, ray, &intervals, steps);
-        let mut brackets: Vec<Bracket> = Vec::new();
         for (r, &i) in unresolved.iter().enumerate() {
             let at = |s: usize| (ts[r * steps + s], fs[r * steps + s]);
             match (1..steps).find(|&s| at(s - 1).1 > 0.0 && at(s).1 <= 0.0) {
@@ -204,10 +230,10 @@ fn trace(
                 }
             }
         }
-        let ts = secant(sdf, origins, dirs, &mut brackets, config.n_secant_steps);
-        for ((i, _, _), t) in brackets.iter().zip(ts) {
-            result[*i] = Trace::Hit { t };
-        }
+    }
+    let ts = secant(sdf, origins, dirs, &mut brackets, config.n_secant_steps);
+    for ((i, _, _), t) in brackets.iter().zip(ts) {
+        result[*i] = Trace::Hit { t };
     }
     result
 }
@@ -306,9 +332,68 @@ pub fn refine_minima(
     result
 }
 
+/// Each bracket (i, lo, hi) narrowed to the first sign change among even samples of it no
+/// further apart than `spacing(i)`, in one batch (brackets already that narrow cost nothing).
+fn first_crossings(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    brackets: &[Bracket],
+    spacing: impl Fn(usize) -> f64,
+) -> Vec<Bracket> {
+    let counts: Vec<usize> = brackets
+        .iter()
+        .map(|&(i, lo, hi)| {
+            let parts = (hi.0 - lo.0) / spacing(i);
+            if parts.is_finite() && parts > 1.0 {
+                parts.ceil() as usize
+            } else {
+                1
+            }
+        })
+        .collect();
+    let ts: Vec<f64> = brackets
+        .iter()
+        .zip(&counts)
+        .flat_map(|(&(_, lo, hi), &c)| {
+            (1..c).map(move |j| lo.0 + (hi.0 - lo.0) * j as f64 / c as f64)
+        })
+        .collect();
+    let points: Vec<DVec3> = brackets
+        .iter()
+        .zip(&counts)
+        .flat_map(|(&(i, _, _), &c)| (1..c).map(move |_| i))
+        .zip(&ts)
+        .map(|(i, &t)| origins[i] + t * dirs[i])
+        .collect();
+    let fs = if points.is_empty() {
+        Vec::new()
+    } else {
+        sdf(&points)
+    };
+    let mut offset = 0;
+    brackets
+        .iter()
+        .zip(&counts)
+        .map(|(&(i, lo, hi), &c)| {
+            let inner = (offset..offset + c - 1).map(|k| (ts[k], fs[k]));
+            offset += c - 1;
+            let sequence: Vec<(f64, f64)> = std::iter::once(lo).chain(inner).chain([hi]).collect();
+            // The ends change sign, so the search finds one (the last pair is a fallback).
+            let s = (1..sequence.len())
+                .find(|&s| sequence[s - 1].1 > 0.0 && sequence[s].1 <= 0.0)
+                .unwrap_or(sequence.len() - 1);
+            (i, sequence[s - 1], sequence[s])
+        })
+        .collect()
+}
+
 /// Secant refinement of a root of f along each ray (index, (t_lo, f_lo > 0), (t_hi, f_hi ≤ 0)),
-/// keeping the bracket (regula falsi), all rays evaluated together per iteration; a flat bracket
-/// takes its midpoint. Returns the final t of each ray.
+/// keeping the bracket (regula falsi, as IDR), all rays evaluated together per iteration; a flat
+/// bracket takes its midpoint. With the Illinois rule — an end kept twice in a row has its f
+/// halved — so that a curved f does not pin one end and slow convergence to linear (IDR's
+/// brackets are 1/100 of the chord; an overshooting sphere-tracing step gives wider ones).
+/// Returns the final t of each ray.
 fn secant(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     origins: &[DVec3],
@@ -328,6 +413,8 @@ fn secant(
         .iter()
         .map(|&(_, lo, hi)| 0.5 * (lo.0 + hi.0))
         .collect();
+    // Which end each bracket replaced last (+1 lo, −1 hi, 0 none yet).
+    let mut replaced = vec![0i8; brackets.len()];
     for _ in 0..steps {
         if brackets.is_empty() {
             break;
@@ -339,11 +426,23 @@ fn secant(
             .map(|(&(i, _, _), &t)| origins[i] + t * dirs[i])
             .collect();
         let values = sdf(&points);
-        for ((_, lo, hi), (&t, &f)) in brackets.iter_mut().zip(ts.iter().zip(&values)) {
+        for (((_, lo, hi), last), (&t, &f)) in brackets
+            .iter_mut()
+            .zip(replaced.iter_mut())
+            .zip(ts.iter().zip(&values))
+        {
             if f > 0.0 {
                 *lo = (t, f);
+                if *last == 1 {
+                    hi.1 *= 0.5;
+                }
+                *last = 1;
             } else {
                 *hi = (t, f);
+                if *last == -1 {
+                    lo.1 *= 0.5;
+                }
+                *last = -1;
             }
         }
     }

@@ -162,6 +162,7 @@ impl CameraRefinement {
         RayTensors {
             origins: centre.unsqueeze_dim::<2>(0).repeat_dim(0, n),
             dirs: tensor_from(local, 3, device).matmul(r.transpose()),
+            pose_dependent: true,
         }
     }
 }

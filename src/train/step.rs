@@ -41,6 +41,8 @@ pub struct StepLoss {
     pub surface_rays: usize,
     /// Wall-clock seconds of the gradient-free tracing (step 1).
     pub trace_seconds: f64,
+    /// Points the tracing evaluated f at.
+    pub trace_points: usize,
 }
 
 /// An N × cols tensor from f32 or f64 values (stored in the device's float type).
@@ -59,6 +61,8 @@ pub fn point_values(points: &[DVec3]) -> Vec<f64> {
 pub struct RayTensors {
     pub origins: Tensor<2>,
     pub dirs: Tensor<2>,
+    /// Whether they are functions of the pose corrections (not constants).
+    pub pose_dependent: bool,
 }
 
 impl RayTensors {
@@ -67,6 +71,7 @@ impl RayTensors {
         RayTensors {
             origins: tensor_from(point_values(&batch.origins), 3, device),
             dirs: tensor_from(point_values(&batch.dirs), 3, device),
+            pose_dependent: false,
         }
     }
 }
@@ -95,7 +100,11 @@ pub fn step_loss(
 ) -> StepLoss {
     let trace_start = std::time::Instant::now();
     let inference = SdfInference::from_network(&model.sdf);
-    let sdf = |p: &[DVec3]| inference.sdf(p);
+    let trace_points = std::cell::Cell::new(0);
+    let sdf = |p: &[DVec3]| {
+        trace_points.set(trace_points.get() + p.len());
+        inference.sdf(p)
+    };
     let points = ray_points(
         &sdf,
         &batch.origins,
@@ -108,6 +117,7 @@ pub fn step_loss(
         model, &inference, batch, rays, &points, config, switches, alpha, rng, device,
     );
     loss.trace_seconds = trace_seconds;
+    loss.trace_points = trace_points.get();
     loss
 }
 
@@ -149,8 +159,11 @@ pub fn loss_at_points(
     let t_surface = depths(&surface);
     let along = |c: Tensor<2>, v: Tensor<2>, t: Tensor<2>| c.add(v.mul(t));
 
-    // f(x; θ) at S and at the mask-loss points, in one pass.
+    // f(x; θ) at S, and at the mask-loss points unless the ∇ₓf pass below gives it: it
+    // evaluates the same points when the Eikonal term is on, and they are constants unless the
+    // rays depend on the poses (IDR's Eikonal points carry no pose gradient).
     let use_mask = switches.mask && k > 0;
+    let mask_from_gradient_pass = switches.eikonal && !rays.pose_dependent;
     let mut sdf_points = Vec::new();
     if m > 0 {
         sdf_points.push(along(
@@ -159,7 +172,7 @@ pub fn loss_at_points(
             t_surface.clone(),
         ));
     }
-    if use_mask {
+    if use_mask && !mask_from_gradient_pass {
         sdf_points.push(along(
             rows_of(&rays.origins, &rest, device),
             rows_of(&rays.dirs, &rest, device),
@@ -168,19 +181,8 @@ pub fn loss_at_points(
     }
     let sdf_all =
         (!sdf_points.is_empty()).then(|| model.sdf.forward(Tensor::cat(sdf_points, 0)).sdf);
-    if use_mask {
-        let f_rest = sdf_all.clone().expect("points").narrow(0, m, k);
-        let gt: Vec<f32> = rest
-            .iter()
-            .map(|&i| f32::from(u8::from(batch.mask[i])))
-            .collect();
-        terms.push((
-            "mask",
-            mask_loss(f_rest, tensor_from(gt, 1, device), alpha, n),
-        ));
-    }
 
-    // x̂ on S, then ∇ₓf at [x̂, uniform samples, other rays' points].
+    // x̂ on S, then f and ∇ₓf at [x̂, uniform samples, other rays' points].
     let x_hat = (m > 0).then(|| {
         let grad0 = inference.evaluate(&x_surface, false, true).gradient;
         differentiable_points(
@@ -209,8 +211,27 @@ pub fn loss_at_points(
         }
     }
     let rows: usize = parts.iter().map(|p| p.dims()[0]).sum();
-    if rows > 0 {
-        let out = model.sdf.forward_with_gradient(Tensor::cat(parts, 0));
+    let out = (rows > 0).then(|| model.sdf.forward_with_gradient(Tensor::cat(parts, 0)));
+    if use_mask {
+        let f_rest = if mask_from_gradient_pass {
+            out.as_ref()
+                .expect("rest points")
+                .sdf
+                .clone()
+                .narrow(0, m + n_uniform, k)
+        } else {
+            sdf_all.clone().expect("points").narrow(0, m, k)
+        };
+        let gt: Vec<f32> = rest
+            .iter()
+            .map(|&i| f32::from(u8::from(batch.mask[i])))
+            .collect();
+        terms.push((
+            "mask",
+            mask_loss(f_rest, tensor_from(gt, 1, device), alpha, n),
+        ));
+    }
+    if let Some(out) = out {
         let gradient = out.gradient.expect("∇f");
         if switches.eikonal {
             terms.push(("eikonal", eikonal_loss(gradient.clone())));
@@ -240,5 +261,6 @@ pub fn loss_at_points(
         terms,
         surface_rays: m,
         trace_seconds: 0.0,
+        trace_points: 0,
     }
 }
