@@ -101,7 +101,8 @@ pub struct RayTracerConfig {
     /// |f| below which a ray has converged.
     pub sdf_threshold: f64,
     pub sphere_tracing_iters: usize,
-    /// Samples along the chord for rays that did not converge.
+    /// Resolution of the search for rays that did not converge: steps of at least 1/(n_steps − 1)
+    /// of what is left of the chord (IDR: that many even samples).
     pub n_steps: usize,
     pub n_secant_steps: usize,
     /// Floor on |∇f · v| in the differentiable intersection's denominator (grazing rays).

@@ -1,5 +1,5 @@
 //! Sphere tracing on analytic SDFs: hits within 1e-4 of the exact intersection (sphere, torus,
-//! thin box), the secant fallback, misses with their minimal-SDF point, rays starting inside,
+//! thin box), the search after the sphere-tracing iterations, misses with their minimal-SDF point, rays starting inside,
 //! grazing rays and rays outside the bounding sphere.
 
 mod common;
@@ -129,21 +129,44 @@ fn steep_fields_that_make_steps_overshoot_still_give_the_first_crossing() {
 }
 
 #[test]
-fn secant_fallback_finds_what_sphere_tracing_cannot_reach() {
-    // One sphere-tracing step only: the hit must come from sampling + secant.
+fn rays_left_after_the_iterations_are_found_at_the_sampling_resolution() {
+    // One sphere-tracing iteration only: the hits come from the search after it (steps of at
+    // least 1/99 of what is left of the chord, then the secant method), for a distance and for a
+    // field half as steep as one (sphere tracing converges slowly), with fewer evaluations
+    // than IDR's 100 samples per ray.
     let config = RayTracerConfig {
         sphere_tracing_iters: 1,
         ..RayTracerConfig::default()
     };
-    let f = sphere_sdf(0.5);
-    let (o, d) = rays(30, 52);
-    for (i, tr) in trace_rays(&f, &o, &d, &config).iter().enumerate() {
-        if let Some(e) = reference_hit(&f, o[i], d[i], 6.0) {
-            match tr {
-                Trace::Hit { t } => assert!((t - e).abs() < 1e-4, "ray {i}: {t} vs {e}"),
-                other => panic!("ray {i}: {other:?}"),
+    let evaluations = std::cell::Cell::new(0usize);
+    for scale in [1.0, 0.5] {
+        let f = |p: &[DVec3]| {
+            evaluations.set(evaluations.get() + p.len());
+            p.iter()
+                .map(|x| scale * (x.length() - 0.5))
+                .collect::<Vec<f64>>()
+        };
+        let (o, d) = rays(30, 52);
+        evaluations.set(0);
+        let traces = trace_rays(&f, &o, &d, &config);
+        let per_ray = evaluations.get() as f64 / o.len() as f64;
+        let mut hits = 0;
+        for (i, tr) in traces.iter().enumerate() {
+            match (tr, reference_hit(&f, o[i], d[i], 6.0)) {
+                (Trace::Hit { t }, Some(e)) => {
+                    assert!((t - e).abs() < 1e-4, "scale {scale} ray {i}: {t} vs {e}");
+                    hits += 1;
+                }
+                (Trace::Miss { sdf, .. }, None) => assert!(*sdf > 0.0),
+                (got, want) => panic!("scale {scale} ray {i}: {got:?} vs {want:?}"),
             }
         }
+        assert!(hits > 5, "scale {scale}: {hits} hits");
+        eprintln!("scale {scale}: {per_ray:.1} evaluations per ray");
+        assert!(
+            per_ray < 60.0,
+            "scale {scale}: {per_ray} evaluations per ray"
+        );
     }
 }
 

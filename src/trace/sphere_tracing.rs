@@ -4,13 +4,22 @@
 //! 2. sphere-trace from both ends — the front moves forward by f, the back backward by f — until
 //!    |f| < threshold (converged), the two ends cross (nothing in between), or the iterations
 //!    run out;
-//! 3. for rays that did not converge, sample the interval left between the two ends densely and
-//!    refine the first sign change (+ → −) by the secant method (regula falsi), all rays
-//!    together per iteration; without a sign change, the sample of minimal f;
-//! 4. rays whose two ends crossed (nothing in between) report the point of minimal f along the
+//! 3. rays that did not converge: IDR samples what is left between the two ends at n_steps even
+//!    points and refines the first sign change (+ → −). Here the rays go on being traced with
+//!    steps of at least that spacing Δ = (back − front)/(n_steps − 1): a step of max(f, Δ) from
+//!    a point with f > 0 passes no even sample with f ≤ 0 if f is 1-Lipschitz, so the first
+//!    sign change is found at the same resolution, from a few evaluations per ray instead of
+//!    n_steps (about 46 → 23 per training ray on DTU). Only a sign change ends such a ray (as
+//!    in IDR's sampler); when the ends meet, it is a miss;
+//! 4. a step that lands at f < 0 brackets a crossing between its two ends: the first sign change
+//!    among even samples of the step at most (t₁ − t₀)/(n_steps − 1) apart (no samples for a
+//!    short step, the usual overshoot of a few ulps of the threshold), then the secant method
+//!    (regula falsi with the Illinois rule), all rays together per iteration (IDR steps back by a
+//!    line search instead);
+//! 5. rays whose two ends crossed (nothing in between) report the point of minimal f along the
 //!    chord (what the mask loss uses), unless that minimum is negative — a step jumped the
-//!    surface — when they go to step 3 over the chord. The search reuses the points sphere
-//!    tracing visited: their smallest f, then 9 samples between its two neighbours
+//!    surface — when the chord is sampled at n_steps points as IDR does. The search reuses the
+//!    points sphere tracing visited: their smallest f, then 9 samples between its two neighbours
 //!    ([`refine_minima`]). Sphere-tracing steps are as long as f, so the samples are dense
 //!    where f is small — near the surface, where the mask loss's σ(−αf) has its gradient — and
 //!    if f is 1-Lipschitz the minimum over a step from tᵢ to tᵢ₊₁ is at least fᵢ₊₁/2, so the
@@ -20,9 +29,7 @@
 //!    [`trace_surface`] (rendering) skips this search.
 //!
 //! A ray whose entry point already has f < 0 starts inside the surface; it is reported as a hit
-//! at its start. A step that lands at f < 0 (f steeper than a distance, as an untrained network
-//! is) crossed the surface: the front goes back to its last point outside and the ray is
-//! resolved by sampling + secant (IDR steps back by a line search for the same reason).
+//! at its start.
 
 use glam::DVec3;
 
@@ -124,6 +131,8 @@ fn trace(
     let mut floor = vec![0.0; n];
     let grid = config.n_steps.max(2);
     let last_iter = config.sphere_tracing_iters + grid;
+    // IDR's sampling resolution of each ray's chord: n_steps even samples.
+    let spacing = |i: usize| chords[i].map_or(0.0, |(a, b)| (b - a) / (grid - 1) as f64);
     // The points each ray's two ends visited, (t, f), for the minimal-f search.
     let mut visited: Vec<Vec<(f64, f64)>> = vec![Vec::new(); if minima { n } else { 0 }];
     for iter in 0..=last_iter {
@@ -149,8 +158,22 @@ fn trace(
                 && (iter <= config.sphere_tracing_iters || f_front[k] == 0.0)
             {
                 // Converged, or the ray starts inside (f < 0 at the sphere's entry point). After
-                // the sphere-tracing iterations only a sign change counts (IDR's sampler).
-                result[i] = Trace::Hit { t: front[i] };
+                // the sphere-tracing iterations only a sign change counts (IDR's sampler). A
+                // converged front is |f| short of the surface, |f|/cos θ along the ray: the
+                // secant step of its last two points takes it to the surface to second order.
+                let polish = if iter > 0 && f_front[k] > 0.0 {
+                    front_step(
+                        (last_outside[i], f_last_outside[i]),
+                        (front[i], f_front[k]),
+                        true,
+                        spacing(i),
+                    )
+                } else {
+                    0.0
+                };
+                result[i] = Trace::Hit {
+                    t: front[i] + polish,
+                };
             } else if front[i] >= back[i] {
                 // The ends crossed without a surface.
                 if minima {
@@ -167,9 +190,15 @@ fn trace(
                 if iter == config.sphere_tracing_iters {
                     floor[i] = (back[i] - front[i]) / (grid - 1) as f64;
                 }
+                let step = front_step(
+                    (last_outside[i], f_last_outside[i]),
+                    (front[i], f_front[k]),
+                    iter > 0,
+                    spacing(i),
+                );
                 last_outside[i] = front[i];
                 f_last_outside[i] = f_front[k];
-                front[i] += f_front[k].max(floor[i]);
+                front[i] += step.max(floor[i]);
                 if f_back[k] > 0.0 {
                     back[i] -= f_back[k].max(floor[i]);
                 }
@@ -180,7 +209,6 @@ fn trace(
     }
     // A step that crossed the surface may have crossed more than once (a long step of a steep
     // f): the first sign change in it at the resolution of n_steps samples of the chord.
-    let spacing = |i: usize| chords[i].map_or(0.0, |(a, b)| (b - a) / (grid - 1) as f64);
     let mut brackets = first_crossings(sdf, origins, dirs, &brackets, spacing);
     // Rays with no surface: their minimal-f point along the chord.
     if !crossed.is_empty() {
@@ -231,11 +259,35 @@ fn trace(
             }
         }
     }
-    let ts = secant(sdf, origins, dirs, &mut brackets, config.n_secant_steps);
+    let ts = secant(
+        sdf,
+        origins,
+        dirs,
+        &mut brackets,
+        config.n_secant_steps,
+        0.1 * config.sdf_threshold,
+    );
     for ((i, _, _), t) in brackets.iter().zip(ts) {
         result[*i] = Trace::Hit { t };
     }
     result
+}
+
+/// The front's next step from (t, f) with the previous point (t_prev, f_prev) (when `has_prev`):
+/// f (sphere tracing), or, where f falls more slowly than a distance along the ray (an oblique
+/// surface, where sphere tracing converges only linearly, by a factor 1 − cos θ per step), the
+/// secant step to the zero of the line through the two points, f (t − t_prev)/(f_prev − f), at
+/// most max(f, `spacing`): a step beyond f can only pass a crossing narrower than IDR's
+/// sampling resolution. A step that lands at f < 0 is bracketed like any overshoot.
+fn front_step(prev: (f64, f64), at: (f64, f64), has_prev: bool, spacing: f64) -> f64 {
+    let (t, f) = at;
+    let fall = prev.1 - f;
+    let run = t - prev.0;
+    if has_prev && fall > 0.0 && run > 0.0 && fall < run {
+        (f * run / fall).min(f.max(spacing))
+    } else {
+        f
+    }
 }
 
 /// `count` even samples of each interval [a, b] along its ray `ray(r)` = (origin, direction):
@@ -390,7 +442,8 @@ fn first_crossings(
 
 /// Secant refinement of a root of f along each ray (index, (t_lo, f_lo > 0), (t_hi, f_hi ≤ 0)),
 /// keeping the bracket (regula falsi, as IDR), all rays evaluated together per iteration; a flat
-/// bracket takes its midpoint. With the Illinois rule — an end kept twice in a row has its f
+/// bracket takes its midpoint; a bracket ends early once its guess has |f| < `tolerance`. With
+/// the Illinois rule — an end kept twice in a row has its f
 /// halved — so that a curved f does not pin one end and slow convergence to linear (IDR's
 /// brackets are 1/100 of the chord; an overshooting sphere-tracing step gives wider ones).
 /// Returns the final t of each ray.
@@ -400,6 +453,7 @@ fn secant(
     dirs: &[DVec3],
     brackets: &mut [Bracket],
     steps: usize,
+    tolerance: f64,
 ) -> Vec<f64> {
     let guess = |lo: (f64, f64), hi: (f64, f64)| {
         let denom = lo.1 - hi.1;
@@ -415,36 +469,42 @@ fn secant(
         .collect();
     // Which end each bracket replaced last (+1 lo, −1 hi, 0 none yet).
     let mut replaced = vec![0i8; brackets.len()];
+    // Brackets still refined: a guess with |f| < `tolerance` ends its bracket.
+    let mut open: Vec<usize> = (0..brackets.len()).collect();
     for _ in 0..steps {
-        if brackets.is_empty() {
+        if open.is_empty() {
             break;
         }
-        ts = brackets.iter().map(|&(_, lo, hi)| guess(lo, hi)).collect();
-        let points: Vec<DVec3> = brackets
+        for &r in &open {
+            ts[r] = guess(brackets[r].1, brackets[r].2);
+        }
+        let points: Vec<DVec3> = open
             .iter()
-            .zip(&ts)
-            .map(|(&(i, _, _), &t)| origins[i] + t * dirs[i])
+            .map(|&r| origins[brackets[r].0] + ts[r] * dirs[brackets[r].0])
             .collect();
         let values = sdf(&points);
-        for (((_, lo, hi), last), (&t, &f)) in brackets
-            .iter_mut()
-            .zip(replaced.iter_mut())
-            .zip(ts.iter().zip(&values))
-        {
+        let mut still = Vec::with_capacity(open.len());
+        for (&r, &f) in open.iter().zip(&values) {
+            let (_, lo, hi) = &mut brackets[r];
+            let last = &mut replaced[r];
             if f > 0.0 {
-                *lo = (t, f);
+                *lo = (ts[r], f);
                 if *last == 1 {
                     hi.1 *= 0.5;
                 }
                 *last = 1;
             } else {
-                *hi = (t, f);
+                *hi = (ts[r], f);
                 if *last == -1 {
                     lo.1 *= 0.5;
                 }
                 *last = -1;
             }
+            if f.abs() >= tolerance {
+                still.push(r);
+            }
         }
+        open = still;
     }
     ts
 }
