@@ -333,13 +333,10 @@ fn pose_gradient_of_the_rgb_loss_matches_finite_differences_of_retracing() {
     );
 }
 
-#[test]
-fn pose_gradient_of_the_mask_loss_matches_finite_differences() {
-    let device = device();
-    let (model, config) = small_model(&device);
+/// The mask-loss problem: rays that miss (outer pixels) and rays that hit outside the GT mask
+/// (IDR's mask-loss points) of a camera looking at the sphere-initialised model.
+fn mask_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss<'_> {
     let camera = test_camera(DVec3::new(-0.4, 0.3, 2.5));
-    // Rays that miss (outer pixels) and rays that hit outside the GT mask: IDR's mask-loss
-    // points, with their depths t held fixed (detached in IDR as here).
     let pixels: Vec<usize> = (0..1200).step_by(7).collect();
     let hits_sphere =
         |i: usize| DVec2::new((i % 40) as f64 - 19.5, (i / 40) as f64 - 14.5).length() < 12.0;
@@ -347,8 +344,8 @@ fn pose_gradient_of_the_mask_loss_matches_finite_differences() {
         .iter()
         .map(|&i| !hits_sphere(i) && i % 2 == 0)
         .collect();
-    let problem = PoseLoss {
-        model: &model,
+    PoseLoss {
+        model,
         config,
         camera,
         rgb: vec![[0.5; 3]; pixels.len()],
@@ -360,7 +357,15 @@ fn pose_gradient_of_the_mask_loss_matches_finite_differences() {
             eikonal: false,
         },
         device,
-    };
+    }
+}
+
+#[test]
+fn pose_gradient_of_the_mask_loss_matches_finite_differences() {
+    let device = device();
+    let (model, config) = small_model(&device);
+    // The depths t of the mask-loss points are held fixed (detached in IDR as here).
+    let problem = mask_problem(&model, config, device);
     check_pose_gradient(
         &problem,
         [0.01, 0.02, -0.01, -0.02, 0.01, 0.03],
@@ -368,4 +373,47 @@ fn pose_gradient_of_the_mask_loss_matches_finite_differences() {
         1e-5,
         1e-5,
     );
+}
+
+#[test]
+fn the_mask_loss_from_the_gradient_pass_equals_its_own_pass() {
+    // With fixed cameras the mask loss takes f from the ∇ₓf pass (the Eikonal points include
+    // the same points); with pose-dependent rays it has a pass of its own. Same rays, same
+    // uniform samples: the same terms.
+    use idr::train::step::RayTensors;
+    let device = device();
+    let (model, config) = small_model(&device);
+    let mut problem = mask_problem(&model, config, device.clone());
+    problem.switches.eikonal = true;
+    let (refinement, batch) = problem.setup([0.0; 6]);
+    let points = problem.trace(&batch);
+    assert!(points.iter().filter(|p| !p.hit).count() > 20);
+    let terms = |rays: RayTensors| -> Vec<(&'static str, f64)> {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+        let loss = loss_at_points(
+            &model,
+            &SdfInference::from_network(&model.sdf),
+            &batch,
+            rays,
+            &points,
+            &problem.config,
+            problem.switches,
+            50.0,
+            &mut rng,
+            &device,
+        );
+        loss.terms
+            .into_iter()
+            .map(|(name, t)| (name, t.into_scalar::<f64>()))
+            .collect()
+    };
+    let constant = RayTensors::constant(&batch, &device);
+    assert!(!constant.pose_dependent);
+    let shared = terms(constant);
+    let own = terms(refinement.ray_tensors(0, &batch, &device));
+    assert_eq!(shared.len(), 2, "{shared:?}");
+    for ((name, a), (other, b)) in shared.iter().zip(&own) {
+        assert_eq!(name, other);
+        assert!(*a > 0.0 && (a - b).abs() <= 1e-12 * a, "{name}: {a} vs {b}");
+    }
 }

@@ -453,3 +453,43 @@ fn f32_inference_matches_the_burn_forward_and_its_gradient() {
             .all(|(a, b)| (a - f64::from(*b)).abs() < 1e-6));
     }
 }
+
+#[test]
+fn both_cpu_backends_give_the_same_values_and_gradients() {
+    use idr::field::device::{cpu_device_on, CpuBackend};
+    // The same seeded network on Flex and on NdArray (f64): f, ∇ₓf and d(Eikonal)/dV agree.
+    let run = |backend: CpuBackend| -> (Vec<f64>, Vec<f64>) {
+        let device = cpu_device_on(backend, FloatDType::F64).expect("f64 device");
+        let net = SdfNetwork::new(&small_config(), 4, 5, &device);
+        let mut rng = Rng::new(47);
+        let (_, x) = points(&mut rng, 16, &device);
+        let out = net.forward_with_gradient(x);
+        let gradient = out.gradient.expect("∇f");
+        let mut value = values(out.sdf);
+        value.extend(values(gradient.clone()));
+        let eikonal = gradient
+            .powi_scalar(2)
+            .sum_dim(1)
+            .sqrt()
+            .sub_scalar(1.0)
+            .powi_scalar(2)
+            .mean();
+        let grads = eikonal.backward();
+        let d_v = values(net.layers()[2].v().val().grad(&grads).expect("gradient"));
+        (value, d_v)
+    };
+    let (flex, ndarray) = (run(CpuBackend::Flex), run(CpuBackend::NdArray));
+    for (a, b) in [(&flex.0, &ndarray.0), (&flex.1, &ndarray.1)] {
+        assert_eq!(a.len(), b.len());
+        let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(scale > 0.0);
+        for (u, v) in a.iter().zip(b.iter()) {
+            assert!((u - v).abs() <= 1e-12 * scale, "{u} vs {v}");
+        }
+    }
+    assert_eq!(CpuBackend::parse("").unwrap(), CpuBackend::Flex);
+    assert_eq!(CpuBackend::parse("ndarray").unwrap(), CpuBackend::NdArray);
+    assert!(CpuBackend::parse("cuda")
+        .unwrap_err()
+        .contains("expected flex or ndarray"));
+}

@@ -1,6 +1,6 @@
 //! The neural fields of IDR on burn: positional encoding, the SDF network f(x; θ) → (sdf,
-//! feature) with its spatial gradient carried forward, and the appearance network (surface
-//! light field).
+//! feature) with its spatial gradient written out as a differentiable reverse sweep, and the
+//! appearance network (surface light field).
 
 pub mod appearance;
 pub mod dense;

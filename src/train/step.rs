@@ -1,14 +1,18 @@
 //! One training step's forward pass (IDR's `IDRNetwork.forward` in training, with its loss):
 //! 1. loss points of the sampled rays by gradient-free tracing ([`ray_points`]);
-//! 2. f(x; θ) at the surface points S (hit ∩ GT mask) and at the other rays' points;
+//! 2. f(x; θ) at the surface points S (hit ∩ GT mask);
 //! 3. the differentiable surface points x̂ (implicit intersection) on S;
-//! 4. ∇ₓf, carried forward, at x̂, at uniform samples of [−r, r]³ and at the other rays'
-//!    points — the normals n fed to the appearance network and the Eikonal points;
+//! 4. f and ∇ₓf ([`crate::field::sdf::SdfNetwork::forward_with_gradient`]) at x̂, at uniform
+//!    samples of [−r, r]³ and at the other rays' points — the normals n fed to the appearance
+//!    network, the Eikonal points, and f at the mask-loss points;
 //! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`].
 //!
-//! Deviation from IDR, for one fewer network pass: the Eikonal term at surface rays uses x̂
+//! Deviations from IDR, for fewer network passes: the Eikonal term at surface rays uses x̂
 //! (which equals the traced point in value) instead of a detached copy, so it also carries the
-//! (second-order small) gradient through x̂(θ).
+//! (second-order small) gradient through x̂(θ); the mask loss takes f at the other rays' points
+//! from the pass of step 4 (the same points; IDR evaluates them twice), except when the rays
+//! depend on refined poses — then they get a pass of their own, so that the Eikonal points stay
+//! constants as in IDR.
 
 use burn::tensor::{Device, Element, Int, Tensor, TensorData};
 use glam::DVec3;
