@@ -1,7 +1,7 @@
 //! Gradient-free evaluation of the SDF network in plain f32, for the hot loops that need no
 //! parameter gradient: sphere tracing, minimal-SDF search, mesh extraction and renders. It holds
 //! a copy of the effective weights (weight normalisation folded in), evaluates points in
-//! parallel chunks with `matrixmultiply`'s sgemm, and gives ∇ₓf by one reverse pass:
+//! parallel chunks with the `gemm` crate's f32 product, and gives ∇ₓf by one reverse pass:
 //!   g_L = W_L[:, 0]ᵀ,  g_u = g ⊙ σ(β u) (softplus′),  g_in = g_u W_lᵀ,
 //! split at skip layers ([h, γ(x)]/√2) and pulled back through the encoding
 //! (∂ sin(2ᵏxᵢ)/∂xᵢ = 2ᵏ cos(2ᵏxᵢ), ∂ cos(2ᵏxᵢ)/∂xᵢ = −2ᵏ sin(2ᵏxᵢ)).
@@ -13,7 +13,7 @@ use rayon::prelude::*;
 use super::encoding::encoding_width;
 use super::sdf::SdfNetwork;
 
-/// Most points per parallel work item (larger ones gain nothing in sgemm).
+/// Most points per parallel work item (larger ones gain nothing in the matrix product).
 const CHUNK: usize = 512;
 /// Fewest points per work item a batch is split into for the threads.
 const MIN_CHUNK: usize = 32;
@@ -55,23 +55,28 @@ fn matmul(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize, b_t
     } else {
         (n as isize, 1)
     };
-    // SAFETY: the asserts above bound every index sgemm reads or writes for these strides.
+    // SAFETY: the asserts above bound every index gemm reads or writes for these strides.
     unsafe {
-        matrixmultiply::sgemm(
+        gemm::gemm(
             m,
-            k,
             n,
-            1.0,
-            a.as_ptr(),
-            k as isize,
-            1,
-            b.as_ptr(),
-            rsb,
-            csb,
-            0.0,
+            k,
             c.as_mut_ptr(),
-            n as isize,
             1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            csb,
+            rsb,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
         );
     }
 }
