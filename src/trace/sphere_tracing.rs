@@ -9,8 +9,8 @@
 //!    steps of at least that spacing Δ = (back − front)/(n_steps − 1): a step of max(f, Δ) from
 //!    a point with f > 0 passes no even sample with f ≤ 0 if f is 1-Lipschitz, so the first
 //!    sign change is found at the same resolution, from a few evaluations per ray instead of
-//!    n_steps (about 46 → 23 per training ray on DTU). Only a sign change ends such a ray (as
-//!    in IDR's sampler); when the ends meet, it is a miss;
+//!    n_steps. Only a sign change ends such a ray (as in IDR's sampler); when the ends meet, it
+//!    is a miss;
 //! 4. a step that lands at f < 0 brackets a crossing between its two ends: the first sign change
 //!    among even samples of the step at most (t₁ − t₀)/(n_steps − 1) apart (no samples for a
 //!    short step, the usual overshoot of a few ulps of the threshold), then the secant method
@@ -165,7 +165,6 @@ fn trace(
                     front_step(
                         (last_outside[i], f_last_outside[i]),
                         (front[i], f_front[k]),
-                        true,
                         spacing(i),
                     )
                 } else {
@@ -193,7 +192,6 @@ fn trace(
                 let step = front_step(
                     (last_outside[i], f_last_outside[i]),
                     (front[i], f_front[k]),
-                    iter > 0,
                     spacing(i),
                 );
                 last_outside[i] = front[i];
@@ -235,7 +233,6 @@ fn trace(
     // Dense sampling of what is left of each unresolved ray between its traced ends (sphere
     // tracing skips no surface, so the first crossing lies there).
     if !unresolved.is_empty() {
-        let steps = grid;
         let intervals: Vec<(f64, f64)> = unresolved
             .iter()
             .map(|&i| {
@@ -247,13 +244,13 @@ fn trace(
             })
             .collect();
         let ray = |r: usize| (origins[unresolved[r]], dirs[unresolved[r]]);
-        let (ts, fs) = sample_intervals(sdf, ray, &intervals, steps);
+        let (ts, fs) = sample_intervals(sdf, ray, &intervals, grid);
         for (r, &i) in unresolved.iter().enumerate() {
-            let at = |s: usize| (ts[r * steps + s], fs[r * steps + s]);
-            match (1..steps).find(|&s| at(s - 1).1 > 0.0 && at(s).1 <= 0.0) {
+            let at = |s: usize| (ts[r * grid + s], fs[r * grid + s]);
+            match (1..grid).find(|&s| at(s - 1).1 > 0.0 && at(s).1 <= 0.0) {
                 Some(s) => brackets.push((i, at(s - 1), at(s))),
                 None => {
-                    let (_, t, f) = minimum_of(&ts, &fs, r, steps);
+                    let (_, t, f) = minimum_of(&ts, &fs, r, grid);
                     result[i] = Trace::Miss { t, sdf: f };
                 }
             }
@@ -273,17 +270,18 @@ fn trace(
     result
 }
 
-/// The front's next step from (t, f) with the previous point (t_prev, f_prev) (when `has_prev`):
+/// The front's next step from (t, f) with the previous point (t_prev, f_prev) (at the first
+/// iteration the same point, so that run = 0 leaves plain sphere tracing):
 /// f (sphere tracing), or, where f falls more slowly than a distance along the ray (an oblique
 /// surface, where sphere tracing converges only linearly, by a factor 1 − cos θ per step), the
 /// secant step to the zero of the line through the two points, f (t − t_prev)/(f_prev − f), at
 /// most max(f, `spacing`): a step beyond f can only pass a crossing narrower than IDR's
 /// sampling resolution. A step that lands at f < 0 is bracketed like any overshoot.
-fn front_step(prev: (f64, f64), at: (f64, f64), has_prev: bool, spacing: f64) -> f64 {
+fn front_step(prev: (f64, f64), at: (f64, f64), spacing: f64) -> f64 {
     let (t, f) = at;
     let fall = prev.1 - f;
     let run = t - prev.0;
-    if has_prev && fall > 0.0 && run > 0.0 && fall < run {
+    if fall > 0.0 && run > 0.0 && fall < run {
         (f * run / fall).min(f.max(spacing))
     } else {
         f
