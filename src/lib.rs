@@ -1,12 +1,16 @@
 //! `idr`: multiview neural surface reconstruction (IDR, Yariv et al., NeurIPS 2020) and the
 //! NASA Ames Bayesian surface tools (Jalobeanu et al.), in Rust.
 //!
-//! - [`camera`]: pinhole cameras, projection-matrix decomposition, rays.
-//! - [`data`]: the [`data::Scene`] type and the IDR/DTU, NeuS and NeRF-synthetic loaders.
-//! - [`mesh`]: triangle meshes, PLY/OBJ I/O, measures and topology, subdivision wavelets,
-//!   the fractal prior, spectra and semi-regular remeshing.
-//! - [`error`]: the one error type.
-//! - [`bench`]: timed runs behind `idr bench`.
+//! Layers, bottom to top (a module imports only from its own layer or below; DESIGN.md):
+//! - [`error`], [`camera`] (pinhole cameras, rays, pose alignment), [`config`];
+//! - [`data`] (scenes and their loaders), [`mesh`] (meshes, wavelets, the fractal prior),
+//!   [`field`] (the SDF and appearance networks), [`plot`], [`camera_path`];
+//! - [`trace`] (sphere tracing, the differentiable intersection), [`raster`] (the exact
+//!   renderer);
+//! - [`render`] (rendering and extracting a trained model), [`run`] (the run folder,
+//!   checkpoints, loading runs), [`synth`] and [`synth_sdf`] (synthetic scenes);
+//! - [`train`] (the IDR trainer), [`eval`] (Chamfer, PSNR, periodic evaluation);
+//! - [`bench`] (timed runs behind `idr bench`); the command line sits on top (`src/cli/`).
 
 pub mod bench;
 pub mod camera;
@@ -20,6 +24,7 @@ pub mod mesh;
 pub mod plot;
 pub mod raster;
 pub mod render;
+pub mod run;
 pub mod synth;
 pub mod synth_sdf;
 pub mod trace;

@@ -1,5 +1,5 @@
 //! PNG line charts (plotters, bitmap backend, the embedded DejaVu font): the shared drawing of
-//! named series, used for detail spectra and for error-against-run-time curves.
+//! named series in panels, used for detail spectra and for error-against-run-time curves.
 
 use std::path::Path;
 
@@ -8,7 +8,6 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 
 use crate::error::{Error, Result};
-use crate::eval::run_eval::EvalRow;
 
 /// Registers the embedded DejaVu Sans as plotters' "sans-serif" (once per process).
 pub(crate) fn register_plot_font() {
@@ -107,38 +106,4 @@ pub fn plot_panels(path: &Path, panels: &[(&str, &str, &str, Vec<Series>)]) -> R
         draw_lines(area, caption, x, y, series).map_err(err)?;
     }
     root.present().map_err(|e| err(e.to_string()))
-}
-
-/// Error against run time of one or more runs: PSNR, mask IoU and (where recorded) Chamfer and
-/// the mean camera rotation error against wall-clock seconds.
-pub fn plot_eval_curves(path: &Path, runs: &[(String, Vec<EvalRow>)]) -> Result<()> {
-    let series = |value: fn(&EvalRow) -> Option<f64>| -> Vec<Series> {
-        runs.iter()
-            .map(|(name, rows)| {
-                let pts = rows
-                    .iter()
-                    .filter_map(|r| value(r).map(|v| (r.seconds, v)))
-                    .collect();
-                (name.clone(), pts)
-            })
-            .collect()
-    };
-    let mut panels = vec![
-        ("PSNR", "seconds", "dB", series(|r| r.psnr)),
-        ("mask IoU", "seconds", "IoU", series(|r| r.mask_iou)),
-    ];
-    let optional = [
-        ("Chamfer", "distance (world units)", series(|r| r.chamfer)),
-        (
-            "camera rotation error (mean)",
-            "degrees",
-            series(|r| r.rotation_mean_deg),
-        ),
-    ];
-    for (title, unit, values) in optional {
-        if values.iter().any(|(_, p)| !p.is_empty()) {
-            panels.push((title, "seconds", unit, values));
-        }
-    }
-    plot_panels(path, &panels)
 }

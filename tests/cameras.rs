@@ -7,17 +7,18 @@ mod common;
 use burn::tensor::{Device, FloatDType};
 use common::Rng;
 use glam::{DMat3, DQuat, DVec2, DVec3};
+use idr::camera::alignment::{pose_errors, similarity_alignment};
+use idr::camera::pixel_rays;
 use idr::camera::{
     rotation_angle_between, rotation_from_axis_angle, rotation_increment, Camera, Pose,
 };
 use idr::config::{RayTracerConfig, RunConfig};
-use idr::eval::pose::{pose_errors, similarity_alignment};
 use idr::field::device::cpu_device;
 use idr::field::inference::SdfInference;
 use idr::field::model::IdrModel;
 use idr::trace::ray_points::{ray_points, RayPoint};
 use idr::train::cameras::{corrected_pose, CameraRefinement};
-use idr::train::sampling::{pixel_rays, PixelBatch};
+use idr::train::sampling::PixelBatch;
 use idr::train::step::{loss_at_points, LossSwitches};
 use rand::SeedableRng;
 
@@ -380,6 +381,7 @@ fn the_mask_loss_from_the_gradient_pass_equals_its_own_pass() {
     // With fixed cameras the mask loss takes f from the ∇ₓf pass (the Eikonal points include
     // the same points); with pose-dependent rays it has a pass of its own. Same rays, same
     // uniform samples: the same terms.
+    use idr::train::loss::LossTerm;
     use idr::train::step::RayTensors;
     let device = device();
     let (model, config) = small_model(&device);
@@ -388,7 +390,7 @@ fn the_mask_loss_from_the_gradient_pass_equals_its_own_pass() {
     let (refinement, batch) = problem.setup([0.0; 6]);
     let points = problem.trace(&batch);
     assert!(points.iter().filter(|p| !p.hit).count() > 20);
-    let terms = |rays: RayTensors| -> Vec<(&'static str, f64)> {
+    let terms = |rays: RayTensors| -> Vec<(LossTerm, f64)> {
         let mut rng = rand::rngs::StdRng::seed_from_u64(0);
         let loss = loss_at_points(
             &model,

@@ -1,4 +1,4 @@
-//! The `idr` binary: help texts, `inspect` on the shared scenes, a clean failure on bad input,
+//! The `idr` binary: help texts (every command listed), `inspect` on the shared scenes, a clean failure on bad input,
 //! and camera refinement from the command line (train with --init-cameras, eval --cameras-ref).
 
 mod common;
@@ -25,6 +25,35 @@ fn help_shows_examples() {
     assert!(
         ok && out.contains("--downscale") && out.contains("--cameras") && out.contains("Examples")
     );
+}
+
+/// Every command of `src/cli/`, as `idr --help` must list it.
+const COMMANDS: &[&str] = &[
+    "inspect", "spectrum", "synth", "eval", "train", "extract", "demo", "render", "swap", "bench",
+];
+
+#[test]
+fn help_lists_every_command() {
+    let (ok, out, _) = idr(&["--help"]);
+    assert!(ok, "{out}");
+    let listed: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|&name| name != "help")
+        .collect();
+    assert_eq!(listed, COMMANDS, "{out}");
+    for command in COMMANDS {
+        let (ok, out, err) = idr(&[command, "--help"]);
+        assert!(ok && out.contains("Usage: idr"), "{command}: {err}");
+    }
+    let (ok, out, _) = idr(&["bench", "--help"]);
+    assert!(ok);
+    for bench in ["load", "chamfer", "render", "step", "wavelet"] {
+        assert!(out.contains(bench), "bench {bench}: {out}");
+    }
 }
 
 #[test]
@@ -77,7 +106,7 @@ fn inspect_warns_about_cameras_inside_the_sphere() {
 
 #[test]
 fn inspect_fails_cleanly_on_bad_input() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let (ok, out, err) = idr(&["inspect", dir.path().to_str().unwrap()]);
     assert!(!ok && out.is_empty());
     assert!(
@@ -93,7 +122,7 @@ const TINY_CONFIG: &str = "feature_size = 8\n[sdf]\nhidden = [32, 32]\nskip_in =
 
 #[test]
 fn train_refines_cameras_from_an_init_file_and_eval_reports_pose_errors() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
     std::fs::write(&config, TINY_CONFIG).unwrap();
     let run = dir.path().join("run");

@@ -1,6 +1,8 @@
 //! Run configurations: presets load, defaults are IDR's, bad keys and values are refused with
 //! the key named, schedules follow their milestones.
 
+mod common;
+
 use idr::config::{AppearanceMode, RunConfig};
 
 fn preset(name: &str) -> std::path::PathBuf {
@@ -80,7 +82,7 @@ fn unknown_keys_and_impossible_values_are_refused() {
         let err = RunConfig::from_toml(text).unwrap_err();
         assert!(err.contains(expected), "{text:?}: {err}");
     }
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let path = dir.path().join("bad.toml");
     std::fs::write(&path, "[train]\nsteps = -5\n").unwrap();
     let err = RunConfig::load(&path).unwrap_err().to_string();

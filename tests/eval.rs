@@ -212,7 +212,7 @@ fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
 
 #[test]
 fn eval_command_writes_json_and_refuses_to_overwrite() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let run = |args: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_idr"))
             .args(args)

@@ -50,7 +50,7 @@ fn coloured_mesh() -> TriMesh {
 
 #[test]
 fn ply_round_trips_ascii_and_binary() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let mesh = coloured_mesh();
     for enc in [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian] {
         let path = dir.path().join(format!("{enc:?}.ply"));
@@ -75,7 +75,7 @@ fn ply_round_trips_ascii_and_binary() {
 
 #[test]
 fn ply_reads_big_endian_float_colours_quads_and_extra_elements() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let path = dir.path().join("be.ply");
     let mut bytes = b"ply\nformat binary_big_endian 1.0\ncomment test\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty float red\nproperty float green\nproperty float blue\nproperty uchar flags\nelement face 1\nproperty uchar intensity\nproperty list uchar uint vertex_indices\nelement edge 1\nproperty int vertex1\nproperty int vertex2\nend_header\n".to_vec();
     let verts = [
@@ -115,7 +115,7 @@ fn ply_reads_big_endian_float_colours_quads_and_extra_elements() {
 
 #[test]
 fn ply_errors_name_the_problem() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let mesh = coloured_mesh();
     let path = dir.path().join("cut.ply");
     write_ply(&path, &mesh, PlyEncoding::BinaryLittleEndian).unwrap();
@@ -145,7 +145,7 @@ fn ply_errors_name_the_problem() {
 
 #[test]
 fn obj_reads_polygons_negative_indices_and_merges_seams() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let path = dir.path().join("quad.obj");
     // Two quads sharing an edge, the second with relative indices and its own texture
     // coordinates on the shared vertices (a UV seam).

@@ -188,7 +188,7 @@ fn idr(args: &[&str]) -> (bool, String, String) {
 
 #[test]
 fn synth_and_spectrum_commands() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let out = dir.path().join("ast");
     let out_s = out.to_str().unwrap();
     let (ok, stdout, err) = idr(&[

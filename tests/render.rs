@@ -9,11 +9,11 @@ use common::training::{device, run_training, run_training_with, small_config};
 use idr::data::writer::write_idr_scene;
 use idr::data::{load_scene, LoadOptions, Scene};
 use idr::eval::metrics::{mask_iou, masked_psnr};
-use idr::eval::run_eval::{load_run, LoadedRun};
 use idr::field::inference::SdfInference;
 use idr::render::{check_swap, render_view, RenderedView};
+use idr::run::folder::RunStart;
+use idr::run::loaded::{load_run, LoadedRun};
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
-use idr::train::run::RunStart;
 
 const TORUS: AnalyticShape = AnalyticShape::Torus {
     major: 0.5,
@@ -74,11 +74,11 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 fn swapping_appearance_takes_the_colour_of_b_and_the_shape_of_a() {
     let (scene_a, scene_b) = (scene(TORUS, REDDISH), scene(TORUS, BLUISH));
     // A is trained from disk, so that the command line can reload it below.
-    let data = tempfile::tempdir().unwrap();
+    let data = common::tempdir().unwrap();
     write_idr_scene(data.path(), &scene_a.views, &scene_a.scale_mat, false).unwrap();
     let load = LoadOptions::default();
     let disk_a = load_scene(data.path(), &load).unwrap();
-    let (dir_a, dir_b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (dir_a, dir_b) = (common::tempdir().unwrap(), common::tempdir().unwrap());
     run_training_with(
         &disk_a,
         &load,
@@ -106,7 +106,7 @@ fn swapping_appearance_takes_the_colour_of_b_and_the_shape_of_a() {
     assert!(ious.iter().all(|&iou| iou >= 0.95), "{ious:?}");
 
     // `idr render` of a training view reproduces the PSNR `idr eval` reports for it.
-    let out = tempfile::tempdir().unwrap();
+    let out = common::tempdir().unwrap();
     let exe = env!("CARGO_BIN_EXE_idr");
     let run = |args: &[&str]| {
         let o = Command::new(exe).args(args).output().unwrap();
@@ -153,9 +153,9 @@ fn swapping_keeps_the_silhouette_and_refuses_incompatible_runs() {
         scene(TORUS, BLUISH),
     );
     let (dir_a, dir_b, dir_c) = (
-        tempfile::tempdir().unwrap(),
-        tempfile::tempdir().unwrap(),
-        tempfile::tempdir().unwrap(),
+        common::tempdir().unwrap(),
+        common::tempdir().unwrap(),
+        common::tempdir().unwrap(),
     );
     let a = trained(&sphere, 150, dir_a.path());
     let b = trained(&torus, 150, dir_b.path());

@@ -25,8 +25,8 @@ fn load_error(dir: &Path) -> String {
 }
 
 /// A tiny IDR scene written to a fresh temporary folder.
-fn tiny_scene(n: usize) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
+fn tiny_scene(n: usize) -> common::TempDir {
+    let dir = common::tempdir().unwrap();
     let scale =
         DMat4::from_translation(DVec3::new(10.0, -5.0, 2.0)) * DMat4::from_scale(DVec3::splat(7.0));
     write_idr_scene(dir.path(), &common::ring_views(n, 40, 30), &scale, true).unwrap();
@@ -148,7 +148,7 @@ fn writer_round_trip_preserves_cameras_images_masks() {
     let views = common::ring_views(4, 40, 30);
     let scale =
         DMat4::from_translation(DVec3::new(1.0, 2.0, 3.0)) * DMat4::from_scale(DVec3::splat(0.5));
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     write_idr_scene(dir.path(), &views, &scale, true).unwrap();
     let scene = load(dir.path()).unwrap();
     assert_eq!(scene.views.len(), 4);
@@ -286,7 +286,7 @@ fn truncated_png_is_named() {
 
 #[test]
 fn empty_folders_are_refused() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let err = load_error(dir.path());
     assert!(err.contains("cannot tell the layout"), "{err}");
     let dir = tiny_scene(2);
@@ -306,8 +306,8 @@ fn empty_folders_are_refused() {
 }
 
 /// Writes a transforms.json with two frames (both looking at the origin) and the image they name; `edit` changes the JSON.
-fn blender_scene(edit: impl FnOnce(&mut serde_json::Value)) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
+fn blender_scene(edit: impl FnOnce(&mut serde_json::Value)) -> common::TempDir {
+    let dir = common::tempdir().unwrap();
     std::fs::create_dir(dir.path().join("train")).unwrap();
     let rgba = image::RgbaImage::from_fn(16, 12, |x, y| {
         image::Rgba([x as u8 * 10, y as u8 * 10, 50, if x > 4 { 255 } else { 0 }])
@@ -392,7 +392,7 @@ fn json_with_missing_keys_is_named() {
 
 #[test]
 fn png_variants_decode_to_the_same_values() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let p16 = dir.path().join("rgb16.png");
     image::ImageBuffer::<image::Rgb<u16>, _>::from_fn(4, 3, |x, y| {
         image::Rgb([x as u16 * 16384, y as u16 * 30000, 65535])

@@ -3,6 +3,7 @@
 
 mod common;
 
+use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::tensor::{Device, FloatDType, Tensor, TensorData};
 use common::Rng;
 use idr::config::SdfNetworkConfig;
@@ -32,6 +33,27 @@ fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<f64>, Tensor<2>) {
     )
 }
 
+/// Moves entry `index` (row-major) of the float parameter `id` by `delta`: a network with one
+/// weight perturbed, for finite differences, through burn's own module mapping.
+struct MoveEntry {
+    id: ParamId,
+    index: usize,
+    delta: f64,
+}
+
+impl ModuleMapper for MoveEntry {
+    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        if param.id != self.id {
+            return param;
+        }
+        let value = param.val();
+        let (dims, device) = (value.dims(), value.device());
+        let mut entries: Vec<f64> = value.into_data().convert::<f64>().try_to_vec().unwrap();
+        entries[self.index] += self.delta;
+        Param::from_tensor(Tensor::from_data(TensorData::new(entries, dims), &device))
+    }
+}
+
 /// Checks the gradients `grads` with respect to V[row, col] of SDF-network layers against
 /// central finite differences (step `h`) of `value_of` on networks with that entry moved.
 fn check_layer_gradients(
@@ -52,7 +74,14 @@ fn check_layer_gradients(
                 .expect("parameter has a gradient"),
         );
         let exact = g[row * layer.dims()[1] + col];
-        let e = |d: f64| value_of(&net.with_layer(l, layer.with_v_entry_moved(row, col, d)));
+        let e = |d: f64| {
+            let mut moved = MoveEntry {
+                id: layer.v().id,
+                index: row * layer.dims()[1] + col,
+                delta: d,
+            };
+            value_of(&net.clone().map(&mut moved))
+        };
         let fd = (e(h) - e(-h)) / (2.0 * h);
         assert!(
             (fd - exact).abs() <= tolerance * (1.0 + exact.abs()) && fd != 0.0,

@@ -60,7 +60,7 @@ fn synthesised_scene_loads_back_and_masks_hold_the_mesh() {
     for layout in [CameraLayout::Dtu, CameraLayout::Full] {
         let s = settings(layout);
         let scene = synthesize(&mesh, &s).unwrap();
-        let dir = tempfile::tempdir().unwrap();
+        let dir = common::tempdir().unwrap();
         write_synth_scene(dir.path(), &mesh, &scene, 1, true).unwrap();
         let loaded = load_scene(dir.path(), &LoadOptions::default()).unwrap();
         assert_eq!(loaded.views.len(), 8);
@@ -149,7 +149,7 @@ fn depth_maps_match_ray_casting() {
 
 #[test]
 fn synth_command_writes_a_scene() {
-    let dir = tempfile::tempdir().unwrap();
+    let dir = common::tempdir().unwrap();
     let out = dir.path().join("box");
     let run = |args: &[&str]| {
         std::process::Command::new(env!("CARGO_BIN_EXE_idr"))

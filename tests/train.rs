@@ -9,12 +9,13 @@ use common::training::{device, run_training, small_config};
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::DVec3;
 use idr::config::RunConfig;
-use idr::eval::run_eval::{read_eval_csv, view_metrics};
+use idr::eval::periodic::{read_eval_csv, PeriodicEval};
+use idr::eval::view_metrics::view_metrics;
 use idr::field::inference::SdfInference;
+use idr::run::checkpoint::{latest_checkpoint, load_model, load_state};
+use idr::run::folder::RunStart;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
-use idr::train::checkpoint::{latest_checkpoint, load_model, load_state};
 use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss};
-use idr::train::run::RunStart;
 
 fn t2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
     let n = v.len() / cols;
@@ -107,7 +108,7 @@ fn training_on_a_ray_cast_torus_converges() {
     let scene = raycast_scene(torus(), &RaycastSettings::default());
     let mut config = small_config(700);
     config.train.eval_seconds = 5.0;
-    let run = tempfile::tempdir().unwrap();
+    let run = common::tempdir().unwrap();
     let summary = run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
     assert_eq!(summary.end_step, 700);
     assert_eq!(summary.bad_steps, 0);
@@ -164,7 +165,7 @@ fn nan_is_caught_named_and_kept_out_of_checkpoints() {
     config.train.learning_rate = 1e30;
     config.train.checkpoint_every = 1;
     config.train.max_bad_steps = 3;
-    let run = tempfile::tempdir().unwrap();
+    let run = common::tempdir().unwrap();
     let err =
         run_training(&scene, &config, run.path(), RunStart::Fresh).expect_err("training must stop");
     let msg = err.to_string();
@@ -192,7 +193,7 @@ fn a_nan_loss_term_is_named() {
     }
     let mut config = small_config(10);
     config.train.max_bad_steps = 2;
-    let run = tempfile::tempdir().unwrap();
+    let run = common::tempdir().unwrap();
     let err = run_training(&scene, &config, run.path(), RunStart::Fresh).expect_err("NaN colours");
     assert!(err.to_string().contains("rgb loss is NaN"), "{err}");
     assert!(
@@ -205,7 +206,7 @@ fn a_nan_loss_term_is_named() {
 fn run_folder_rules_fresh_resume_overwrite() {
     let scene = small_scene(4);
     let config = small_config(20);
-    let run = tempfile::tempdir().unwrap();
+    let run = common::tempdir().unwrap();
     let go = |start: RunStart, config: &RunConfig| run_training(&scene, config, run.path(), start);
     go(RunStart::Fresh, &config).unwrap();
     let err = go(RunStart::Fresh, &config).expect_err("non-empty run folder");
@@ -216,7 +217,7 @@ fn run_folder_rules_fresh_resume_overwrite() {
     longer.train.steps = 30;
     let resumed = go(RunStart::Resume, &longer).unwrap();
     assert_eq!((resumed.start_step, resumed.end_step), (20, 30));
-    let recorded = idr::train::run::read_run_config(run.path()).unwrap();
+    let recorded = idr::run::folder::read_run_config(run.path()).unwrap();
     assert_eq!(recorded.train.steps, 30);
     let log = std::fs::read_to_string(run.path().join("log.csv")).unwrap();
     let steps: Vec<usize> = log
@@ -229,7 +230,7 @@ fn run_folder_rules_fresh_resume_overwrite() {
     let again = go(RunStart::Overwrite, &config).unwrap();
     assert_eq!((again.start_step, again.end_step), (0, 20));
     // --overwrite refuses a folder that is not a run.
-    let other = tempfile::tempdir().unwrap();
+    let other = common::tempdir().unwrap();
     std::fs::write(other.path().join("precious.txt"), "keep").unwrap();
     let err =
         run_training(&scene, &config, other.path(), RunStart::Overwrite).expect_err("not a run");
@@ -263,8 +264,15 @@ fn camera_refinement_halves_the_rotation_error() {
     config.train.train_cameras = true;
     config.train.camera_learning_rate = 1e-2;
     config.train.eval_seconds = 10.0;
-    let run = tempfile::tempdir().unwrap();
-    let options = TrainOptions {
+    let run = common::tempdir().unwrap();
+    let mut options = TrainOptions {
+        evaluation: PeriodicEval::for_training(
+            run.path(),
+            &scene,
+            &config,
+            None,
+            Some(reference.clone()),
+        ),
         reference_poses: Some(reference),
         ..TrainOptions::default()
     };
@@ -274,7 +282,7 @@ fn camera_refinement_halves_the_rotation_error() {
         &config,
         run.path(),
         RunStart::Fresh,
-        &options,
+        &mut options,
         &device(),
     )
     .unwrap();
@@ -298,11 +306,11 @@ fn camera_refinement_halves_the_rotation_error() {
     assert!((last.rotation_mean_deg.unwrap() - end.rotation_mean_deg).abs() < 1e-4);
     assert_eq!(last.step, 800);
     // The checkpoint holds the refined poses: a loaded run renders with them.
-    let loaded = idr::eval::run_eval::load_run(run.path(), &device()).unwrap();
+    let loaded = idr::run::loaded::load_run(run.path(), &device()).unwrap();
     let poses = loaded.poses.expect("poses.json");
     assert_eq!(poses.len(), scene.views.len());
     let errors =
-        idr::eval::pose::pose_errors(&poses, options.reference_poses.as_ref().unwrap(), &[])
+        idr::camera::alignment::pose_errors(&poses, options.reference_poses.as_ref().unwrap(), &[])
             .unwrap();
     assert!((errors.rotation_mean_deg - end.rotation_mean_deg).abs() < 1e-9);
     // Per view at the start and the end, in RUN/pose_errors.json.
@@ -317,8 +325,8 @@ fn camera_refinement_halves_the_rotation_error() {
 
 #[test]
 fn refined_cameras_resume_from_the_checkpoint() {
+    use idr::train::cameras::load_cameras;
     use idr::train::cameras::perturbed_poses;
-    use idr::train::checkpoint::load_cameras;
     let d = device();
     let mut scene = small_scene(4);
     let truth: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
@@ -333,7 +341,7 @@ fn refined_cameras_resume_from_the_checkpoint() {
     let mut config = small_config(10);
     config.train.train_cameras = true;
     config.train.camera_learning_rate = 1e-2;
-    let run = tempfile::tempdir().unwrap();
+    let run = common::tempdir().unwrap();
     run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
     let first = latest_checkpoint(run.path()).unwrap().unwrap();
     let (after_10, _) = load_cameras(&first, &d).unwrap().expect("cameras saved");
@@ -360,7 +368,7 @@ fn refined_cameras_resume_from_the_checkpoint() {
     );
     assert_ne!(after_20.poses(), after_10.poses());
     // A run with fixed cameras saves none.
-    let fixed = tempfile::tempdir().unwrap();
+    let fixed = common::tempdir().unwrap();
     let summary = run_training(&scene, &small_config(2), fixed.path(), RunStart::Fresh).unwrap();
     assert!(load_cameras(&summary.final_checkpoint, &d)
         .unwrap()

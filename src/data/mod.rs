@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 
 use glam::{DMat4, DVec3};
 
-use crate::camera::Camera;
+use crate::camera::{Camera, Pose};
 use crate::error::{Error, Result};
 pub use image::{Grid, Mask, RgbImage};
 
@@ -185,4 +185,26 @@ pub(crate) fn downscale_views(views: &mut [View], factor: u32) {
         v.mask = v.mask.as_ref().map(|m| m.downscaled(factor));
         v.camera = v.camera.downscaled(factor);
     }
+}
+
+/// The poses of `reference`'s views for the views of `scene`, matched by name (the reference
+/// camera file must describe the same photographs).
+pub fn matching_poses(scene: &Scene, reference: &Scene) -> Result<Vec<Pose>> {
+    scene
+        .views
+        .iter()
+        .map(|view| {
+            reference
+                .views
+                .iter()
+                .find(|r| r.name == view.name)
+                .map(|r| r.camera.pose)
+                .ok_or_else(|| {
+                    Error::data(
+                        &reference.root,
+                        format!("the reference cameras have no view `{}`", view.name),
+                    )
+                })
+        })
+        .collect()
 }

@@ -1,8 +1,11 @@
-//! Evaluation: Chamfer distance in the DTU protocol, image metrics (PSNR, mask IoU), pose errors
-//! of refined cameras, and the nearest-neighbour index they use.
+//! Evaluation: Chamfer distance in the DTU protocol, image metrics (PSNR, mask IoU) of a
+//! model's views, the error-against-run-time record of training (RUN/eval.csv, the trainer's
+//! periodic [`crate::train::evaluation::Evaluation`]) and its curves, and the nearest-neighbour
+//! index they use. Pose errors of refined cameras are [`crate::camera::alignment`].
 
 pub mod chamfer;
+pub mod curves;
 pub mod metrics;
 pub mod nearest;
-pub mod pose;
-pub mod run_eval;
+pub mod periodic;
+pub mod view_metrics;

@@ -103,25 +103,4 @@ impl Dense {
     pub fn v(&self) -> &Param<Tensor<2>> {
         &self.v
     }
-
-    /// The layer with V[row, col] moved by `delta` (for finite-difference checks).
-    pub fn with_v_entry_moved(&self, row: usize, col: usize, delta: f64) -> Dense {
-        let v = self.v.val();
-        let [_, d_out] = v.dims();
-        let mut values: Vec<f64> = v
-            .into_data()
-            .convert::<f64>()
-            .try_to_vec()
-            .expect("float tensor");
-        values[row * d_out + col] += delta;
-        let device = self.b.val().device();
-        Dense {
-            v: Param::from_tensor(Tensor::<2>::from_data(
-                TensorData::new(values, self.dims()),
-                &device,
-            )),
-            g: self.g.clone(),
-            b: self.b.clone(),
-        }
-    }
 }

@@ -9,3 +9,4 @@ pub mod encoding;
 pub mod inference;
 pub mod model;
 pub mod sdf;
+pub mod tensor;

@@ -152,18 +152,6 @@ impl SdfNetwork {
         self.beta
     }
 
-    /// The network with layer `l` replaced (for finite-difference checks).
-    pub fn with_layer(&self, l: usize, layer: Dense) -> SdfNetwork {
-        let mut layers = self.layers.clone();
-        layers[l] = layer;
-        SdfNetwork {
-            layers,
-            skip_in: self.skip_in.clone(),
-            octaves: self.octaves,
-            beta: self.beta,
-        }
-    }
-
     fn split(&self, out: Tensor<2>, gradient: Option<Tensor<2>>) -> SdfOutput {
         let [n, width] = out.dims();
         let feature = if width > 1 {

@@ -9,17 +9,22 @@
 //! differentiable intersection. Each view's p is its own parameter: a step's backward only
 //! reaches the sampled view, and Adam leaves the others untouched (IDR's SparseAdam).
 
+use std::path::{Path, PathBuf};
+
 use burn::module::{Module, Param};
+use burn::optim::ModuleOptimizer;
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::{DMat3, DVec3};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 
 use super::sampling::PixelBatch;
-use super::step::{tensor_from, RayTensors};
+use super::step::RayTensors;
 use crate::camera::{rotation_increment, Pose};
-use crate::data::Scene;
-use crate::error::{Error, Result};
+use crate::data::{load_scene, matching_poses, LoadOptions, Scene};
+use crate::error::Result;
+use crate::field::tensor::tensor_from;
+use crate::run::checkpoint;
 
 /// The pose corrections of all views, and the poses they correct.
 #[derive(Module, Debug)]
@@ -197,24 +202,34 @@ pub fn perturbed_poses(poses: &[Pose], rotation_deg: f64, shift: f64, seed: u64)
         .collect()
 }
 
-/// The poses of `reference`'s views for the views of `scene`, matched by name (the reference
-/// camera file must describe the same photographs).
-pub fn matching_poses(scene: &Scene, reference: &Scene) -> Result<Vec<Pose>> {
-    scene
-        .views
-        .iter()
-        .map(|view| {
-            reference
-                .views
-                .iter()
-                .find(|r| r.name == view.name)
-                .map(|r| r.camera.pose)
-                .ok_or_else(|| {
-                    Error::data(
-                        &reference.root,
-                        format!("the reference cameras have no view `{}`", view.name),
-                    )
-                })
-        })
-        .collect()
+/// Every view of `scene` perturbed as by [`perturbed_poses`] (`--camera-noise`).
+pub fn perturb_views(scene: &mut Scene, rotation_deg: f64, shift: f64, seed: u64) {
+    let poses: Vec<Pose> = scene.views.iter().map(|v| v.camera.pose).collect();
+    let noisy = perturbed_poses(&poses, rotation_deg, shift, seed);
+    for (view, pose) in scene.views.iter_mut().zip(noisy) {
+        view.camera.pose = pose;
+    }
+}
+
+/// The poses of camera file `reference` (`None`: the layout's default) for the views of `scene`
+/// (read with `load` from another camera file, e.g. `--init-cameras cameras_linear_init.npz`),
+/// matched by name: what refined cameras are measured against.
+pub fn reference_poses(
+    scene: &Scene,
+    load: &LoadOptions,
+    reference: Option<PathBuf>,
+) -> Result<Vec<Pose>> {
+    let options = LoadOptions {
+        cameras: reference,
+        ..load.clone()
+    };
+    matching_poses(scene, &load_scene(&scene.root, &options)?)
+}
+
+/// The camera refinement of a checkpoint folder and its optimiser (`None` for fixed cameras).
+pub fn load_cameras(
+    dir: &Path,
+    device: &Device,
+) -> Result<Option<(CameraRefinement, ModuleOptimizer)>> {
+    checkpoint::load_cameras(dir, |initial| CameraRefinement::new(initial, device))
 }

@@ -11,6 +11,45 @@
 
 use burn::tensor::Tensor;
 
+use crate::config::LossConfig;
+
+/// The terms of IDR's loss.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LossTerm {
+    Rgb,
+    Mask,
+    Eikonal,
+}
+
+impl LossTerm {
+    /// Every term, in the order of RUN/log.csv's columns.
+    pub const ALL: [LossTerm; 3] = [LossTerm::Rgb, LossTerm::Mask, LossTerm::Eikonal];
+
+    /// The term's name in logs and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            LossTerm::Rgb => "rgb",
+            LossTerm::Mask => "mask",
+            LossTerm::Eikonal => "eikonal",
+        }
+    }
+
+    /// w_term of the module doc's total.
+    pub fn weight(self, loss: &LossConfig) -> f64 {
+        match self {
+            LossTerm::Rgb => loss.rgb_weight,
+            LossTerm::Mask => loss.mask_weight,
+            LossTerm::Eikonal => loss.eikonal_weight,
+        }
+    }
+}
+
+impl std::fmt::Display for LossTerm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 /// Floor under ‖∇f‖² before the square root: d√s/ds is unbounded at s = 0.
 const NORM_FLOOR: f64 = 1e-12;
 

@@ -1,10 +1,11 @@
-//! Training IDR: pixel sampling, the step's forward pass and losses, the loop with Adam and
-//! IDR's schedules, camera refinement, checkpoints and the run folder.
+//! Training IDR: pixel sampling, the step's forward pass and losses, one step with its NaN
+//! guard, the loop with IDR's schedules, camera refinement, and the interface through which
+//! the loop hands its model to periodic evaluation.
 
 pub mod cameras;
-pub mod checkpoint;
+pub mod evaluation;
 pub mod loss;
-pub mod run;
 pub mod sampling;
 pub mod step;
 pub mod trainer;
+pub mod update;

@@ -2,11 +2,11 @@
 //! uniformly, their rays (from the camera centre through the pixel centres, unit directions, in
 //! normalised space), colours and mask values.
 
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 use rand::rngs::StdRng;
 use rand::Rng;
 
-use crate::camera::Camera;
+use crate::camera::{pixel_rays, Camera};
 use crate::data::View;
 
 /// The sampled pixels of one view.
@@ -26,18 +26,6 @@ pub fn sample_pixel_indices(count: usize, n: usize, rng: &mut StdRng) -> Vec<usi
         return (0..count).collect();
     }
     rand::seq::index::sample(rng, count, n).into_vec()
-}
-
-/// Rays through the pixel centres `pixels` (row-major indices) of a `width`-wide image.
-pub fn pixel_rays(camera: &Camera, width: u32, pixels: &[usize]) -> (Vec<DVec3>, Vec<DVec3>) {
-    let dirs = pixels
-        .iter()
-        .map(|&p| {
-            let (col, row) = (p % width as usize, p / width as usize);
-            camera.ray_direction(DVec2::new(col as f64, row as f64))
-        })
-        .collect();
-    (vec![camera.pose.centre; pixels.len()], dirs)
 }
 
 /// A batch of `n` pixels of `view`, their rays from `camera` (the view's camera, or its refined

@@ -14,16 +14,18 @@
 //! depend on refined poses — then they get a pass of their own, so that the Eikonal points stay
 //! constants as in IDR.
 
-use burn::tensor::{Device, Element, Int, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use glam::DVec3;
 use rand::rngs::StdRng;
 use rand::Rng;
 
-use super::loss::{eikonal_loss, mask_loss, rgb_loss};
+use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
 use super::sampling::PixelBatch;
 use crate::config::RunConfig;
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
+use crate::field::sdf::SdfOutput;
+use crate::field::tensor::{point_values, rows_of, tensor_from};
 use crate::trace::intersection::differentiable_points;
 use crate::trace::ray_points::{ray_points, RayPoint};
 
@@ -36,28 +38,28 @@ pub struct LossSwitches {
     pub eikonal: bool,
 }
 
+impl LossSwitches {
+    /// Whether `term` is on.
+    pub fn uses(&self, term: LossTerm) -> bool {
+        match term {
+            LossTerm::Rgb => self.rgb,
+            LossTerm::Mask => self.mask,
+            LossTerm::Eikonal => self.eikonal,
+        }
+    }
+}
+
 /// The loss of one step: the weighted total (for backward) and each term.
 pub struct StepLoss {
     pub total: Tensor<1>,
-    /// (name, unweighted value) of each term present.
-    pub terms: Vec<(&'static str, Tensor<1>)>,
+    /// Each term present, unweighted.
+    pub terms: Vec<(LossTerm, Tensor<1>)>,
     /// Rays in S (hit by the network and inside the GT mask).
     pub surface_rays: usize,
     /// Wall-clock seconds of the gradient-free tracing (step 1).
     pub trace_seconds: f64,
     /// Points the tracing evaluated f at.
     pub trace_points: usize,
-}
-
-/// An N × cols tensor from f32 or f64 values (stored in the device's float type).
-pub fn tensor_from<E: Element>(values: Vec<E>, cols: usize, device: &Device) -> Tensor<2> {
-    let n = values.len() / cols.max(1);
-    Tensor::<2>::from_data(TensorData::new(values, [n, cols]), device)
-}
-
-/// Points as rows (f64: an f64 device keeps them exact; f32 devices round once).
-pub fn point_values(points: &[DVec3]) -> Vec<f64> {
-    points.iter().flat_map(|p| p.to_array()).collect()
 }
 
 /// The rays of a batch as tensors (N × 3 each): constants, or functions of the pose
@@ -78,16 +80,12 @@ impl RayTensors {
             pose_dependent: false,
         }
     }
-}
 
-/// Rows `rows` of `t`.
-fn rows_of(t: &Tensor<2>, rows: &[usize], device: &Device) -> Tensor<2> {
-    let index: Vec<i64> = rows.iter().map(|&i| i as i64).collect();
-    let n = index.len();
-    t.clone().select(
-        0,
-        Tensor::<1, Int>::from_data(TensorData::new(index, [n]), device),
-    )
+    /// x = c + t v at rays `rows`, t the traced depths (detached, as IDR's traced points).
+    fn points_at(&self, rows: &[usize], points: &[RayPoint], device: &Device) -> Tensor<2> {
+        let t = tensor_from(rows.iter().map(|&i| points[i].t).collect(), 1, device);
+        rows_of(&self.origins, rows, device).add(rows_of(&self.dirs, rows, device).mul(t))
+    }
 }
 
 /// The forward pass and loss of one step on `batch` (its rays as `rays`).
@@ -125,6 +123,29 @@ pub fn step_loss(
     loss
 }
 
+/// The sampled rays split by their traced points: S (hit by the network and inside the GT mask)
+/// and the rest (the mask loss's rays), with x₀ = c + t₀ v of each.
+struct RaySplit {
+    surface: Vec<usize>,
+    rest: Vec<usize>,
+    x_surface: Vec<DVec3>,
+    x_rest: Vec<DVec3>,
+}
+
+impl RaySplit {
+    fn new(batch: &PixelBatch, points: &[RayPoint]) -> Self {
+        let (surface, rest): (Vec<usize>, Vec<usize>) =
+            (0..batch.origins.len()).partition(|&i| points[i].hit && batch.mask[i]);
+        let point = |i: &usize| batch.origins[*i] + points[*i].t * batch.dirs[*i];
+        RaySplit {
+            x_surface: surface.iter().map(point).collect(),
+            x_rest: rest.iter().map(point).collect(),
+            surface,
+            rest,
+        }
+    }
+}
+
 /// Steps 2–5 of the module doc for traced `points` (one per ray of `batch`); `inference` is the
 /// f32 copy of `model.sdf` that gives ∇ₓf at the traced surface points.
 #[allow(clippy::too_many_arguments)]
@@ -141,28 +162,8 @@ pub fn loss_at_points(
     device: &Device,
 ) -> StepLoss {
     let n = batch.origins.len();
-    let (surface, rest): (Vec<usize>, Vec<usize>) =
-        (0..n).partition(|&i| points[i].hit && batch.mask[i]);
-    let point = |i: usize| batch.origins[i] + points[i].t * batch.dirs[i];
-    let x_surface: Vec<DVec3> = surface.iter().map(|&i| point(i)).collect();
-    let x_rest: Vec<DVec3> = rest.iter().map(|&i| point(i)).collect();
-    let (m, k) = (surface.len(), rest.len());
-    let mut terms = Vec::new();
-    let depths = |idx: &[usize]| {
-        tensor_from(
-            idx.iter().map(|&i| points[i].t).collect::<Vec<f64>>(),
-            1,
-            device,
-        )
-    };
-    // c, v and x = c + t v (t detached, as IDR's traced points) at S and at the other rays.
-    let (c_surface, v_surface) = (
-        rows_of(&rays.origins, &surface, device),
-        rows_of(&rays.dirs, &surface, device),
-    );
-    let t_surface = depths(&surface);
-    let along = |c: Tensor<2>, v: Tensor<2>, t: Tensor<2>| c.add(v.mul(t));
-
+    let split = RaySplit::new(batch, points);
+    let (m, k) = (split.surface.len(), split.rest.len());
     // f(x; θ) at S, and at the mask-loss points unless the ∇ₓf pass below gives it: it
     // evaluates the same points when the Eikonal term is on, and they are constants unless the
     // rays depend on the poses (IDR's Eikonal points carry no pose gradient).
@@ -170,52 +171,41 @@ pub fn loss_at_points(
     let mask_from_gradient_pass = switches.eikonal && !rays.pose_dependent;
     let mut sdf_points = Vec::new();
     if m > 0 {
-        sdf_points.push(along(
-            c_surface.clone(),
-            v_surface.clone(),
-            t_surface.clone(),
-        ));
+        sdf_points.push(rays.points_at(&split.surface, points, device));
     }
     if use_mask && !mask_from_gradient_pass {
-        sdf_points.push(along(
-            rows_of(&rays.origins, &rest, device),
-            rows_of(&rays.dirs, &rest, device),
-            depths(&rest),
-        ));
+        sdf_points.push(rays.points_at(&split.rest, points, device));
     }
     let sdf_all =
         (!sdf_points.is_empty()).then(|| model.sdf.forward(Tensor::cat(sdf_points, 0)).sdf);
-
-    // x̂ on S, then f and ∇ₓf at [x̂, uniform samples, other rays' points].
+    let v_surface = rows_of(&rays.dirs, &split.surface, device);
     let x_hat = (m > 0).then(|| {
-        let grad0 = inference.evaluate(&x_surface, false, true).gradient;
-        differentiable_points(
+        surface_points(
+            inference,
+            &split,
+            points,
+            &rays,
             sdf_all.clone().expect("points").narrow(0, 0, m),
-            tensor_from(grad0.into_iter().flatten().collect(), 3, device),
-            c_surface,
-            v_surface.clone(),
-            t_surface,
-            config.ray_tracer.grazing_guard,
+            config,
+            device,
         )
     });
-    let r = config.ray_tracer.bounding_sphere as f32;
     let n_uniform = if switches.eikonal {
         ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
     } else {
         0
     };
-    let uniform: Vec<f32> = (0..3 * n_uniform)
-        .map(|_| rng.random_range(-r..r))
-        .collect();
-    let mut parts: Vec<Tensor<2>> = x_hat.iter().cloned().collect();
-    if switches.eikonal {
-        parts.push(tensor_from(uniform, 3, device));
-        if k > 0 {
-            parts.push(tensor_from(point_values(&x_rest), 3, device));
-        }
-    }
-    let rows: usize = parts.iter().map(|p| p.dims()[0]).sum();
-    let out = (rows > 0).then(|| model.sdf.forward_with_gradient(Tensor::cat(parts, 0)));
+    let out = gradient_pass(
+        model,
+        x_hat.clone(),
+        n_uniform,
+        &split,
+        switches,
+        config,
+        rng,
+        device,
+    );
+    let mut terms = Vec::new();
     if use_mask {
         let f_rest = if mask_from_gradient_pass {
             out.as_ref()
@@ -224,47 +214,111 @@ pub fn loss_at_points(
                 .clone()
                 .narrow(0, m + n_uniform, k)
         } else {
-            sdf_all.clone().expect("points").narrow(0, m, k)
+            sdf_all.expect("points").narrow(0, m, k)
         };
-        let gt: Vec<f32> = rest
+        let gt: Vec<f32> = split
+            .rest
             .iter()
             .map(|&i| f32::from(u8::from(batch.mask[i])))
             .collect();
         terms.push((
-            "mask",
+            LossTerm::Mask,
             mask_loss(f_rest, tensor_from(gt, 1, device), alpha, n),
         ));
     }
     if let Some(out) = out {
         let gradient = out.gradient.expect("∇f");
         if switches.eikonal {
-            terms.push(("eikonal", eikonal_loss(gradient.clone())));
+            terms.push((LossTerm::Eikonal, eikonal_loss(gradient.clone())));
         }
         if let (Some(x_hat), true) = (x_hat, switches.rgb) {
+            // rgb = M(x̂, n, z, −v) on S: the first m rows of the ∇ₓf pass.
             let normals = gradient.narrow(0, 0, m);
             let feature = out.feature.narrow(0, 0, m);
-            let view = v_surface.neg();
-            let rgb = model.appearance.forward(x_hat, normals, feature, view);
-            let gt: Vec<f32> = surface.iter().flat_map(|&i| batch.rgb[i]).collect();
+            let rgb = model
+                .appearance
+                .forward(x_hat, normals, feature, v_surface.neg());
+            let gt: Vec<f32> = split.surface.iter().flat_map(|&i| batch.rgb[i]).collect();
             let gt = tensor_from(gt, 3, device);
-            terms.push(("rgb", rgb_loss(rgb, gt, n)));
+            terms.push((LossTerm::Rgb, rgb_loss(rgb, gt, n)));
         }
     }
-    let weight = |name: &str| match name {
-        "rgb" => config.loss.rgb_weight,
-        "mask" => config.loss.mask_weight,
-        _ => config.loss.eikonal_weight,
-    };
-    let total = terms
-        .iter()
-        .map(|(name, t)| t.clone().mul_scalar(weight(name)))
-        .reduce(|a, b| a.add(b))
-        .unwrap_or_else(|| Tensor::<1>::zeros([1], device));
     StepLoss {
-        total,
+        total: weighted_total(&terms, config, device),
         terms,
         surface_rays: m,
         trace_seconds: 0.0,
         trace_points: 0,
     }
+}
+
+/// The differentiable surface points x̂ on S (step 3), from f(x₀; θ) at S (`sdf_surface`) and
+/// ∇f(x₀) of the f32 copy.
+fn surface_points(
+    inference: &SdfInference,
+    split: &RaySplit,
+    points: &[RayPoint],
+    rays: &RayTensors,
+    sdf_surface: Tensor<2>,
+    config: &RunConfig,
+    device: &Device,
+) -> Tensor<2> {
+    let grad0 = inference.evaluate(&split.x_surface, false, true).gradient;
+    differentiable_points(
+        sdf_surface,
+        tensor_from(grad0.into_iter().flatten().collect(), 3, device),
+        rows_of(&rays.origins, &split.surface, device),
+        rows_of(&rays.dirs, &split.surface, device),
+        tensor_from(
+            split
+                .surface
+                .iter()
+                .map(|&i| points[i].t)
+                .collect::<Vec<f64>>(),
+            1,
+            device,
+        ),
+        config.ray_tracer.grazing_guard,
+    )
+}
+
+/// f and ∇ₓf (step 4) at [x̂, `n_uniform` uniform samples of [−r, r]³, the other rays' points]
+/// (the last two with the Eikonal term only); `None` when there is no point.
+#[allow(clippy::too_many_arguments)]
+fn gradient_pass(
+    model: &IdrModel,
+    x_hat: Option<Tensor<2>>,
+    n_uniform: usize,
+    split: &RaySplit,
+    switches: LossSwitches,
+    config: &RunConfig,
+    rng: &mut StdRng,
+    device: &Device,
+) -> Option<SdfOutput> {
+    let r = config.ray_tracer.bounding_sphere as f32;
+    let uniform: Vec<f32> = (0..3 * n_uniform)
+        .map(|_| rng.random_range(-r..r))
+        .collect();
+    let mut parts: Vec<Tensor<2>> = x_hat.into_iter().collect();
+    if switches.eikonal {
+        parts.push(tensor_from(uniform, 3, device));
+        if !split.rest.is_empty() {
+            parts.push(tensor_from(point_values(&split.x_rest), 3, device));
+        }
+    }
+    let rows: usize = parts.iter().map(|p| p.dims()[0]).sum();
+    (rows > 0).then(|| model.sdf.forward_with_gradient(Tensor::cat(parts, 0)))
+}
+
+/// L = Σ w_term · L_term over the terms present (zero without any).
+fn weighted_total(
+    terms: &[(LossTerm, Tensor<1>)],
+    config: &RunConfig,
+    device: &Device,
+) -> Tensor<1> {
+    terms
+        .iter()
+        .map(|(term, t)| t.clone().mul_scalar(term.weight(&config.loss)))
+        .reduce(|a, b| a.add(b))
+        .unwrap_or_else(|| Tensor::<1>::zeros([1], device))
 }

@@ -1,7 +1,13 @@
-//! Helpers shared by the integration tests: the shared data folder and a small seeded RNG.
+//! Helpers shared by the integration tests: the shared data folder, a small seeded RNG and
+//! temporary folders.
 #![allow(dead_code)]
 
+mod tempdir;
 pub mod training;
+
+// Each test binary uses a part of `common`.
+#[allow(unused_imports)]
+pub use tempdir::{tempdir, TempDir};
 
 use std::path::PathBuf;
 

@@ -3,8 +3,9 @@
 use burn::tensor::{Device, FloatDType};
 use idr::config::RunConfig;
 use idr::data::{LoadOptions, Scene};
+use idr::eval::periodic::PeriodicEval;
 use idr::field::device::cpu_device;
-use idr::train::run::RunStart;
+use idr::run::folder::RunStart;
 use idr::train::trainer::{train, TrainOptions, TrainSummary};
 
 pub fn device() -> Device {
@@ -30,7 +31,8 @@ pub fn small_config(steps: usize) -> RunConfig {
     c
 }
 
-/// Trains `scene` (read with `load`) into `run` with default options.
+/// Trains `scene` (read with `load`) into `run` with default options and the periodic
+/// evaluation of `idr train` (RUN/eval.csv when `train.eval_seconds` > 0).
 pub fn run_training_with(
     scene: &Scene,
     load: &LoadOptions,
@@ -44,7 +46,10 @@ pub fn run_training_with(
         config,
         run,
         start,
-        &TrainOptions::default(),
+        &mut TrainOptions {
+            evaluation: PeriodicEval::for_training(run, scene, config, None, None),
+            ..TrainOptions::default()
+        },
         &device(),
     )
 }

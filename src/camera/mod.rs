@@ -11,6 +11,8 @@
 
 use glam::{DMat3, DMat4, DQuat, DVec2, DVec3, DVec4};
 
+pub mod alignment;
+
 /// Why a projection matrix could not be decomposed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum DecomposeError {
@@ -341,4 +343,17 @@ impl Camera {
             n.dot(rel) >= radius
         })
     }
+}
+
+/// Rays through the pixel centres `pixels` (row-major indices) of a `width`-wide image: the
+/// camera centre and unit directions, one per pixel.
+pub fn pixel_rays(camera: &Camera, width: u32, pixels: &[usize]) -> (Vec<DVec3>, Vec<DVec3>) {
+    let dirs = pixels
+        .iter()
+        .map(|&p| {
+            let (col, row) = (p % width as usize, p / width as usize);
+            camera.ray_direction(DVec2::new(col as f64, row as f64))
+        })
+        .collect();
+    (vec![camera.pose.centre; pixels.len()], dirs)
 }

@@ -2,21 +2,26 @@
 //! gradient), its normal n = ∇ₓf/‖∇ₓf‖, depth along the ray, and the appearance network's
 //! colour M(x, ∇ₓf, z, −v). Rays go in chunks, each chunk traced in parallel; pixels whose ray
 //! finds no surface are background (black, zero normal, depth 0, mask false).
+//!
+//! [`surface`]: a trained model's surface as a mesh (extraction, vertex colours); [`frames`]:
+//! training views or novel-view paths rendered into a folder.
 
 use burn::module::Module;
 use burn::tensor::Tensor;
 use glam::DVec3;
 
-use crate::camera::Camera;
+pub mod frames;
+pub mod surface;
+
+use crate::camera::{pixel_rays, Camera};
 use crate::config::{RayTracerConfig, RunConfig};
 use crate::data::image::{write_exr_rgb, write_exr_scalar, write_mask_png, write_rgb_png};
 use crate::data::{Grid, Mask, RgbImage};
 use crate::error::Result;
 use crate::field::appearance::AppearanceNetwork;
 use crate::field::inference::{SdfEvaluation, SdfInference};
+use crate::field::tensor::{point_values, tensor_from};
 use crate::trace::sphere_tracing::{trace_surface, Trace};
-use crate::train::sampling::pixel_rays;
-use crate::train::step::{point_values, tensor_from};
 
 /// Rays per chunk.
 const CHUNK: usize = 8192;
@@ -86,31 +91,6 @@ pub fn shade(
         .convert::<f32>()
         .try_to_vec()
         .expect("float tensor")
-}
-
-/// Vertex colours of a surface (points in normalised space): the view input is the normal,
-/// i.e. each point seen head-on along −n (what NeuS users do for coloured meshes).
-pub fn surface_colours(
-    sdf: &SdfInference,
-    appearance: &AppearanceNetwork,
-    points: &[DVec3],
-) -> Vec<[u8; 3]> {
-    let appearance = appearance.valid();
-    points
-        .chunks(CHUNK)
-        .flat_map(|chunk| {
-            let eval = sdf.evaluate(chunk, true, true);
-            let normals: Vec<DVec3> = eval
-                .gradient
-                .iter()
-                .map(|g| DVec3::from_array(g.map(f64::from)).normalize_or_zero())
-                .collect();
-            let rgb = shade(&appearance, chunk, &eval, &normals);
-            rgb.chunks(3)
-                .map(|c| std::array::from_fn(|i| (c[i].clamp(0.0, 1.0) * 255.0).round() as u8))
-                .collect::<Vec<[u8; 3]>>()
-        })
-        .collect()
 }
 
 /// Renders `camera` at width × height with geometry `sdf` and appearance `appearance`.

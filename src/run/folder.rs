@@ -3,7 +3,6 @@
 //! rules for starting: a fresh run needs an absent or empty folder, `--overwrite` replaces a
 //! previous run's files (and only a run's), `--resume` continues from the newest checkpoint.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -174,35 +173,5 @@ pub fn prepare_run_dir(run: &Path, start: RunStart) -> Result<()> {
             "nothing to resume: no config.toml (start the run without --resume)",
         )),
         _ => std::fs::create_dir_all(run).map_err(|e| Error::io(run, e)),
-    }
-}
-
-/// A CSV file written row by row (header first when the file is new), flushed on every row so
-/// that a killed run loses nothing.
-pub struct CsvLog {
-    file: std::fs::File,
-    path: PathBuf,
-}
-
-impl CsvLog {
-    pub fn open(path: &Path, header: &str) -> Result<Self> {
-        let new = !path.exists();
-        let mut file = std::fs::OpenOptions::new()
-            .create(true)
-            .append(true)
-            .open(path)
-            .map_err(|e| Error::io(path, e))?;
-        if new {
-            writeln!(file, "{header}").map_err(|e| Error::io(path, e))?;
-        }
-        Ok(CsvLog {
-            file,
-            path: path.to_path_buf(),
-        })
-    }
-
-    pub fn row(&mut self, fields: &[String]) -> Result<()> {
-        writeln!(self.file, "{}", fields.join(",")).map_err(|e| Error::io(&self.path, e))?;
-        self.file.flush().map_err(|e| Error::io(&self.path, e))
     }
 }

@@ -8,7 +8,7 @@
 use glam::{DMat3, DQuat, DVec3};
 use serde::Serialize;
 
-use crate::camera::{rotation_angle_between, Pose};
+use super::{rotation_angle_between, Pose};
 
 /// x ↦ s A x + b.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -14,7 +14,6 @@ use burn::store::ModuleRecord;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
-use super::cameras::CameraRefinement;
 use crate::camera::Pose;
 use crate::config::RunConfig;
 use crate::error::{Error, Result};
@@ -74,10 +73,13 @@ struct PosesFile {
     refined: Vec<PoseRecord>,
 }
 
-/// The refined cameras of a run and their optimiser.
-pub struct CameraCheckpoint<'a> {
-    pub refinement: &'a CameraRefinement,
+/// The refined cameras of a run: the module of pose corrections (any burn module; training's
+/// `CameraRefinement`), its optimiser, and the initial and refined poses for poses.json.
+pub struct CameraCheckpoint<'a, M> {
+    pub corrections: &'a M,
     pub optimizer: &'a ModuleOptimizer,
+    pub initial: &'a [Pose],
+    pub refined: Vec<Pose>,
 }
 
 /// RUN/checkpoints.
@@ -90,11 +92,11 @@ fn record_error(path: &Path, e: impl std::fmt::Display) -> Error {
 }
 
 /// Writes a checkpoint and prunes old ones; returns its folder.
-pub fn save_checkpoint(
+pub fn save_checkpoint<M: Module>(
     run: &Path,
     model: &IdrModel,
     optimizer: &ModuleOptimizer,
-    cameras: Option<CameraCheckpoint>,
+    cameras: Option<CameraCheckpoint<M>>,
     state: &TrainState,
     keep: usize,
 ) -> Result<PathBuf> {
@@ -118,7 +120,7 @@ pub fn save_checkpoint(
     if let Some(cameras) = cameras {
         let path = tmp.join(CAMERAS);
         cameras
-            .refinement
+            .corrections
             .clone()
             .save_file(&path)
             .map_err(|e| record_error(&path, e))?;
@@ -128,13 +130,8 @@ pub fn save_checkpoint(
             .save(&path)
             .map_err(|e| record_error(&path, e))?;
         let poses = PosesFile {
-            initial: cameras
-                .refinement
-                .initial()
-                .iter()
-                .map(Into::into)
-                .collect(),
-            refined: cameras.refinement.poses().iter().map(Into::into).collect(),
+            initial: cameras.initial.iter().map(Into::into).collect(),
+            refined: cameras.refined.iter().map(Into::into).collect(),
         };
         let path = tmp.join(POSES);
         let json = serde_json::to_string_pretty(&poses).expect("poses serialise");
@@ -233,23 +230,24 @@ pub fn load_refined_poses(dir: &Path) -> Result<Option<Vec<Pose>>> {
     Ok(read_poses(dir)?.map(|p| p.refined.iter().map(Into::into).collect()))
 }
 
-/// The camera refinement of a checkpoint and its optimiser (`None` for fixed cameras).
-pub fn load_cameras(
+/// The pose corrections of a checkpoint and their optimiser (`None` for fixed cameras):
+/// `corrections` builds the module for the initial poses, the record is loaded into it.
+pub fn load_cameras<M: Module>(
     dir: &Path,
-    device: &Device,
-) -> Result<Option<(CameraRefinement, ModuleOptimizer)>> {
+    corrections: impl FnOnce(Vec<Pose>) -> M,
+) -> Result<Option<(M, ModuleOptimizer)>> {
     let Some(poses) = read_poses(dir)? else {
         return Ok(None);
     };
     let initial = poses.initial.iter().map(Into::into).collect();
     let path = dir.join(CAMERAS);
     let record = ModuleRecord::load(&path).map_err(|e| record_error(&path, e))?;
-    let refinement = CameraRefinement::new(initial, device)
+    let module = corrections(initial)
         .try_load_record(record)
         .map_err(|e| record_error(&path, e))?;
     let optimizer = load_optimizer_file(
         &dir.join(CAMERA_OPTIMIZER),
         burn::optim::AdamConfig::new().init(),
     )?;
-    Ok(Some((refinement, optimizer)))
+    Ok(Some((module, optimizer)))
 }

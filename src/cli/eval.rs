@@ -1,0 +1,311 @@
+//! `idr eval`: the Chamfer distance of a mesh against ground truth (DTU protocol), the image
+//! metrics, pose errors and Chamfer distance of a training run, or with `--curve` the
+//! error-against-run-time curves of several runs; writes eval.json (or the PNG).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use clap::Args;
+use idr::camera::alignment::{pose_errors, PoseErrors};
+use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
+use idr::eval::chamfer::{chamfer, cull_by_masks, evaluation_points, ChamferOptions};
+use idr::eval::curves::plot_eval_curves;
+use idr::eval::periodic::read_eval_csv;
+use idr::eval::view_metrics::{mean_of, view_metrics};
+use idr::mesh::measure::bounding_sphere;
+use idr::mesh::{read_mesh, TriMesh};
+use idr::render::surface::extract_surface;
+use idr::run::loaded::{load_run, LoadedRun};
+use idr::Error;
+use serde_json::Value;
+
+use super::{refuse_existing_file, training_device, view_indices};
+
+#[derive(Args)]
+pub struct EvalArgs {
+    /// Predicted mesh (.ply or .obj, world coordinates), or a run folder of `idr train`
+    /// (its surface is extracted and its views rendered for PSNR and mask IoU). With --curve:
+    /// the run folders whose error-against-time curves to draw.
+    #[arg(required = true, num_args = 1..)]
+    pub inputs: Vec<PathBuf>,
+    /// Ground truth: a mesh (sampled like the prediction) or a point cloud (used as is).
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Draw RUN/eval.csv of each run (PSNR, mask IoU, Chamfer against seconds) into one PNG
+    /// (--out, default curves.png).
+    #[arg(long)]
+    pub curve: bool,
+    /// For a run: which views to render (`all` or `train`, or a comma list of indices); default every
+    /// 8th.
+    #[arg(long)]
+    pub views: Option<String>,
+    /// For a run: grid resolution of the extraction.
+    #[arg(long, default_value_t = 256)]
+    pub resolution: usize,
+    /// For a run: the camera file (in the run's scene folder, or a path) to measure its poses
+    /// against (default: the reference of a run that refined its cameras).
+    #[arg(long)]
+    pub cameras_ref: Option<PathBuf>,
+    /// Scene whose masks cull the predicted points (a point seen outside a dilated mask is dropped).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Camera file of --data.
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
+    /// Mask dilation for culling, pixels.
+    #[arg(long, default_value_t = 12)]
+    pub dilation: u32,
+    /// Sampling density and thinning radius d (world units; DTU: 0.2 mm).
+    #[arg(long, default_value_t = 0.2)]
+    pub density: f64,
+    /// Distances at or above this are left out of the means (DTU: 20 mm).
+    #[arg(long, default_value_t = 20.0)]
+    pub max_dist: f64,
+    /// Where to write the JSON result (or the PNG with --curve).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Replace an existing result file.
+    #[arg(long)]
+    pub overwrite: bool,
+}
+
+pub fn run(args: EvalArgs) -> idr::Result<()> {
+    let start = Instant::now();
+    if args.curve {
+        return curves(&args);
+    }
+    let [input] = args.inputs.as_slice() else {
+        return Err(Error::Invalid(
+            "give one mesh or run folder (several only with --curve)".into(),
+        ));
+    };
+    if !(args.density > 0.0 && args.max_dist > 0.0) {
+        return Err(Error::Invalid(
+            "--density and --max-dist must be > 0".into(),
+        ));
+    }
+    let is_run = input.join("run.json").is_file();
+    let out = args.out.clone().unwrap_or_else(|| {
+        if is_run {
+            input.join("eval.json")
+        } else {
+            PathBuf::from("eval.json")
+        }
+    });
+    refuse_existing_file(&out, args.overwrite)?;
+    let mut json = serde_json::json!({ "input": input.display().to_string() });
+    let mesh = if is_run {
+        run_metrics(input, &args, &mut json)?
+    } else {
+        Some(read_mesh(input, true)?)
+    };
+    match (&args.gt, mesh) {
+        (Some(gt), Some(mesh)) => {
+            if let Value::Object(fields) = chamfer_report(&mesh, gt, &args)? {
+                for (key, value) in fields {
+                    json[key] = value;
+                }
+            }
+        }
+        (None, _) if !is_run => {
+            return Err(Error::Invalid("a mesh is evaluated against --gt GT".into()))
+        }
+        _ => {}
+    }
+    json["seconds"] = start.elapsed().as_secs_f64().into();
+    std::fs::write(
+        &out,
+        serde_json::to_string_pretty(&json).expect("plain JSON") + "\n",
+    )
+    .map_err(|e| Error::io(&out, e))?;
+    println!(
+        "written {}  ({:.2} s)",
+        out.display(),
+        start.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// `--curve`: the runs' RUN/eval.csv in one PNG, and their last rows printed.
+fn curves(args: &EvalArgs) -> idr::Result<()> {
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from("curves.png"));
+    refuse_existing_file(&out, args.overwrite)?;
+    let mut runs = Vec::new();
+    for run in &args.inputs {
+        let rows = read_eval_csv(&run.join("eval.csv"))?;
+        let name = run.file_name().map_or_else(
+            || run.display().to_string(),
+            |n| n.to_string_lossy().into_owned(),
+        );
+        if let Some(last) = rows.last() {
+            let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.4}"));
+            println!(
+                "{name}: {} evaluations; last at {:.0} s (step {}): PSNR {}, mask IoU {}, Chamfer {}",
+                rows.len(),
+                last.seconds,
+                last.step,
+                opt(last.psnr),
+                opt(last.mask_iou),
+                opt(last.chamfer)
+            );
+        }
+        runs.push((name, rows));
+    }
+    plot_eval_curves(&out, &runs)?;
+    println!("written {}", out.display());
+    Ok(())
+}
+
+/// A run's view metrics and pose errors, printed and put into `json`; with `--gt` its extracted
+/// surface for the Chamfer distance.
+fn run_metrics(input: &Path, args: &EvalArgs, json: &mut Value) -> idr::Result<Option<TriMesh>> {
+    let device = training_device()?;
+    let run = load_run(input, &device)?;
+    let scene = run.scene(None)?;
+    let views: Vec<usize> = match args.views.as_deref() {
+        None => (0..scene.views.len()).step_by(8).collect(),
+        Some(spec) => view_indices(spec, scene.views.len())?,
+    };
+    let metrics = view_metrics(&run.model, &run.config, &scene, &views);
+    for m in &metrics {
+        let opt = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.3}"));
+        println!(
+            "view {}: PSNR {} dB, mask IoU {}",
+            m.view,
+            opt(m.psnr),
+            opt(m.mask_iou)
+        );
+    }
+    let (psnr, iou) = (
+        mean_of(metrics.iter().map(|m| m.psnr)),
+        mean_of(metrics.iter().map(|m| m.mask_iou)),
+    );
+    println!(
+        "{} (step {}): mean PSNR {:.3} dB, mean mask IoU {:.4} over {} views",
+        run.checkpoint.display(),
+        run.state.step,
+        psnr.unwrap_or(f64::NAN),
+        iou.unwrap_or(f64::NAN),
+        metrics.len()
+    );
+    json["step"] = run.state.step.into();
+    json["views"] = serde_json::to_value(&metrics).expect("plain data");
+    if let Some(errors) = run_pose_errors(&run, &scene, args.cameras_ref.as_deref())? {
+        json["pose_errors"] = serde_json::to_value(&errors).expect("plain data");
+    }
+    json["psnr"] = psnr.into();
+    json["mask_iou"] = iou.into();
+    Ok(args.gt.as_ref().map(|_| {
+        extract_surface(
+            &run.model,
+            &run.config,
+            &scene.scale_mat,
+            args.resolution,
+            true,
+        )
+    }))
+}
+
+/// Chamfer of a mesh against a GT file in the DTU protocol, culled by `data`'s masks if given;
+/// prints the figures and returns them as JSON.
+fn chamfer_report(predicted: &TriMesh, gt: &Path, args: &EvalArgs) -> idr::Result<Value> {
+    let options = ChamferOptions {
+        density: args.density,
+        max_dist: args.max_dist,
+        seed: 0,
+    };
+    let reference = read_mesh(gt, true)?;
+    let mut points = evaluation_points(predicted, &options);
+    let sampled = points.len();
+    if let Some(dir) = &args.data {
+        let scene = load_scene(
+            dir,
+            &LoadOptions {
+                cameras: args.cameras.clone(),
+                ..Default::default()
+            },
+        )?;
+        if !scene.has_masks() {
+            eprintln!("warning: {} has no masks: no culling", dir.display());
+        }
+        points = cull_by_masks(&points, &scene, args.dilation);
+    }
+    let gt_points = evaluation_points(&reference, &options);
+    let result = chamfer(&points, &gt_points, args.max_dist);
+    let radius = bounding_sphere(&gt_points).radius;
+    let percent = |v: Option<f64>| v.filter(|_| radius > 0.0).map(|v| 100.0 * v / radius);
+    let fmt = |v: Option<f64>| {
+        v.map_or_else(
+            || "n/a (no distance below max-dist)".to_string(),
+            |v| format!("{v:.4}"),
+        )
+    };
+    println!(
+        "predicted points {} (of {sampled} after thinning{}), reference points {}",
+        points.len(),
+        if args.data.is_some() {
+            " and culling"
+        } else {
+            ""
+        },
+        gt_points.len()
+    );
+    println!("accuracy      {}", fmt(result.accuracy));
+    println!("completeness  {}", fmt(result.completeness));
+    println!(
+        "overall       {}  ({} % of the reference's bounding radius {radius:.4})",
+        fmt(result.overall),
+        fmt(percent(result.overall))
+    );
+    Ok(serde_json::json!({
+        "gt": gt.display().to_string(),
+        "density": args.density,
+        "max_dist": args.max_dist,
+        "culled_by": args.data.as_ref().map(|d| d.display().to_string()),
+        "chamfer": result,
+        "overall_percent_of_radius": percent(result.overall),
+    }))
+}
+
+/// The pose errors of `run`'s cameras (refined, or the fixed ones it used) against `reference`
+/// (a camera file of the run's scene) or the run's own reference; printed per view and overall.
+fn run_pose_errors(
+    run: &LoadedRun,
+    scene: &Scene,
+    reference: Option<&Path>,
+) -> idr::Result<Option<PoseErrors>> {
+    let reference_scene = match reference {
+        Some(file) => Some(run.info.load_scene_with_cameras(Some(file.to_path_buf()))?),
+        None => run.info.load_reference_scene()?,
+    };
+    let Some(reference_scene) = reference_scene else {
+        return Ok(None);
+    };
+    let poses: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    let names: Vec<String> = scene.views.iter().map(|v| v.name.clone()).collect();
+    let reference_poses = matching_poses(scene, &reference_scene)?;
+    let Some(errors) = pose_errors(&poses, &reference_poses, &names) else {
+        eprintln!("warning: no pose errors: the alignment needs 3 or more distinct camera centres");
+        return Ok(None);
+    };
+    for v in &errors.views {
+        println!(
+            "view {}: rotation error {:.3}°, centre error {:.4}",
+            v.view, v.rotation_deg, v.centre_error
+        );
+    }
+    println!(
+        "cameras ({}) against {}: {}",
+        if run.poses.is_some() {
+            "refined"
+        } else {
+            "fixed"
+        },
+        reference_scene.camera_file.display(),
+        errors.summary()
+    );
+    Ok(Some(errors))
+}

@@ -1,0 +1,81 @@
+//! The commands of the `idr` binary, one file each: the glue from flags to library calls and
+//! the lines printed. Shared here: how a scene is read from flags, the training device, and
+//! the checks that keep an existing result from being overwritten unasked.
+
+pub mod bench;
+pub mod demo;
+pub mod eval;
+pub mod extract;
+pub mod inspect;
+pub mod render;
+pub mod spectrum;
+pub mod synth;
+pub mod train;
+
+use std::path::{Path, PathBuf};
+
+use clap::Args;
+use idr::data::{Background, Format, LoadOptions};
+use idr::field::device::cpu_device;
+use idr::Error;
+
+/// How to read a scene (shared by every subcommand that reads one).
+#[derive(Args)]
+pub struct SceneArgs {
+    /// Scene folder (IDR/DTU, NeuS or NeRF-synthetic layout).
+    pub dataset: PathBuf,
+    /// Camera file inside the folder (or a path): cameras.npz, cameras_sphere.npz,
+    /// cameras_linear_init.npz, or a transforms_*.json.
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
+    /// Layout; detected from the files when left out.
+    #[arg(long, value_enum)]
+    pub format: Option<Format>,
+    /// Integer downscaling of images, masks and intrinsics.
+    #[arg(long, default_value_t = 1)]
+    pub downscale: u32,
+    /// Background that transparent (RGBA) pixels are composited onto.
+    #[arg(long, value_enum, default_value_t = Background::Black)]
+    pub background: Background,
+}
+
+impl SceneArgs {
+    pub fn options(&self) -> LoadOptions {
+        LoadOptions {
+            format: self.format,
+            cameras: self.cameras.clone(),
+            downscale: self.downscale,
+            background: self.background,
+        }
+    }
+}
+
+/// The f32 CPU training device.
+pub fn training_device() -> idr::Result<burn::tensor::Device> {
+    cpu_device(burn::tensor::FloatDType::F32).map_err(Error::Invalid)
+}
+
+/// Refuses to replace an existing `path` unless `overwrite`.
+pub fn refuse_existing_file(path: &Path, overwrite: bool) -> idr::Result<()> {
+    if path.exists() && !overwrite {
+        return Err(Error::data(path, "exists; pass --overwrite to replace it"));
+    }
+    Ok(())
+}
+
+/// The view indices of `--views`: `train` or `all` (every view of `count`), or a comma list of
+/// indices below `count`.
+pub fn view_indices(spec: &str, count: usize) -> idr::Result<Vec<usize>> {
+    match spec {
+        "train" | "all" => Ok((0..count).collect()),
+        list => list
+            .split(',')
+            .map(|v| v.trim().parse::<usize>().ok().filter(|&i| i < count))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| {
+                Error::Invalid(format!(
+                    "--views: expected train, all or indices below {count}, got `{list}`"
+                ))
+            }),
+    }
+}

@@ -1,0 +1,265 @@
+//! `idr train`: reads the scene and the run configuration, sets up camera refinement (initial
+//! poses from another camera file or perturbed, the reference the pose errors are measured
+//! against), says what the run leaves out, and trains with periodic evaluation into RUN.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+use clap::Args;
+use idr::camera::Pose;
+use idr::config::RunConfig;
+use idr::data::{load_scene, Background, LoadOptions, Scene};
+use idr::eval::chamfer::{evaluation_points, ChamferOptions};
+use idr::eval::periodic::PeriodicEval;
+use idr::mesh::read_mesh;
+use idr::run::folder::{read_run_config, CameraReference, RunStart};
+use idr::train::cameras::{perturb_views, reference_poses};
+use idr::train::loss::LossTerm;
+use idr::train::trainer::{loss_switches, train, TrainOptions};
+use idr::Error;
+
+use super::training_device;
+
+/// `ROT_DEG,TRANS` of --camera-noise.
+fn parse_camera_noise(text: &str) -> Result<(f64, f64), String> {
+    let parts: Vec<Option<f64>> = text.split(',').map(|p| p.trim().parse().ok()).collect();
+    match parts.as_slice() {
+        [Some(r), Some(t)] if *r >= 0.0 && *t >= 0.0 && r.is_finite() && t.is_finite() => {
+            Ok((*r, *t))
+        }
+        _ => Err(format!(
+            "expected ROT_DEG,TRANS (two numbers >= 0, e.g. 3,0.03), got `{text}`"
+        )),
+    }
+}
+
+#[derive(Args)]
+pub struct TrainArgs {
+    /// Scene folder (IDR/DTU, NeuS or NeRF-synthetic layout).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Camera file, relative to the scene folder or absolute. With camera refinement: the
+    /// reference the pose errors are measured against.
+    #[arg(long)]
+    pub cameras: Option<PathBuf>,
+    /// Refine the cameras (train.train_cameras = true) starting from this camera file's poses
+    /// and intrinsics, e.g. cameras_linear_init.npz.
+    #[arg(long)]
+    pub init_cameras: Option<PathBuf>,
+    /// Refine the cameras starting from the given ones perturbed: each rotated by ROT_DEG
+    /// degrees about a random axis and its centre moved by TRANS (normalised units, object
+    /// sphere radius 1) in a random direction, seeded by train.seed.
+    #[arg(long, value_name = "ROT_DEG,TRANS", value_parser = parse_camera_noise)]
+    pub camera_noise: Option<(f64, f64)>,
+    /// Adam learning rate of the poses (sets train.camera_learning_rate; IDR: 1e-4 over its
+    /// 2000 epochs, short runs need more).
+    #[arg(long)]
+    pub camera_lr: Option<f64>,
+    /// Integer downscaling of images, masks and intrinsics.
+    #[arg(long, default_value_t = 1)]
+    pub downscale: u32,
+    /// Background that transparent (RGBA) pixels are composited onto.
+    #[arg(long, value_enum, default_value_t = Background::Black)]
+    pub background: Background,
+    /// Run configuration (TOML; keys left out keep IDR's settings). Ignored with --resume,
+    /// which uses RUN/config.toml.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Run folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Length of training (sets train.steps; the schedules scale with it).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Stop cleanly after this many seconds.
+    #[arg(long)]
+    pub time_limit: Option<f64>,
+    /// Replace a previous run in --out.
+    #[arg(long, conflicts_with = "resume")]
+    pub overwrite: bool,
+    /// Continue the run in --out from its newest checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+    /// Ground truth (mesh or point cloud, world coordinates) for the Chamfer column of
+    /// RUN/eval.csv.
+    #[arg(long)]
+    pub gt: Option<PathBuf>,
+    /// Chamfer sampling density for --gt (world units; DTU: 0.2 mm).
+    #[arg(long, default_value_t = 0.2)]
+    pub gt_density: f64,
+    /// Chamfer distance cut-off for --gt (DTU: 20 mm).
+    #[arg(long, default_value_t = 20.0)]
+    pub gt_max_dist: f64,
+}
+
+pub fn run(args: TrainArgs) -> idr::Result<()> {
+    let load = LoadOptions {
+        format: None,
+        cameras: args.init_cameras.clone().or(args.cameras.clone()),
+        downscale: args.downscale,
+        background: args.background,
+    };
+    let start = if args.resume {
+        RunStart::Resume
+    } else if args.overwrite {
+        RunStart::Overwrite
+    } else {
+        RunStart::Fresh
+    };
+    let config = run_config(&args)?;
+    let mut scene = load_scene(&args.data, &load)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    let (reference, camera_reference) = if config.train.train_cameras {
+        let (poses, reference) = camera_refinement(&args, &mut scene, &load, &config)?;
+        (Some(poses), Some(reference))
+    } else {
+        (None, None)
+    };
+    describe(&args, &config, &scene);
+    let gt = match &args.gt {
+        Some(path) => {
+            let chamfer_options = ChamferOptions {
+                density: args.gt_density,
+                max_dist: args.gt_max_dist,
+                seed: 0,
+            };
+            let mesh = read_mesh(path, true)?;
+            Some((evaluation_points(&mesh, &chamfer_options), chamfer_options))
+        }
+        None => None,
+    };
+    let mut options = TrainOptions {
+        time_limit: args.time_limit,
+        stop: stop_on_ctrl_c(),
+        progress_bar: !args.quiet,
+        evaluation: PeriodicEval::for_training(&args.out, &scene, &config, gt, reference.clone()),
+        reference_poses: reference,
+        camera_reference,
+    };
+    let device = training_device()?;
+    let summary = train(
+        &scene,
+        &load,
+        &config,
+        &args.out,
+        start,
+        &mut options,
+        &device,
+    )?;
+    println!(
+        "{:?} at step {} (this session: steps {}..{}), {:.1} s of training in all{}; checkpoint {}",
+        summary.reason,
+        summary.end_step,
+        summary.start_step,
+        summary.end_step,
+        summary.seconds,
+        if summary.bad_steps > 0 {
+            format!(", {} steps skipped for NaN/Inf", summary.bad_steps)
+        } else {
+            String::new()
+        },
+        summary.final_checkpoint.display()
+    );
+    Ok(())
+}
+
+/// The run's configuration: RUN/config.toml on resume, else --config or IDR's settings; with
+/// the flags that override it.
+fn run_config(args: &TrainArgs) -> idr::Result<RunConfig> {
+    let mut config = match (&args.config, args.resume) {
+        (_, true) => read_run_config(&args.out)?,
+        (Some(path), false) => RunConfig::load(path)?,
+        (None, false) => RunConfig::default(),
+    };
+    if let Some(steps) = args.steps {
+        config.train.steps = steps;
+    }
+    if let Some(lr) = args.camera_lr {
+        config.train.camera_learning_rate = lr;
+    }
+    config.validate().map_err(Error::Invalid)?;
+    if (args.init_cameras.is_some() || args.camera_noise.is_some()) && !config.train.train_cameras {
+        println!("note: --init-cameras/--camera-noise: camera refinement on (train.train_cameras = true)");
+        config.train.train_cameras = true;
+    }
+    Ok(config)
+}
+
+/// Camera refinement's start: the reference poses (of --cameras when the scene was read from
+/// --init-cameras, else the scene's own) and, with --camera-noise on a new run, the scene's
+/// poses perturbed.
+fn camera_refinement(
+    args: &TrainArgs,
+    scene: &mut Scene,
+    load: &LoadOptions,
+    config: &RunConfig,
+) -> idr::Result<(Vec<Pose>, CameraReference)> {
+    let reference = match &args.init_cameras {
+        Some(_) => reference_poses(scene, load, args.cameras.clone())?,
+        None => scene.views.iter().map(|v| v.camera.pose).collect(),
+    };
+    if let (Some((degrees, shift)), false) = (args.camera_noise, args.resume) {
+        perturb_views(scene, degrees, shift, config.train.seed);
+    }
+    let file = |p: Option<&PathBuf>| {
+        p.map_or("the layout's camera file".into(), |p| {
+            p.display().to_string()
+        })
+    };
+    println!(
+        "camera refinement: initial poses from {}{}, pose errors against {}",
+        file(args.init_cameras.as_ref().or(args.cameras.as_ref())),
+        args.camera_noise.map_or(String::new(), |(r, t)| format!(
+            " perturbed by {r}° and {t}"
+        )),
+        file(args.cameras.as_ref()),
+    );
+    Ok((
+        reference,
+        CameraReference {
+            cameras: args.cameras.clone(),
+        },
+    ))
+}
+
+/// What the run trains on and which loss terms it uses (saying when the scene leaves one out).
+fn describe(args: &TrainArgs, config: &RunConfig, scene: &Scene) {
+    let switches = loss_switches(config, scene);
+    if config.loss.mask && !switches.mask {
+        eprintln!("note: the scene has no masks: the mask loss is off (rgb loss on the network's own hits)");
+    }
+    let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);
+    println!(
+        "training {} views of {w}x{h} from {}: sdf {:?}, appearance {:?} ({:?}), {} px/step, {} steps; losses: {}",
+        scene.views.len(),
+        args.data.display(),
+        config.sdf.hidden,
+        config.appearance.hidden,
+        config.appearance.mode,
+        config.train.pixels_per_step,
+        config.train.steps,
+        LossTerm::ALL
+            .iter()
+            .filter(|t| switches.uses(**t))
+            .map(|t| t.name())
+            .collect::<Vec<_>>()
+            .join(" + ")
+    );
+}
+
+/// A flag that Ctrl-C sets (training then ends cleanly after the current step).
+fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    // A second handler cannot be set in one process; failing to set one only loses Ctrl-C.
+    if let Err(e) = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed)) {
+        eprintln!("warning: Ctrl-C will not stop training cleanly: {e}");
+    }
+    stop
+}

@@ -1,0 +1,244 @@
+//! The error-against-time record of a training run (RUN/eval.csv, drawn into RUN/eval.png at
+//! the end), as the trainer's [`Evaluation`]: PSNR and mask IoU on a few views at reduced
+//! resolution, with ground truth the Chamfer distance of a coarse extraction, with refined
+//! cameras their pose errors.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use glam::DVec3;
+
+use super::chamfer::{chamfer, evaluation_points, ChamferOptions};
+use super::curves::plot_eval_curves;
+use super::view_metrics::{mean_of, view_metrics};
+use crate::camera::alignment::pose_errors;
+use crate::camera::Pose;
+use crate::config::RunConfig;
+use crate::data::{downscale_views, Scene};
+use crate::error::{Error, Result};
+use crate::field::model::IdrModel;
+use crate::render::surface::extract_surface;
+use crate::run::csv_log::CsvLog;
+use crate::train::evaluation::Evaluation;
+
+/// Evenly spread view indices: `count` of `total` (all when count ≥ total).
+pub fn spread_views(total: usize, count: usize) -> Vec<usize> {
+    if count >= total {
+        return (0..total).collect();
+    }
+    (0..count).map(|k| k * total / count).collect()
+}
+
+/// The error-against-time evaluation during training (RUN/eval.csv): every `every_seconds`,
+/// PSNR and mask IoU on a few views at reduced resolution and, with ground-truth points, the
+/// Chamfer distance of a coarse extraction. Kept cheap by (1) few views, downscaled; (2) a
+/// coarse grid; (3) waiting at least 9× the last evaluation's own duration after it ends before
+/// the next, so evaluation takes at most 10% of the wall-clock time however slow it is.
+pub struct PeriodicEval {
+    run: PathBuf,
+    config: RunConfig,
+    every_seconds: f64,
+    /// The evaluation scene (the training scene, usually downscaled).
+    scene: Scene,
+    views: Vec<usize>,
+    /// Ground-truth points (world) and the Chamfer settings, when the data has them.
+    gt: Option<(Vec<DVec3>, ChamferOptions)>,
+    resolution: usize,
+    /// Reference poses (the training scene's views, in order) for the pose-error columns.
+    reference_poses: Option<Vec<Pose>>,
+    log: Option<CsvLog>,
+    next_at: f64,
+    last_step: Option<usize>,
+}
+
+/// One row of eval.csv.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EvalRow {
+    pub seconds: f64,
+    pub step: usize,
+    pub psnr: Option<f64>,
+    pub mask_iou: Option<f64>,
+    pub chamfer: Option<f64>,
+    /// Mean and median rotation error (degrees) and mean centre error of refined cameras.
+    pub rotation_mean_deg: Option<f64>,
+    pub rotation_median_deg: Option<f64>,
+    pub centre_mean: Option<f64>,
+    /// How long this evaluation took.
+    pub eval_seconds: f64,
+}
+
+pub const EVAL_HEADER: &str = "seconds,step,psnr,mask_iou,chamfer,rotation_mean_deg,rotation_median_deg,centre_mean,eval_seconds";
+
+impl PeriodicEval {
+    /// The evaluation that `config.train` asks for (every `eval_seconds`, on `eval_views` views
+    /// downscaled by `eval_downscale`, with a `eval_resolution`³ extraction for the Chamfer
+    /// distance to `gt`) of a training of `scene` into `run`, ready to hand to the trainer;
+    /// `None` when `eval_seconds` is 0 (no evaluation during training).
+    pub fn for_training(
+        run: &Path,
+        scene: &Scene,
+        config: &RunConfig,
+        gt: Option<(Vec<DVec3>, ChamferOptions)>,
+        reference_poses: Option<Vec<Pose>>,
+    ) -> Option<Box<dyn Evaluation>> {
+        let t = &config.train;
+        if t.eval_seconds <= 0.0 {
+            return None;
+        }
+        let mut scene = scene.clone();
+        downscale_views(&mut scene.views, t.eval_downscale);
+        let views = spread_views(scene.views.len(), t.eval_views);
+        Some(Box::new(PeriodicEval {
+            run: run.to_path_buf(),
+            config: config.clone(),
+            every_seconds: t.eval_seconds,
+            scene,
+            views,
+            gt,
+            resolution: t.eval_resolution,
+            reference_poses,
+            log: None,
+            next_at: 0.0,
+            last_step: None,
+        }))
+    }
+
+    /// The measurements of one evaluation (taking `start` as its beginning).
+    fn measure(
+        &mut self,
+        model: &IdrModel,
+        poses: Option<&[Pose]>,
+        step: usize,
+        seconds: f64,
+        start: Instant,
+    ) -> EvalRow {
+        if let Some(poses) = poses {
+            for (view, pose) in self.scene.views.iter_mut().zip(poses) {
+                view.camera.pose = *pose;
+            }
+        }
+        let names: Vec<String> = self.scene.views.iter().map(|v| v.name.clone()).collect();
+        let errors = poses
+            .zip(self.reference_poses.as_deref())
+            .and_then(|(p, r)| pose_errors(p, r, &names));
+        let metrics = view_metrics(model, &self.config, &self.scene, &self.views);
+        let chamfer_distance = self.gt.as_ref().and_then(|(gt, options)| {
+            let mesh = extract_surface(
+                model,
+                &self.config,
+                &self.scene.scale_mat,
+                self.resolution,
+                true,
+            );
+            if mesh.faces.is_empty() {
+                return None;
+            }
+            let points = evaluation_points(&mesh, options);
+            chamfer(&points, gt, options.max_dist).overall
+        });
+        EvalRow {
+            seconds,
+            step,
+            psnr: mean_of(metrics.iter().map(|m| m.psnr)),
+            mask_iou: mean_of(metrics.iter().map(|m| m.mask_iou)),
+            chamfer: chamfer_distance,
+            rotation_mean_deg: errors.as_ref().map(|e| e.rotation_mean_deg),
+            rotation_median_deg: errors.as_ref().map(|e| e.rotation_median_deg),
+            centre_mean: errors.as_ref().map(|e| e.centre_mean),
+            eval_seconds: start.elapsed().as_secs_f64(),
+        }
+    }
+}
+
+impl Evaluation for PeriodicEval {
+    /// The spacing rule, or at the end of the run unless the last evaluation was at this very
+    /// step (a run whose last periodic evaluation fell on its final step).
+    fn is_due(&self, step: usize, seconds: f64, last: bool) -> bool {
+        if last {
+            self.last_step != Some(step)
+        } else {
+            seconds >= self.next_at
+        }
+    }
+
+    /// Appends a row to RUN/eval.csv; `poses`: the refined poses of all views when cameras are
+    /// trained (renders use them; with reference poses they give the pose-error columns).
+    fn evaluate(
+        &mut self,
+        model: &IdrModel,
+        poses: Option<&[Pose]>,
+        step: usize,
+        seconds: f64,
+    ) -> Result<()> {
+        let row = self.measure(model, poses, step, seconds, Instant::now());
+        if self.log.is_none() {
+            self.log = Some(CsvLog::open(&self.run.join("eval.csv"), EVAL_HEADER)?);
+        }
+        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.5}"));
+        self.log.as_mut().expect("opened").row(&[
+            format!("{seconds:.3}"),
+            step.to_string(),
+            opt(row.psnr),
+            opt(row.mask_iou),
+            opt(row.chamfer),
+            opt(row.rotation_mean_deg),
+            opt(row.rotation_median_deg),
+            opt(row.centre_mean),
+            format!("{:.3}", row.eval_seconds),
+        ])?;
+        // The next one waits until this one is at most a tenth of the time since it started.
+        self.next_at = seconds + row.eval_seconds + self.every_seconds.max(9.0 * row.eval_seconds);
+        self.last_step = Some(step);
+        Ok(())
+    }
+
+    /// Draws RUN/eval.csv into RUN/eval.png.
+    fn finish(&mut self) -> Result<()> {
+        let rows = read_eval_csv(&self.run.join("eval.csv"))?;
+        let name = self
+            .run
+            .file_name()
+            .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
+        plot_eval_curves(&self.run.join("eval.png"), &[(name, rows)])
+    }
+}
+
+/// Reads RUN/eval.csv back.
+pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let mut lines = text.lines();
+    if lines.next() != Some(EVAL_HEADER) {
+        return Err(Error::data(
+            path,
+            format!("expected the header `{EVAL_HEADER}`"),
+        ));
+    }
+    lines
+        .enumerate()
+        .map(|(k, line)| {
+            let bad = || Error::data(path, format!("line {}: malformed row `{line}`", k + 2));
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() != 9 {
+                return Err(bad());
+            }
+            let opt = |s: &str| -> Result<Option<f64>> {
+                if s.is_empty() {
+                    Ok(None)
+                } else {
+                    s.parse().map(Some).map_err(|_| bad())
+                }
+            };
+            Ok(EvalRow {
+                seconds: f[0].parse().map_err(|_| bad())?,
+                step: f[1].parse().map_err(|_| bad())?,
+                psnr: opt(f[2])?,
+                mask_iou: opt(f[3])?,
+                chamfer: opt(f[4])?,
+                rotation_mean_deg: opt(f[5])?,
+                rotation_median_deg: opt(f[6])?,
+                centre_mean: opt(f[7])?,
+                eval_seconds: f[8].parse().map_err(|_| bad())?,
+            })
+        })
+        .collect()
+}

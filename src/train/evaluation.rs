@@ -1,0 +1,29 @@
+//! The trainer's interface to periodic evaluation (the error-against-run-time record the user
+//! asked for): the trainer says when it could evaluate and hands over the current model; what
+//! is measured (PSNR, mask IoU, Chamfer, pose errors) and where it is written belongs to the
+//! implementor (`eval::periodic::PeriodicEval` writes RUN/eval.csv and RUN/eval.png). Training
+//! does not depend on evaluation: data flows from the trainer to the evaluator only.
+
+use crate::camera::Pose;
+use crate::error::Result;
+use crate::field::model::IdrModel;
+
+/// Periodic evaluation during training.
+pub trait Evaluation {
+    /// Whether an evaluation after `step` at `seconds` of training (all sessions) would run;
+    /// `last`: the run is ending.
+    fn is_due(&self, step: usize, seconds: f64, last: bool) -> bool;
+
+    /// Evaluates `model` after `step` at `seconds`; `poses`: the refined poses of all views when
+    /// cameras are trained.
+    fn evaluate(
+        &mut self,
+        model: &IdrModel,
+        poses: Option<&[Pose]>,
+        step: usize,
+        seconds: f64,
+    ) -> Result<()>;
+
+    /// After the run's last evaluation.
+    fn finish(&mut self) -> Result<()>;
+}

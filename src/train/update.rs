@@ -1,0 +1,265 @@
+//! One training step (IDR's `train` loop body): draw a view and its pixels (seeded by the step,
+//! so a resumed run draws what an uninterrupted one would), the loss of [`super::step`],
+//! backward, and Adam on the networks (and, with camera refinement, on the sampled view's pose
+//! correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient skips the
+//! step; an update that makes a weight or a pose non-finite is undone. Either way the step
+//! reports what it found, and nothing non-finite is kept.
+
+use burn::module::{Module, ModuleVisitor, ParamId};
+use burn::optim::{GradientsParams, ModuleOptimizer};
+use burn::tensor::{Device, Tensor};
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+
+use super::cameras::CameraRefinement;
+use super::loss::LossTerm;
+use super::sampling::{sample_batch, sample_view};
+use super::step::{step_loss, LossSwitches, RayTensors};
+use crate::camera::{Camera, Pose};
+use crate::config::RunConfig;
+use crate::data::Scene;
+use crate::field::model::IdrModel;
+
+/// The refined cameras of a run and their Adam state.
+pub type Cameras = (CameraRefinement, ModuleOptimizer);
+
+/// What the steps learn: the networks, their Adam state and the refined cameras.
+#[derive(Clone)]
+pub struct Learned {
+    pub model: IdrModel,
+    pub optimizer: ModuleOptimizer,
+    pub cameras: Option<Cameras>,
+}
+
+impl Learned {
+    /// View `view`'s camera: the scene's, with the refined pose when cameras are trained.
+    pub fn camera(&self, scene: &Scene, view: usize) -> Camera {
+        let mut camera = scene.views[view].camera;
+        if let Some((refinement, _)) = &self.cameras {
+            camera.pose = refinement.pose(view);
+        }
+        camera
+    }
+
+    /// The poses of all views: refined, or the scene's.
+    pub fn poses(&self, scene: &Scene) -> Vec<Pose> {
+        match &self.cameras {
+            Some((refinement, _)) => refinement.poses(),
+            None => scene.views.iter().map(|v| v.camera.pose).collect(),
+        }
+    }
+
+    /// The refined poses (`None` with fixed cameras).
+    pub fn refined_poses(&self) -> Option<Vec<Pose>> {
+        self.cameras.as_ref().map(|(r, _)| r.poses())
+    }
+}
+
+/// Where a step stands in the schedule.
+#[derive(Clone, Copy, Debug)]
+pub struct Schedule {
+    pub step: usize,
+    /// Mask-loss α and learning rate at this step.
+    pub alpha: f64,
+    pub learning_rate: f64,
+}
+
+impl Schedule {
+    /// IDR's schedule at `step` of `config.train.steps`.
+    pub fn at(config: &RunConfig, step: usize) -> Self {
+        let progress = step as f64 / config.train.steps as f64;
+        Schedule {
+            step,
+            alpha: config.alpha_at(progress),
+            learning_rate: config.learning_rate_at(progress),
+        }
+    }
+}
+
+/// The loss values of a step that was applied.
+#[derive(Clone, Debug)]
+pub struct StepValues {
+    pub total: f64,
+    /// Each term present, unweighted.
+    pub terms: Vec<(LossTerm, f64)>,
+    pub surface_rays: usize,
+}
+
+impl StepValues {
+    /// The value of `term`, if present.
+    pub fn term(&self, term: LossTerm) -> Option<f64> {
+        self.terms.iter().find(|(t, _)| *t == term).map(|(_, v)| *v)
+    }
+}
+
+/// A step the guard rejected: what it found, and what was done about it.
+#[derive(Clone, Debug)]
+pub struct BadStep {
+    pub problem: String,
+    pub remedy: &'static str,
+}
+
+const SKIPPED: &str = "step skipped, parameters kept from the last good step";
+
+/// Seed of step `step`'s pixel and Eikonal samples: training is reproducible and a resumed
+/// run draws what an uninterrupted one would.
+fn step_seed(seed: u64, step: usize) -> u64 {
+    seed ^ (step as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+}
+
+/// Runs one step on `learned` (updated in place unless the guard rejects the step).
+pub fn train_step(
+    learned: &mut Learned,
+    scene: &Scene,
+    config: &RunConfig,
+    switches: LossSwitches,
+    schedule: Schedule,
+    device: &Device,
+) -> Result<StepValues, BadStep> {
+    let t = &config.train;
+    let mut rng = StdRng::seed_from_u64(step_seed(t.seed, schedule.step));
+    let view_index = sample_view(scene.views.len(), &mut rng);
+    let camera = learned.camera(scene, view_index);
+    let batch = sample_batch(
+        &scene.views[view_index],
+        &camera,
+        t.pixels_per_step,
+        &mut rng,
+    );
+    let rays = match &learned.cameras {
+        Some((refinement, _)) => refinement.ray_tensors(view_index, &batch, device),
+        None => RayTensors::constant(&batch, device),
+    };
+    let loss = step_loss(
+        &learned.model,
+        &batch,
+        rays,
+        config,
+        switches,
+        schedule.alpha,
+        &mut rng,
+        device,
+    );
+    let values = StepValues {
+        total: loss.total.clone().into_scalar::<f64>(),
+        terms: loss
+            .terms
+            .iter()
+            .map(|(term, v)| (*term, v.clone().into_scalar::<f64>()))
+            .collect(),
+        surface_rays: loss.surface_rays,
+    };
+    if let Some((term, v)) = values.terms.iter().find(|(_, v)| !v.is_finite()) {
+        return Err(BadStep {
+            problem: format!("{} loss is {v}", term.name()),
+            remedy: SKIPPED,
+        });
+    }
+    if values.terms.is_empty() {
+        return Ok(values);
+    }
+    let mut all = loss.total.backward();
+    let grads = GradientsParams::from_module(&mut all, &learned.model);
+    let camera_grads = learned
+        .cameras
+        .as_ref()
+        .map(|(refinement, _)| GradientsParams::from_module(&mut all, refinement));
+    if let Some(p) = non_finite_gradient(learned, &grads, camera_grads.as_ref()) {
+        return Err(BadStep {
+            problem: format!("the gradient of {p} has a NaN or Inf"),
+            remedy: SKIPPED,
+        });
+    }
+    apply_update(
+        learned,
+        grads,
+        camera_grads,
+        schedule,
+        t.camera_learning_rate,
+        view_index,
+    )?;
+    Ok(values)
+}
+
+/// Adam on the networks and the cameras. The update itself can overflow (a stiff or exploding
+/// run): the state before it is kept, and restored if any weight is no longer finite.
+fn apply_update(
+    learned: &mut Learned,
+    grads: GradientsParams,
+    camera_grads: Option<GradientsParams>,
+    schedule: Schedule,
+    camera_learning_rate: f64,
+    view: usize,
+) -> Result<(), BadStep> {
+    let previous = learned.clone();
+    learned.model = learned
+        .optimizer
+        .step(schedule.learning_rate, learned.model.clone(), grads);
+    if let (Some((refinement, camera_optimizer)), Some(g)) =
+        (learned.cameras.as_mut(), camera_grads)
+    {
+        *refinement = camera_optimizer.step(camera_learning_rate, refinement.clone(), g);
+    }
+    // Only the sampled view's pose had a gradient, so only it can have changed.
+    let bad_pose = learned
+        .cameras
+        .as_ref()
+        .and_then(|(r, _)| r.non_finite_view(view));
+    match learned.model.non_finite_weight().or(bad_pose) {
+        Some(p) => {
+            *learned = previous;
+            Err(BadStep {
+                problem: format!("the update made {p} NaN or Inf"),
+                remedy: "the last good state is restored",
+            })
+        }
+        None => Ok(()),
+    }
+}
+
+/// The first parameter of the networks (or `cameras.` of the pose corrections) whose gradient
+/// holds a NaN or Inf.
+fn non_finite_gradient(
+    learned: &Learned,
+    grads: &GradientsParams,
+    camera_grads: Option<&GradientsParams>,
+) -> Option<String> {
+    let mut check = NonFiniteGradient { grads, found: None };
+    learned.model.visit(&mut check);
+    if let (Some(g), Some((refinement, _))) = (camera_grads, &learned.cameras) {
+        let mut camera_check = NonFiniteGradient {
+            grads: g,
+            found: None,
+        };
+        refinement.visit(&mut camera_check);
+        check.found = check
+            .found
+            .or(camera_check.found.map(|p| format!("cameras.{p}")));
+    }
+    check.found
+}
+
+/// The first parameter whose gradient holds a NaN or Inf.
+struct NonFiniteGradient<'a> {
+    grads: &'a GradientsParams,
+    found: Option<String>,
+}
+
+impl ModuleVisitor for NonFiniteGradient<'_> {
+    fn visit_float_with_path<const D: usize>(
+        &mut self,
+        path: &[String],
+        id: ParamId,
+        _value: &Tensor<D>,
+    ) {
+        if self.found.is_some() {
+            return;
+        }
+        if let Some(g) = self.grads.get::<D>(id) {
+            let sum: f64 = g.abs().sum().into_scalar::<f64>();
+            if !sum.is_finite() {
+                self.found = Some(path.join("."));
+            }
+        }
+    }
+}
