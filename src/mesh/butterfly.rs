@@ -20,10 +20,13 @@
 
 use std::collections::HashMap;
 
-use super::subdivision::NONE;
+/// "No vertex": the third vertex across an edge that has no face on that side (a boundary
+/// edge), and the boundary neighbours of an interior vertex.
+pub const NONE: u32 = u32::MAX;
 
-/// The adjacency of one level that the stencils need.
-pub struct Topology {
+/// The neighbourhood structure of one level that the stencils need: the face across each
+/// directed edge, vertex valences and the boundary loops.
+pub struct Neighbourhood {
     /// Directed edge (u, v) of face (u, v, w) → w.
     third: HashMap<(u32, u32), u32>,
     valence: Vec<u32>,
@@ -33,7 +36,7 @@ pub struct Topology {
     boundary_prev: Vec<u32>,
 }
 
-impl Topology {
+impl Neighbourhood {
     pub fn new(vertices: usize, faces: &[[u32; 3]]) -> Self {
         let mut third = HashMap::with_capacity(faces.len() * 3);
         for &[a, b, c] in faces {
@@ -56,7 +59,7 @@ impl Topology {
                 valence[v as usize] += 1;
             }
         }
-        Topology {
+        Neighbourhood {
             third,
             valence,
             boundary_next,
@@ -94,8 +97,12 @@ impl Topology {
 }
 
 /// Weights of the modified butterfly at an extraordinary end `v` of valence k (see the module doc).
-fn extraordinary_stencil(topology: &Topology, v: u32, other: u32) -> Option<Vec<(u32, f64)>> {
-    let ring = topology.ring(v, other)?;
+fn extraordinary_stencil(
+    neighbourhood: &Neighbourhood,
+    v: u32,
+    other: u32,
+) -> Option<Vec<(u32, f64)>> {
+    let ring = neighbourhood.ring(v, other)?;
     let k = ring.len();
     let s: Vec<f64> = match k {
         3 => vec![5.0 / 12.0, -1.0 / 12.0, -1.0 / 12.0],
@@ -114,24 +121,27 @@ fn extraordinary_stencil(topology: &Topology, v: u32, other: u32) -> Option<Vec<
 
 /// The prediction stencil (vertex, weight) of the new vertex on edge (a, b), where (a, b, c) is
 /// a face (see the module doc for the rules).
-pub fn butterfly_stencil(topology: &Topology, a: u32, b: u32) -> Vec<(u32, f64)> {
-    let c = topology.third(a, b);
-    let d = topology.third(b, a);
+pub fn butterfly_stencil(neighbourhood: &Neighbourhood, a: u32, b: u32) -> Vec<(u32, f64)> {
+    let c = neighbourhood.third(a, b);
+    let d = neighbourhood.third(b, a);
     if c == NONE || d == NONE {
-        return boundary_stencil(topology, a, b, c, d);
+        return boundary_stencil(neighbourhood, a, b, c, d);
     }
-    let (ea, eb) = (topology.is_extraordinary(a), topology.is_extraordinary(b));
+    let (ea, eb) = (
+        neighbourhood.is_extraordinary(a),
+        neighbourhood.is_extraordinary(b),
+    );
     let modified = match (ea, eb) {
-        (true, true) => extraordinary_stencil(topology, a, b)
-            .zip(extraordinary_stencil(topology, b, a))
+        (true, true) => extraordinary_stencil(neighbourhood, a, b)
+            .zip(extraordinary_stencil(neighbourhood, b, a))
             .map(|(sa, sb)| {
                 sa.into_iter()
                     .chain(sb)
                     .map(|(v, w)| (v, 0.5 * w))
                     .collect()
             }),
-        (true, false) => extraordinary_stencil(topology, a, b),
-        (false, true) => extraordinary_stencil(topology, b, a),
+        (true, false) => extraordinary_stencil(neighbourhood, a, b),
+        (false, true) => extraordinary_stencil(neighbourhood, b, a),
         (false, false) => None,
     };
     if let Some(stencil) = modified {
@@ -141,7 +151,7 @@ pub fn butterfly_stencil(topology: &Topology, a: u32, b: u32) -> Vec<(u32, f64)>
     // Wings: across (c, a) and (b, c) of face (a, b, c); across (a, d) and (d, b) of (b, a, d).
     // A missing wing across (x, y) opposite z is the parallelogram point x + y − z.
     for (x, y, z) in [(a, c, b), (c, b, a), (d, a, b), (b, d, a)] {
-        let wing = topology.third(x, y);
+        let wing = neighbourhood.third(x, y);
         if wing == NONE {
             stencil.extend([(x, -0.0625), (y, -0.0625), (z, 0.0625)]);
         } else {
@@ -152,7 +162,13 @@ pub fn butterfly_stencil(topology: &Topology, a: u32, b: u32) -> Vec<(u32, f64)>
 }
 
 /// Four-point rule on the boundary edge (a, b) (see the module doc).
-fn boundary_stencil(topology: &Topology, a: u32, b: u32, c: u32, d: u32) -> Vec<(u32, f64)> {
+fn boundary_stencil(
+    neighbourhood: &Neighbourhood,
+    a: u32,
+    b: u32,
+    c: u32,
+    d: u32,
+) -> Vec<(u32, f64)> {
     // Orient the edge along the boundary: the face (u, v, ·) exists and (v, u, ·) does not.
     let (u, v) = if c != NONE { (a, b) } else { (b, a) };
     if c == NONE && d == NONE {
@@ -161,10 +177,10 @@ fn boundary_stencil(topology: &Topology, a: u32, b: u32, c: u32, d: u32) -> Vec<
     let mut stencil = vec![(u, 9.0 / 16.0), (v, 9.0 / 16.0)];
     // Beyond u (its incoming boundary neighbour) and beyond v (its outgoing one).
     for (end, other, beyond) in [
-        (u, v, topology.boundary_prev[u as usize]),
-        (v, u, topology.boundary_next[v as usize]),
+        (u, v, neighbourhood.boundary_prev[u as usize]),
+        (v, u, neighbourhood.boundary_next[v as usize]),
     ] {
-        if beyond == NONE || beyond == other || topology.valence[end as usize] != 4 {
+        if beyond == NONE || beyond == other || neighbourhood.valence[end as usize] != 4 {
             // Reflection 2·end − other.
             stencil.extend([(end, -2.0 / 16.0), (other, 1.0 / 16.0)]);
         } else {

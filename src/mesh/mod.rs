@@ -15,6 +15,7 @@ pub mod remesh;
 pub mod sampling;
 pub mod shapes;
 pub mod spectrum;
+pub mod spectrum_report;
 pub mod subdivision;
 pub mod topology;
 pub mod wavelet;

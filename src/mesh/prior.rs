@@ -13,7 +13,8 @@ use glam::DVec3;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use super::subdivision::{SemiRegularMesh, NONE};
+use super::butterfly::NONE;
+use super::subdivision::SemiRegularMesh;
 use super::wavelet::{local_frame, parent_normal};
 
 /// Parameters of the prior.

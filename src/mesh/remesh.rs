@@ -24,7 +24,7 @@ use glam::DVec3;
 
 use super::bvh::Bvh;
 use super::measure::{
-    bounding_sphere, signed_volume, triangle_area, triangle_normal, vertex_normals,
+    bounding_sphere, signed_volume, surface_area, triangle_area, triangle_normal, vertex_normals,
 };
 use super::subdivision::{icosahedron, SemiRegularMesh};
 use super::topology::{
@@ -137,7 +137,53 @@ fn barycentric(q: DVec3, tri: &[DVec3; 3]) -> DVec3 {
 /// Remeshes `target` (closed, one component, genus 0) with an icosahedron subdivided `levels`
 /// times. The message says why a target is refused.
 pub fn remesh(target: &TriMesh, levels: usize, projection: Projection) -> Result<Remeshed, String> {
-    let mut target = remove_unreferenced_vertices(target);
+    let target = checked_target(target)?;
+    let centre = surface_centroid(&target);
+    let mesh = SemiRegularMesh::new(12, &icosahedron().faces, levels);
+    let directions = icosphere_directions(&mesh);
+
+    let radial: Vec<DVec3> = target
+        .positions
+        .iter()
+        .map(|&p| (p - centre).normalize_or_zero())
+        .collect();
+    let star_shaped =
+        radial.iter().all(|d| *d != DVec3::ZERO) && inverted_faces(&radial, &target.faces) == 0;
+    let chosen = match projection {
+        Projection::Auto if star_shaped => Projection::Radial,
+        Projection::Auto => Projection::Spherical,
+        p => p,
+    };
+    let landings = match chosen {
+        Projection::ClosestPoint => closest_point_landings(&target, centre, &directions),
+        Projection::Radial => parametrised_landings(radial, &target.faces, &directions),
+        _ => {
+            let (x, inverted) = spherical_embedding(radial, &target.faces);
+            if inverted > 0 {
+                return Err(format!(
+                    "the spherical embedding left {inverted} faces inverted"
+                ));
+            }
+            parametrised_landings(x, &target.faces, &directions)
+        }
+    };
+    let positions: Vec<DVec3> = landings
+        .iter()
+        .map(|&l| interpolate(&target.faces, &target.positions, l))
+        .collect();
+    let folded_faces = folded_faces(&mesh, &target, &positions, &landings);
+    Ok(Remeshed {
+        mesh,
+        positions,
+        projection: chosen,
+        folded_faces,
+    })
+}
+
+/// `target` without unreferenced vertices and with outward faces (positive signed volume);
+/// the message says why a target that is not closed, connected and genus 0 is refused.
+fn checked_target(target: &TriMesh) -> Result<TriMesh, String> {
+    let target = remove_unreferenced_vertices(target);
     if target.faces.is_empty() {
         return Err("the mesh has no faces".into());
     }
@@ -160,105 +206,92 @@ pub fn remesh(target: &TriMesh, levels: usize, projection: Projection) -> Result
             (2 - chi) / 2
         ));
     }
-    if signed_volume(&target) < 0.0 {
-        target = target.flipped();
-    }
-    let area: f64 = (0..target.faces.len())
-        .map(|f| {
-            let [a, b, c] = target.triangle(f);
-            triangle_area(a, b, c)
-        })
-        .sum();
-    let centre = (0..target.faces.len())
+    Ok(if signed_volume(&target) < 0.0 {
+        target.flipped()
+    } else {
+        target
+    })
+}
+
+/// The surface centroid c = Σ_f A_f (a + b + c)/3 / Σ_f A_f (A_f the area of face f).
+fn surface_centroid(target: &TriMesh) -> DVec3 {
+    (0..target.faces.len())
         .map(|f| {
             let [a, b, c] = target.triangle(f);
             triangle_area(a, b, c) * (a + b + c) / 3.0
         })
         .sum::<DVec3>()
-        / area.max(1e-300);
+        / surface_area(target).max(1e-300)
+}
 
-    let mesh = SemiRegularMesh::new(12, &icosahedron().faces, levels);
-    let directions = icosphere_directions(&mesh);
-    let target_bvh = Bvh::new(&target);
-
-    let radial: Vec<DVec3> = target
-        .positions
+/// Where each direction lands on the target (a face and barycentric coordinates) by the
+/// closest-point projection from the sphere about `centre` of 1.05 × the bounding radius.
+fn closest_point_landings(
+    target: &TriMesh,
+    centre: DVec3,
+    directions: &[DVec3],
+) -> Vec<(usize, DVec3)> {
+    let radius = bounding_sphere(&target.positions).radius * 1.05;
+    let bvh = Bvh::new(target);
+    directions
         .iter()
-        .map(|&p| (p - centre).normalize_or_zero())
-        .collect();
-    let star_shaped =
-        radial.iter().all(|d| *d != DVec3::ZERO) && inverted_faces(&radial, &target.faces) == 0;
-    let chosen = match projection {
-        Projection::Auto if star_shaped => Projection::Radial,
-        Projection::Auto => Projection::Spherical,
-        p => p,
-    };
+        .map(|&d| {
+            let c = bvh
+                .closest_point(centre + radius * d)
+                .expect("target has faces");
+            (c.face, barycentric(c.point, &target.triangle(c.face)))
+        })
+        .collect()
+}
 
-    // Where each vertex lands on the target: a face and barycentric coordinates.
-    let landings: Vec<(usize, DVec3)> = match chosen {
-        Projection::ClosestPoint => {
-            let radius = bounding_sphere(&target.positions).radius * 1.05;
-            directions
-                .iter()
-                .map(|&d| {
-                    let c = target_bvh
-                        .closest_point(centre + radius * d)
-                        .expect("target has faces");
-                    (c.face, barycentric(c.point, &target.triangle(c.face)))
-                })
-                .collect()
-        }
-        _ => {
-            let param = if chosen == Projection::Radial {
-                radial
-            } else {
-                let (x, inverted) = spherical_embedding(radial, &target.faces);
-                if inverted > 0 {
-                    return Err(format!(
-                        "the spherical embedding left {inverted} faces inverted"
-                    ));
-                }
-                x
-            };
-            let sphere = TriMesh::new(param, target.faces.clone());
-            let sphere_bvh = Bvh::new(&sphere);
-            directions
-                .iter()
-                .map(|&d| match sphere_bvh.first_hit(DVec3::ZERO, d, 2.0) {
-                    Some(hit) => (hit.face, hit.barycentric),
-                    None => {
-                        let c = sphere_bvh.closest_point(d).expect("target has faces");
-                        (c.face, barycentric(c.point, &sphere.triangle(c.face)))
-                    }
-                })
-                .collect()
-        }
-    };
-    let interpolate = |values: &[DVec3], (f, b): (usize, DVec3)| {
-        let [i, j, k] = target.faces[f].map(|v| values[v as usize]);
-        b.x * i + b.y * j + b.z * k
-    };
-    let positions: Vec<DVec3> = landings
+/// Where each direction lands on the target's `faces` laid out on the unit sphere at `param`
+/// (a face and barycentric coordinates): the face its ray from the origin hits, or else the
+/// closest one on the sphere.
+fn parametrised_landings(
+    param: Vec<DVec3>,
+    faces: &[[u32; 3]],
+    directions: &[DVec3],
+) -> Vec<(usize, DVec3)> {
+    let sphere = TriMesh::new(param, faces.to_vec());
+    let bvh = Bvh::new(&sphere);
+    directions
         .iter()
-        .map(|&l| interpolate(&target.positions, l))
-        .collect();
-    let target_normals = vertex_normals(&target);
+        .map(|&d| match bvh.first_hit(DVec3::ZERO, d, 2.0) {
+            Some(hit) => (hit.face, hit.barycentric),
+            None => {
+                let c = bvh.closest_point(d).expect("target has faces");
+                (c.face, barycentric(c.point, &sphere.triangle(c.face)))
+            }
+        })
+        .collect()
+}
+
+/// The per-vertex `values` interpolated barycentrically at a landing (face f, coordinates b).
+fn interpolate(faces: &[[u32; 3]], values: &[DVec3], (f, b): (usize, DVec3)) -> DVec3 {
+    let [i, j, k] = faces[f].map(|v| values[v as usize]);
+    b.x * i + b.y * j + b.z * k
+}
+
+/// Finest-level faces folded against the target (see the module doc): the face normal at the
+/// remeshed `positions` opposes the sum of the target's vertex normals interpolated at the
+/// corners' `landings`.
+fn folded_faces(
+    mesh: &SemiRegularMesh,
+    target: &TriMesh,
+    positions: &[DVec3],
+    landings: &[(usize, DVec3)],
+) -> usize {
+    let target_normals = vertex_normals(target);
     let landing_normals: Vec<DVec3> = landings
         .iter()
-        .map(|&l| interpolate(&target_normals, l))
+        .map(|&l| interpolate(&target.faces, &target_normals, l))
         .collect();
-    let folded_faces = mesh.faces[mesh.depth()]
+    mesh.faces[mesh.depth()]
         .iter()
         .filter(|f| {
             let [a, b, c] = f.map(|i| positions[i as usize]);
             let local: DVec3 = f.iter().map(|&i| landing_normals[i as usize]).sum();
             triangle_normal(a, b, c).dot(local) <= 0.0
         })
-        .count();
-    Ok(Remeshed {
-        mesh,
-        positions,
-        projection: chosen,
-        folded_faces,
-    })
+        .count()
 }

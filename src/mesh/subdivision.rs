@@ -1,6 +1,7 @@
 //! 1→4 midpoint subdivision of a root mesh (icosahedron or octahedron for closed objects, a
 //! square grid for height fields) to level J, keeping the level structure: which parent edge
-//! each new vertex came from, its parent faces, and its prediction stencil.
+//! each new vertex came from, its parent faces, and its prediction stencil (the butterfly
+//! stencil of [`super::butterfly`] on the parent level).
 //!
 //! Numbering is nested: the vertices of level j are 0..n_j, and level j+1 appends one vertex per
 //! edge of level j (n_{j+1} = n_j + E_j). A face (a, b, c) with edge vertices ab, bc, ca becomes
@@ -10,11 +11,8 @@ use std::collections::HashMap;
 
 use glam::DVec3;
 
-use super::butterfly::{butterfly_stencil, Topology};
+use super::butterfly::{butterfly_stencil, Neighbourhood};
 use super::TriMesh;
-
-/// "No vertex" in [`Level::opposite`] (the parent edge is on the boundary).
-pub const NONE: u32 = u32::MAX;
 
 /// The vertices added by one subdivision step, j → j+1.
 #[derive(Clone, Debug)]
@@ -24,7 +22,7 @@ pub struct Level {
     /// Parent edge [a, b] of each new vertex (level-j indices), with (a, b, c) a parent face.
     pub edges: Vec<[u32; 2]>,
     /// The vertices c and d opposite the parent edge in its faces (a, b, c) and (b, a, d);
-    /// [`NONE`] where the edge has only one face.
+    /// [`NONE`](super::butterfly::NONE) where the edge has only one face.
     pub opposite: Vec<[u32; 2]>,
     /// Prediction stencils in compressed rows: new vertex i is predicted as
     /// Σ_k weights[k] · p[indices[k]] for k in offsets[i]..offsets[i+1].
@@ -73,7 +71,7 @@ impl SemiRegularMesh {
         let mut n = root_vertices as u32;
         for _ in 0..levels {
             let coarse = faces.last().expect("root level");
-            let topology = Topology::new(n as usize, coarse);
+            let neighbourhood = Neighbourhood::new(n as usize, coarse);
             let mut edge_vertex: HashMap<(u32, u32), u32> = HashMap::new();
             let mut level = Level {
                 first_vertex: n,
@@ -90,8 +88,8 @@ impl SemiRegularMesh {
                     level.edges.push([a, b]);
                     level
                         .opposite
-                        .push([topology.third(a, b), topology.third(b, a)]);
-                    for (v, w) in butterfly_stencil(&topology, a, b) {
+                        .push([neighbourhood.third(a, b), neighbourhood.third(b, a)]);
+                    for (v, w) in butterfly_stencil(&neighbourhood, a, b) {
                         level.indices.push(v);
                         level.weights.push(w);
                     }

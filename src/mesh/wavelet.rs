@@ -12,7 +12,8 @@
 
 use glam::{DVec2, DVec3};
 
-use super::subdivision::{Level, SemiRegularMesh, NONE};
+use super::butterfly::NONE;
+use super::subdivision::{Level, SemiRegularMesh};
 
 /// Root positions and the details of every level, finest last.
 #[derive(Clone, Debug, PartialEq)]
