@@ -7,7 +7,8 @@ use std::time::Instant;
 use clap::Args;
 use idr::mesh::read_mesh;
 use idr::mesh::remesh::{remesh, Projection, Remeshed};
-use idr::mesh::spectrum::{format_table, plot_spectra, spectrum, LevelSpectrum};
+use idr::mesh::spectrum::{spectrum, LevelSpectrum};
+use idr::mesh::spectrum_report::{format_table, plot_spectra};
 use idr::Error;
 
 use super::refuse_existing_file;
