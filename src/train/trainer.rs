@@ -304,14 +304,14 @@ impl Session<'_> {
             step += 1;
             bar.set_position(step as u64);
             bar.set_message(progress_message(&values, schedule.alpha));
-            if step % t.log_every == 0 || step == t.steps {
+            if step.is_multiple_of(t.log_every) || step == t.steps {
                 log.row(&log_row(step, self.seconds(), &values, schedule))?;
             }
             let state = TrainState {
                 step,
                 seconds: self.seconds(),
             };
-            if step % t.checkpoint_every == 0
+            if step.is_multiple_of(t.checkpoint_every)
                 || last_checkpoint.elapsed().as_secs_f64() >= t.checkpoint_seconds
             {
                 self.checkpoint(learned, &state)?;
@@ -320,7 +320,7 @@ impl Session<'_> {
             if let Some(evaluation) = evaluation.as_mut() {
                 self.evaluate(evaluation.as_mut(), learned, &state, false)?;
             }
-            if t.render_every > 0 && step % t.render_every == 0 && step < t.steps {
+            if t.render_every > 0 && step.is_multiple_of(t.render_every) && step < t.steps {
                 write_renders(self.run, self.scene, learned, self.config, step)?;
             }
         };
