@@ -203,6 +203,71 @@ fn a_nan_loss_term_is_named() {
 }
 
 #[test]
+fn a_step_retried_after_a_nan_draws_other_samples() {
+    // One view of four has NaN colours: a step that draws it is rejected, and its retry (same
+    // step, next attempt) must draw another view rather than fail the same way until
+    // max_bad_steps ends the run.
+    let mut scene = small_scene(4);
+    scene.views[1]
+        .image
+        .data
+        .iter_mut()
+        .for_each(|p| *p = [f32::NAN; 3]);
+    let mut config = small_config(40);
+    config.train.max_bad_steps = 6;
+    let run = common::tempdir().unwrap();
+    let summary = run_training(&scene, &config, run.path(), RunStart::Fresh)
+        .expect("transient NaN steps are skipped, training goes on");
+    assert_eq!(summary.end_step, 40);
+    assert!(summary.bad_steps > 0, "the NaN view was drawn");
+    let model = load_model(&summary.final_checkpoint, &config, &device()).unwrap();
+    assert!(model.non_finite_weight().is_none());
+}
+
+#[test]
+fn a_checkpoint_with_a_nan_weight_is_refused_and_inference_propagates_nan() {
+    use burn::module::{Module, ModuleMapper, Param, ParamId};
+    /// Parameter `0` set to NaN.
+    struct Poison(ParamId);
+    impl ModuleMapper for Poison {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            if param.id != self.0 {
+                return param;
+            }
+            let value = param.val();
+            let nan = vec![f64::NAN; value.shape().num_elements()];
+            Param::from_tensor(Tensor::from_data(
+                TensorData::new(nan, value.dims()),
+                &value.device(),
+            ))
+        }
+    }
+    let d = device();
+    let config = small_config(1);
+    let run = common::tempdir().unwrap();
+    let summary = run_training(&small_scene(2), &config, run.path(), RunStart::Fresh).unwrap();
+    let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
+    // Only the first layer's V: its activations are NaN, every later weight is finite.
+    let first = model.sdf.layers()[0].v().id;
+    let poisoned = model.map(&mut Poison(first));
+    // The f32 inference path keeps the NaN (softplus must not turn it into 0): no plausible
+    // surface from a broken model.
+    let f = SdfInference::from_network(&poisoned.sdf).sdf(&[DVec3::ZERO, DVec3::X]);
+    assert!(f.iter().all(|v| v.is_nan()), "{f:?}");
+    poisoned
+        .save_file(summary.final_checkpoint.join("model.bpk"))
+        .unwrap();
+    let err = load_model(&summary.final_checkpoint, &config, &d)
+        .err()
+        .expect("a NaN checkpoint is refused");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("model.bpk") && msg.contains("sdf layer 0") && msg.contains("NaN"),
+        "{msg}"
+    );
+}
+
+#[test]
 fn run_folder_rules_fresh_resume_overwrite() {
     let scene = small_scene(4);
     let config = small_config(20);

@@ -81,14 +81,16 @@ fn matmul(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize, b_t
     }
 }
 
-/// e^x for x ≤ 0 (clamped at −80), branch-free so that loops over it vectorise: x = n ln 2 + r
+/// e^x for x ≤ 0 (clamped at −80; NaN stays NaN), branch-free so that loops over it vectorise: x = n ln 2 + r
 /// with n = round(x / ln 2) (by adding and subtracting 1.5 · 2²³, whose float bits then hold n)
 /// and |r| ≤ ln 2 / 2, e^r by its Taylor polynomial of degree 6 (relative error < 2e-7), 2ⁿ put
 /// into the exponent bits.
 #[inline(always)]
 fn exp_non_positive(x: f32) -> f32 {
     const SHIFTER: f32 = 12_582_912.0; // 1.5 · 2²³
-    let x = x.max(-80.0);
+                                       // Not `x.max(-80.0)`: `f32::max` returns the non-NaN operand, which would turn a NaN weight
+                                       // into a finite SDF (and a corrupted model into a plausible surface).
+    let x = if x < -80.0 { -80.0 } else { x };
     let shifted = x * std::f32::consts::LOG2_E + SHIFTER;
     let n = shifted - SHIFTER;
     let n_int = shifted.to_bits() as i32 - SHIFTER.to_bits() as i32;
@@ -114,10 +116,11 @@ fn ln_1p_unit(e: f32) -> f32 {
     2.0 * s * series
 }
 
-/// softplus_β(u) = max(u, 0) + ln(1 + e^{−β|u|})/β.
+/// softplus_β(u) = max(u, 0) + ln(1 + e^{−β|u|})/β, with max(u, 0) = (u + |u|)/2 (exact, and
+/// NaN in → NaN out, unlike `f32::max`).
 #[inline(always)]
 fn softplus(u: f32, beta: f32) -> f32 {
-    u.max(0.0) + ln_1p_unit(exp_non_positive(-beta * u.abs())) / beta
+    0.5 * (u + u.abs()) + ln_1p_unit(exp_non_positive(-beta * u.abs())) / beta
 }
 
 /// σ(βu) = 1/(1 + e^{−βu}), the derivative of softplus_β (e^{−β|u|} keeps the exponential ≤ 1).

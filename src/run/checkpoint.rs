@@ -179,18 +179,26 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
     Ok(list_checkpoints(run)?.pop())
 }
 
-/// The networks of a checkpoint folder, for `config`'s architecture.
+/// The networks of a checkpoint folder, for `config`'s architecture; a checkpoint with a
+/// non-finite weight (training never writes one) is refused, naming the layer.
 pub fn load_model(dir: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
     let path = dir.join(MODEL);
     let record = ModuleRecord::load(&path).map_err(|e| record_error(&path, e))?;
-    IdrModel::new(config, device)
+    let model = IdrModel::new(config, device)
         .try_load_record(record)
         .map_err(|e| {
             record_error(
                 &path,
                 format!("{e} (does RUN/config.toml still describe these networks?)"),
             )
-        })
+        })?;
+    match model.non_finite_weight() {
+        Some(layer) => Err(record_error(
+            &path,
+            format!("{layer} has a NaN or infinite weight (the file is corrupted)"),
+        )),
+        None => Ok(model),
+    }
 }
 
 /// The schedule position of a checkpoint folder.

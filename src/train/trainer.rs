@@ -279,7 +279,7 @@ impl Session<'_> {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
             }
-            let schedule = Schedule::at(self.config, step);
+            let schedule = Schedule::at(self.config, step, bad_in_a_row);
             let values = match train_step(
                 learned,
                 self.scene,

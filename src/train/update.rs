@@ -59,17 +59,20 @@ impl Learned {
 #[derive(Clone, Copy, Debug)]
 pub struct Schedule {
     pub step: usize,
+    /// Earlier attempts at this step that the NaN guard rejected: a retry draws other samples.
+    pub attempt: usize,
     /// Mask-loss α and learning rate at this step.
     pub alpha: f64,
     pub learning_rate: f64,
 }
 
 impl Schedule {
-    /// IDR's schedule at `step` of `config.train.steps`.
-    pub fn at(config: &RunConfig, step: usize) -> Self {
+    /// IDR's schedule at `step` of `config.train.steps`, attempt `attempt` of it.
+    pub fn at(config: &RunConfig, step: usize, attempt: usize) -> Self {
         let progress = step as f64 / config.train.steps as f64;
         Schedule {
             step,
+            attempt,
             alpha: config.alpha_at(progress),
             learning_rate: config.learning_rate_at(progress),
         }
@@ -101,10 +104,12 @@ pub struct BadStep {
 
 const SKIPPED: &str = "step skipped, parameters kept from the last good step";
 
-/// Seed of step `step`'s pixel and Eikonal samples: training is reproducible and a resumed
-/// run draws what an uninterrupted one would.
-fn step_seed(seed: u64, step: usize) -> u64 {
+/// Seed of the pixel and Eikonal samples of attempt `attempt` at step `step`: training is
+/// reproducible, a resumed run draws what an uninterrupted one would, and a step retried after
+/// a rejected attempt draws another view and other pixels instead of failing the same way.
+fn step_seed(seed: u64, step: usize, attempt: usize) -> u64 {
     seed ^ (step as u64 + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (attempt as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
 }
 
 /// Runs one step on `learned` (updated in place unless the guard rejects the step).
@@ -117,7 +122,7 @@ pub fn train_step(
     device: &Device,
 ) -> Result<StepValues, BadStep> {
     let t = &config.train;
-    let mut rng = StdRng::seed_from_u64(step_seed(t.seed, schedule.step));
+    let mut rng = StdRng::seed_from_u64(step_seed(t.seed, schedule.step, schedule.attempt));
     let view_index = sample_view(scene.views.len(), &mut rng);
     let camera = learned.camera(scene, view_index);
     let batch = sample_batch(
