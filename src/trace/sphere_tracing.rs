@@ -55,7 +55,7 @@ impl Trace {
     }
 }
 
-/// A ray with a sign change: (ray index, (t, f > 0), (t, f ≤ 0)).
+/// A ray with a sign change: (its index in [`Tracer::rays`], (t, f > 0), (t, f ≤ 0)).
 type Bracket = (usize, (f64, f64), (f64, f64));
 
 /// [t₀, t₁] of the ray inside the sphere of `radius` at the origin (t₀ ≥ 0), if any.
@@ -93,6 +93,9 @@ pub fn trace_surface(
     trace(sdf, origins, dirs, config, false)
 }
 
+/// The module's steps in IDR's order: sphere tracing (and the tracing after it), the first
+/// crossing in each step that crossed the surface, the minimal-f point of the rays whose ends
+/// met (with `minima`), the ray sampler for the rays left, the secant method on every bracket.
 fn trace(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     origins: &[DVec3],
@@ -100,174 +103,327 @@ fn trace(
     config: &RayTracerConfig,
     minima: bool,
 ) -> Vec<Trace> {
-    let n = origins.len();
-    let mut result = vec![Trace::OutsideSphere; n];
-    let chords: Vec<Option<(f64, f64)>> = (0..n)
-        .map(|i| sphere_chord(origins[i], dirs[i], config.bounding_sphere))
-        .collect();
-    let mut front: Vec<f64> = chords.iter().map(|c| c.map_or(0.0, |c| c.0)).collect();
-    let mut back: Vec<f64> = chords.iter().map(|c| c.map_or(0.0, |c| c.1)).collect();
-    // Rays still being sphere-traced.
-    let mut active: Vec<usize> = (0..n).filter(|&i| chords[i].is_some()).collect();
-    let mut unresolved: Vec<usize> = Vec::new();
-    let mut crossed: Vec<usize> = Vec::new();
-    // f at the front and the back of the rays `idx`, in one batch.
-    let eval = |idx: &[usize], front: &[f64], back: &[f64]| -> (Vec<f64>, Vec<f64>) {
-        let pts: Vec<DVec3> = [front, back]
-            .iter()
-            .flat_map(|t| idx.iter().map(|&i| origins[i] + t[i] * dirs[i]))
-            .collect();
-        let mut f = sdf(&pts);
-        let f_back = f.split_off(idx.len());
-        (f, f_back)
-    };
-    // The last front position known to be outside (f > 0) and its f: a step that lands at
-    // f < 0 crossed the surface between the two.
-    let mut last_outside = front.clone();
-    let mut f_last_outside = vec![0.0; n];
-    let mut brackets: Vec<Bracket> = Vec::new();
-    // The least step of each ray after the sphere-tracing iterations: the spacing of n_steps
-    // even samples of what was left of its chord then.
-    let mut floor = vec![0.0; n];
-    let grid = config.n_steps.max(2);
-    let last_iter = config.sphere_tracing_iters + grid;
-    // IDR's sampling resolution of each ray's chord: n_steps even samples.
-    let spacing = |i: usize| chords[i].map_or(0.0, |(a, b)| (b - a) / (grid - 1) as f64);
-    // The points each ray's two ends visited, (t, f), for the minimal-f search.
-    let mut visited: Vec<Vec<(f64, f64)>> = vec![Vec::new(); if minima { n } else { 0 }];
-    for iter in 0..=last_iter {
-        if active.is_empty() {
-            break;
-        }
-        let (f_front, f_back) = eval(&active, &front, &back);
-        let mut still = Vec::with_capacity(active.len());
-        for (k, &i) in active.iter().enumerate() {
-            if minima {
-                visited[i].push((front[i], f_front[k]));
-                visited[i].push((back[i], f_back[k]));
-            }
-            if iter > 0 && f_front[k] < 0.0 {
-                // The step crossed the surface (f is not 1-Lipschitz there, or the step was the
-                // floor): the crossing lies in the step, refined by the secant method.
-                brackets.push((
-                    i,
-                    (last_outside[i], f_last_outside[i]),
-                    (front[i], f_front[k]),
-                ));
-            } else if f_front[k] < config.sdf_threshold
-                && (iter <= config.sphere_tracing_iters || f_front[k] == 0.0)
-            {
-                // Converged, or the ray starts inside (f < 0 at the sphere's entry point). After
-                // the sphere-tracing iterations only a sign change counts (IDR's sampler). A
-                // converged front is |f| short of the surface, |f|/cos θ along the ray: the
-                // secant step of its last two points takes it to the surface to second order.
-                let polish = if iter > 0 && f_front[k] > 0.0 {
-                    front_step(
-                        (last_outside[i], f_last_outside[i]),
-                        (front[i], f_front[k]),
-                        spacing(i),
-                    )
-                } else {
-                    0.0
-                };
-                result[i] = Trace::Hit {
-                    t: front[i] + polish,
-                };
-            } else if front[i] >= back[i] {
-                // The ends crossed without a surface.
-                if minima {
-                    crossed.push(i);
-                } else {
-                    result[i] = Trace::Miss {
-                        t: front[i],
-                        sdf: f_front[k],
-                    };
-                }
-            } else if iter == last_iter {
-                unresolved.push(i);
-            } else {
-                if iter == config.sphere_tracing_iters {
-                    floor[i] = (back[i] - front[i]) / (grid - 1) as f64;
-                }
-                let step = front_step(
-                    (last_outside[i], f_last_outside[i]),
-                    (front[i], f_front[k]),
-                    spacing(i),
-                );
-                last_outside[i] = front[i];
-                f_last_outside[i] = f_front[k];
-                front[i] += step.max(floor[i]);
-                if f_back[k] > 0.0 {
-                    back[i] -= f_back[k].max(floor[i]);
-                }
-                still.push(i);
-            }
-        }
-        active = still;
-    }
+    let mut tracer = Tracer::new(sdf, origins, dirs, config, minima);
+    let SphereTraced {
+        brackets,
+        ends_met,
+        mut unresolved,
+    } = tracer.sphere_tracing();
     // A step that crossed the surface may have crossed more than once (a long step of a steep
     // f): the first sign change in it at the resolution of n_steps samples of the chord.
-    let mut brackets = first_crossings(sdf, origins, dirs, &brackets, spacing);
-    // Rays with no surface: their minimal-f point along the chord.
-    if !crossed.is_empty() {
-        let samples: Vec<Vec<(f64, f64)>> = crossed
-            .iter()
-            .map(|&i| std::mem::take(&mut visited[i]))
-            .collect();
-        let chord: Vec<(f64, f64)> = crossed
-            .iter()
-            .map(|&i| chords[i].expect("inside"))
-            .collect();
-        let ray = |r: usize| (origins[crossed[r]], dirs[crossed[r]]);
-        let minima = refine_minima(sdf, ray, samples, &chord);
-        for (&i, (t, f)) in crossed.iter().zip(minima) {
-            if f < 0.0 {
-                // A step jumped over the surface (f steeper than a distance): search the chord.
-                (front[i], back[i]) = chords[i].expect("inside");
-                unresolved.push(i);
+    let mut brackets = first_crossings(
+        sdf,
+        |s| tracer.rays[s].ray(),
+        &brackets,
+        |s| tracer.rays[s].spacing,
+    );
+    unresolved.extend(tracer.minimal_sdf_misses(&ends_met));
+    brackets.extend(tracer.ray_sampler(&unresolved));
+    tracer.secant_hits(brackets);
+    tracer.result
+}
+
+/// When the phases of tracing end, as iteration numbers, and their resolution.
+#[derive(Clone, Copy)]
+struct Schedule {
+    /// The last sphere-tracing iteration: after it, only a sign change ends a ray (IDR's
+    /// sampler) and the steps have a floor.
+    sphere_tracing_iters: usize,
+    /// The last iteration: the rays still traced then go to the ray sampler.
+    last_iter: usize,
+    /// n_steps, at least 2: IDR's even samples of a chord.
+    grid: usize,
+    /// |f| below which a front has converged.
+    sdf_threshold: f64,
+}
+
+/// One ray inside the bounding sphere as it is traced (IDR's ray tracer keeps these as tensors
+/// over all rays: its acc_start_dis and acc_end_dis are `front` and `back`).
+struct RayState {
+    /// The ray's index in the batch traced (and in the result).
+    index: usize,
+    origin: DVec3,
+    /// Unit direction: point = origin + t · dir.
+    dir: DVec3,
+    /// [t₀, t₁]: the ray inside the bounding sphere.
+    chord: (f64, f64),
+    /// IDR's sampling resolution of the chord, the spacing of n_steps even samples:
+    /// (t₁ − t₀)/(n_steps − 1).
+    spacing: f64,
+    /// t of the front end, traced forward from t₀.
+    front: f64,
+    /// t of the back end, traced backward from t₁.
+    back: f64,
+    /// The last front position known to be outside (f > 0) and its f (at first (t₀, 0)): a step
+    /// that lands at f < 0 crossed the surface between the two.
+    last_outside: (f64, f64),
+    /// The least step after the sphere-tracing iterations: the spacing of n_steps even samples
+    /// of what was left of the chord then, (back − front)/(n_steps − 1) (0 before).
+    floor: f64,
+    /// The points the two ends visited, (t, f), for the minimal-f search (empty without it).
+    visited: Vec<(f64, f64)>,
+}
+
+/// What one iteration found at a ray's two ends.
+enum Step {
+    /// Nothing yet: both ends moved on.
+    Moved,
+    /// The front converged (or the ray starts inside): the hit's t.
+    Converged(f64),
+    /// The front's last step crossed the surface: from (t, f > 0) to (t, f < 0).
+    Overshot((f64, f64), (f64, f64)),
+    /// The ends crossed without a surface between them: f at the front.
+    EndsMet(f64),
+    /// The iterations ran out.
+    Unresolved,
+}
+
+impl RayState {
+    /// The ray `index` at its entry into the sphere of `radius`, if it enters it.
+    fn enter(index: usize, origin: DVec3, dir: DVec3, radius: f64, grid: usize) -> Option<Self> {
+        let chord = sphere_chord(origin, dir, radius)?;
+        Some(RayState {
+            index,
+            origin,
+            dir,
+            chord,
+            spacing: (chord.1 - chord.0) / (grid - 1) as f64,
+            front: chord.0,
+            back: chord.1,
+            last_outside: (chord.0, 0.0),
+            floor: 0.0,
+            visited: Vec::new(),
+        })
+    }
+
+    /// (origin, direction).
+    fn ray(&self) -> (DVec3, DVec3) {
+        (self.origin, self.dir)
+    }
+
+    fn point(&self, t: f64) -> DVec3 {
+        self.origin + t * self.dir
+    }
+
+    /// Iteration `iter` given f at the two ends: stops the ray, or steps the front forward by
+    /// [`front_step`] and the back backward by f (both at least the floor).
+    fn advance(&mut self, iter: usize, f_front: f64, f_back: f64, schedule: Schedule) -> Step {
+        if iter > 0 && f_front < 0.0 {
+            // The step crossed the surface (f is not 1-Lipschitz there, or the step was the
+            // floor): the crossing lies in the step, refined by the secant method.
+            return Step::Overshot(self.last_outside, (self.front, f_front));
+        }
+        if f_front < schedule.sdf_threshold
+            && (iter <= schedule.sphere_tracing_iters || f_front == 0.0)
+        {
+            // Converged, or the ray starts inside (f < 0 at the sphere's entry point). After
+            // the sphere-tracing iterations only a sign change counts (IDR's sampler). A
+            // converged front is |f| short of the surface, |f|/cos θ along the ray: the
+            // secant step of its last two points takes it to the surface to second order.
+            let polish = if iter > 0 && f_front > 0.0 {
+                front_step(self.last_outside, (self.front, f_front), self.spacing)
             } else {
-                result[i] = Trace::Miss { t, sdf: f };
-            }
+                0.0
+            };
+            return Step::Converged(self.front + polish);
+        }
+        if self.front >= self.back {
+            return Step::EndsMet(f_front);
+        }
+        if iter == schedule.last_iter {
+            return Step::Unresolved;
+        }
+        if iter == schedule.sphere_tracing_iters {
+            self.floor = (self.back - self.front) / (schedule.grid - 1) as f64;
+        }
+        let step = front_step(self.last_outside, (self.front, f_front), self.spacing);
+        self.last_outside = (self.front, f_front);
+        self.front += step.max(self.floor);
+        if f_back > 0.0 {
+            self.back -= f_back.max(self.floor);
+        }
+        Step::Moved
+    }
+}
+
+/// What sphere tracing leaves to the later phases (indices into [`Tracer::rays`]).
+#[derive(Default)]
+struct SphereTraced {
+    /// Rays whose last step crossed the surface.
+    brackets: Vec<Bracket>,
+    /// Rays whose ends met without a surface (only with the minimal-f search).
+    ends_met: Vec<usize>,
+    /// Rays the iterations ran out on.
+    unresolved: Vec<usize>,
+}
+
+/// The rays being traced against `sdf` and what they found.
+struct Tracer<'a> {
+    sdf: &'a dyn Fn(&[DVec3]) -> Vec<f64>,
+    config: &'a RayTracerConfig,
+    schedule: Schedule,
+    /// Whether rays whose ends met search for their minimal-f point (else they are misses at
+    /// their last front point).
+    minima: bool,
+    /// The rays that enter the bounding sphere, in order.
+    rays: Vec<RayState>,
+    /// What each ray found (all rays).
+    result: Vec<Trace>,
+}
+
+impl<'a> Tracer<'a> {
+    fn new(
+        sdf: &'a dyn Fn(&[DVec3]) -> Vec<f64>,
+        origins: &[DVec3],
+        dirs: &[DVec3],
+        config: &'a RayTracerConfig,
+        minima: bool,
+    ) -> Self {
+        let grid = config.n_steps.max(2);
+        let schedule = Schedule {
+            sphere_tracing_iters: config.sphere_tracing_iters,
+            last_iter: config.sphere_tracing_iters + grid,
+            grid,
+            sdf_threshold: config.sdf_threshold,
+        };
+        let rays = origins
+            .iter()
+            .zip(dirs)
+            .enumerate()
+            .filter_map(|(i, (&o, &d))| RayState::enter(i, o, d, config.bounding_sphere, grid))
+            .collect();
+        Tracer {
+            sdf,
+            config,
+            schedule,
+            minima,
+            rays,
+            result: vec![Trace::OutsideSphere; origins.len()],
         }
     }
-    // Dense sampling of what is left of each unresolved ray between its traced ends (sphere
-    // tracing skips no surface, so the first crossing lies there).
-    if !unresolved.is_empty() {
+
+    /// Sphere tracing from both ends of every chord, then, for the rays that did not converge,
+    /// tracing with steps of at least the floor until a sign change: f at the two ends of all
+    /// rays still traced, in one batch per iteration.
+    fn sphere_tracing(&mut self) -> SphereTraced {
+        let mut traced = SphereTraced::default();
+        let mut active: Vec<usize> = (0..self.rays.len()).collect();
+        for iter in 0..=self.schedule.last_iter {
+            if active.is_empty() {
+                break;
+            }
+            let (f_front, f_back) = self.sdf_at_ends(&active);
+            let mut still = Vec::with_capacity(active.len());
+            for (k, &s) in active.iter().enumerate() {
+                let ray = &mut self.rays[s];
+                if self.minima {
+                    ray.visited.push((ray.front, f_front[k]));
+                    ray.visited.push((ray.back, f_back[k]));
+                }
+                match ray.advance(iter, f_front[k], f_back[k], self.schedule) {
+                    Step::Moved => still.push(s),
+                    Step::Converged(t) => self.result[ray.index] = Trace::Hit { t },
+                    Step::Overshot(lo, hi) => traced.brackets.push((s, lo, hi)),
+                    Step::EndsMet(_) if self.minima => traced.ends_met.push(s),
+                    Step::EndsMet(sdf) => {
+                        self.result[ray.index] = Trace::Miss { t: ray.front, sdf }
+                    }
+                    Step::Unresolved => traced.unresolved.push(s),
+                }
+            }
+            active = still;
+        }
+        traced
+    }
+
+    /// f at the front and at the back of the rays `active`, in one batch.
+    fn sdf_at_ends(&self, active: &[usize]) -> (Vec<f64>, Vec<f64>) {
+        let rays = active.iter().map(|&s| &self.rays[s]);
+        let points: Vec<DVec3> = (rays.clone().map(|r| r.point(r.front)))
+            .chain(rays.map(|r| r.point(r.back)))
+            .collect();
+        let mut f = (self.sdf)(&points);
+        let f_back = f.split_off(active.len());
+        (f, f_back)
+    }
+
+    /// The rays whose ends met (no surface): a miss at their minimal-f point along the chord
+    /// (IDR's minimal_sdf_points, here from the points the ends visited: [`refine_minima`]).
+    /// Returns those whose minimum is negative, their ends reset to the chord, for the ray
+    /// sampler.
+    fn minimal_sdf_misses(&mut self, ends_met: &[usize]) -> Vec<usize> {
+        if ends_met.is_empty() {
+            return Vec::new();
+        }
+        let samples: Vec<Vec<(f64, f64)>> = ends_met
+            .iter()
+            .map(|&s| std::mem::take(&mut self.rays[s].visited))
+            .collect();
+        let chords: Vec<(f64, f64)> = ends_met.iter().map(|&s| self.rays[s].chord).collect();
+        let minima = refine_minima(self.sdf, |r| self.rays[ends_met[r]].ray(), samples, &chords);
+        let mut jumped = Vec::new();
+        for (&s, (t, f)) in ends_met.iter().zip(minima) {
+            let ray = &mut self.rays[s];
+            if f < 0.0 {
+                // A step jumped over the surface (f steeper than a distance): search the chord.
+                (ray.front, ray.back) = ray.chord;
+                jumped.push(s);
+            } else {
+                self.result[ray.index] = Trace::Miss { t, sdf: f };
+            }
+        }
+        jumped
+    }
+
+    /// IDR's ray sampler: n_steps even samples of what is left of each unresolved ray between
+    /// its traced ends (sphere tracing skips no surface, so the first crossing lies there; the
+    /// whole chord once they met), in one batch. The first sign change (+ → −) is a bracket for
+    /// the secant method; a ray without one is a miss at its sample of minimal f.
+    fn ray_sampler(&mut self, unresolved: &[usize]) -> Vec<Bracket> {
+        if unresolved.is_empty() {
+            return Vec::new();
+        }
+        let grid = self.schedule.grid;
         let intervals: Vec<(f64, f64)> = unresolved
             .iter()
-            .map(|&i| {
-                if front[i] < back[i] {
-                    (front[i], back[i])
+            .map(|&s| {
+                let ray = &self.rays[s];
+                if ray.front < ray.back {
+                    (ray.front, ray.back)
                 } else {
-                    chords[i].expect("inside")
+                    ray.chord
                 }
             })
             .collect();
-        let ray = |r: usize| (origins[unresolved[r]], dirs[unresolved[r]]);
-        let (ts, fs) = sample_intervals(sdf, ray, &intervals, grid);
-        for (r, &i) in unresolved.iter().enumerate() {
-            let at = |s: usize| (ts[r * grid + s], fs[r * grid + s]);
-            match (1..grid).find(|&s| at(s - 1).1 > 0.0 && at(s).1 <= 0.0) {
-                Some(s) => brackets.push((i, at(s - 1), at(s))),
+        let ray = |r: usize| self.rays[unresolved[r]].ray();
+        let (ts, fs) = sample_intervals(self.sdf, ray, &intervals, grid);
+        let mut brackets = Vec::new();
+        for (r, &s) in unresolved.iter().enumerate() {
+            let at = |k: usize| (ts[r * grid + k], fs[r * grid + k]);
+            match (1..grid).find(|&k| at(k - 1).1 > 0.0 && at(k).1 <= 0.0) {
+                Some(k) => brackets.push((s, at(k - 1), at(k))),
                 None => {
                     let (_, t, f) = minimum_of(&ts, &fs, r, grid);
-                    result[i] = Trace::Miss { t, sdf: f };
+                    self.result[self.rays[s].index] = Trace::Miss { t, sdf: f };
                 }
             }
         }
+        brackets
     }
-    let ts = secant(
-        sdf,
-        origins,
-        dirs,
-        &mut brackets,
-        config.n_secant_steps,
-        0.1 * config.sdf_threshold,
-    );
-    for ((i, _, _), t) in brackets.iter().zip(ts) {
-        result[*i] = Trace::Hit { t };
+
+    /// The crossing in each bracket by the secant method: a hit.
+    fn secant_hits(&mut self, mut brackets: Vec<Bracket>) {
+        let ts = secant(
+            self.sdf,
+            |s| self.rays[s].ray(),
+            &mut brackets,
+            self.config.n_secant_steps,
+            0.1 * self.config.sdf_threshold,
+        );
+        for ((s, _, _), t) in brackets.iter().zip(ts) {
+            self.result[self.rays[*s].index] = Trace::Hit { t };
+        }
     }
-    result
 }
 
 /// The front's next step from (t, f) with the previous point (t_prev, f_prev) (at the first
@@ -382,12 +538,12 @@ pub fn refine_minima(
     result
 }
 
-/// Each bracket (i, lo, hi) narrowed to the first sign change among even samples of it no
-/// further apart than `spacing(i)`, in one batch (brackets already that narrow cost nothing).
+/// Each bracket (i, lo, hi) on its ray `ray(i)` = (origin, direction) narrowed to the first sign
+/// change among even samples of it no further apart than `spacing(i)`, in one batch (brackets
+/// already that narrow cost nothing).
 fn first_crossings(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
-    origins: &[DVec3],
-    dirs: &[DVec3],
+    ray: impl Fn(usize) -> (DVec3, DVec3),
     brackets: &[Bracket],
     spacing: impl Fn(usize) -> f64,
 ) -> Vec<Bracket> {
@@ -414,7 +570,10 @@ fn first_crossings(
         .zip(&counts)
         .flat_map(|(&(i, _, _), &c)| (1..c).map(move |_| i))
         .zip(&ts)
-        .map(|(i, &t)| origins[i] + t * dirs[i])
+        .map(|(i, &t)| {
+            let (o, d) = ray(i);
+            o + t * d
+        })
         .collect();
     let fs = if points.is_empty() {
         Vec::new()
@@ -438,17 +597,17 @@ fn first_crossings(
         .collect()
 }
 
-/// Secant refinement of a root of f along each ray (index, (t_lo, f_lo > 0), (t_hi, f_hi ≤ 0)),
-/// keeping the bracket (regula falsi, as IDR), all rays evaluated together per iteration; a flat
-/// bracket takes its midpoint; a bracket ends early once its guess has |f| < `tolerance`. With
-/// the Illinois rule — an end kept twice in a row has its f
-/// halved — so that a curved f does not pin one end and slow convergence to linear (IDR's
-/// brackets are 1/100 of the chord; an overshooting sphere-tracing step gives wider ones).
+/// Secant refinement of a root of f in each bracket (index, (t_lo, f_lo > 0), (t_hi, f_hi ≤ 0))
+/// along its ray `ray(index)` = (origin, direction), keeping the bracket (regula falsi, as IDR),
+/// all rays evaluated together per iteration; a flat bracket takes its midpoint; a bracket ends
+/// early once its guess has |f| < `tolerance`. With the Illinois rule — an end kept twice in a
+/// row has its f halved — so that a curved f does not pin one end and slow convergence to
+/// linear (IDR's brackets are 1/100 of the chord; an overshooting sphere-tracing step gives
+/// wider ones).
 /// Returns the final t of each ray.
 fn secant(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
-    origins: &[DVec3],
-    dirs: &[DVec3],
+    ray: impl Fn(usize) -> (DVec3, DVec3),
     brackets: &mut [Bracket],
     steps: usize,
     tolerance: f64,
@@ -478,7 +637,10 @@ fn secant(
         }
         let points: Vec<DVec3> = open
             .iter()
-            .map(|&r| origins[brackets[r].0] + ts[r] * dirs[brackets[r].0])
+            .map(|&r| {
+                let (o, d) = ray(brackets[r].0);
+                o + ts[r] * d
+            })
             .collect();
         let values = sdf(&points);
         let mut still = Vec::with_capacity(open.len());
