@@ -1,0 +1,37 @@
+//! Affine functions over a plane — f(u) = a·x + b·y + c, fitted through a triangle's corners
+//! (the inverse depth over the image, the light height over the light plane) — and
+//! barycentric coordinates, generic over [`Real`].
+
+use super::real::{Real, V2};
+
+/// Solves [x_i y_i 1]·(a, b, c) = f_i (Cramer); `None` for collinear points.
+pub(super) fn affine_plane<R: Real>(p: &[V2<R>; 3], f: [R; 3]) -> Option<[R; 3]> {
+    let e1 = p[1].sub(&p[0]);
+    let e2 = p[2].sub(&p[0]);
+    let det = e1.cross(&e2);
+    if det.value().abs() < 1e-300 {
+        return None;
+    }
+    let (d1, d2) = (f[1].clone() - f[0].clone(), f[2].clone() - f[0].clone());
+    // a·e1 + b·e1y... : [e1x e1y; e2x e2y] (a, b) = (d1, d2).
+    let a = (d1.clone() * e2.y.clone() - d2.clone() * e1.y.clone()) / det.clone();
+    let b = (d2 * e1.x.clone() - d1 * e2.x.clone()) / det;
+    let c = f[0].clone() - a.clone() * p[0].x.clone() - b.clone() * p[0].y.clone();
+    Some([a, b, c])
+}
+
+/// a·x + b·y + c at p.
+pub(super) fn eval_affine<R: Real>(plane: &[R; 3], p: &V2<R>) -> R {
+    plane[0].clone() * p.x.clone() + plane[1].clone() * p.y.clone() + plane[2].clone()
+}
+
+/// Barycentric coordinates of p in the triangle q (affine in p).
+pub(super) fn barycentric<R: Real>(p: &V2<R>, q: &[V2<R>; 3]) -> [R; 3] {
+    let (e1, e2) = (q[1].sub(&q[0]), q[2].sub(&q[0]));
+    let s = e1.cross(&e2);
+    let rel = p.sub(&q[0]);
+    let b1 = rel.cross(&e2) / s.clone();
+    let b2 = e1.cross(&rel) / s;
+    let b0 = R::constant(1.0) - b1.clone() - b2.clone();
+    [b0, b1, b2]
+}

@@ -1,0 +1,176 @@
+//! Light-space shadows: lit(T) is the occluder subtraction of [`super::visibility`] done in
+//! light space — orthographic along the light direction ℓ, a point X at q = (X·e₁, X·e₂) with
+//! height h = X·ℓ (h grows towards the light) — mapped back onto T's image through T's plane.
+
+use glam::DVec3;
+
+use super::bins::Bins;
+use super::plane::{affine_plane, barycentric};
+use super::polygon::{area, bounds, clip_convex, counter_clockwise, Polygon, MIN_AREA};
+use super::projection::{face_corners, View};
+use super::real::{Real, V2, V3};
+use super::visibility::{Occluder, Occluders, DEPTH_TOLERANCE};
+
+/// A triangle in light space.
+pub(super) struct LightTri<R> {
+    poly: Polygon<R>,
+    /// h = a·q₁ + b·q₂ + c over the light plane (h grows towards the light).
+    height: [R; 3],
+    bbox: [f64; 4],
+}
+
+impl<R> Occluder<R> for LightTri<R> {
+    fn parts(&self) -> (&Polygon<R>, &[R; 3], &[f64; 4]) {
+        (&self.poly, &self.height, &self.bbox)
+    }
+}
+
+/// Light-space frame (e₁, e₂, ℓ) for a unit light direction ℓ.
+fn light_frame<R: Real>(l: &V3<R>) -> (V3<R>, V3<R>) {
+    let lv = l.value().abs();
+    let axis = if lv.x <= lv.y && lv.x <= lv.z {
+        DVec3::X
+    } else if lv.y <= lv.z {
+        DVec3::Y
+    } else {
+        DVec3::Z
+    };
+    let e1 = V3::<R>::constant(axis).cross(l).normalized();
+    let e2 = l.cross(&e1);
+    (e1, e2)
+}
+
+/// The light plane: the frame (e₁, e₂, ℓ) of a unit light direction ℓ.
+struct LightPlane<R> {
+    l: V3<R>,
+    e1: V3<R>,
+    e2: V3<R>,
+}
+
+/// A triangle on the light plane.
+struct LightFace<R> {
+    /// Corners in face order, q = (X·e₁, X·e₂).
+    q: [V2<R>; 3],
+    /// The height h = X·ℓ as an affine function of q.
+    height: [R; 3],
+    /// The corners, counter-clockwise.
+    poly: Polygon<R>,
+}
+
+impl<R: Real> LightPlane<R> {
+    /// A triangle (world corners `x`) on the light plane; `None` when degenerate there.
+    fn project(&self, x: [&V3<R>; 3]) -> Option<LightFace<R>> {
+        let q = x.map(|x| V2::new(x.dot(&self.e1), x.dot(&self.e2)));
+        let height = affine_plane(&q, x.map(|x| x.dot(&self.l)))?;
+        let poly = counter_clockwise(q.to_vec());
+        Some(LightFace { q, height, poly })
+    }
+
+    /// A face as a shadow caster; `None` when not finite, degenerate, or (with
+    /// `cull_back_faces`) facing away from the light.
+    fn caster(&self, x: [&V3<R>; 3], cull_back_faces: bool) -> Option<LightTri<R>> {
+        let [x0, x1, x2] = x;
+        if !(x0.value().is_finite() && x1.value().is_finite() && x2.value().is_finite()) {
+            return None;
+        }
+        if cull_back_faces && x1.sub(x0).cross(&x2.sub(x0)).value().dot(self.l.value()) <= 0.0 {
+            return None;
+        }
+        let LightFace { height, poly, .. } = self.project(x)?;
+        if area(&poly).value() <= MIN_AREA {
+            return None;
+        }
+        let bbox = bounds(&poly);
+        Some(LightTri { poly, height, bbox })
+    }
+}
+
+/// The scene seen from the light: the light plane and every face as a binned shadow caster.
+pub(super) struct LightSpace<R> {
+    plane: LightPlane<R>,
+    casters: Occluders<LightTri<R>>,
+}
+
+impl<R: Real> LightSpace<R> {
+    /// The casters of the mesh (`positions`, `faces`) under the unit light direction `l`.
+    pub(super) fn new(
+        positions: &[V3<R>],
+        faces: &[[u32; 3]],
+        l: &V3<R>,
+        cull_back_faces: bool,
+    ) -> Self {
+        let (e1, e2) = light_frame(l);
+        let plane = LightPlane {
+            l: l.clone(),
+            e1,
+            e2,
+        };
+        let triangles: Vec<Option<LightTri<R>>> = faces
+            .iter()
+            .map(|f| plane.caster(face_corners(positions, f), cull_back_faces))
+            .collect();
+        let bins = Bins::light_grid(
+            faces.len(),
+            triangles.iter().map(|t| t.as_ref().map(|t| &t.bbox)),
+        );
+        let casters = Occluders {
+            triangles,
+            bins,
+            margin: light_margin(positions),
+        };
+        LightSpace { plane, casters }
+    }
+
+    /// The parts of the `visible` image pieces of face `index` (world corners `x`) that the
+    /// light reaches: the face's light-space polygon less the casters above it, mapped onto
+    /// the image and intersected with the visible pieces; `None` when the face is degenerate
+    /// in light space.
+    pub(super) fn lit_pieces(
+        &self,
+        index: usize,
+        x: [&V3<R>; 3],
+        view: &View<R>,
+        visible: &[Polygon<R>],
+    ) -> Option<Vec<Polygon<R>>> {
+        let face = self.plane.project(x)?;
+        let lit_light = self.casters.uncovered(index, &face.poly, &face.height);
+        let lit_image: Vec<Polygon<R>> = lit_light
+            .iter()
+            .map(|p| counter_clockwise(p.iter().map(|p| to_image(p, &face.q, x, view)).collect()))
+            .collect();
+        Some(intersections(visible, &lit_image))
+    }
+}
+
+/// Rounding margin of the light-height tests: relative to the scene's size.
+fn light_margin<R: Real>(positions: &[V3<R>]) -> f64 {
+    DEPTH_TOLERANCE
+        * positions
+            .iter()
+            .map(|p| p.value().abs().max_element())
+            .filter(|v| v.is_finite())
+            .fold(0.0, f64::max)
+}
+
+/// Light plane → T (barycentrics in light space, T's light-plane corners `q` and world
+/// corners `x`) → image.
+fn to_image<R: Real>(p: &V2<R>, q: &[V2<R>; 3], x: [&V3<R>; 3], view: &View<R>) -> V2<R> {
+    let [b0, b1, b2] = barycentric(p, q);
+    let [x0, x1, x2] = x;
+    let x = x0.mul(&b0).add(&x1.mul(&b1)).add(&x2.mul(&b2));
+    view.project(&x).0
+}
+
+/// The pairwise intersections of two sets of convex pieces, slivers dropped.
+fn intersections<R: Real>(a: &[Polygon<R>], b: &[Polygon<R>]) -> Vec<Polygon<R>> {
+    let mut both = Vec::new();
+    for v in a {
+        for lp in b {
+            let c = clip_convex(v, lp);
+            if !c.is_empty() && area(&c).value() > MIN_AREA {
+                both.push(c);
+            }
+        }
+    }
+    both
+}

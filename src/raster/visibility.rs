@@ -1,0 +1,154 @@
+//! Visibility by occluder subtraction: the part of a triangle that no nearer triangle hides.
+//!
+//! On a plane, the inverse depth 1/z (in the image) or the height h = X·ℓ (in light space) is
+//! an affine function of the point, so the part of an occluder O in front of the target T is
+//! O clipped by one half-plane — a convex polygon — and visible(T) = T − ∪_O (O ∩ {u :
+//! f_O(u) > f_T(u)}) is exact, even for intersecting triangles. The work is done cell by cell
+//! of a [`Bins`] grid: T is clipped to each cell it touches and only the occluders binned in
+//! that cell are subtracted.
+
+use super::bins::{overlaps, Bins};
+use super::plane::eval_affine;
+use super::polygon::{
+    area, bounds, clip_convex, clip_halfplane, subtract_convex, Polygon, MIN_AREA,
+};
+use super::real::{Real, V2};
+
+/// Relative margin by which an occluder's inverse depth (or light height) must exceed the
+/// target's to hide it: rounding noise along shared edges is ignored.
+pub(super) const DEPTH_TOLERANCE: f64 = 1e-11;
+
+/// A triangle that can hide others.
+pub(super) trait Occluder<R> {
+    /// Its polygon, the affine plane it is compared by (larger is in front) and the polygon's
+    /// bounding box.
+    fn parts(&self) -> (&Polygon<R>, &[R; 3], &[f64; 4]);
+}
+
+/// The triangles of one space (image or light plane), by face index (`None`: not there),
+/// binned, with the rounding margin of their planes.
+pub(super) struct Occluders<O> {
+    pub(super) triangles: Vec<Option<O>>,
+    pub(super) bins: Bins,
+    pub(super) margin: f64,
+}
+
+impl<O> Occluders<O> {
+    /// The parts of face `index` (`poly`, with affine `plane`) that no other triangle covers.
+    pub(super) fn uncovered<R: Real>(
+        &self,
+        index: usize,
+        poly: &[V2<R>],
+        plane: &[R; 3],
+    ) -> Vec<Polygon<R>>
+    where
+        O: Occluder<R>,
+    {
+        let target = Occludee {
+            index,
+            poly,
+            plane,
+            margin: self.margin,
+        };
+        uncovered_by_cells(self, &target)
+    }
+}
+
+/// The triangle whose uncovered parts are sought: index, polygon, affine plane (inverse depth
+/// or light height) and the rounding margin of that plane.
+struct Occludee<'t, R> {
+    index: usize,
+    poly: &'t [V2<R>],
+    plane: &'t [R; 3],
+    margin: f64,
+}
+
+/// Subtracts from `pieces` (parts of `target`, within `piece_bbox`) the parts of the
+/// occluders that lie in front of the target's plane (larger by more than its margin); planes
+/// within the margin of each other at the target's corners count as coincident, and the lower
+/// face index is in front.
+fn subtract_nearer<R: Real, O: Occluder<R>>(
+    mut pieces: Vec<Polygon<R>>,
+    target: &Occludee<R>,
+    piece_bbox: &[f64; 4],
+    candidates: &[u32],
+    occluders: &[Option<O>],
+) -> Vec<Polygon<R>> {
+    let (target_poly, target_plane, margin) = (target.poly, target.plane, target.margin);
+    for &o in candidates {
+        let o = o as usize;
+        if o == target.index {
+            continue;
+        }
+        let Some(occluder) = &occluders[o] else {
+            continue;
+        };
+        let (poly, plane, bbox) = occluder.parts();
+        if !overlaps(bbox, piece_bbox) {
+            continue;
+        }
+        let diff = [
+            plane[0].clone() - target_plane[0].clone(),
+            plane[1].clone() - target_plane[1].clone(),
+            plane[2].clone() - target_plane[2].clone(),
+        ];
+        let at_corners: Vec<f64> = target_poly
+            .iter()
+            .map(|p| eval_affine(&diff, p).value())
+            .collect();
+        let coplanar = at_corners.iter().all(|v| v.abs() <= margin);
+        let region = if coplanar {
+            // Coincident planes: the lower index is in front, so exactly one of the two shows.
+            if o > target.index {
+                continue;
+            }
+            poly.clone()
+        } else {
+            if at_corners.iter().all(|&v| v <= 0.0) {
+                continue;
+            }
+            // Only where O is in front by more than rounding: a shared edge of two faces gives
+            // an empty region, not a sliver of noise.
+            clip_halfplane(
+                poly,
+                &diff[0],
+                &diff[1],
+                &(diff[2].clone() - R::constant(margin)),
+            )
+        };
+        if region.is_empty() || area(&region).value() <= MIN_AREA {
+            continue;
+        }
+        pieces = subtract_convex(pieces, &region);
+        if pieces.is_empty() {
+            break;
+        }
+    }
+    pieces
+}
+
+/// The parts of `target` that no occluder covers, computed cell by cell: the polygon is
+/// clipped to each grid cell it touches and only the occluders binned in that cell are
+/// subtracted, which keeps the work local.
+fn uncovered_by_cells<R: Real, O: Occluder<R>>(
+    occluders: &Occluders<O>,
+    target: &Occludee<R>,
+) -> Vec<Polygon<R>> {
+    let poly = target.poly;
+    let mut pieces = Vec::new();
+    for (cell, ids) in occluders.bins.cells_of::<R>(&bounds(poly)) {
+        let piece = clip_convex(poly, &cell);
+        if piece.is_empty() || area(&piece).value() <= MIN_AREA {
+            continue;
+        }
+        let piece_box = bounds(&piece);
+        pieces.extend(subtract_nearer(
+            vec![piece],
+            target,
+            &piece_box,
+            ids,
+            &occluders.triangles,
+        ));
+    }
+    pieces
+}
