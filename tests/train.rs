@@ -258,8 +258,8 @@ fn a_checkpoint_with_a_nan_weight_is_refused_and_inference_propagates_nan() {
         .save_file(summary.final_checkpoint.join("model.bpk"))
         .unwrap();
     let err = load_model(&summary.final_checkpoint, &config, &d)
-        .err()
-        .expect("a NaN checkpoint is refused");
+        .map(|_| ())
+        .expect_err("a NaN checkpoint is refused");
     let msg = err.to_string();
     assert!(
         msg.contains("model.bpk") && msg.contains("sdf layer 0") && msg.contains("NaN"),
