@@ -175,11 +175,11 @@ pub fn bench_step(
     use crate::train::sampling::{sample_batch, sample_view};
     use crate::train::step::{step_loss, RayTensors};
     use crate::train::trainer::loss_switches;
-    use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+    use burn::optim::{GradientsParams, ModuleOptimizer};
     use rand::SeedableRng;
 
     let mut model = IdrModel::new(config, device);
-    let mut optimizer: ModuleOptimizer = AdamConfig::new().init();
+    let mut optimizer: ModuleOptimizer = config.train.adam().init();
     let switches = loss_switches(config, scene);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let mut cpu_start = None;

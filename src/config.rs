@@ -10,6 +10,7 @@
 
 use std::path::Path;
 
+use burn::optim::AdamConfig;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
@@ -170,6 +171,9 @@ pub struct TrainConfig {
     /// Fractions of training at which the learning rate is multiplied by `lr_factor`.
     pub lr_milestones: Vec<f64>,
     pub lr_factor: f64,
+    /// ε of Adam's update m̂/(√v̂ + ε), for the networks and the poses (IDR, i.e. PyTorch: 1e-8;
+    /// burn's default is 1e-5).
+    pub adam_epsilon: f64,
     /// Per-view pose refinement and its learning rate.
     pub train_cameras: bool,
     pub camera_learning_rate: f64,
@@ -197,6 +201,14 @@ pub struct TrainConfig {
     pub eval_resolution: usize,
 }
 
+impl TrainConfig {
+    /// Adam with IDR's settings (β₁ 0.9, β₂ 0.999, ε = `adam_epsilon`), for the networks and
+    /// the poses.
+    pub fn adam(&self) -> AdamConfig {
+        AdamConfig::new().with_epsilon(self.adam_epsilon as f32)
+    }
+}
+
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
@@ -205,6 +217,7 @@ impl Default for TrainConfig {
             learning_rate: 1e-4,
             lr_milestones: vec![0.5, 0.75],
             lr_factor: 0.5,
+            adam_epsilon: 1e-8,
             train_cameras: false,
             camera_learning_rate: 1e-4,
             seed: 0,
@@ -359,6 +372,7 @@ impl RunConfig {
         positive("train.learning_rate", t.learning_rate)?;
         positive("train.camera_learning_rate", t.camera_learning_rate)?;
         positive("train.lr_factor", t.lr_factor)?;
+        positive("train.adam_epsilon", t.adam_epsilon)?;
         positive("train.checkpoint_seconds", t.checkpoint_seconds)?;
         if t.log_every == 0 || t.checkpoint_every == 0 || t.checkpoints_kept == 0 {
             return Err(

@@ -59,6 +59,7 @@ fn unknown_keys_and_impossible_values_are_refused() {
             "train.camera_learning_rate",
         ),
         ("[train]\neval_resolution = 4\n", "train.eval_resolution"),
+        ("[train]\nadam_epsilon = 0.0\n", "train.adam_epsilon"),
         (
             "[ray_tracer]\ngrazing_guard = 0.0\n",
             "ray_tracer.grazing_guard",

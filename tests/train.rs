@@ -409,7 +409,9 @@ fn refined_cameras_resume_from_the_checkpoint() {
     let run = common::tempdir().unwrap();
     run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
     let first = latest_checkpoint(run.path()).unwrap().unwrap();
-    let (after_10, _) = load_cameras(&first, &d).unwrap().expect("cameras saved");
+    let (after_10, _) = load_cameras(&first, config.train.adam().init(), &d)
+        .unwrap()
+        .expect("cameras saved");
     assert_eq!(after_10.initial(), initial.as_slice());
     let moved = after_10
         .poses()
@@ -423,7 +425,7 @@ fn refined_cameras_resume_from_the_checkpoint() {
     longer.train.steps = 20;
     let resumed = run_training(&small_scene(4), &longer, run.path(), RunStart::Resume).unwrap();
     assert_eq!(resumed.start_step, 10);
-    let (after_20, _) = load_cameras(&resumed.final_checkpoint, &d)
+    let (after_20, _) = load_cameras(&resumed.final_checkpoint, config.train.adam().init(), &d)
         .unwrap()
         .unwrap();
     assert_eq!(
@@ -435,7 +437,9 @@ fn refined_cameras_resume_from_the_checkpoint() {
     // A run with fixed cameras saves none.
     let fixed = common::tempdir().unwrap();
     let summary = run_training(&scene, &small_config(2), fixed.path(), RunStart::Fresh).unwrap();
-    assert!(load_cameras(&summary.final_checkpoint, &d)
-        .unwrap()
-        .is_none());
+    assert!(
+        load_cameras(&summary.final_checkpoint, config.train.adam().init(), &d)
+            .unwrap()
+            .is_none()
+    );
 }

@@ -239,10 +239,12 @@ pub fn load_refined_poses(dir: &Path) -> Result<Option<Vec<Pose>>> {
 }
 
 /// The pose corrections of a checkpoint and their optimiser (`None` for fixed cameras):
-/// `corrections` builds the module for the initial poses, the record is loaded into it.
+/// `corrections` builds the module for the initial poses, the record is loaded into it, and the
+/// optimiser state into `optimizer`.
 pub fn load_cameras<M: Module>(
     dir: &Path,
     corrections: impl FnOnce(Vec<Pose>) -> M,
+    optimizer: ModuleOptimizer,
 ) -> Result<Option<(M, ModuleOptimizer)>> {
     let Some(poses) = read_poses(dir)? else {
         return Ok(None);
@@ -253,9 +255,6 @@ pub fn load_cameras<M: Module>(
     let module = corrections(initial)
         .try_load_record(record)
         .map_err(|e| record_error(&path, e))?;
-    let optimizer = load_optimizer_file(
-        &dir.join(CAMERA_OPTIMIZER),
-        burn::optim::AdamConfig::new().init(),
-    )?;
+    let optimizer = load_optimizer_file(&dir.join(CAMERA_OPTIMIZER), optimizer)?;
     Ok(Some((module, optimizer)))
 }

@@ -226,10 +226,16 @@ pub fn reference_poses(
     matching_poses(scene, &load_scene(&scene.root, &options)?)
 }
 
-/// The camera refinement of a checkpoint folder and its optimiser (`None` for fixed cameras).
+/// The camera refinement of a checkpoint folder and its optimiser (`None` for fixed cameras),
+/// the optimiser state loaded into `optimizer`.
 pub fn load_cameras(
     dir: &Path,
+    optimizer: ModuleOptimizer,
     device: &Device,
 ) -> Result<Option<(CameraRefinement, ModuleOptimizer)>> {
-    checkpoint::load_cameras(dir, |initial| CameraRefinement::new(initial, device))
+    checkpoint::load_cameras(
+        dir,
+        |initial| CameraRefinement::new(initial, device),
+        optimizer,
+    )
 }

@@ -13,7 +13,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
-use burn::optim::AdamConfig;
 use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -182,16 +181,17 @@ fn start_state(
     } else {
         None
     };
+    let adam = config.train.adam();
     let (model, optimizer, state, loaded_cameras) = match &checkpoint {
         Some(dir) => (
             load_model(dir, config, device)?,
-            load_optimizer(dir, AdamConfig::new().init())?,
+            load_optimizer(dir, adam.init())?,
             load_state(dir)?,
-            load_cameras(dir, device)?,
+            load_cameras(dir, adam.init(), device)?,
         ),
         None => (
             IdrModel::new(config, device),
-            AdamConfig::new().init(),
+            adam.init(),
             TrainState::default(),
             None,
         ),
@@ -211,7 +211,7 @@ fn start_state(
         (true, Some(loaded)) => Some(loaded),
         (true, None) => Some((
             CameraRefinement::new(scene.views.iter().map(|v| v.camera.pose).collect(), device),
-            AdamConfig::new().init(),
+            adam.init(),
         )),
     };
     let learned = Learned {
