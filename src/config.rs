@@ -192,9 +192,10 @@ pub struct TrainConfig {
     pub render_downscale: u32,
     /// Training stops after this many steps in a row with a NaN/Inf loss or gradient.
     pub max_bad_steps: usize,
-    /// Error against run time (RUN/eval.csv): an evaluation at least every `eval_seconds`
-    /// (0 = none) on `eval_views` views downscaled by `eval_downscale`, with a Chamfer distance
-    /// of a `eval_resolution`³ extraction when ground truth is given.
+    /// Error against run time (RUN/eval.csv, by `eval::periodic::PeriodicEval::for_training`,
+    /// which `idr train` and `idr demo` hand to the trainer): an evaluation at least every
+    /// `eval_seconds` (0 = none) on `eval_views` views downscaled by `eval_downscale`, with a
+    /// Chamfer distance of a `eval_resolution`³ extraction when ground truth is given.
     pub eval_seconds: f64,
     pub eval_views: usize,
     pub eval_downscale: u32,

@@ -268,3 +268,92 @@ fn loading_downscaled_keeps_projections_consistent() {
         assert!((q - expected).length() < 1e-6);
     }
 }
+
+/// A camera at `centre` looking at the origin, with pinhole intrinsics.
+fn looking_at_origin(centre: DVec3) -> Camera {
+    let pose = Pose::look_at(centre, DVec3::ZERO, DVec3::Z).unwrap();
+    Camera::from_intrinsics(100.0, 100.0, 50.0, 40.0, 0.0, pose)
+}
+
+/// Three key cameras at different distances and elevations.
+fn path_keys() -> [Camera; 3] {
+    [
+        looking_at_origin(DVec3::new(2.0, 0.0, 0.5)),
+        looking_at_origin(DVec3::new(0.0, 3.0, 1.0)),
+        looking_at_origin(DVec3::new(-2.5, -1.0, 1.5)),
+    ]
+}
+
+/// A camera-to-world rotation is orthonormal with determinant +1.
+fn assert_rotation(r: &DMat3) {
+    let err = max_abs_diff3(&(r.transpose() * *r), &DMat3::IDENTITY);
+    assert!(
+        err < 1e-12 && (r.determinant() - 1.0).abs() < 1e-12,
+        "{r:?}"
+    );
+}
+
+#[test]
+fn orbit_circles_at_the_mean_distance_and_elevation_looking_at_the_origin() {
+    use idr::camera_path::{camera_path, PathKind};
+    let keys = path_keys();
+    let distance = keys.iter().map(|c| c.pose.centre.length()).sum::<f64>() / 3.0;
+    let elevation = keys
+        .iter()
+        .map(|c| (c.pose.centre.z / c.pose.centre.length()).asin())
+        .sum::<f64>()
+        / 3.0;
+    let path = camera_path(PathKind::Orbit, &keys, 12);
+    assert_eq!(path.len(), 12);
+    for (f, camera) in path.iter().enumerate() {
+        let c = camera.pose.centre;
+        assert!((c.length() - distance).abs() < 1e-12, "frame {f}: {c}");
+        assert!((c.z / c.length() - elevation.sin()).abs() < 1e-12);
+        let azimuth = c.y.atan2(c.x).rem_euclid(std::f64::consts::TAU);
+        let expected = f as f64 * std::f64::consts::TAU / 12.0;
+        assert!(
+            (azimuth - expected).abs() < 1e-9,
+            "frame {f}: {azimuth} vs {expected}"
+        );
+        assert!((camera.pose.forward() + c / c.length()).length() < 1e-12);
+        assert_rotation(&camera.pose.rotation);
+        assert_eq!(camera.k, keys[0].k, "the first key's intrinsics");
+    }
+}
+
+#[test]
+fn spline_passes_through_the_keys_with_interpolated_distance() {
+    use idr::camera_path::{camera_path, PathKind};
+    let keys = path_keys();
+    // 9 frames over 2 segments: frames 0, 4 and 8 are the keys.
+    let path = camera_path(PathKind::Spline, &keys, 9);
+    assert_eq!(path.len(), 9);
+    for (f, key) in [(0, &keys[0]), (4, &keys[1]), (8, &keys[2])] {
+        let pose = &path[f].pose;
+        assert!(
+            (pose.centre - key.pose.centre).length() < 1e-12,
+            "frame {f}"
+        );
+        assert!(
+            max_abs_diff3(&pose.rotation, &key.pose.rotation) < 1e-12,
+            "frame {f}"
+        );
+    }
+    for (f, camera) in path.iter().enumerate() {
+        assert_rotation(&camera.pose.rotation);
+        // Within a segment the distance moves monotonically between the keys' distances.
+        let segment = (f / 4).min(1);
+        let (da, db) = (
+            keys[segment].pose.centre.length(),
+            keys[segment + 1].pose.centre.length(),
+        );
+        let d = camera.pose.centre.length();
+        assert!(
+            d >= da.min(db) - 1e-12 && d <= da.max(db) + 1e-12,
+            "frame {f}: {d}"
+        );
+    }
+    // Eased: the first step of a segment is shorter than its middle step.
+    let step = |f: usize| (path[f + 1].pose.centre - path[f].pose.centre).length();
+    assert!(step(0) < step(1) && step(3) < step(2));
+}

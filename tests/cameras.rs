@@ -286,10 +286,9 @@ fn check_pose_gradient(problem: &PoseLoss, p0: [f64; 6], fixed: bool, h: f64, to
     }
 }
 
-#[test]
-fn pose_gradient_of_the_rgb_loss_matches_finite_differences_of_retracing() {
-    let device = device();
-    let (model, config) = small_model(&device);
+/// The rgb-loss problem: pixels near the image centre, all hitting the sphere-initialised
+/// model, with random colours.
+fn rgb_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss<'_> {
     let camera = test_camera(DVec3::new(0.3, -0.2, 2.6));
     // Pixels within 6 px of the image centre hit the sphere (its image radius is ~14 px).
     let pixels: Vec<usize> = (0..1200)
@@ -304,8 +303,8 @@ fn pose_gradient_of_the_rgb_loss_matches_finite_differences_of_retracing() {
         .iter()
         .map(|_| std::array::from_fn(|_| rng.uniform(0.0, 1.0) as f32))
         .collect();
-    let problem = PoseLoss {
-        model: &model,
+    PoseLoss {
+        model,
         config,
         camera,
         mask: vec![true; pixels.len()],
@@ -317,7 +316,14 @@ fn pose_gradient_of_the_rgb_loss_matches_finite_differences_of_retracing() {
             eikonal: false,
         },
         device,
-    };
+    }
+}
+
+#[test]
+fn pose_gradient_of_the_rgb_loss_matches_finite_differences_of_retracing() {
+    let device = device();
+    let (model, config) = small_model(&device);
+    let problem = rgb_problem(&model, config, device);
     let (_, batch) = problem.setup([0.0; 6]);
     assert!(
         problem.trace(&batch).iter().all(|p| p.hit),
@@ -332,6 +338,32 @@ fn pose_gradient_of_the_rgb_loss_matches_finite_differences_of_retracing() {
         1e-5,
         1e-4,
     );
+}
+
+#[test]
+fn the_eikonal_term_does_not_reach_the_poses() {
+    // IDR's Eikonal points are constants (the surface rays' points detached): adding the term
+    // adds to the loss but not to its pose gradient.
+    let device = device();
+    let (model, config) = small_model(&device);
+    let rgb_only = rgb_problem(&model, config.clone(), device.clone());
+    let mut with_eikonal = rgb_problem(&model, config, device);
+    with_eikonal.switches.eikonal = true;
+    let p = [0.02, -0.01, 0.015, 0.01, 0.02, -0.01];
+    let (_, batch) = rgb_only.setup(p);
+    let points = rgb_only.trace(&batch);
+    let (a, ga) = rgb_only.loss(p, Some(&points));
+    let (b, gb) = with_eikonal.loss(p, Some(&points));
+    assert!(b > a, "the Eikonal term is in the loss: {a} vs {b}");
+    let (ga, gb) = (ga.unwrap(), gb.unwrap());
+    for k in 0..6 {
+        assert!(
+            (ga[k] - gb[k]).abs() <= 1e-12 * (1.0 + ga[k].abs()),
+            "component {k}: rgb only {} vs with the Eikonal term {}",
+            ga[k],
+            gb[k]
+        );
+    }
 }
 
 /// The mask-loss problem: rays that miss (outer pixels) and rays that hit outside the GT mask

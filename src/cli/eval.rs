@@ -10,7 +10,7 @@ use idr::camera::alignment::{pose_errors, PoseErrors};
 use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
 use idr::eval::chamfer::{chamfer, cull_by_masks, evaluation_points, ChamferOptions};
 use idr::eval::curves::plot_eval_curves;
-use idr::eval::periodic::read_eval_csv;
+use idr::eval::eval_csv::read_eval_csv;
 use idr::eval::view_metrics::{mean_of, view_metrics};
 use idr::mesh::measure::bounding_sphere;
 use idr::mesh::{read_mesh, TriMesh};

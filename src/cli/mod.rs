@@ -1,6 +1,6 @@
 //! The commands of the `idr` binary, one file each: the glue from flags to library calls and
-//! the lines printed. Shared here: how a scene is read from flags, the training device, and
-//! the checks that keep an existing result from being overwritten unasked.
+//! the lines printed. Shared here: how a scene is read from flags, the training device, the
+//! `--views` list, and the check that keeps an existing result from being overwritten unasked.
 
 pub mod bench;
 pub mod demo;

@@ -90,6 +90,11 @@ fn frames(run: &LoadedRun, appearance: &AppearanceNetwork, args: &FrameArgs) -> 
     }
     let scene = run.scene(None)?;
     let indices = view_indices(&args.views, scene.views.len())?;
+    if args.path == Some(PathKind::Spline) && indices.len() < 2 {
+        return Err(Error::Invalid(
+            "--path spline needs at least two --views".into(),
+        ));
+    }
     let cameras = frame_cameras(&scene, &indices, args.path, args.frames)?;
     ensure_writable_dir(&args.out, args.overwrite)?;
     let size = (scene.views[0].image.width, scene.views[0].image.height);

@@ -122,6 +122,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         (None, None)
     };
     describe(&args, &config, &scene);
+    let stop = stop_on_ctrl_c();
     let gt = match &args.gt {
         Some(path) => {
             let chamfer_options = ChamferOptions {
@@ -136,7 +137,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     };
     let mut options = TrainOptions {
         time_limit: args.time_limit,
-        stop: stop_on_ctrl_c(),
+        stop,
         progress_bar: !args.quiet,
         evaluation: PeriodicEval::for_training(&args.out, &scene, &config, gt, reference.clone()),
         reference_poses: reference,

@@ -8,6 +8,9 @@
 //! - IDR / DTU ([`idr`]): `image/*.png`, `mask/*.png`, `cameras.npz`;
 //! - NeuS: the same with `cameras_sphere.npz`;
 //! - NeRF-synthetic / nerfstudio ([`blender`]): `transforms_*.json`.
+//!
+//! Two scenes of the same photographs read with different camera files are matched view by
+//! view by name ([`matching_poses`]).
 
 pub mod blender;
 pub mod idr;

@@ -4,7 +4,7 @@
 
 use std::path::Path;
 
-use super::periodic::EvalRow;
+use super::eval_csv::EvalRow;
 use crate::error::Result;
 use crate::plot::{plot_panels, Series};
 

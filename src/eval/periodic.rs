@@ -10,19 +10,20 @@ use glam::DVec3;
 
 use super::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use super::curves::plot_eval_curves;
+use super::eval_csv::{read_eval_csv, EvalRow, EVAL_HEADER};
 use super::view_metrics::{mean_of, view_metrics};
 use crate::camera::alignment::pose_errors;
 use crate::camera::Pose;
 use crate::config::RunConfig;
 use crate::data::{downscale_views, Scene};
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::field::model::IdrModel;
 use crate::render::surface::extract_surface;
 use crate::run::csv_log::CsvLog;
 use crate::train::evaluation::Evaluation;
 
 /// Evenly spread view indices: `count` of `total` (all when count ≥ total).
-pub fn spread_views(total: usize, count: usize) -> Vec<usize> {
+fn spread_views(total: usize, count: usize) -> Vec<usize> {
     if count >= total {
         return (0..total).collect();
     }
@@ -50,24 +51,6 @@ pub struct PeriodicEval {
     next_at: f64,
     last_step: Option<usize>,
 }
-
-/// One row of eval.csv.
-#[derive(Clone, Debug, PartialEq)]
-pub struct EvalRow {
-    pub seconds: f64,
-    pub step: usize,
-    pub psnr: Option<f64>,
-    pub mask_iou: Option<f64>,
-    pub chamfer: Option<f64>,
-    /// Mean and median rotation error (degrees) and mean centre error of refined cameras.
-    pub rotation_mean_deg: Option<f64>,
-    pub rotation_median_deg: Option<f64>,
-    pub centre_mean: Option<f64>,
-    /// How long this evaluation took.
-    pub eval_seconds: f64,
-}
-
-pub const EVAL_HEADER: &str = "seconds,step,psnr,mask_iou,chamfer,rotation_mean_deg,rotation_median_deg,centre_mean,eval_seconds";
 
 impl PeriodicEval {
     /// The evaluation that `config.train` asks for (every `eval_seconds`, on `eval_views` views
@@ -103,15 +86,15 @@ impl PeriodicEval {
         }))
     }
 
-    /// The measurements of one evaluation (taking `start` as its beginning).
+    /// The measurements of one evaluation (its duration included).
     fn measure(
         &mut self,
         model: &IdrModel,
         poses: Option<&[Pose]>,
         step: usize,
         seconds: f64,
-        start: Instant,
     ) -> EvalRow {
+        let start = Instant::now();
         if let Some(poses) = poses {
             for (view, pose) in self.scene.views.iter_mut().zip(poses) {
                 view.camera.pose = *pose;
@@ -170,7 +153,7 @@ impl Evaluation for PeriodicEval {
         step: usize,
         seconds: f64,
     ) -> Result<()> {
-        let row = self.measure(model, poses, step, seconds, Instant::now());
+        let row = self.measure(model, poses, step, seconds);
         if self.log.is_none() {
             self.log = Some(CsvLog::open(&self.run.join("eval.csv"), EVAL_HEADER)?);
         }
@@ -201,44 +184,4 @@ impl Evaluation for PeriodicEval {
             .map_or_else(|| "run".into(), |n| n.to_string_lossy().into_owned());
         plot_eval_curves(&self.run.join("eval.png"), &[(name, rows)])
     }
-}
-
-/// Reads RUN/eval.csv back.
-pub fn read_eval_csv(path: &Path) -> Result<Vec<EvalRow>> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let mut lines = text.lines();
-    if lines.next() != Some(EVAL_HEADER) {
-        return Err(Error::data(
-            path,
-            format!("expected the header `{EVAL_HEADER}`"),
-        ));
-    }
-    lines
-        .enumerate()
-        .map(|(k, line)| {
-            let bad = || Error::data(path, format!("line {}: malformed row `{line}`", k + 2));
-            let f: Vec<&str> = line.split(',').collect();
-            if f.len() != 9 {
-                return Err(bad());
-            }
-            let opt = |s: &str| -> Result<Option<f64>> {
-                if s.is_empty() {
-                    Ok(None)
-                } else {
-                    s.parse().map(Some).map_err(|_| bad())
-                }
-            };
-            Ok(EvalRow {
-                seconds: f[0].parse().map_err(|_| bad())?,
-                step: f[1].parse().map_err(|_| bad())?,
-                psnr: opt(f[2])?,
-                mask_iou: opt(f[3])?,
-                chamfer: opt(f[4])?,
-                rotation_mean_deg: opt(f[5])?,
-                rotation_median_deg: opt(f[6])?,
-                centre_mean: opt(f[7])?,
-                eval_seconds: f[8].parse().map_err(|_| bad())?,
-            })
-        })
-        .collect()
 }

@@ -81,10 +81,10 @@ fn matmul(a: &[f32], b: &[f32], c: &mut [f32], m: usize, k: usize, n: usize, b_t
     }
 }
 
-/// e^x for x ≤ 0 (clamped at −80; NaN stays NaN), branch-free so that loops over it vectorise: x = n ln 2 + r
-/// with n = round(x / ln 2) (by adding and subtracting 1.5 · 2²³, whose float bits then hold n)
-/// and |r| ≤ ln 2 / 2, e^r by its Taylor polynomial of degree 6 (relative error < 2e-7), 2ⁿ put
-/// into the exponent bits.
+/// e^x for x ≤ 0 (clamped at −80; NaN stays NaN), branch-free so that loops over it
+/// vectorise: x = n ln 2 + r with n = round(x / ln 2) (by adding and subtracting 1.5 · 2²³,
+/// whose float bits then hold n) and |r| ≤ ln 2 / 2, e^r by its Taylor polynomial of degree 6
+/// (relative error < 2e-7), 2ⁿ put into the exponent bits.
 #[inline(always)]
 fn exp_non_positive(x: f32) -> f32 {
     const SHIFTER: f32 = 12_582_912.0; // 1.5 · 2²³

@@ -13,6 +13,5 @@ mod shading;
 mod shadows;
 mod visibility;
 
-pub use render::{
-    render, render_with_derivatives, Derivatives, Light, ParamLayout, RenderOptions, Rendered,
-};
+pub use render::{render, render_with_derivatives, Derivatives, Light, ParamLayout, RenderOptions};
+pub use shading::Rendered;

@@ -28,7 +28,7 @@ use super::polygon::Polygon;
 pub use super::projection::NEAR;
 use super::projection::{face_corners, image_triangles, Tri, View};
 use super::real::{Dual, Real, V3};
-use super::shading::{accumulate, Fragment, Surface};
+use super::shading::{accumulate, Fragment, Rendered, Surface};
 use super::shadows::LightSpace;
 use super::visibility::Occluders;
 use crate::camera::Camera;
@@ -59,18 +59,6 @@ impl Default for RenderOptions {
             background: [0.0; 3],
         }
     }
-}
-
-/// A rendered view. Per pixel: RGB, covered area (the soft mask, in [0, 1]), the mean depth
-/// of the visible surface (0 where none) and its mean normal (zero where none).
-#[derive(Clone, Debug)]
-pub struct Rendered {
-    pub width: u32,
-    pub height: u32,
-    pub rgb: Vec<[f64; 3]>,
-    pub coverage: Vec<f64>,
-    pub depth: Vec<f64>,
-    pub normal: Vec<DVec3>,
 }
 
 /// Where each parameter sits in a derivative's sparse index.

@@ -1,7 +1,7 @@
 //! Shading: the radiance of a piece of a triangle, L = albedo · weight (weight = ambient for
 //! the visible pieces, direct · max(0, n·ℓ) for the lit ones), its exact integral over every
 //! pixel square the piece touches (one fragment per piece and pixel), and the sum of the
-//! fragments into the image.
+//! fragments into the image ([`Rendered`]).
 //!
 //! The albedo is interpolated affinely over T's image (so its integral over a convex piece is
 //! area × albedo(centroid), exactly); this is the screen-space approximation of the
@@ -13,7 +13,18 @@ use super::plane::barycentric;
 use super::polygon::{area, bounds, centroid, clip_halfplane, Polygon, MIN_AREA};
 use super::projection::Tri;
 use super::real::{Real, V2};
-use super::render::Rendered;
+
+/// A rendered view. Per pixel: RGB, covered area (the soft mask, in [0, 1]), the mean depth
+/// of the visible surface (0 where none) and its mean normal (zero where none).
+#[derive(Clone, Debug)]
+pub struct Rendered {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: Vec<[f64; 3]>,
+    pub coverage: Vec<f64>,
+    pub depth: Vec<f64>,
+    pub normal: Vec<DVec3>,
+}
 
 /// One piece's share of one pixel.
 pub(super) struct Fragment<R> {

@@ -25,7 +25,7 @@ pub fn frame_cameras(
 ) -> Result<Vec<(String, Camera)>> {
     if path == Some(PathKind::Spline) && indices.len() < 2 {
         return Err(Error::Invalid(
-            "--path spline needs at least two --views".into(),
+            "a spline path needs at least two key views".into(),
         ));
     }
     if let Some(&bad) = indices.iter().find(|&&i| i >= scene.views.len()) {
@@ -72,7 +72,7 @@ pub fn render_frames(
     out: &Path,
 ) -> Result<FramesRendered> {
     if downscale == 0 {
-        return Err(Error::Invalid("--downscale must be >= 1".into()));
+        return Err(Error::Invalid("the downscaling factor must be >= 1".into()));
     }
     let (w, h) = ((width / downscale).max(1), (height / downscale).max(1));
     let start = Instant::now();

@@ -3,8 +3,10 @@
 //! colour M(x, ∇ₓf, z, −v). Rays go in chunks, each chunk traced in parallel; pixels whose ray
 //! finds no surface are background (black, zero normal, depth 0, mask false).
 //!
-//! [`surface`]: a trained model's surface as a mesh (extraction, vertex colours); [`frames`]:
-//! training views or novel-view paths rendered into a folder.
+//! A rendered view is written as rgb/normal/mask PNGs and normal/depth EXRs
+//! ([`write_rendered`]); [`check_swap`] says whether one run's appearance network can shade
+//! another's geometry. [`surface`]: a trained model's surface as a mesh (extraction, vertex
+//! colours); [`frames`]: training views or novel-view paths rendered into a folder.
 
 use burn::module::Module;
 use burn::tensor::Tensor;

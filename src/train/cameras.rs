@@ -8,6 +8,9 @@
 //! as tensors of p, so the loss reaches the pose through the origin, the direction and the
 //! differentiable intersection. Each view's p is its own parameter: a step's backward only
 //! reaches the sampled view, and Adam leaves the others untouched (IDR's SparseAdam).
+//!
+//! Also here: where refinement starts (poses perturbed for experiments, the reference poses
+//! that pose errors are measured against) and loading the refinement from a checkpoint.
 
 use std::path::{Path, PathBuf};
 
@@ -22,7 +25,7 @@ use super::sampling::PixelBatch;
 use super::step::RayTensors;
 use crate::camera::{rotation_increment, Pose};
 use crate::data::{load_scene, matching_poses, LoadOptions, Scene};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::field::tensor::tensor_from;
 use crate::run::checkpoint;
 
@@ -227,15 +230,26 @@ pub fn reference_poses(
 }
 
 /// The camera refinement of a checkpoint folder and its optimiser (`None` for fixed cameras),
-/// the optimiser state loaded into `optimizer`.
+/// the optimiser state loaded into `optimizer`; non-finite pose corrections are refused.
 pub fn load_cameras(
     dir: &Path,
     optimizer: ModuleOptimizer,
     device: &Device,
 ) -> Result<Option<(CameraRefinement, ModuleOptimizer)>> {
-    checkpoint::load_cameras(
+    let loaded = checkpoint::load_cameras(
         dir,
         |initial| CameraRefinement::new(initial, device),
         optimizer,
-    )
+    )?;
+    // Training never writes a non-finite pose: one in the file means the file is corrupted.
+    if let Some(view) = loaded
+        .as_ref()
+        .and_then(|(r, _)| (0..r.len()).find_map(|v| r.non_finite_view(v)))
+    {
+        return Err(Error::data(
+            dir.join("cameras.bpk"),
+            format!("the {view} is NaN or infinite (the file is corrupted)"),
+        ));
+    }
+    Ok(loaded)
 }

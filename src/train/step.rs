@@ -7,12 +7,13 @@
 //!    network, the Eikonal points, and f at the mask-loss points;
 //! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`].
 //!
-//! Deviations from IDR, for fewer network passes: the Eikonal term at surface rays uses x̂
-//! (which equals the traced point in value) instead of a detached copy, so it also carries the
-//! (second-order small) gradient through x̂(θ); the mask loss takes f at the other rays' points
-//! from the pass of step 4 (the same points; IDR evaluates them twice), except when the rays
-//! depend on refined poses — then they get a pass of their own, so that the Eikonal points stay
-//! constants as in IDR.
+//! As in IDR, the Eikonal points are constants: the uniform samples and every ray's traced
+//! point x₀ detached (for the surface rays a copy of x̂'s value without its θ- and pose-
+//! dependence: at x̂ itself the term would also carry (‖∇f‖ − 1)-weighted gradient through
+//! x̂(θ, τ), and reach the poses). Deviation from IDR, for one network pass fewer: the mask
+//! loss takes f at the other rays' points from the pass of step 4 (the same points; IDR
+//! evaluates them twice), except when the rays depend on refined poses — then they get a pass
+//! of their own, so that the Eikonal points stay constants.
 
 use burn::tensor::{Device, Tensor};
 use glam::DVec3;
@@ -81,10 +82,28 @@ impl RayTensors {
         }
     }
 
-    /// x = c + t v at rays `rows`, t the traced depths (detached, as IDR's traced points).
-    fn points_at(&self, rows: &[usize], points: &[RayPoint], device: &Device) -> Tensor<2> {
-        let t = tensor_from(rows.iter().map(|&i| points[i].t).collect(), 1, device);
-        rows_of(&self.origins, rows, device).add(rows_of(&self.dirs, rows, device).mul(t))
+    /// Rays `rows` with their traced depths.
+    fn rows(&self, rows: &[usize], points: &[RayPoint], device: &Device) -> RayRows {
+        RayRows {
+            c: rows_of(&self.origins, rows, device),
+            v: rows_of(&self.dirs, rows, device),
+            t: tensor_from(rows.iter().map(|&i| points[i].t).collect(), 1, device),
+        }
+    }
+}
+
+/// Some rays of a batch: origins c, directions v and the traced depths t (constants, as IDR's
+/// traced points).
+struct RayRows {
+    c: Tensor<2>,
+    v: Tensor<2>,
+    t: Tensor<2>,
+}
+
+impl RayRows {
+    /// x = c + t v.
+    fn points(&self) -> Tensor<2> {
+        self.c.clone().add(self.v.clone().mul(self.t.clone()))
     }
 }
 
@@ -169,22 +188,20 @@ pub fn loss_at_points(
     // rays depend on the poses (IDR's Eikonal points carry no pose gradient).
     let use_mask = switches.mask && k > 0;
     let mask_from_gradient_pass = switches.eikonal && !rays.pose_dependent;
-    let mut sdf_points = Vec::new();
-    if m > 0 {
-        sdf_points.push(rays.points_at(&split.surface, points, device));
-    }
+    // x̂ (and its normals in the ∇ₓf pass) only for the rgb term.
+    let with_normals = switches.rgb && m > 0;
+    let surface_rays = with_normals.then(|| rays.rows(&split.surface, points, device));
+    let mut sdf_points: Vec<Tensor<2>> = surface_rays.iter().map(RayRows::points).collect();
     if use_mask && !mask_from_gradient_pass {
-        sdf_points.push(rays.points_at(&split.rest, points, device));
+        sdf_points.push(rays.rows(&split.rest, points, device).points());
     }
     let sdf_all =
         (!sdf_points.is_empty()).then(|| model.sdf.forward(Tensor::cat(sdf_points, 0)).sdf);
-    let v_surface = rows_of(&rays.dirs, &split.surface, device);
-    let x_hat = (m > 0).then(|| {
+    let x_hat = surface_rays.as_ref().map(|surface_rays| {
         surface_points(
             inference,
             &split,
-            points,
-            &rays,
+            surface_rays,
             sdf_all.clone().expect("points").narrow(0, 0, m),
             config,
             device,
@@ -195,6 +212,7 @@ pub fn loss_at_points(
     } else {
         0
     };
+    let normal_rows = if with_normals { m } else { 0 };
     let out = gradient_pass(
         model,
         x_hat.clone(),
@@ -207,15 +225,14 @@ pub fn loss_at_points(
     );
     let mut terms = Vec::new();
     if use_mask {
-        let f_rest = if mask_from_gradient_pass {
-            out.as_ref()
-                .expect("rest points")
-                .sdf
-                .clone()
-                .narrow(0, m + n_uniform, k)
+        // The other rays' points are the last k rows of either pass.
+        let f = if mask_from_gradient_pass {
+            out.as_ref().expect("rest points").sdf.clone()
         } else {
-            sdf_all.expect("points").narrow(0, m, k)
+            sdf_all.expect("points")
         };
+        let rows = f.dims()[0];
+        let f_rest = f.narrow(0, rows - k, k);
         let gt: Vec<f32> = split
             .rest
             .iter()
@@ -229,15 +246,16 @@ pub fn loss_at_points(
     if let Some(out) = out {
         let gradient = out.gradient.expect("∇f");
         if switches.eikonal {
-            terms.push((LossTerm::Eikonal, eikonal_loss(gradient.clone())));
+            let rows = gradient.dims()[0];
+            let at_constants = gradient.clone().narrow(0, normal_rows, rows - normal_rows);
+            terms.push((LossTerm::Eikonal, eikonal_loss(at_constants)));
         }
-        if let (Some(x_hat), true) = (x_hat, switches.rgb) {
+        if let (Some(x_hat), Some(surface_rays)) = (x_hat, surface_rays) {
             // rgb = M(x̂, n, z, −v) on S: the first m rows of the ∇ₓf pass.
             let normals = gradient.narrow(0, 0, m);
             let feature = out.feature.narrow(0, 0, m);
-            let rgb = model
-                .appearance
-                .forward(x_hat, normals, feature, v_surface.neg());
+            let view = surface_rays.v.neg();
+            let rgb = model.appearance.forward(x_hat, normals, feature, view);
             let gt: Vec<f32> = split.surface.iter().flat_map(|&i| batch.rgb[i]).collect();
             let gt = tensor_from(gt, 3, device);
             terms.push((LossTerm::Rgb, rgb_loss(rgb, gt, n)));
@@ -252,13 +270,12 @@ pub fn loss_at_points(
     }
 }
 
-/// The differentiable surface points x̂ on S (step 3), from f(x₀; θ) at S (`sdf_surface`) and
-/// ∇f(x₀) of the f32 copy.
+/// The differentiable surface points x̂ on S (step 3) of the rays `surface_rays`, from f(x₀; θ)
+/// at S (`sdf_surface`) and ∇f(x₀) of the f32 copy.
 fn surface_points(
     inference: &SdfInference,
     split: &RaySplit,
-    points: &[RayPoint],
-    rays: &RayTensors,
+    surface_rays: &RayRows,
     sdf_surface: Tensor<2>,
     config: &RunConfig,
     device: &Device,
@@ -267,23 +284,16 @@ fn surface_points(
     differentiable_points(
         sdf_surface,
         tensor_from(grad0.into_iter().flatten().collect(), 3, device),
-        rows_of(&rays.origins, &split.surface, device),
-        rows_of(&rays.dirs, &split.surface, device),
-        tensor_from(
-            split
-                .surface
-                .iter()
-                .map(|&i| points[i].t)
-                .collect::<Vec<f64>>(),
-            1,
-            device,
-        ),
+        surface_rays.c.clone(),
+        surface_rays.v.clone(),
+        surface_rays.t.clone(),
         config.ray_tracer.grazing_guard,
     )
 }
 
-/// f and ∇ₓf (step 4) at [x̂, `n_uniform` uniform samples of [−r, r]³, the other rays' points]
-/// (the last two with the Eikonal term only); `None` when there is no point.
+/// f and ∇ₓf (step 4) at [x̂, and with the Eikonal term its constant points: the surface rays'
+/// x₀ (x̂'s value, detached), `n_uniform` uniform samples of [−r, r]³, the other rays' points];
+/// `None` when there is no point.
 #[allow(clippy::too_many_arguments)]
 fn gradient_pass(
     model: &IdrModel,
@@ -301,6 +311,9 @@ fn gradient_pass(
         .collect();
     let mut parts: Vec<Tensor<2>> = x_hat.into_iter().collect();
     if switches.eikonal {
+        if !split.surface.is_empty() {
+            parts.push(tensor_from(point_values(&split.x_surface), 3, device));
+        }
         parts.push(tensor_from(uniform, 3, device));
         if !split.rest.is_empty() {
             parts.push(tensor_from(point_values(&split.x_rest), 3, device));

@@ -3,8 +3,9 @@
 //! periodic evaluation through the [`Evaluation`] the caller hands in; with `train.train_cameras`
 //! the poses of [`super::cameras`] are a second module with their own Adam (constant learning
 //! rate, as IDR), and with reference poses their errors are reported at the start and the end.
-//! A step the NaN guard rejects is named and skipped; after `train.max_bad_steps` in a row
-//! training stops with an error, and the checkpoints keep the last good state. `steps`, a time
+//! An attempt the NaN guard rejects is named and the step tried again with other samples; after
+//! `train.max_bad_steps` rejected attempts in a row training stops with an error, and the
+//! checkpoints keep the last good state. `steps`, a time
 //! limit or a stop flag (Ctrl-C) end training cleanly with a final checkpoint, final renders,
 //! a last evaluation and the log flushed.
 
@@ -71,7 +72,7 @@ pub struct TrainSummary {
     /// Total training seconds of the run (all sessions).
     pub seconds: f64,
     pub reason: StopReason,
-    /// Steps skipped for a NaN/Inf.
+    /// Attempts rejected for a NaN/Inf (each retried with other samples).
     pub bad_steps: usize,
     pub final_checkpoint: PathBuf,
     /// The loss terms each step uses (mask off for scenes without masks).
@@ -260,7 +261,7 @@ impl Session<'_> {
         }
     }
 
-    /// The steps from `step` until a stop: (why, the step reached, steps skipped).
+    /// The steps from `step` until a stop: (why, the step reached, attempts rejected).
     fn run_steps(
         &self,
         learned: &mut Learned,

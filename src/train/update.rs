@@ -1,9 +1,10 @@
-//! One training step (IDR's `train` loop body): draw a view and its pixels (seeded by the step,
-//! so a resumed run draws what an uninterrupted one would), the loss of [`super::step`],
+//! One training step (IDR's `train` loop body): draw a view and its pixels (seeded by the step
+//! and the attempt at it, so a resumed run draws what an uninterrupted one would and a retry
+//! draws other samples), the loss of [`super::step`],
 //! backward, and Adam on the networks (and, with camera refinement, on the sampled view's pose
-//! correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient skips the
-//! step; an update that makes a weight or a pose non-finite is undone. Either way the step
-//! reports what it found, and nothing non-finite is kept.
+//! correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient rejects the
+//! attempt; an update that makes a weight or a pose non-finite is undone. Either way the step
+//! reports what it found, nothing non-finite is kept, and the caller tries the step again.
 
 use burn::module::{Module, ModuleVisitor, ParamId};
 use burn::optim::{GradientsParams, ModuleOptimizer};
