@@ -174,6 +174,10 @@ pub struct TrainConfig {
     /// ε of Adam's update m̂/(√v̂ + ε), for the networks and the poses (IDR, i.e. PyTorch: 1e-8;
     /// burn's default is 1e-5).
     pub adam_epsilon: f64,
+    /// Decay d of the exponential moving average of the weights that evaluation, extraction,
+    /// renders and every later job use (θ̄ ← d θ̄ + (1 − d) θ after each step; 0 = none, the
+    /// last step's weights, as IDR). The steps themselves always use θ.
+    pub weight_average: f64,
     /// Per-view pose refinement and its learning rate.
     pub train_cameras: bool,
     pub camera_learning_rate: f64,
@@ -219,6 +223,7 @@ impl Default for TrainConfig {
             lr_milestones: vec![0.5, 0.75],
             lr_factor: 0.5,
             adam_epsilon: 1e-8,
+            weight_average: 0.0,
             train_cameras: false,
             camera_learning_rate: 1e-4,
             seed: 0,
@@ -374,6 +379,12 @@ impl RunConfig {
         positive("train.camera_learning_rate", t.camera_learning_rate)?;
         positive("train.lr_factor", t.lr_factor)?;
         positive("train.adam_epsilon", t.adam_epsilon)?;
+        if !(0.0..1.0).contains(&t.weight_average) {
+            return Err(format!(
+                "train.weight_average must be in [0, 1), got {}",
+                t.weight_average
+            ));
+        }
         positive("train.checkpoint_seconds", t.checkpoint_seconds)?;
         if t.log_every == 0 || t.checkpoint_every == 0 || t.checkpoints_kept == 0 {
             return Err(

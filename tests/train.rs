@@ -268,6 +268,147 @@ fn a_checkpoint_with_a_nan_weight_is_refused_and_inference_propagates_nan() {
     );
 }
 
+/// Every weight and bias of a model's SDF and appearance networks, in order.
+fn all_weights(model: &idr::field::model::IdrModel) -> Vec<f64> {
+    let layers = model.sdf.layers().iter().chain(model.appearance.layers());
+    layers
+        .flat_map(|layer| {
+            let (w, b) = layer.effective_values();
+            w.into_iter().chain(b)
+        })
+        .collect()
+}
+
+#[test]
+fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
+    use idr::run::checkpoint::load_average;
+    let d = device();
+    let scene = small_scene(4);
+    let mut config = small_config(20);
+    config.train.weight_average = 0.9;
+    let whole = common::tempdir().unwrap();
+    let uninterrupted = run_training(&scene, &config, whole.path(), RunStart::Fresh).unwrap();
+    // The same run stopped after step 10 (as Ctrl-C does: the stop flag, set by a callback at
+    // the end of step 10), then resumed.
+    struct StopAt(usize, std::sync::Arc<std::sync::atomic::AtomicBool>);
+    impl idr::train::evaluation::Evaluation for StopAt {
+        fn is_due(&self, step: usize, _: f64, _: bool) -> bool {
+            step == self.0
+        }
+        fn evaluate(
+            &mut self,
+            _: &idr::field::model::IdrModel,
+            _: Option<&[idr::camera::Pose]>,
+            _: usize,
+            _: f64,
+        ) -> idr::Result<()> {
+            self.1.store(true, std::sync::atomic::Ordering::Relaxed);
+            Ok(())
+        }
+        fn finish(&mut self) -> idr::Result<()> {
+            Ok(())
+        }
+    }
+    let split = common::tempdir().unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let mut options = idr::train::trainer::TrainOptions {
+        stop: stop.clone(),
+        evaluation: Some(Box::new(StopAt(10, stop))),
+        ..Default::default()
+    };
+    let stopped = idr::train::trainer::train(
+        &scene,
+        &idr::data::LoadOptions::default(),
+        &config,
+        split.path(),
+        RunStart::Fresh,
+        &mut options,
+        &d,
+    )
+    .unwrap();
+    assert_eq!(stopped.end_step, 10);
+    let resumed = run_training(&scene, &config, split.path(), RunStart::Resume).unwrap();
+    assert_eq!((resumed.start_step, resumed.end_step), (10, 20));
+    let load = |summary: &idr::train::trainer::TrainSummary| {
+        let dir = &summary.final_checkpoint;
+        (
+            all_weights(&load_model(dir, &config, &d).unwrap()),
+            all_weights(
+                &load_average(dir, &config, &d)
+                    .unwrap()
+                    .expect("average.bpk"),
+            ),
+        )
+    };
+    let (weights, average) = load(&uninterrupted);
+    let (resumed_weights, resumed_average) = load(&resumed);
+    assert!(weights == resumed_weights, "resumed weights differ");
+    assert!(average == resumed_average, "resumed average differs");
+    assert!(
+        average != weights,
+        "the average is not the last step's weights"
+    );
+}
+
+#[test]
+fn the_weight_average_blends_by_id_and_is_what_a_run_returns() {
+    use burn::module::{Module, ModuleMapper, Param};
+    use idr::field::average::{averaged, decay_at};
+    use idr::field::model::IdrModel;
+    /// Every float parameter plus 1, ids kept (what an optimiser step does to a module).
+    struct PlusOne;
+    impl ModuleMapper for PlusOne {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            let id = param.id;
+            let value = param.val();
+            let moved: Vec<f64> = value
+                .clone()
+                .into_data()
+                .convert::<f64>()
+                .try_to_vec::<f64>()
+                .unwrap()
+                .iter()
+                .map(|v| v + 1.0)
+                .collect();
+            let tensor = Tensor::from_data(TensorData::new(moved, value.dims()), &value.device());
+            Param::initialized(id, tensor)
+        }
+    }
+    let d = device();
+    let config = small_config(1);
+    let before = IdrModel::new(&config, &d);
+    let after = before.clone().map(&mut PlusOne);
+    // θ̄ = d θ̄ + (1 − d) θ for every parameter (V, g and b: the effective weights follow).
+    let blended = averaged(before.clone(), &after, 0.75);
+    let (a, b) = (
+        before.sdf.layers()[1].v().val(),
+        blended.sdf.layers()[1].v().val(),
+    );
+    let values = |t: Tensor<2>| t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap();
+    let (a, b) = (values(a), values(b));
+    // f32 storage: exact to its rounding.
+    assert!(a
+        .iter()
+        .zip(&b)
+        .all(|(x, y)| (y - (x + 0.25)).abs() < 1e-6 * (1.0 + x.abs())));
+    // Parameters of another module (other ids) are left alone.
+    let other = IdrModel::new(&config, &d);
+    let untouched = averaged(before.clone(), &other, 0.5);
+    assert!(all_weights(&untouched) == all_weights(&before));
+    // The warm-up: min(d, (1 + t)/(10 + t)).
+    assert_eq!(decay_at(0.99, 0), 0.1);
+    assert_eq!(decay_at(0.99, 90), 0.91);
+    assert_eq!(decay_at(0.99, 100_000), 0.99);
+    // A run with the average returns it: load_run gives average.bpk, not model.bpk.
+    let mut config = small_config(15);
+    config.train.weight_average = 0.9;
+    let run = common::tempdir().unwrap();
+    let summary = run_training(&small_scene(2), &config, run.path(), RunStart::Fresh).unwrap();
+    let loaded = idr::run::loaded::load_run(run.path(), &device()).unwrap();
+    let last = load_model(&summary.final_checkpoint, &config, &device()).unwrap();
+    assert!(all_weights(&loaded.model) != all_weights(&last));
+}
+
 #[test]
 fn run_folder_rules_fresh_resume_overwrite() {
     let scene = small_scene(4);

@@ -3,6 +3,7 @@
 //! appearance network (surface light field).
 
 pub mod appearance;
+pub mod average;
 pub mod dense;
 pub mod device;
 pub mod encoding;

@@ -2,9 +2,10 @@
 //! burnpack record), the Adam state (`optimizer.bpk`) and the schedule position
 //! (`state.json`: step, elapsed seconds); with camera refinement also the pose corrections
 //! (`cameras.bpk`), their Adam state (`camera_optimizer.bpk`) and the poses in plain JSON
-//! (`poses.json`: initial and refined, normalised space). A checkpoint is written into a temporary folder and
-//! renamed into place, so an interrupted save never leaves a half checkpoint; the oldest are
-//! removed beyond the number kept.
+//! (`poses.json`: initial and refined, normalised space); with `train.weight_average` the
+//! moving average of the networks' weights (`average.bpk`, what later jobs load). A checkpoint
+//! is written into a temporary folder and renamed into place, so an interrupted save never
+//! leaves a half checkpoint; the oldest are removed beyond the number kept.
 
 use std::path::{Path, PathBuf};
 
@@ -30,6 +31,7 @@ pub struct TrainState {
 
 const PREFIX: &str = "step_";
 const MODEL: &str = "model.bpk";
+const AVERAGE: &str = "average.bpk";
 const OPTIMIZER: &str = "optimizer.bpk";
 const STATE: &str = "state.json";
 const CAMERAS: &str = "cameras.bpk";
@@ -96,6 +98,7 @@ pub fn save_checkpoint<M: Module>(
     run: &Path,
     model: &IdrModel,
     optimizer: &ModuleOptimizer,
+    average: Option<&IdrModel>,
     cameras: Option<CameraCheckpoint<M>>,
     state: &TrainState,
     keep: usize,
@@ -113,6 +116,13 @@ pub fn save_checkpoint<M: Module>(
         .clone()
         .save_file(&model_path)
         .map_err(|e| record_error(&model_path, e))?;
+    if let Some(average) = average {
+        let path = tmp.join(AVERAGE);
+        average
+            .clone()
+            .save_file(&path)
+            .map_err(|e| record_error(&path, e))?;
+    }
     let optim_path = tmp.join(OPTIMIZER);
     optimizer
         .save(&optim_path)
@@ -182,19 +192,32 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
 /// The networks of a checkpoint folder, for `config`'s architecture; a checkpoint with a
 /// non-finite weight (training never writes one) is refused, naming the layer.
 pub fn load_model(dir: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
-    let path = dir.join(MODEL);
-    let record = ModuleRecord::load(&path).map_err(|e| record_error(&path, e))?;
+    load_networks(&dir.join(MODEL), config, device)
+}
+
+/// The moving average of the networks' weights of a checkpoint folder (`None` for a run
+/// without `train.weight_average`).
+pub fn load_average(dir: &Path, config: &RunConfig, device: &Device) -> Result<Option<IdrModel>> {
+    let path = dir.join(AVERAGE);
+    path.is_file()
+        .then(|| load_networks(&path, config, device))
+        .transpose()
+}
+
+/// The networks of the record file `path`, checked as [`load_model`] says.
+fn load_networks(path: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
+    let record = ModuleRecord::load(path).map_err(|e| record_error(path, e))?;
     let model = IdrModel::new(config, device)
         .try_load_record(record)
         .map_err(|e| {
             record_error(
-                &path,
+                path,
                 format!("{e} (does RUN/config.toml still describe these networks?)"),
             )
         })?;
     match model.non_finite_weight() {
         Some(layer) => Err(record_error(
-            &path,
+            path,
             format!("{layer} has a NaN or infinite weight (the file is corrupted)"),
         )),
         None => Ok(model),

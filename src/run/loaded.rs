@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use burn::tensor::Device;
 
 use super::checkpoint::{
-    latest_checkpoint, load_model, load_refined_poses, load_state, TrainState,
+    latest_checkpoint, load_average, load_model, load_refined_poses, load_state, TrainState,
 };
 use super::folder::{read_run_config, RunInfo};
 use crate::camera::Pose;
@@ -20,6 +20,8 @@ use crate::field::model::IdrModel;
 pub struct LoadedRun {
     pub config: RunConfig,
     pub info: RunInfo,
+    /// The networks the run returns: the moving average of the weights when the run kept one
+    /// (`train.weight_average`), else the last step's.
     pub model: IdrModel,
     pub state: TrainState,
     pub checkpoint: PathBuf,
@@ -57,8 +59,12 @@ pub fn load_run(run: &Path, device: &Device) -> Result<LoadedRun> {
     let config = read_run_config(run)?;
     let checkpoint =
         latest_checkpoint(run)?.ok_or_else(|| Error::data(run, "the run has no checkpoint yet"))?;
+    let model = match load_average(&checkpoint, &config, device)? {
+        Some(average) => average,
+        None => load_model(&checkpoint, &config, device)?,
+    };
     Ok(LoadedRun {
-        model: load_model(&checkpoint, &config, device)?,
+        model,
         state: load_state(&checkpoint)?,
         poses: load_refined_poses(&checkpoint)?,
         config,

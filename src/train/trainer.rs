@@ -3,6 +3,8 @@
 //! periodic evaluation through the [`Evaluation`] the caller hands in; with `train.train_cameras`
 //! the poses of [`super::cameras`] are a second module with their own Adam (constant learning
 //! rate, as IDR), and with reference poses their errors are reported at the start and the end.
+//! With `train.weight_average` the moving average of the weights ([`crate::field::average`]) is
+//! what evaluation and renders see and what checkpoints hand to later jobs.
 //! An attempt the NaN guard rejects is named and the step tried again with other samples; after
 //! `train.max_bad_steps` rejected attempts in a row training stops with an error, and the
 //! checkpoints keep the last good state. `steps`, a time
@@ -32,8 +34,8 @@ use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::render::render_view;
 use crate::run::checkpoint::{
-    checkpoints_dir, latest_checkpoint, load_model, load_optimizer, load_state, save_checkpoint,
-    CameraCheckpoint, TrainState,
+    checkpoints_dir, latest_checkpoint, load_average, load_model, load_optimizer, load_state,
+    save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
 use crate::run::folder::{prepare_run_dir, CameraReference, RunInfo, RunStart};
@@ -183,20 +185,25 @@ fn start_state(
         None
     };
     let adam = config.train.adam();
-    let (model, optimizer, state, loaded_cameras) = match &checkpoint {
+    let (model, optimizer, state, loaded_cameras, loaded_average) = match &checkpoint {
         Some(dir) => (
             load_model(dir, config, device)?,
             load_optimizer(dir, adam.init())?,
             load_state(dir)?,
             load_cameras(dir, adam.init(), device)?,
+            load_average(dir, config, device)?,
         ),
         None => (
             IdrModel::new(config, device),
             adam.init(),
             TrainState::default(),
             None,
+            None,
         ),
     };
+    // The average starts from the weights (or continues a checkpoint's).
+    let average = (config.train.weight_average > 0.0)
+        .then(|| loaded_average.unwrap_or_else(|| model.clone()));
     let cameras = match (config.train.train_cameras, loaded_cameras) {
         (false, _) => None,
         (true, Some(loaded)) if loaded.0.len() != scene.views.len() => {
@@ -219,6 +226,7 @@ fn start_state(
         model,
         optimizer,
         cameras,
+        average,
     };
     Ok((learned, state))
 }
@@ -344,6 +352,7 @@ impl Session<'_> {
             self.run,
             &learned.model,
             &learned.optimizer,
+            learned.average.as_ref(),
             cameras,
             state,
             self.config.train.checkpoints_kept,
@@ -362,7 +371,12 @@ impl Session<'_> {
             return Ok(());
         }
         let poses = learned.refined_poses();
-        evaluation.evaluate(&learned.model, poses.as_deref(), state.step, state.seconds)
+        evaluation.evaluate(
+            learned.returned(),
+            poses.as_deref(),
+            state.step,
+            state.seconds,
+        )
     }
 }
 
@@ -453,8 +467,8 @@ fn write_renders(
     let camera = learned.camera(scene, index).downscaled(factor);
     let (w, h) = (view.image.width / factor, view.image.height / factor);
     let rendered = render_view(
-        &SdfInference::from_network(&learned.model.sdf),
-        &learned.model.appearance,
+        &SdfInference::from_network(&learned.returned().sdf),
+        &learned.returned().appearance,
         &camera,
         w.max(1),
         h.max(1),

@@ -19,20 +19,28 @@ use super::step::{step_loss, LossSwitches, RayTensors};
 use crate::camera::{Camera, Pose};
 use crate::config::RunConfig;
 use crate::data::Scene;
+use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
 
 /// The refined cameras of a run and their Adam state.
 pub type Cameras = (CameraRefinement, ModuleOptimizer);
 
-/// What the steps learn: the networks, their Adam state and the refined cameras.
+/// What the steps learn: the networks, their Adam state and the refined cameras, and with
+/// `train.weight_average` the moving average of the networks' weights.
 #[derive(Clone)]
 pub struct Learned {
     pub model: IdrModel,
     pub optimizer: ModuleOptimizer,
     pub cameras: Option<Cameras>,
+    pub average: Option<IdrModel>,
 }
 
 impl Learned {
+    /// The networks a run returns: the weight average, or the last step's weights.
+    pub fn returned(&self) -> &IdrModel {
+        self.average.as_ref().unwrap_or(&self.model)
+    }
+
     /// View `view`'s camera: the scene's, with the refined pose when cameras are trained.
     pub fn camera(&self, scene: &Scene, view: usize) -> Camera {
         let mut camera = scene.views[view].camera;
@@ -184,6 +192,10 @@ pub fn train_step(
         t.camera_learning_rate,
         view_index,
     )?;
+    if let Some(average) = learned.average.take() {
+        let decay = decay_at(t.weight_average, schedule.step);
+        learned.average = Some(averaged(average, &learned.model, decay));
+    }
     Ok(values)
 }
 
