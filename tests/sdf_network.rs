@@ -7,6 +7,7 @@ use burn::module::{Module, ModuleMapper, Param, ParamId};
 use burn::tensor::{Device, FloatDType, Tensor, TensorData};
 use common::Rng;
 use idr::config::SdfNetworkConfig;
+use idr::field::dense::Dense;
 use idr::field::device::cpu_device;
 use idr::field::sdf::SdfNetwork;
 
@@ -54,8 +55,83 @@ impl ModuleMapper for MoveEntry {
     }
 }
 
-/// Checks the gradients `grads` with respect to V[row, col] of SDF-network layers against
-/// central finite differences (step `h`) of `value_of` on networks with that entry moved.
+/// One parameter entry whose gradient is checked: the parameter's id, the entry's index
+/// (row-major), its analytic derivative and a name for the message.
+struct Entry {
+    id: ParamId,
+    index: usize,
+    exact: f64,
+    name: String,
+}
+
+/// The entries `index` of layer `l`'s V (as (row, col)), gains g and bias b, with their
+/// derivatives from `grads`.
+fn layer_entries(
+    layer: &Dense,
+    l: usize,
+    grads: &burn::tensor::Gradients,
+    v: &[(usize, usize)],
+    g: &[usize],
+    b: &[usize],
+) -> Vec<Entry> {
+    let derivative =
+        |grad: Option<Vec<f64>>, index: usize| grad.expect("parameter has a gradient")[index];
+    let flat = |t: Tensor<1>| t.into_data().convert::<f64>().try_to_vec::<f64>().unwrap();
+    let cols = layer.dims()[1];
+    let mut entries: Vec<Entry> = v
+        .iter()
+        .map(|&(row, col)| Entry {
+            id: layer.v().id,
+            index: row * cols + col,
+            exact: derivative(layer.v().val().grad(grads).map(values), row * cols + col),
+            name: format!("layer {l} V[{row},{col}]"),
+        })
+        .collect();
+    let gains = layer.g().expect("weight normalisation");
+    entries.extend(g.iter().map(|&k| Entry {
+        id: gains.id,
+        index: k,
+        exact: derivative(gains.val().grad(grads).map(flat), k),
+        name: format!("layer {l} g[{k}]"),
+    }));
+    entries.extend(b.iter().map(|&k| Entry {
+        id: layer.b().id,
+        index: k,
+        exact: derivative(layer.b().val().grad(grads).map(flat), k),
+        name: format!("layer {l} b[{k}]"),
+    }));
+    entries
+}
+
+/// Checks each entry's derivative against central finite differences (step `h`) of `value_of`
+/// on copies of `module` with that entry moved.
+fn check_gradients<M: Module>(
+    module: &M,
+    value_of: impl Fn(&M) -> f64,
+    entries: &[Entry],
+    h: f64,
+    tolerance: f64,
+) {
+    for entry in entries {
+        let e = |d: f64| {
+            let mut moved = MoveEntry {
+                id: entry.id,
+                index: entry.index,
+                delta: d,
+            };
+            value_of(&module.clone().map(&mut moved))
+        };
+        let fd = (e(h) - e(-h)) / (2.0 * h);
+        let exact = entry.exact;
+        assert!(
+            (fd - exact).abs() <= tolerance * (1.0 + exact.abs()) && fd != 0.0,
+            "{}: fd {fd} vs {exact}",
+            entry.name
+        );
+    }
+}
+
+/// [`check_gradients`] for entries (l, row, col) of the SDF network layers' V.
 fn check_layer_gradients(
     net: &SdfNetwork,
     grads: &burn::tensor::Gradients,
@@ -64,30 +140,13 @@ fn check_layer_gradients(
     h: f64,
     tolerance: f64,
 ) {
-    for &(l, row, col) in entries {
-        let layer = &net.layers()[l];
-        let g = values(
-            layer
-                .v()
-                .val()
-                .grad(grads)
-                .expect("parameter has a gradient"),
-        );
-        let exact = g[row * layer.dims()[1] + col];
-        let e = |d: f64| {
-            let mut moved = MoveEntry {
-                id: layer.v().id,
-                index: row * layer.dims()[1] + col,
-                delta: d,
-            };
-            value_of(&net.clone().map(&mut moved))
-        };
-        let fd = (e(h) - e(-h)) / (2.0 * h);
-        assert!(
-            (fd - exact).abs() <= tolerance * (1.0 + exact.abs()) && fd != 0.0,
-            "layer {l} V[{row},{col}]: fd {fd} vs {exact}"
-        );
-    }
+    let entries: Vec<Entry> = entries
+        .iter()
+        .flat_map(|&(l, row, col)| {
+            layer_entries(&net.layers()[l], l, grads, &[(row, col)], &[], &[])
+        })
+        .collect();
+    check_gradients(net, value_of, &entries, h, tolerance);
 }
 
 /// The value of a one-element tensor.
@@ -218,6 +277,15 @@ fn eikonal_gradient_matches_finite_differences() {
         1e-6,
         1e-5,
     );
+    // The weight-normalisation gains and the biases, of a layer before the skip, the skip
+    // layer and the output layer (its bias moves f, not ∇ₓf: a zero derivative, checked as
+    // the finite difference being zero too would be; so only its gain).
+    let grads = eikonal(&net).backward();
+    let layers = net.layers();
+    let mut entries = layer_entries(&layers[0], 0, &grads, &[], &[0, 17], &[3, 40]);
+    entries.extend(layer_entries(&layers[2], 2, &grads, &[], &[5], &[9]));
+    entries.extend(layer_entries(&layers[4], 4, &grads, &[], &[0], &[]));
+    check_gradients(&net, |n| scalar(eikonal(n)), &entries, 1e-6, 1e-5);
 }
 
 #[test]
@@ -240,12 +308,13 @@ fn appearance_loss_gradient_through_the_normal_matches_finite_differences() {
     let (x, _) = points(&mut rng, n, &device);
     let (v, _) = points(&mut rng, n, &device);
     let target: Vec<f64> = (0..3 * n).map(|_| rng.uniform(0.0, 1.0)).collect();
-    let loss_of = |sdf: &SdfNetwork| -> Tensor<1> {
+    let loss = |sdf: &SdfNetwork, app: &AppearanceNetwork| -> Tensor<1> {
         let t = |d: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(d.clone(), [n, 3]), &device);
         let out = sdf.forward_with_gradient(t(&x));
         let rgb = app.forward(t(&x), out.gradient.unwrap(), out.feature, t(&v));
         rgb.sub(t(&target)).powi_scalar(2).mean().reshape([1])
     };
+    let loss_of = |sdf: &SdfNetwork| loss(sdf, &app);
     // Layers 0 and 2 reach the loss only through n = ∇ₓf and z; layer 4 (the output layer)
     // through f's gradient column and the features.
     check_layer_gradients(
@@ -256,6 +325,21 @@ fn appearance_loss_gradient_through_the_normal_matches_finite_differences() {
         1e-6,
         1e-5,
     );
+    // The appearance network's own parameters: V, gains and biases of its first and last
+    // layers.
+    let grads = loss(&sdf, &app).backward();
+    let layers = app.layers();
+    let last = layers.len() - 1;
+    let mut entries = layer_entries(&layers[0], 0, &grads, &[(0, 0), (10, 3)], &[2], &[1]);
+    entries.extend(layer_entries(
+        &layers[last],
+        last,
+        &grads,
+        &[(5, 1)],
+        &[0, 2],
+        &[1],
+    ));
+    check_gradients(&app, |a| scalar(loss(&sdf, a)), &entries, 1e-6, 1e-5);
     // Colours are in [0, 1]; a feature size of 0 works.
     let t = |d: &Vec<f64>| Tensor::<2>::from_data(TensorData::new(d.clone(), [n, 3]), &device);
     let no_feature = AppearanceNetwork::new(

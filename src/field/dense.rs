@@ -103,4 +103,14 @@ impl Dense {
     pub fn v(&self) -> &Param<Tensor<2>> {
         &self.v
     }
+
+    /// The gains g of weight normalisation (one per output; `None` without it).
+    pub fn g(&self) -> Option<&Param<Tensor<1>>> {
+        self.g.as_ref()
+    }
+
+    /// The bias b.
+    pub fn b(&self) -> &Param<Tensor<1>> {
+        &self.b
+    }
 }
