@@ -606,3 +606,46 @@ fn both_cpu_backends_give_the_same_values_and_gradients() {
         .unwrap_err()
         .contains("expected flex or ndarray"));
 }
+
+#[test]
+fn appearance_modes_ignore_exactly_the_inputs_they_leave_out() {
+    use idr::config::{AppearanceMode, AppearanceNetworkConfig, ColorOutput};
+    use idr::field::appearance::AppearanceNetwork;
+    let device = device();
+    let mut rng = Rng::new(45);
+    let n = 16;
+    let t = |rng: &mut Rng| points(rng, n, &device).1;
+    let (x, normal, other_normal, feature) = (t(&mut rng), t(&mut rng), t(&mut rng), t(&mut rng));
+    let (view, other_view) = (t(&mut rng), t(&mut rng));
+    let rgb = |app: &AppearanceNetwork, normal: &Tensor<2>, view: &Tensor<2>| {
+        values(app.forward(x.clone(), normal.clone(), feature.clone(), view.clone()))
+    };
+    let differs = |a: &[f64], b: &[f64]| a.iter().zip(b).any(|(p, q)| (p - q).abs() > 1e-9);
+    for mode in [
+        AppearanceMode::Idr,
+        AppearanceMode::NoViewDir,
+        AppearanceMode::NoNormal,
+    ] {
+        let config = AppearanceNetworkConfig {
+            mode,
+            hidden: vec![16],
+            multires_view: 4,
+            output: ColorOutput::Sigmoid,
+            weight_norm: true,
+        };
+        let app = AppearanceNetwork::new(&config, 3, 9, &device);
+        let base = rgb(&app, &normal, &view);
+        let normal_moved = rgb(&app, &other_normal, &view);
+        let view_moved = rgb(&app, &normal, &other_view);
+        assert_eq!(
+            differs(&base, &normal_moved),
+            mode != AppearanceMode::NoNormal,
+            "{mode:?}: normal"
+        );
+        assert_eq!(
+            differs(&base, &view_moved),
+            mode != AppearanceMode::NoViewDir,
+            "{mode:?}: view direction"
+        );
+    }
+}
