@@ -649,3 +649,45 @@ fn appearance_modes_ignore_exactly_the_inputs_they_leave_out() {
         );
     }
 }
+
+#[test]
+fn a_zero_weight_column_has_finite_gradients() {
+    // Weight normalisation divides by ‖V‖ per column: a column of zeros (a dead unit, or a
+    // corrupted update) must give finite values and gradients, not 0·∞.
+    struct ZeroColumn(ParamId);
+    impl ModuleMapper for ZeroColumn {
+        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+            if param.id != self.0 {
+                return param;
+            }
+            let value = param.val();
+            let (dims, device) = (value.dims(), value.device());
+            let cols = dims[D - 1];
+            let mut entries: Vec<f64> = value.into_data().convert::<f64>().try_to_vec().unwrap();
+            entries.iter_mut().step_by(cols).for_each(|v| *v = 0.0);
+            Param::from_tensor(Tensor::from_data(TensorData::new(entries, dims), &device))
+        }
+    }
+    let device = device();
+    let net = SdfNetwork::new(&small_config(), 4, 5, &device);
+    let id = net.layers()[1].v().id;
+    let net = net.map(&mut ZeroColumn(id));
+    let mut rng = Rng::new(46);
+    let (_, x) = points(&mut rng, 16, &device);
+    let out = net.forward_with_gradient(x);
+    let loss = out
+        .sdf
+        .sum()
+        .add(out.gradient.unwrap().powi_scalar(2).sum())
+        .reshape([1]);
+    assert!(scalar(loss.clone()).is_finite());
+    let grads = loss.backward();
+    let dv = values(net.layers()[1].v().val().grad(&grads).unwrap());
+    let bad = dv.iter().filter(|g| !g.is_finite()).count();
+    assert_eq!(
+        bad,
+        0,
+        "{bad} of {} entries of dL/dV are not finite",
+        dv.len()
+    );
+}

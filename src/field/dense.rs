@@ -58,8 +58,10 @@ impl Dense {
         match &self.g {
             None => v,
             Some(g) => {
-                // ‖V‖ per column, guarded against a zero column.
-                let norm = v.clone().powi_scalar(2).sum_dim(0).sqrt().clamp_min(1e-12);
+                // ‖V‖ per column, guarded against a zero column: the floor is put under ‖V‖²
+                // before the square root, whose derivative 1/(2√s) is infinite at s = 0 (a
+                // floor after it would multiply that infinity by its zero derivative: NaN).
+                let norm = v.clone().powi_scalar(2).sum_dim(0).clamp_min(1e-24).sqrt();
                 let scale = g.val().unsqueeze_dim::<2>(0).div(norm);
                 v.mul(scale)
             }
