@@ -691,3 +691,63 @@ fn a_zero_weight_column_has_finite_gradients() {
         dv.len()
     );
 }
+
+#[test]
+fn geometric_initialisation_at_idr_beta_has_its_zero_level_near_the_init_radius() {
+    // At IDR's β = 100 f is offset near the origin (see the test above); what training starts
+    // from is the zero level set: along every direction f changes sign exactly once in (0, 1),
+    // near r = 0.6, with ‖∇f‖ near 1 there.
+    let device = device();
+    let net = SdfNetwork::new(&SdfNetworkConfig::default(), 256, 0, &device);
+    let mut rng = Rng::new(47);
+    let directions: Vec<glam::DVec3> = (0..32)
+        .map(|_| loop {
+            let v = rng.vec3(-1.0, 1.0);
+            if v.length() > 0.1 && v.length() <= 1.0 {
+                break v.normalize();
+            }
+        })
+        .collect();
+    let samples = 101;
+    let radii: Vec<f64> = (0..samples)
+        .map(|k| k as f64 / (samples - 1) as f64)
+        .collect();
+    let pts: Vec<f64> = directions
+        .iter()
+        .flat_map(|d| radii.iter().flat_map(move |&r| (*d * r).to_array()))
+        .collect();
+    let n = pts.len() / 3;
+    let out = net.forward_with_gradient(Tensor::<2>::from_data(
+        TensorData::new(pts, [n, 3]),
+        &device,
+    ));
+    let f = values(out.sdf);
+    let g = values(out.gradient.unwrap());
+    let mut worst: f64 = 0.0;
+    let mut worst_grad: f64 = 0.0;
+    for (k, _) in directions.iter().enumerate() {
+        let row = &f[k * samples..(k + 1) * samples];
+        let crossings: Vec<usize> = (1..samples)
+            .filter(|&i| (row[i - 1] < 0.0) != (row[i] < 0.0))
+            .collect();
+        assert_eq!(
+            crossings.len(),
+            1,
+            "direction {k}: sign changes at {crossings:?}"
+        );
+        let i = crossings[0];
+        let r0 = radii[i - 1] + (radii[i] - radii[i - 1]) * row[i - 1] / (row[i - 1] - row[i]);
+        worst = worst.max((r0 - 0.6).abs());
+        let j = k * samples + i;
+        let gn = (g[3 * j].powi(2) + g[3 * j + 1].powi(2) + g[3 * j + 2].powi(2)).sqrt();
+        worst_grad = worst_grad.max((gn - 1.0).abs());
+    }
+    eprintln!("β = 100: zero level at |r − 0.6| ≤ {worst:.4}, |‖∇f‖ − 1| ≤ {worst_grad:.4} there");
+    // Measured (seed 0, 32 directions): 0.24 and 0.36 — IDR's initialisation at β = 100 is a
+    // sphere of radius 0.6 ± 0.25; these bounds catch an initialisation that is not one.
+    assert!(worst < 0.3, "zero level {worst} from r = 0.6");
+    assert!(
+        worst_grad < 0.5,
+        "‖∇f‖ − 1 up to {worst_grad} at the zero level"
+    );
+}
