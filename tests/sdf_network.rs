@@ -3,8 +3,9 @@
 
 mod common;
 
-use burn::module::{Module, ModuleMapper, Param, ParamId};
+use burn::module::{Module, ParamId};
 use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use common::params::edit_params;
 use common::Rng;
 use idr::config::SdfNetworkConfig;
 use idr::field::dense::Dense;
@@ -32,27 +33,6 @@ fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<f64>, Tensor<2>) {
         v.clone(),
         Tensor::<2>::from_data(TensorData::new(v, [n, 3]), device),
     )
-}
-
-/// Moves entry `index` (row-major) of the float parameter `id` by `delta`: a network with one
-/// weight perturbed, for finite differences, through burn's own module mapping.
-struct MoveEntry {
-    id: ParamId,
-    index: usize,
-    delta: f64,
-}
-
-impl ModuleMapper for MoveEntry {
-    fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        if param.id != self.id {
-            return param;
-        }
-        let value = param.val();
-        let (dims, device) = (value.dims(), value.device());
-        let mut entries: Vec<f64> = value.into_data().convert::<f64>().try_to_vec().unwrap();
-        entries[self.index] += self.delta;
-        Param::from_tensor(Tensor::from_data(TensorData::new(entries, dims), &device))
-    }
 }
 
 /// One parameter entry whose gradient is checked: the parameter's id, the entry's index
@@ -114,12 +94,8 @@ fn check_gradients<M: Module>(
 ) {
     for entry in entries {
         let e = |d: f64| {
-            let mut moved = MoveEntry {
-                id: entry.id,
-                index: entry.index,
-                delta: d,
-            };
-            value_of(&module.clone().map(&mut moved))
+            let moved = edit_params(module.clone(), Some(entry.id), |v, _| v[entry.index] += d);
+            value_of(&moved)
         };
         let fd = (e(h) - e(-h)) / (2.0 * h);
         let exact = entry.exact;
@@ -654,24 +630,12 @@ fn appearance_modes_ignore_exactly_the_inputs_they_leave_out() {
 fn a_zero_weight_column_has_finite_gradients() {
     // Weight normalisation divides by ‖V‖ per column: a column of zeros (a dead unit, or a
     // corrupted update) must give finite values and gradients, not 0·∞.
-    struct ZeroColumn(ParamId);
-    impl ModuleMapper for ZeroColumn {
-        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-            if param.id != self.0 {
-                return param;
-            }
-            let value = param.val();
-            let (dims, device) = (value.dims(), value.device());
-            let cols = dims[D - 1];
-            let mut entries: Vec<f64> = value.into_data().convert::<f64>().try_to_vec().unwrap();
-            entries.iter_mut().step_by(cols).for_each(|v| *v = 0.0);
-            Param::from_tensor(Tensor::from_data(TensorData::new(entries, dims), &device))
-        }
-    }
     let device = device();
     let net = SdfNetwork::new(&small_config(), 4, 5, &device);
     let id = net.layers()[1].v().id;
-    let net = net.map(&mut ZeroColumn(id));
+    let net = edit_params(net, Some(id), |v, dims| {
+        v.iter_mut().step_by(dims[1]).for_each(|x| *x = 0.0)
+    });
     let mut rng = Rng::new(46);
     let (_, x) = points(&mut rng, 16, &device);
     let out = net.forward_with_gradient(x);

@@ -4,6 +4,7 @@
 
 mod common;
 
+use common::params::edit_params;
 use common::training::{device, run_training, small_config};
 
 use burn::tensor::{Device, Tensor, TensorData};
@@ -227,22 +228,7 @@ fn a_step_retried_after_a_nan_draws_other_samples() {
 
 #[test]
 fn a_checkpoint_with_a_nan_weight_is_refused_and_inference_propagates_nan() {
-    use burn::module::{Module, ModuleMapper, Param, ParamId};
-    /// Parameter `0` set to NaN.
-    struct Poison(ParamId);
-    impl ModuleMapper for Poison {
-        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-            if param.id != self.0 {
-                return param;
-            }
-            let value = param.val();
-            let nan = vec![f64::NAN; value.shape().num_elements()];
-            Param::from_tensor(Tensor::from_data(
-                TensorData::new(nan, value.dims()),
-                &value.device(),
-            ))
-        }
-    }
+    use burn::module::Module;
     let d = device();
     let config = small_config(1);
     let run = common::tempdir().unwrap();
@@ -250,7 +236,7 @@ fn a_checkpoint_with_a_nan_weight_is_refused_and_inference_propagates_nan() {
     let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
     // Only the first layer's V: its activations are NaN, every later weight is finite.
     let first = model.sdf.layers()[0].v().id;
-    let poisoned = model.map(&mut Poison(first));
+    let poisoned = edit_params(model, Some(first), |v, _| v.fill(f64::NAN));
     // The f32 inference path keeps the NaN (softplus must not turn it into 0): no plausible
     // surface from a broken model.
     let f = SdfInference::from_network(&poisoned.sdf).sdf(&[DVec3::ZERO, DVec3::X]);
@@ -352,32 +338,15 @@ fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
 
 #[test]
 fn the_weight_average_blends_by_id_and_is_what_a_run_returns() {
-    use burn::module::{Module, ModuleMapper, Param};
     use idr::field::average::{averaged, decay_at};
     use idr::field::model::IdrModel;
-    /// Every float parameter plus 1, ids kept (what an optimiser step does to a module).
-    struct PlusOne;
-    impl ModuleMapper for PlusOne {
-        fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-            let id = param.id;
-            let value = param.val();
-            let moved: Vec<f64> = value
-                .clone()
-                .into_data()
-                .convert::<f64>()
-                .try_to_vec::<f64>()
-                .unwrap()
-                .iter()
-                .map(|v| v + 1.0)
-                .collect();
-            let tensor = Tensor::from_data(TensorData::new(moved, value.dims()), &value.device());
-            Param::initialized(id, tensor)
-        }
-    }
     let d = device();
     let config = small_config(1);
     let before = IdrModel::new(&config, &d);
-    let after = before.clone().map(&mut PlusOne);
+    // Every float parameter plus 1, ids kept (what an optimiser step does to a module).
+    let after = edit_params(before.clone(), None, |v, _| {
+        v.iter_mut().for_each(|x| *x += 1.0)
+    });
     // θ̄ = d θ̄ + (1 − d) θ for every parameter (V, g and b: the effective weights follow).
     let blended = averaged(before.clone(), &after, 0.75);
     let (a, b) = (

@@ -1,7 +1,8 @@
-//! Helpers shared by the integration tests: the shared data folder, a small seeded RNG and
-//! temporary folders.
+//! Helpers shared by the integration tests: the shared data folder, a small seeded RNG,
+//! temporary folders and parameter edits.
 #![allow(dead_code)]
 
+pub mod params;
 mod tempdir;
 pub mod training;
 
