@@ -10,7 +10,8 @@
 //! - [`render`] (rendering and extracting a trained model), [`run`] (the run folder,
 //!   checkpoints, loading runs), [`synth`] and [`synth_sdf`] (synthetic scenes);
 //! - [`train`] (the IDR trainer), [`eval`] (Chamfer, PSNR, periodic evaluation);
-//! - [`bench`] (timed runs behind `idr bench`); the command line sits on top (`src/cli/`).
+//! - [`bench`] (timed runs behind `idr bench`), [`stability`] (the stiff and extreme cases of
+//!   `idr bench stability`); the command line sits on top (`src/cli/`).
 
 pub mod bench;
 pub mod camera;
@@ -25,6 +26,7 @@ pub mod plot;
 pub mod raster;
 pub mod render;
 pub mod run;
+pub mod stability;
 pub mod synth;
 pub mod synth_sdf;
 pub mod trace;

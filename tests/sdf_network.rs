@@ -5,11 +5,11 @@ mod common;
 
 use burn::module::{Module, ParamId};
 use burn::tensor::{Device, FloatDType, Tensor, TensorData};
-use common::params::edit_params;
 use common::Rng;
 use idr::config::SdfNetworkConfig;
 use idr::field::dense::Dense;
 use idr::field::device::cpu_device;
+use idr::field::params::edit_params;
 use idr::field::sdf::SdfNetwork;
 
 fn device() -> Device {

@@ -4,8 +4,8 @@
 
 mod common;
 
-use common::params::edit_params;
 use common::training::{device, run_training, small_config};
+use idr::field::params::edit_params;
 
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::DVec3;

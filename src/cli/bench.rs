@@ -7,7 +7,7 @@ use idr::config::RunConfig;
 use idr::data::load_scene;
 use idr::Error;
 
-use super::{training_device, SceneArgs};
+use super::{refuse_existing_file, training_device, SceneArgs};
 
 #[derive(Subcommand)]
 pub enum BenchCommand {
@@ -39,6 +39,22 @@ pub enum BenchCommand {
         /// Pixels per step (default: the config's).
         #[arg(long)]
         pixels: Option<usize>,
+    },
+    /// The stiff and extreme cases (idr::stability): prints the table case | extreme | expected
+    /// | observed | pass, and writes it as Markdown with --out. Exit status 1 if a case fails.
+    Stability {
+        /// Write the table here (Markdown).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Replace an existing --out file.
+        #[arg(long)]
+        overwrite: bool,
+        /// The test suite's sizes instead of the published ones.
+        #[arg(long)]
+        quick: bool,
+        /// Only the cases whose name contains this.
+        #[arg(long)]
+        only: Option<String>,
     },
     /// Subdivision, wavelet transform and spectrum of an icosphere.
     Wavelet {
@@ -73,6 +89,12 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             let scene = load_scene(&scene.dataset, &scene.options())?;
             idr::bench::bench_step(&scene, &config, steps, &training_device()?)
         }
+        BenchCommand::Stability {
+            out,
+            overwrite,
+            quick,
+            only,
+        } => return stability(out, overwrite, quick, only),
         BenchCommand::Wavelet { levels, repeats } => {
             if levels == 0 || levels > 9 {
                 return Err(Error::Invalid("--levels must be between 1 and 9".into()));
@@ -81,5 +103,50 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
         }
     };
     println!("{report}");
+    Ok(())
+}
+
+/// `idr bench stability`: each case in turn (one line as it finishes), then the table.
+fn stability(
+    out: Option<PathBuf>,
+    overwrite: bool,
+    quick: bool,
+    only: Option<String>,
+) -> idr::Result<()> {
+    use idr::stability::{cases, run_case, table, Budget};
+    if let Some(path) = &out {
+        refuse_existing_file(path, overwrite)?;
+    }
+    let budget = if quick { Budget::Quick } else { Budget::Full };
+    let selected: Vec<_> = cases()
+        .into_iter()
+        .filter(|c| only.as_ref().is_none_or(|s| c.name.contains(s.as_str())))
+        .collect();
+    if selected.is_empty() {
+        return Err(Error::Invalid(format!(
+            "no stability case matches --only {}",
+            only.unwrap_or_default()
+        )));
+    }
+    let rows: Vec<_> = selected
+        .iter()
+        .map(|case| {
+            let row = run_case(case, budget);
+            eprintln!("{row}");
+            row
+        })
+        .collect();
+    let markdown = table(&rows);
+    println!("{markdown}");
+    if let Some(path) = &out {
+        std::fs::write(path, &markdown).map_err(|e| Error::io(path, e))?;
+    }
+    let failed = rows.iter().filter(|r| !r.pass).count();
+    if failed > 0 {
+        return Err(Error::Invalid(format!(
+            "{failed} of {} stability cases failed",
+            rows.len()
+        )));
+    }
     Ok(())
 }

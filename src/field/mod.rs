@@ -9,5 +9,6 @@ pub mod device;
 pub mod encoding;
 pub mod inference;
 pub mod model;
+pub mod params;
 pub mod sdf;
 pub mod tensor;

@@ -2,13 +2,11 @@
 //! temporary folders and parameter edits.
 #![allow(dead_code)]
 
-pub mod params;
-mod tempdir;
 pub mod training;
 
 // Each test binary uses a part of `common`.
 #[allow(unused_imports)]
-pub use tempdir::{tempdir, TempDir};
+pub use idr::stability::scratch::{tempdir, TempDir};
 
 use std::path::PathBuf;
 

@@ -1,36 +1,22 @@
 //! Small training runs for the tests (f32, as `idr train`).
 
-use burn::tensor::{Device, FloatDType};
+use burn::tensor::Device;
 use idr::config::RunConfig;
 use idr::data::{LoadOptions, Scene};
 use idr::eval::periodic::PeriodicEval;
-use idr::field::device::cpu_device;
 use idr::run::folder::RunStart;
 use idr::train::trainer::{train, TrainOptions, TrainSummary};
 
 pub fn device() -> Device {
-    cpu_device(FloatDType::F32).expect("f32 CPU device")
+    idr::stability::harness::device().expect("f32 CPU device")
 }
 
-/// A config small enough for tests: 4 × 64 SDF, 1 × 64 appearance, 16 features.
+/// [`idr::stability::harness::small_config`], validated.
 pub fn small_config(steps: usize) -> RunConfig {
-    let mut c = RunConfig {
-        feature_size: 16,
-        ..RunConfig::default()
-    };
-    c.sdf.hidden = vec![64; 4];
-    c.sdf.skip_in = vec![2];
-    c.sdf.multires = 4;
-    c.appearance.hidden = vec![64];
-    c.train.steps = steps;
-    c.train.pixels_per_step = 512;
-    c.train.learning_rate = 1e-3;
-    c.train.render_every = 0;
-    c.train.checkpoint_every = steps;
+    let c = idr::stability::harness::small_config(steps);
     c.validate().unwrap();
     c
 }
-
 /// Trains `scene` (read with `load`) into `run` with default options and the periodic
 /// evaluation of `idr train` (RUN/eval.csv when `train.eval_seconds` > 0).
 pub fn run_training_with(

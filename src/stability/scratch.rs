@@ -1,4 +1,4 @@
-//! Temporary folders for the tests, removed when dropped: unique per process and call, under
+//! Temporary folders for the stability cases and the tests, removed when dropped: unique per process and call, under
 //! the system's temporary folder. (Written out instead of the `tempfile` crate: as a
 //! dev-dependency it changes the features of shared dependencies, so `cargo test --release`
 //! rebuilt the burn stack after `cargo build --release`.)
@@ -29,7 +29,7 @@ pub fn tempdir() -> std::io::Result<TempDir> {
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.subsec_nanos());
     let path = std::env::temp_dir().join(format!(
-        "idr-test-{}-{}-{nanos}",
+        "idr-scratch-{}-{}-{nanos}",
         std::process::id(),
         COUNT.fetch_add(1, Ordering::Relaxed)
     ));

@@ -1,5 +1,5 @@
-//! Editing a burn module's float parameters in the tests (a weight moved for a finite
-//! difference, a layer poisoned with NaN, a column zeroed), through burn's own module mapping:
+//! Editing a burn module's float parameters (a weight moved for a finite difference, a layer
+//! poisoned with NaN, a column zeroed: the tests and the stability cases), through burn's own module mapping:
 //! the edited parameters keep their ids and stay trainable.
 
 use burn::module::{Module, ModuleMapper, Param, ParamId};
@@ -27,7 +27,11 @@ impl<F: FnMut(&mut [f64], &[usize])> ModuleMapper for EditParams<F> {
         }
         let (id, value) = (param.id, param.val());
         let (dims, device) = (value.dims(), value.device());
-        let mut values: Vec<f64> = value.into_data().convert::<f64>().try_to_vec().unwrap();
+        let mut values: Vec<f64> = value
+            .into_data()
+            .convert::<f64>()
+            .try_to_vec()
+            .expect("converted to f64 above");
         (self.edit)(&mut values, &dims);
         let mut edited =
             Param::from_tensor(Tensor::from_data(TensorData::new(values, dims), &device));

@@ -1,0 +1,132 @@
+//! Small training runs for the stability cases and the tests: IDR's networks cut down to
+//! 4 × 64 + 1 × 64 (f32, as `idr train`), trained in a scratch folder and scored in normalised
+//! space against the exact shape (Chamfer), the photos (masked PSNR) and the masks (IoU).
+
+use burn::tensor::{Device, FloatDType};
+use glam::DMat4;
+
+use super::scratch::{tempdir, TempDir};
+use crate::config::RunConfig;
+use crate::data::{LoadOptions, Scene};
+use crate::error::{Error, Result};
+use crate::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
+use crate::eval::view_metrics::{mean_of, view_metrics};
+use crate::field::device::cpu_device;
+use crate::field::model::IdrModel;
+use crate::mesh::TriMesh;
+use crate::render::surface::extract_surface;
+use crate::run::folder::RunStart;
+use crate::run::loaded::{load_run, LoadedRun};
+use crate::train::trainer::{train, TrainOptions, TrainSummary};
+
+/// The f32 CPU device of `idr train`.
+pub fn device() -> Result<Device> {
+    cpu_device(FloatDType::F32).map_err(Error::Invalid)
+}
+
+/// A config small enough for tests: 4 × 64 SDF, 1 × 64 appearance, 16 features, 512 pixels
+/// per step, learning rate 1e-3, one checkpoint at the end.
+pub fn small_config(steps: usize) -> RunConfig {
+    let mut c = RunConfig {
+        feature_size: 16,
+        ..RunConfig::default()
+    };
+    c.sdf.hidden = vec![64; 4];
+    c.sdf.skip_in = vec![2];
+    c.sdf.multires = 4;
+    c.appearance.hidden = vec![64];
+    c.train.steps = steps;
+    c.train.pixels_per_step = 512;
+    c.train.learning_rate = 1e-3;
+    c.train.render_every = 0;
+    c.train.checkpoint_every = steps;
+    c
+}
+
+/// A finished training run in a scratch folder (removed when this is dropped).
+pub struct Trained {
+    pub summary: TrainSummary,
+    pub run: LoadedRun,
+    pub dir: TempDir,
+}
+
+/// Trains `scene` with `config` (no periodic evaluation) and loads the run it returns.
+pub fn train_scratch(scene: &Scene, config: &RunConfig) -> Result<Trained> {
+    let dir = tempdir().map_err(|e| Error::io(&std::env::temp_dir(), e))?;
+    let device = device()?;
+    let summary = train(
+        scene,
+        &LoadOptions::default(),
+        config,
+        &dir.path().join("run"),
+        RunStart::Fresh,
+        &mut TrainOptions::default(),
+        &device,
+    )?;
+    let run = load_run(&dir.path().join("run"), &device)?;
+    Ok(Trained { summary, run, dir })
+}
+
+/// How close a model is to a scene with a known surface.
+#[derive(Clone, Copy, Debug)]
+pub struct Scores {
+    /// Chamfer distance in normalised units (None: nothing extracted).
+    pub chamfer: Option<f64>,
+    /// Masked PSNR over the views, dB.
+    pub psnr: Option<f64>,
+    pub mask_iou: Option<f64>,
+}
+
+impl std::fmt::Display for Scores {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let show =
+            |v: Option<f64>, digits: usize| v.map_or("n/a".into(), |v| format!("{v:.digits$}"));
+        write!(
+            f,
+            "Chamfer {}, PSNR {} dB, IoU {}",
+            show(self.chamfer, 4),
+            show(self.psnr, 2),
+            show(self.mask_iou, 3)
+        )
+    }
+}
+
+/// Scores `model` on `scene` against `truth` (a mesh in normalised space): the surface
+/// extracted on a `resolution`³ grid, Chamfer at point density 0.01, every view rendered.
+pub fn score(
+    model: &IdrModel,
+    config: &RunConfig,
+    scene: &Scene,
+    truth: &TriMesh,
+    resolution: usize,
+) -> Scores {
+    let options = ChamferOptions {
+        density: 0.01,
+        max_dist: 0.5,
+        seed: 0,
+    };
+    let surface = extract_surface(model, config, &DMat4::IDENTITY, resolution, true);
+    let result = chamfer(
+        &evaluation_points(&surface, &options),
+        &evaluation_points(truth, &options),
+        options.max_dist,
+    );
+    let views: Vec<usize> = (0..scene.views.len()).collect();
+    let metrics = view_metrics(model, config, scene, &views);
+    Scores {
+        chamfer: result.overall,
+        psnr: mean_of(metrics.iter().map(|m| m.psnr)),
+        mask_iou: mean_of(metrics.iter().map(|m| m.mask_iou)),
+    }
+}
+
+/// |a − b| / |b|, with 0 for two zeros and ∞ when only `b` vanishes.
+pub fn relative_difference(a: f64, b: f64) -> f64 {
+    if a == b {
+        0.0
+    } else if b == 0.0 {
+        f64::INFINITY
+    } else {
+        ((a - b) / b).abs()
+    }
+}

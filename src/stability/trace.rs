@@ -1,0 +1,8 @@
+//! Stability cases: trace.
+
+use super::Case;
+
+/// The trace cases.
+pub fn cases() -> Vec<Case> {
+    vec![]
+}
