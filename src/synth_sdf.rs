@@ -8,6 +8,7 @@ use std::path::PathBuf;
 
 use glam::{DMat4, DVec2, DVec3};
 
+use crate::camera::Camera;
 use crate::config::RayTracerConfig;
 use crate::data::{Format, Grid, Scene, View};
 use crate::raster::Light;
@@ -81,8 +82,24 @@ impl Default for RaycastSettings {
     }
 }
 
-/// The ray-cast scene of `shape`.
+/// The ray-cast scene of `shape` seen by [`synth_cameras`] of the settings' layout.
 pub fn raycast_scene(shape: AnalyticShape, settings: &RaycastSettings) -> Scene {
+    let cameras = synth_cameras(
+        settings.layout,
+        settings.views,
+        settings.width,
+        settings.height,
+    );
+    raycast_views(shape, &cameras, settings)
+}
+
+/// The ray-cast scene of `shape` seen by `cameras` (normalised space; `settings.views` and
+/// `layout` are not used).
+pub fn raycast_views(
+    shape: AnalyticShape,
+    cameras: &[Camera],
+    settings: &RaycastSettings,
+) -> Scene {
     let tracer = RayTracerConfig {
         sdf_threshold: 1e-7,
         sphere_tracing_iters: 200,
@@ -91,8 +108,8 @@ pub fn raycast_scene(shape: AnalyticShape, settings: &RaycastSettings) -> Scene 
     let sdf = |p: &[DVec3]| p.iter().map(|&x| shape.sdf(x)).collect::<Vec<f64>>();
     let light = settings.light.direction.normalize();
     let (w, h) = (settings.width, settings.height);
-    let views = synth_cameras(settings.layout, settings.views, w, h)
-        .into_iter()
+    let views = cameras
+        .iter()
         .enumerate()
         .map(|(i, camera)| {
             let dirs: Vec<DVec3> = (0..h)
@@ -120,7 +137,7 @@ pub fn raycast_scene(shape: AnalyticShape, settings: &RaycastSettings) -> Scene 
                 name: format!("{i:06}"),
                 image,
                 mask: Some(mask),
-                camera,
+                camera: *camera,
             }
         })
         .collect();

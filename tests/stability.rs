@@ -6,6 +6,7 @@ use idr::stability::{cases, run_case, table, Budget, Case, Observed};
 fn check(name: &str) {
     let case = idr::stability::case(name).unwrap_or_else(|| panic!("no stability case {name}"));
     let row = run_case(&case, Budget::Quick);
+    eprintln!("{row}");
     assert!(row.pass, "{row}");
 }
 
@@ -26,8 +27,31 @@ stability_tests!(
     // raster
     // geometry
     // data
+    sixteen_bit_images,
+    saturated_white_images,
+    nearly_black_images,
+    constant_grey_images,
+    masks_empty_in_some_views,
+    masks_all_foreground,
+    mask_single_pixel,
+    masks_inconsistent,
     // scenes
+    scene_scale_and_offset,
+    object_small_in_bounding_sphere,
+    object_touching_bounding_sphere,
+    cameras_inside_bounding_sphere,
+    cameras_far_narrow_field,
+    camera_straight_below,
+    two_views_only,
     // training
+    learning_rate_times_100,
+    eikonal_weight_10,
+    mask_weight_1e4,
+    exploding_learning_rate,
+    nan_colours_in_one_view,
+    nan_colours_everywhere,
+    nan_weight_in_checkpoint,
+    end_of_training_spread,
 );
 
 #[test]

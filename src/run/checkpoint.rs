@@ -204,6 +204,14 @@ pub fn load_average(dir: &Path, config: &RunConfig, device: &Device) -> Result<O
         .transpose()
 }
 
+/// The networks a checkpoint returns: its weight average when it has one, else its weights.
+pub fn load_returned(dir: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
+    match load_average(dir, config, device)? {
+        Some(average) => Ok(average),
+        None => load_model(dir, config, device),
+    }
+}
+
 /// The networks of the record file `path`, checked as [`load_model`] says.
 fn load_networks(path: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
     let record = ModuleRecord::load(path).map_err(|e| record_error(path, e))?;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use burn::tensor::Device;
 
 use super::checkpoint::{
-    latest_checkpoint, load_average, load_model, load_refined_poses, load_state, TrainState,
+    latest_checkpoint, load_refined_poses, load_returned, load_state, TrainState,
 };
 use super::folder::{read_run_config, RunInfo};
 use crate::camera::Pose;
@@ -59,10 +59,7 @@ pub fn load_run(run: &Path, device: &Device) -> Result<LoadedRun> {
     let config = read_run_config(run)?;
     let checkpoint =
         latest_checkpoint(run)?.ok_or_else(|| Error::data(run, "the run has no checkpoint yet"))?;
-    let model = match load_average(&checkpoint, &config, device)? {
-        Some(average) => average,
-        None => load_model(&checkpoint, &config, device)?,
-    };
+    let model = load_returned(&checkpoint, &config, device)?;
     Ok(LoadedRun {
         model,
         state: load_state(&checkpoint)?,

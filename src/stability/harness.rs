@@ -2,6 +2,8 @@
 //! 4 × 64 + 1 × 64 (f32, as `idr train`), trained in a scratch folder and scored in normalised
 //! space against the exact shape (Chamfer), the photos (masked PSNR) and the masks (IoU).
 
+use std::path::Path;
+
 use burn::tensor::{Device, FloatDType};
 use glam::DMat4;
 
@@ -13,10 +15,11 @@ use crate::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use crate::eval::view_metrics::{mean_of, view_metrics};
 use crate::field::device::cpu_device;
 use crate::field::model::IdrModel;
-use crate::mesh::TriMesh;
+use crate::mesh::{shapes, TriMesh};
 use crate::render::surface::extract_surface;
 use crate::run::folder::RunStart;
 use crate::run::loaded::{load_run, LoadedRun};
+use crate::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 use crate::train::trainer::{train, TrainOptions, TrainSummary};
 
 /// The f32 CPU device of `idr train`.
@@ -50,20 +53,30 @@ pub struct Trained {
     pub dir: TempDir,
 }
 
-/// Trains `scene` with `config` (no periodic evaluation) and loads the run it returns.
-pub fn train_scratch(scene: &Scene, config: &RunConfig) -> Result<Trained> {
-    let dir = tempdir().map_err(|e| Error::io(&std::env::temp_dir(), e))?;
-    let device = device()?;
-    let summary = train(
+/// Trains `scene` with `config` into `run` (a new folder; no periodic evaluation).
+pub fn train_into(run: &Path, scene: &Scene, config: &RunConfig) -> Result<TrainSummary> {
+    train(
         scene,
         &LoadOptions::default(),
         config,
-        &dir.path().join("run"),
+        run,
         RunStart::Fresh,
         &mut TrainOptions::default(),
-        &device,
-    )?;
-    let run = load_run(&dir.path().join("run"), &device)?;
+        &device()?,
+    )
+}
+
+/// A new scratch folder.
+pub fn scratch() -> Result<TempDir> {
+    tempdir().map_err(|e| Error::io(&std::env::temp_dir(), e))
+}
+
+/// Trains `scene` with `config` in a scratch folder and loads the run it returns.
+pub fn train_scratch(scene: &Scene, config: &RunConfig) -> Result<Trained> {
+    let dir = scratch()?;
+    let run_dir = dir.path().join("run");
+    let summary = train_into(&run_dir, scene, config)?;
+    let run = load_run(&run_dir, &device()?)?;
     Ok(Trained { summary, run, dir })
 }
 
@@ -129,4 +142,41 @@ pub fn relative_difference(a: f64, b: f64) -> f64 {
     } else {
         ((a - b) / b).abs()
     }
+}
+
+/// A ray-cast torus (R 0.5, r 0.2), its exact mesh, and views of `width` × `height`.
+pub fn torus_scene(views: usize, width: u32, height: u32) -> (Scene, TriMesh) {
+    let (major, minor) = (0.5, 0.2);
+    let scene = raycast_scene(
+        AnalyticShape::Torus { major, minor },
+        &RaycastSettings {
+            views,
+            width,
+            height,
+            ..RaycastSettings::default()
+        },
+    );
+    (scene, shapes::torus(major, minor, 96, 48))
+}
+
+/// A ray-cast sphere of `radius` and its mesh.
+pub fn sphere_scene(radius: f64, settings: &RaycastSettings) -> (Scene, TriMesh) {
+    let scene = raycast_scene(AnalyticShape::Sphere { radius }, settings);
+    (scene, shapes::sphere(radius, 4))
+}
+
+/// Whether a finished run is sound — every step done, none rejected, every returned weight
+/// finite — and a line saying so.
+pub fn soundness(trained: &Trained, steps: usize) -> (bool, String) {
+    let s = &trained.summary;
+    let bad_weight = trained.run.model.non_finite_weight();
+    let ok = s.end_step == steps && s.bad_steps == 0 && bad_weight.is_none();
+    let weights = bad_weight.map_or("weights finite".into(), |w| format!("non-finite {w}"));
+    (
+        ok,
+        format!(
+            "{}/{steps} steps, {} rejected, {weights}",
+            s.end_step, s.bad_steps
+        ),
+    )
 }
