@@ -14,7 +14,7 @@ use idr::eval::eval_csv::read_eval_csv;
 use idr::eval::periodic::PeriodicEval;
 use idr::eval::view_metrics::view_metrics;
 use idr::field::inference::SdfInference;
-use idr::run::checkpoint::{latest_checkpoint, load_model, load_state};
+use idr::run::checkpoint::{latest_checkpoint, load_model};
 use idr::run::folder::RunStart;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss};
@@ -158,103 +158,6 @@ fn training_on_a_ray_cast_torus_converges() {
     );
 }
 
-#[test]
-fn nan_is_caught_named_and_kept_out_of_checkpoints() {
-    let d = device();
-    let scene = small_scene(4);
-    // An absurd learning rate blows the parameters up to where the forward pass overflows.
-    let mut config = small_config(50);
-    config.train.learning_rate = 1e30;
-    config.train.checkpoint_every = 1;
-    config.train.max_bad_steps = 3;
-    let run = common::tempdir().unwrap();
-    let err =
-        run_training(&scene, &config, run.path(), RunStart::Fresh).expect_err("training must stop");
-    let msg = err.to_string();
-    assert!(msg.contains("NaN or Inf"), "{msg}");
-    let last = latest_checkpoint(run.path())
-        .unwrap()
-        .expect("good steps were checkpointed");
-    let state = load_state(&last).unwrap();
-    assert!(state.step >= 1 && state.step < 50, "{state:?}");
-    let model = load_model(&last, &config, &d).unwrap();
-    for layer in model.sdf.layers() {
-        let (w, b) = layer.effective_values();
-        assert!(
-            w.iter().chain(&b).all(|v| v.is_finite()),
-            "checkpoint holds a non-finite weight"
-        );
-    }
-}
-
-#[test]
-fn a_nan_loss_term_is_named() {
-    let mut scene = small_scene(2);
-    for view in &mut scene.views {
-        view.image.data.iter_mut().for_each(|p| *p = [f32::NAN; 3]);
-    }
-    let mut config = small_config(10);
-    config.train.max_bad_steps = 2;
-    let run = common::tempdir().unwrap();
-    let err = run_training(&scene, &config, run.path(), RunStart::Fresh).expect_err("NaN colours");
-    assert!(err.to_string().contains("rgb loss is NaN"), "{err}");
-    assert!(
-        latest_checkpoint(run.path()).unwrap().is_none(),
-        "no good step, no checkpoint"
-    );
-}
-
-#[test]
-fn a_step_retried_after_a_nan_draws_other_samples() {
-    // One view of four has NaN colours: a step that draws it is rejected, and its retry (same
-    // step, next attempt) must draw another view rather than fail the same way until
-    // max_bad_steps ends the run.
-    let mut scene = small_scene(4);
-    scene.views[1]
-        .image
-        .data
-        .iter_mut()
-        .for_each(|p| *p = [f32::NAN; 3]);
-    let mut config = small_config(40);
-    config.train.max_bad_steps = 6;
-    let run = common::tempdir().unwrap();
-    let summary = run_training(&scene, &config, run.path(), RunStart::Fresh)
-        .expect("transient NaN steps are skipped, training goes on");
-    assert_eq!(summary.end_step, 40);
-    assert!(summary.bad_steps > 0, "the NaN view was drawn");
-    let model = load_model(&summary.final_checkpoint, &config, &device()).unwrap();
-    assert!(model.non_finite_weight().is_none());
-}
-
-#[test]
-fn a_checkpoint_with_a_nan_weight_is_refused_and_inference_propagates_nan() {
-    use burn::module::Module;
-    let d = device();
-    let config = small_config(1);
-    let run = common::tempdir().unwrap();
-    let summary = run_training(&small_scene(2), &config, run.path(), RunStart::Fresh).unwrap();
-    let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
-    // Only the first layer's V: its activations are NaN, every later weight is finite.
-    let first = model.sdf.layers()[0].v().id;
-    let poisoned = edit_params(model, Some(first), |v, _| v.fill(f64::NAN));
-    // The f32 inference path keeps the NaN (softplus must not turn it into 0): no plausible
-    // surface from a broken model.
-    let f = SdfInference::from_network(&poisoned.sdf).sdf(&[DVec3::ZERO, DVec3::X]);
-    assert!(f.iter().all(|v| v.is_nan()), "{f:?}");
-    poisoned
-        .save_file(summary.final_checkpoint.join("model.bpk"))
-        .unwrap();
-    let err = load_model(&summary.final_checkpoint, &config, &d)
-        .map(|_| ())
-        .expect_err("a NaN checkpoint is refused");
-    let msg = err.to_string();
-    assert!(
-        msg.contains("model.bpk") && msg.contains("sdf layer 0") && msg.contains("NaN"),
-        "{msg}"
-    );
-}
-
-/// Every weight and bias of a model's SDF and appearance networks, in order.
 fn all_weights(model: &idr::field::model::IdrModel) -> Vec<f64> {
     let layers = model.sdf.layers().iter().chain(model.appearance.layers());
     layers

@@ -68,7 +68,7 @@ pub fn train_into(run: &Path, scene: &Scene, config: &RunConfig) -> Result<Train
 
 /// A new scratch folder.
 pub fn scratch() -> Result<TempDir> {
-    tempdir().map_err(|e| Error::io(&std::env::temp_dir(), e))
+    tempdir().map_err(|e| Error::io(std::env::temp_dir(), e))
 }
 
 /// Trains `scene` with `config` in a scratch folder and loads the run it returns.

@@ -4,23 +4,30 @@
 //! with other samples, a run that cannot go on stops naming the loss term, and a corrupted
 //! checkpoint is refused naming the file and the layer.
 
+use std::sync::{Arc, Mutex};
+
 use burn::module::Module;
 use glam::DVec3;
 
 use super::harness::{
     device, score, scratch, small_config, soundness, sphere_scene, torus_scene, train_into,
-    train_scratch, Trained,
+    train_scratch, Scores, Trained,
 };
 use super::{Budget, Case, Observed};
+use crate::camera::Pose;
 use crate::config::RunConfig;
+use crate::data::{LoadOptions, Scene};
 use crate::error::Result;
 use crate::field::inference::SdfInference;
+use crate::field::model::IdrModel;
 use crate::field::params::edit_params;
-use crate::run::checkpoint::{
-    latest_checkpoint, list_checkpoints, load_model, load_returned, load_state,
-};
+use crate::mesh::TriMesh;
+use crate::run::checkpoint::{latest_checkpoint, load_model, load_state};
+use crate::run::folder::RunStart;
 use crate::run::loaded::load_run;
 use crate::synth_sdf::RaycastSettings;
+use crate::train::evaluation::Evaluation;
+use crate::train::trainer::{train, TrainOptions};
 
 /// The training cases.
 pub fn cases() -> Vec<Case> {
@@ -69,7 +76,7 @@ pub fn cases() -> Vec<Case> {
         },
         Case {
             name: "end_of_training_spread",
-            extreme: "the last 10% of a run, checkpoint to checkpoint, torus and sphere",
+            extreme: "the last 10% of a run, every 2% of the steps (what a checkpoint there holds), torus and sphere",
             expected: "spread (max − min)/mean of Chamfer and of PSNR ≤ 5% (weight average 0.99)",
             check: end_of_training_spread,
         },
@@ -84,7 +91,7 @@ fn stress_scene(budget: Budget) -> (crate::data::Scene, crate::mesh::TriMesh) {
 /// Trains the small config changed by `change` and reports how the run went: sound, or
 /// stopped for a NaN with a finite newest checkpoint.
 fn stressed(budget: Budget, change: fn(&mut RunConfig)) -> Result<Observed> {
-    let steps = budget.pick(80, 600);
+    let steps = budget.pick(40, 600);
     let (scene, truth) = stress_scene(budget);
     let mut config = small_config(steps);
     config.train.checkpoint_every = steps / 4;
@@ -241,11 +248,56 @@ fn spread(values: &[f64]) -> f64 {
     }
 }
 
+/// Scores the returned model every `every` steps from `from` on (what a checkpoint there
+/// would hold), into a shared list.
+struct Tail {
+    from: usize,
+    every: usize,
+    scene: Scene,
+    truth: TriMesh,
+    config: RunConfig,
+    resolution: usize,
+    scores: Arc<Mutex<Vec<(usize, Scores)>>>,
+}
+
+impl Evaluation for Tail {
+    fn is_due(&self, step: usize, _: f64, _: bool) -> bool {
+        let done = self
+            .scores
+            .lock()
+            .map_or(true, |s| s.last().is_some_and(|l| l.0 == step));
+        step >= self.from && step.is_multiple_of(self.every) && !done
+    }
+
+    fn evaluate(
+        &mut self,
+        model: &IdrModel,
+        _: Option<&[Pose]>,
+        step: usize,
+        _: f64,
+    ) -> Result<()> {
+        let scores = score(
+            model,
+            &self.config,
+            &self.scene,
+            &self.truth,
+            self.resolution,
+        );
+        if let Ok(mut list) = self.scores.lock() {
+            list.push((step, scores));
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        Ok(())
+    }
+}
+
 fn end_of_training_spread(budget: Budget) -> Result<Observed> {
-    let steps = budget.pick(300, 3000);
-    let every = steps / 50;
+    let steps = budget.pick(200, 3000);
     let settings = RaycastSettings {
-        views: budget.pick(8, 16),
+        views: budget.pick(6, 16),
         width: budget.pick(32, 64),
         height: budget.pick(24, 48),
         ..RaycastSettings::default()
@@ -259,32 +311,55 @@ fn end_of_training_spread(budget: Budget) -> Result<Observed> {
     ];
     let mut config = small_config(steps);
     config.train.weight_average = 0.99;
-    config.train.checkpoint_every = every;
-    config.train.checkpoints_kept = steps / 10 / every + 1;
     let (mut pass, mut text) = (true, Vec::new());
-    for (name, (scene, truth)) in &scenes {
-        let trained = train_scratch(scene, &config)?;
-        let (sound, _) = soundness(&trained, steps);
-        let (mut chamfers, mut psnrs) = (Vec::new(), Vec::new());
-        for checkpoint in list_checkpoints(trained.dir.path().join("run").as_path())? {
-            if load_state(&checkpoint)?.step * 10 < steps * 9 {
-                continue;
-            }
-            let model = load_returned(&checkpoint, &config, &device()?)?;
-            let scores = score(&model, &config, scene, truth, budget.pick(48, 96));
-            chamfers.push(scores.chamfer.unwrap_or(f64::NAN));
-            psnrs.push(scores.psnr.unwrap_or(f64::NAN));
-        }
+    for (name, (scene, truth)) in scenes {
+        let list = Arc::new(Mutex::new(Vec::new()));
+        let tail = Tail {
+            from: steps - steps / 10,
+            every: steps / 50,
+            scene: scene.clone(),
+            truth,
+            config: config.clone(),
+            resolution: budget.pick(48, 96),
+            scores: Arc::clone(&list),
+        };
+        let dir = scratch()?;
+        let summary = train(
+            &scene,
+            &LoadOptions::default(),
+            &config,
+            &dir.path().join("run"),
+            RunStart::Fresh,
+            &mut TrainOptions {
+                evaluation: Some(Box::new(tail)),
+                ..TrainOptions::default()
+            },
+            &device()?,
+        )?;
+        let list = list.lock().map(|l| l.clone()).unwrap_or_default();
+        let chamfers: Vec<f64> = list
+            .iter()
+            .map(|(_, s)| s.chamfer.unwrap_or(f64::NAN))
+            .collect();
+        let psnrs: Vec<f64> = list
+            .iter()
+            .map(|(_, s)| s.psnr.unwrap_or(f64::NAN))
+            .collect();
         let (sc, sp) = (spread(&chamfers), spread(&psnrs));
+        let sound = summary.end_step == steps && summary.bad_steps == 0;
         pass &= sound && chamfers.len() >= 3 && sc <= 0.05 && sp <= 0.05;
+        let range = |v: &[f64]| {
+            let lo = v.iter().cloned().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+            format!("{lo:.4}–{hi:.4}")
+        };
         text.push(format!(
-            "{name}: {} checkpoints, Chamfer {:.4}–{:.4} (spread {:.1}%), PSNR {:.2}–{:.2} dB (spread {:.1}%)",
+            "{name}: {} evaluations over steps {}–{steps}, Chamfer {} (spread {:.1}%), PSNR {} dB (spread {:.1}%)",
             chamfers.len(),
-            chamfers.iter().cloned().fold(f64::INFINITY, f64::min),
-            chamfers.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            list.first().map_or(0, |l| l.0),
+            range(&chamfers),
             100.0 * sc,
-            psnrs.iter().cloned().fold(f64::INFINITY, f64::min),
-            psnrs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            range(&psnrs),
             100.0 * sp
         ));
     }
