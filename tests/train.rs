@@ -457,3 +457,49 @@ fn refined_cameras_resume_from_the_checkpoint() {
             .is_none()
     );
 }
+
+#[test]
+fn a_run_resumed_after_losing_an_interval_logs_each_step_once() {
+    // As after a kill -9 between checkpoints: the run went to step 30 with checkpoints at 10
+    // and 20, the newest one is lost; the resumed run trains 21–30 again, and its logs must
+    // read as one run (each step once, in order).
+    let scene = small_scene(2);
+    let mut config = small_config(30);
+    config.train.checkpoint_every = 10;
+    config.train.checkpoints_kept = 3;
+    config.train.log_every = 5;
+    config.train.eval_seconds = 1e-6;
+    let run = common::tempdir().unwrap();
+    run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
+    let checkpoints = run.path().join("checkpoints");
+    let newest = latest_checkpoint(run.path()).unwrap().unwrap();
+    assert!(newest.ends_with("step_0000030"), "{newest:?}");
+    std::fs::remove_dir_all(&newest).unwrap();
+    // A torn last line, as a killed write leaves it.
+    let log_path = run.path().join("log.csv");
+    let mut log = std::fs::read_to_string(&log_path).unwrap();
+    log.push_str("35,1.0,0.5");
+    std::fs::write(&log_path, log).unwrap();
+    let resumed = run_training(&scene, &config, run.path(), RunStart::Resume).unwrap();
+    assert_eq!((resumed.start_step, resumed.end_step), (20, 30));
+    assert!(checkpoints.join("step_0000030").is_dir());
+    let steps_of = |file: &str, column: usize| -> Vec<usize> {
+        std::fs::read_to_string(run.path().join(file))
+            .unwrap()
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').nth(column).unwrap().parse().unwrap())
+            .collect()
+    };
+    let logged = steps_of("log.csv", 0);
+    assert_eq!(logged, vec![5, 10, 15, 20, 25, 30], "log.csv steps");
+    let evaluated = steps_of("eval.csv", 1);
+    assert!(
+        evaluated.windows(2).all(|w| w[0] < w[1]) && evaluated.last() == Some(&30),
+        "eval.csv steps {evaluated:?}"
+    );
+    assert!(
+        evaluated.iter().any(|&s| s <= 20) && evaluated.iter().any(|&s| s > 20),
+        "rows kept from before the checkpoint and written after it: {evaluated:?}"
+    );
+}

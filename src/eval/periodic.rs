@@ -144,6 +144,18 @@ impl Evaluation for PeriodicEval {
         }
     }
 
+    /// Opens RUN/eval.csv after the rows up to `step` (a resumed run drops those of the steps
+    /// it trains again).
+    fn start(&mut self, step: usize, _: f64) -> Result<()> {
+        self.log = Some(CsvLog::open_after_step(
+            &self.run.join("eval.csv"),
+            EVAL_HEADER,
+            1,
+            step,
+        )?);
+        Ok(())
+    }
+
     /// Appends a row to RUN/eval.csv; `poses`: the refined poses of all views when cameras are
     /// trained (renders use them; with reference poses they give the pose-error columns).
     fn evaluate(

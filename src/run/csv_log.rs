@@ -1,5 +1,7 @@
 //! Append-only CSV logs of a run (RUN/log.csv, RUN/eval.csv): the header is written when the
-//! file is new, and every row is flushed at once so that a killed run loses nothing.
+//! file is new, and every row is flushed at once so that a killed run loses nothing. A resumed
+//! run first drops the rows written after the checkpoint it resumes from (it writes those steps
+//! again) and a torn last line, so that its logs read as one run.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -30,8 +32,66 @@ impl CsvLog {
         })
     }
 
+    /// Opens `path` to go on after step `step`: rows whose column `step_column` holds a
+    /// later step (written after the checkpoint a run resumes from) and a last line without
+    /// its newline (a killed write) are dropped first, the file replaced atomically.
+    pub fn open_after_step(
+        path: &Path,
+        header: &str,
+        step_column: usize,
+        step: usize,
+    ) -> Result<Self> {
+        if path.exists() {
+            let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+            let kept = rows_up_to_step(&text, step_column, step);
+            if kept.len() != text.len() {
+                let tmp = path.with_extension("csv.tmp");
+                std::fs::write(&tmp, &kept).map_err(|e| Error::io(&tmp, e))?;
+                std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+            }
+        }
+        Self::open(path, header)
+    }
+
     pub fn row(&mut self, fields: &[String]) -> Result<()> {
         writeln!(self.file, "{}", fields.join(",")).map_err(|e| Error::io(&self.path, e))?;
         self.file.flush().map_err(|e| Error::io(&self.path, e))
+    }
+}
+
+/// The complete lines of `text` (header included) except rows whose column `step_column`
+/// parses as a step after `step`; a row that does not parse is kept.
+fn rows_up_to_step(text: &str, step_column: usize, step: usize) -> String {
+    let complete = match text.rfind('\n') {
+        Some(end) => &text[..=end],
+        None => "",
+    };
+    complete
+        .split_inclusive('\n')
+        .enumerate()
+        .filter(|(i, line)| {
+            *i == 0
+                || line
+                    .trim_end()
+                    .split(',')
+                    .nth(step_column)
+                    .and_then(|v| v.parse::<usize>().ok())
+                    .is_none_or(|s| s <= step)
+        })
+        .map(|(_, line)| line)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::rows_up_to_step;
+
+    #[test]
+    fn later_steps_and_a_torn_line_are_dropped() {
+        let text = "step,x\n10,a\n20,b\nbad,c\n30,d\n40,e\n5";
+        assert_eq!(rows_up_to_step(text, 0, 20), "step,x\n10,a\n20,b\nbad,c\n");
+        assert_eq!(rows_up_to_step("s,step\n1.0,7\n", 1, 6), "s,step\n");
+        assert_eq!(rows_up_to_step("s,step\n1.0,7\n", 1, 7), "s,step\n1.0,7\n");
+        assert_eq!(rows_up_to_step("", 0, 1), "");
     }
 }

@@ -14,6 +14,13 @@ pub trait Evaluation {
     /// `last`: the run is ending.
     fn is_due(&self, step: usize, seconds: f64, last: bool) -> bool;
 
+    /// The run starts, or resumes from a checkpoint, at `step` and `seconds`: anything
+    /// recorded after it belongs to an interval the run lost and will train again.
+    fn start(&mut self, step: usize, seconds: f64) -> Result<()> {
+        let _ = (step, seconds);
+        Ok(())
+    }
+
     /// Evaluates `model` after `step` at `seconds`; `poses`: the refined poses of all views when
     /// cameras are trained.
     fn evaluate(

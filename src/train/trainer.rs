@@ -114,6 +114,9 @@ pub fn train(
             .as_ref()
             .and_then(|r| pose_errors(&learned.poses(scene), r, &names))
     };
+    if let Some(evaluation) = options.evaluation.as_mut() {
+        evaluation.start(state.step, state.seconds)?;
+    }
     let start_errors = report(&learned);
     if let Some(e) = &start_errors {
         println!("camera poses at the start: {}", e.summary());
@@ -277,9 +280,11 @@ impl Session<'_> {
         evaluation: &mut Option<Box<dyn Evaluation>>,
     ) -> Result<(StopReason, usize, usize)> {
         let t = &self.config.train;
-        let mut log = CsvLog::open(
+        let mut log = CsvLog::open_after_step(
             &self.run.join("log.csv"),
             "step,seconds,loss,rgb_loss,mask_loss,eikonal_loss,alpha,learning_rate,surface_rays",
+            0,
+            step,
         )?;
         let bar = progress_bar(self.progress_bar, t.steps, step);
         let mut last_checkpoint = Instant::now();
