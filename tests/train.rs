@@ -503,3 +503,49 @@ fn a_run_resumed_after_losing_an_interval_logs_each_step_once() {
         "rows kept from before the checkpoint and written after it: {evaluated:?}"
     );
 }
+
+#[test]
+fn a_damaged_checkpoint_is_passed_over_for_the_one_before() {
+    let scene = small_scene(2);
+    let mut config = small_config(20);
+    config.train.checkpoint_every = 10;
+    config.train.checkpoints_kept = 3;
+    let run = common::tempdir().unwrap();
+    run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
+    let checkpoints = run.path().join("checkpoints");
+    let (ten, twenty) = (
+        checkpoints.join("step_0000010"),
+        checkpoints.join("step_0000020"),
+    );
+    assert!(twenty.join("manifest.json").is_file());
+    assert!(idr::run::checkpoint::verify_checkpoint(&twenty).is_ok());
+    // A truncated model file in the newest checkpoint.
+    let model = twenty.join("model.bpk");
+    let bytes = std::fs::read(&model).unwrap();
+    std::fs::write(&model, &bytes[..bytes.len() / 2]).unwrap();
+    let err = idr::run::checkpoint::verify_checkpoint(&twenty).unwrap_err();
+    assert!(
+        err.to_string().contains("model.bpk") && err.to_string().contains("bytes"),
+        "{err}"
+    );
+    assert_eq!(latest_checkpoint(run.path()).unwrap(), Some(ten.clone()));
+    let loaded = idr::run::loaded::load_run(run.path(), &device()).unwrap();
+    assert_eq!(loaded.state.step, 10);
+    // One flipped byte (same size) in the older one too: nothing intact is left.
+    let optimizer = ten.join("optimizer.bpk");
+    let mut bytes = std::fs::read(&optimizer).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0x40;
+    std::fs::write(&optimizer, bytes).unwrap();
+    let err = latest_checkpoint(run.path()).unwrap_err().to_string();
+    assert!(err.contains("every checkpoint is damaged"), "{err}");
+    assert!(err.contains("model.bpk"), "names the newest problem: {err}");
+    // Resuming says the same instead of starting over.
+    let err = run_training(&scene, &config, run.path(), RunStart::Resume)
+        .map(|_| ())
+        .unwrap_err();
+    assert!(
+        err.to_string().contains("every checkpoint is damaged"),
+        "{err}"
+    );
+}

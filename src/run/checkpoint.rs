@@ -4,8 +4,10 @@
 //! (`cameras.bpk`), their Adam state (`camera_optimizer.bpk`) and the poses in plain JSON
 //! (`poses.json`: initial and refined, normalised space); with `train.weight_average` the
 //! moving average of the networks' weights (`average.bpk`, what later jobs load). A checkpoint
-//! is written into a temporary folder and renamed into place, so an interrupted save never
-//! leaves a half checkpoint; the oldest are removed beyond the number kept.
+//! is written into a temporary folder, its files' sizes and CRC-32s listed last in
+//! `manifest.json`, and the folder renamed into place: an interrupted save never leaves a half
+//! checkpoint, and one damaged later (a truncated copy, a bad disk) is found on load and the
+//! previous one used. The oldest are removed beyond the number kept.
 
 use std::path::{Path, PathBuf};
 
@@ -37,6 +39,84 @@ const STATE: &str = "state.json";
 const CAMERAS: &str = "cameras.bpk";
 const CAMERA_OPTIMIZER: &str = "camera_optimizer.bpk";
 const POSES: &str = "poses.json";
+const MANIFEST: &str = "manifest.json";
+
+/// One file of a checkpoint as written.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+struct FileRecord {
+    name: String,
+    bytes: u64,
+    crc32: u32,
+}
+
+/// manifest.json: every other file of the checkpoint.
+#[derive(Debug, Serialize, Deserialize)]
+struct Manifest {
+    files: Vec<FileRecord>,
+}
+
+/// The size and CRC-32 of the file `name` in `dir`.
+fn file_record(dir: &Path, name: &str) -> Result<FileRecord> {
+    let path = dir.join(name);
+    let bytes = std::fs::read(&path).map_err(|e| Error::io(&path, e))?;
+    Ok(FileRecord {
+        name: name.to_string(),
+        bytes: bytes.len() as u64,
+        crc32: crc32fast::hash(&bytes),
+    })
+}
+
+/// Writes `dir`/manifest.json listing every file in `dir`.
+fn write_manifest(dir: &Path) -> Result<()> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let files = names
+        .iter()
+        .map(|n| file_record(dir, n))
+        .collect::<Result<Vec<_>>>()?;
+    let path = dir.join(MANIFEST);
+    let json = serde_json::to_string_pretty(&Manifest { files }).expect("plain data");
+    std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+}
+
+/// Checks a checkpoint folder against its manifest.json: every file present with its size and
+/// CRC-32. A checkpoint without a manifest (written before there were any) passes unchecked.
+pub fn verify_checkpoint(dir: &Path) -> Result<()> {
+    let path = dir.join(MANIFEST);
+    if !path.exists() {
+        return Ok(());
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let manifest: Manifest = serde_json::from_str(&text)
+        .map_err(|e| Error::data(&path, format!("unreadable manifest: {e}")))?;
+    for expected in &manifest.files {
+        let file = dir.join(&expected.name);
+        if !file.is_file() {
+            return Err(Error::data(&file, "missing from the checkpoint"));
+        }
+        let found = file_record(dir, &expected.name)?;
+        if found.bytes != expected.bytes {
+            return Err(Error::data(
+                &file,
+                format!(
+                    "{} bytes, the checkpoint wrote {}",
+                    found.bytes, expected.bytes
+                ),
+            ));
+        }
+        if found.crc32 != expected.crc32 {
+            return Err(Error::data(
+                &file,
+                "contents changed since the checkpoint was written (CRC-32 differs)",
+            ));
+        }
+    }
+    Ok(())
+}
 
 /// A pose in poses.json: camera-to-world rotation (rows) and centre.
 #[derive(Clone, Copy, Debug, Serialize, Deserialize)]
@@ -150,6 +230,7 @@ pub fn save_checkpoint<M: Module>(
     let state_path = tmp.join(STATE);
     let json = serde_json::to_string_pretty(state).expect("state serialises");
     std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
+    write_manifest(&tmp)?;
     if dir.exists() {
         std::fs::remove_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
     }
@@ -184,9 +265,28 @@ pub fn list_checkpoints(run: &Path) -> Result<Vec<PathBuf>> {
     Ok(found.into_iter().map(|(_, p)| p).collect())
 }
 
-/// The newest checkpoint of a run, if any.
+/// The newest intact checkpoint of a run, if any: a damaged one ([`verify_checkpoint`]) is
+/// passed over for the one before, said in one line on stderr; an error if every checkpoint
+/// is damaged.
 pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
-    Ok(list_checkpoints(run)?.pop())
+    let all = list_checkpoints(run)?;
+    let mut first_problem = None;
+    for dir in all.iter().rev() {
+        match verify_checkpoint(dir) {
+            Ok(()) => return Ok(Some(dir.clone())),
+            Err(e) => {
+                eprintln!("idr: {e}; passing over that checkpoint for the one before");
+                first_problem.get_or_insert(e);
+            }
+        }
+    }
+    match first_problem {
+        Some(e) => Err(Error::data(
+            &checkpoints_dir(run),
+            format!("every checkpoint is damaged (newest: {e})"),
+        )),
+        None => Ok(None),
+    }
 }
 
 /// The networks of a checkpoint folder, for `config`'s architecture; a checkpoint with a
