@@ -282,7 +282,7 @@ pub fn latest_checkpoint(run: &Path) -> Result<Option<PathBuf>> {
     }
     match first_problem {
         Some(e) => Err(Error::data(
-            &checkpoints_dir(run),
+            checkpoints_dir(run),
             format!("every checkpoint is damaged (newest: {e})"),
         )),
         None => Ok(None),
