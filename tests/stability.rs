@@ -22,6 +22,10 @@ macro_rules! stability_tests {
 
 stability_tests!(
     // network
+    softplus_extreme_pre_activations,
+    wide_inference_matches_burn,
+    mask_loss_alpha_1600,
+    weight_norm_zero_columns_and_rows,
     // trace
     // raster
     // geometry

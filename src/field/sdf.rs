@@ -26,16 +26,19 @@ use super::encoding::{
 };
 use crate::config::SdfNetworkConfig;
 
-/// softplus_β(u) = (1/β) log(1 + e^{βu}), computed stably as max(u, 0) + (1/β) log(1 + e^{−β|u|}).
+/// softplus_β(u) = (1/β) log(1 + e^{βu}), computed stably as max(u, 0) + (1/β) log(1 + e^{−β|u|})
+/// with max(u, 0) = (u + |u|)/2: autodiff takes d|u|/du = sign(0) = 0 at the kink, so the two
+/// halves' derivatives add up to (1 + 0)/2 − 0 = ½ = σ(0) at u = 0 (with `clamp_min`, whose
+/// derivative is 1 there, f′(0) came out as 1 and f″(0) through the slope as β/2).
 pub fn softplus(u: Tensor<2>, beta: f64) -> Tensor<2> {
-    let tail = u
+    let magnitude = u.clone().abs();
+    let tail = magnitude
         .clone()
-        .abs()
         .mul_scalar(-beta)
         .exp()
         .log1p()
         .div_scalar(beta);
-    u.clamp_min(0.0).add(tail)
+    u.add(magnitude).mul_scalar(0.5).add(tail)
 }
 
 /// softplus_β′(u) = σ(βu) from h = softplus_β(u): since e^{−βh} = 1/(1 + e^{βu}) = 1 − σ(βu),

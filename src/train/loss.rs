@@ -63,13 +63,19 @@ pub fn rgb_loss(rgb: Tensor<2>, rgb_gt: Tensor<2>, n_pixels: usize) -> Tensor<1>
 
 /// L_mask for SDF values (K × 1) and GT mask values (K × 1, 0 or 1).
 pub fn mask_loss(sdf: Tensor<2>, mask_gt: Tensor<2>, alpha: f64, n_pixels: usize) -> Tensor<1> {
-    // BCE with logits z: max(z, 0) − z·y + ln(1 + e^{−|z|}).
+    // BCE with logits z: max(z, 0) − z·y + ln(1 + e^{−|z|}), summed in that order: for y ∈ {0, 1}
+    // the first difference is exact (max(z, 0) or max(−z, 0)), so a correctly classified pixel
+    // keeps its e^{−|z|}, by log1p (ln(1 + ·) rounds it to 0 in f32 for |z| > 17, and is 6% off
+    // at |z| = 16). max(z, 0) as (z + |z|)/2: autodiff's sign(0) = 0 gives it the derivative ½
+    // at z = 0, so dBCE/dz = σ(0) − y there (with `clamp_min`, 1 − y).
     let z = sdf.mul_scalar(-alpha);
+    let magnitude = z.clone().abs();
     let bce = z
         .clone()
-        .clamp_min(0.0)
-        .sub(z.clone().mul(mask_gt))
-        .add(z.abs().neg().exp().add_scalar(1.0).log());
+        .add(magnitude.clone())
+        .mul_scalar(0.5)
+        .sub(z.mul(mask_gt))
+        .add(magnitude.neg().exp().log1p());
     bce.sum().mul_scalar(1.0 / (alpha * n_pixels as f64))
 }
 
