@@ -29,6 +29,11 @@ stability_tests!(
     // trace
     // raster
     // geometry
+    marching_cubes_zero_planes,
+    marching_cubes_zero_corners,
+    marching_cubes_signed_zero_checkerboard,
+    chamfer_degenerate_point_sets,
+    fractal_prior_small_scales,
     // data
     // scenes
     // training

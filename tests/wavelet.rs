@@ -169,7 +169,9 @@ fn prior_gradient_matches_finite_differences() {
         &ico.positions,
         &mut rand::rngs::StdRng::seed_from_u64(5),
     );
-    let (e, grad) = prior.energy_and_gradient(&srm, &p);
+    let (e, grad) = prior
+        .energy_and_gradient(&srm, &p)
+        .expect("a regular surface");
     assert!(e > 0.0);
     let mut rng = Rng::new(12);
     let h = 1e-6;
@@ -180,9 +182,8 @@ fn prior_gradient_matches_finite_differences() {
             let mut minus = p.clone();
             plus[v][axis] += h;
             minus[v][axis] -= h;
-            let fd = (prior.energy_and_gradient(&srm, &plus).0
-                - prior.energy_and_gradient(&srm, &minus).0)
-                / (2.0 * h);
+            let energy = |p: &[DVec3]| prior.energy_and_gradient(&srm, p).expect("regular").0;
+            let fd = (energy(&plus) - energy(&minus)) / (2.0 * h);
             let g = grad[v][axis];
             assert!(
                 (fd - g).abs() <= 1e-5 * (1.0 + g.abs()),

@@ -9,6 +9,12 @@
 //!    distance from ground truth to prediction, each averaging only the distances below
 //!    `max_dist`; overall = their mean.
 //!
+//! A point that is not finite (NaN or ±∞, e.g. from a broken extraction) makes the distances
+//! undefined: the result then has no means and names the point in [`ChamferResult::non_finite`]
+//! (a k-d tree holding NaN answers nearest-neighbour queries with plausible wrong distances).
+//! An empty set has no means either (nothing to be near; `non_finite` is then `None`); one point is
+//! an ordinary set.
+//!
 //! Without DTU's observation masks and ground-plane cut (not available here), optional culling
 //! by the scene's masks plays their part: a predicted point that any view sees outside its
 //! dilated mask is dropped, as NeuS and 2DGS do.
@@ -45,14 +51,47 @@ impl Default for ChamferOptions {
 /// The result, in world units.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct ChamferResult {
-    /// Mean prediction → ground-truth distance (below max_dist); `None` if no distance is.
+    /// Mean prediction → ground-truth distance (below max_dist); `None` if no distance is (or
+    /// a point is not finite).
     pub accuracy: Option<f64>,
-    /// Mean ground-truth → prediction distance (below max_dist); `None` if no distance is.
+    /// Mean ground-truth → prediction distance (below max_dist); `None` likewise.
     pub completeness: Option<f64>,
     /// (accuracy + completeness) / 2.
     pub overall: Option<f64>,
     pub predicted_points: usize,
     pub reference_points: usize,
+    /// The first point that is not finite, which leaves the means undefined (`None`).
+    pub non_finite: Option<NonFinitePoint>,
+}
+
+/// One of the two point sets of [`chamfer`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PointSet {
+    Predicted,
+    Reference,
+}
+
+/// A point with a NaN or infinite coordinate.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct NonFinitePoint {
+    pub set: PointSet,
+    pub index: usize,
+    pub point: DVec3,
+}
+
+impl std::fmt::Display for NonFinitePoint {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let set = match self.set {
+            PointSet::Predicted => "predicted",
+            PointSet::Reference => "reference",
+        };
+        write!(
+            f,
+            "{set} point {} is not finite: {}",
+            self.index, self.point
+        )
+    }
 }
 
 /// Step 1 of the protocol: vertices and per-triangle lattice samples at density `d`.
@@ -127,8 +166,33 @@ fn inlier_mean(distances: &[f64], max_dist: f64) -> Option<f64> {
     (!inliers.is_empty()).then(|| inliers.iter().sum::<f64>() / inliers.len() as f64)
 }
 
-/// Step 3 on two point sets.
+/// The first point of `points` with a NaN or infinite coordinate.
+fn non_finite_point(points: &[DVec3], set: PointSet) -> Option<NonFinitePoint> {
+    points
+        .iter()
+        .position(|p| !p.is_finite())
+        .map(|index| NonFinitePoint {
+            set,
+            index,
+            point: points[index],
+        })
+}
+
+/// Step 3 on two point sets (no means, and [`ChamferResult::non_finite`] set, if a point is not
+/// finite).
 pub fn chamfer(predicted: &[DVec3], reference: &[DVec3], max_dist: f64) -> ChamferResult {
+    let non_finite = non_finite_point(predicted, PointSet::Predicted)
+        .or_else(|| non_finite_point(reference, PointSet::Reference));
+    if non_finite.is_some() {
+        return ChamferResult {
+            accuracy: None,
+            completeness: None,
+            overall: None,
+            predicted_points: predicted.len(),
+            reference_points: reference.len(),
+            non_finite,
+        };
+    }
     let (pred_index, ref_index) = (PointIndex::new(predicted), PointIndex::new(reference));
     let accuracy = ref_index
         .as_ref()
@@ -142,6 +206,7 @@ pub fn chamfer(predicted: &[DVec3], reference: &[DVec3], max_dist: f64) -> Chamf
         overall: accuracy.zip(completeness).map(|(a, c)| 0.5 * (a + c)),
         predicted_points: predicted.len(),
         reference_points: reference.len(),
+        non_finite: None,
     }
 }
 

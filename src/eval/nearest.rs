@@ -4,7 +4,9 @@ use glam::DVec3;
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use rayon::prelude::*;
 
-/// A k-d tree over points, answering nearest and radius queries by point index.
+/// A k-d tree over points, answering nearest and radius queries by point index. Coordinates
+/// must be finite: with a NaN the tree's comparisons fail silently and queries return wrong
+/// neighbours with plausible distances (callers check, as [`super::chamfer::chamfer`] does).
 pub struct PointIndex {
     tree: ImmutableKdTree<f64, 3>,
 }

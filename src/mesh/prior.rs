@@ -8,6 +8,15 @@
 //! with d = p_v − Σ w_k p_k, d_n = d · n, ‖d_∥‖² = ‖d‖² − d_n². Its gradient with respect to
 //! every vertex position goes through d, through the normal n = m/‖m‖ of the parent faces and
 //! through ℓ = ‖b − a‖; τ = 0 drops the parallel term (and samples no parallel detail).
+//!
+//! Computed free of scale, so that a surface of any size (down to ~1e-300, where positions are
+//! still normal f64 numbers) gets the same terms: with r = d/ℓ, r_n = r · n and the normal from
+//! edge vectors divided by ℓ,
+//!   E_v = A r_n² + B (‖r‖² − r_n²),  A = ℓ^{2−2H}/(2σ²),  B = 1/(2τ²),
+//! and every part of the gradient is a scale-free quantity divided by ℓ (computing ℓ², ℓ^{2H}
+//! and the unnormalised normal (~ℓ²) directly underflowed below ℓ ~ 1e-154 and dropped every
+//! term: E = 0). A zero local scale (coincident edge ends) or a zero parent normal (degenerate
+//! or flat-folded parent faces) leaves a term undefined: an error names the vertex.
 
 use glam::DVec3;
 use rand::Rng;
@@ -15,7 +24,8 @@ use rand_distr::{Distribution, StandardNormal};
 
 use super::butterfly::NONE;
 use super::subdivision::SemiRegularMesh;
-use super::wavelet::{local_frame, parent_normal};
+use super::wavelet::local_frame;
+use crate::error::{Error, Result};
 
 /// Parameters of the prior.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -29,42 +39,76 @@ pub struct FractalPrior {
 }
 
 impl FractalPrior {
-    /// E(p) and ∂E/∂p for all vertices (see the module doc). Vertices with a zero local scale
-    /// or a degenerate parent normal contribute nothing (their terms are undefined).
+    /// E(p) and ∂E/∂p for all vertices (see the module doc); an error for positions that do not
+    /// fit the mesh or are not finite, a vertex whose term is undefined, or an energy or gradient
+    /// beyond f64 (a local scale so small that 1/ℓ overflows).
     pub fn energy_and_gradient(
         &self,
         mesh: &SemiRegularMesh,
         positions: &[DVec3],
-    ) -> (f64, Vec<DVec3>) {
+    ) -> Result<(f64, Vec<DVec3>)> {
+        if positions.len() != mesh.vertex_count() {
+            return Err(Error::Invalid(format!(
+                "fractal prior: {} positions for a mesh of {} vertices",
+                positions.len(),
+                mesh.vertex_count()
+            )));
+        }
+        if let Some(v) = positions.iter().position(|p| !p.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "fractal prior: vertex {v} is not finite: {}",
+                positions[v]
+            )));
+        }
         let mut energy = 0.0;
         let mut grad = vec![DVec3::ZERO; positions.len()];
         let h = self.hurst;
-        for level in &mesh.levels {
+        let b_coef = if self.tau > 0.0 {
+            1.0 / (2.0 * self.tau * self.tau)
+        } else {
+            0.0
+        };
+        for (j, level) in mesh.levels.iter().enumerate() {
             let first = level.first_vertex as usize;
             for i in 0..level.len() {
+                let vertex = first + i;
+                let undefined = |what: &str| {
+                    Err(Error::Invalid(format!(
+                        "fractal prior: vertex {vertex} (level {}) has {what}",
+                        j + 1
+                    )))
+                };
                 let [ia, ib] = level.edges[i].map(|v| v as usize);
-                let (a, b) = (positions[ia], positions[ib]);
-                let ell = (b - a).length();
-                let m = parent_normal(level, i, positions);
-                let m_len = m.length();
-                if ell <= 0.0 || m_len <= 0.0 {
-                    continue;
+                let ell = scaled_length(positions[ib] - positions[ia]);
+                if ell <= 0.0 {
+                    return undefined(&format!(
+                        "a zero local scale: its parent edge's ends {ia} and {ib} coincide"
+                    ));
+                }
+                // Positions relative to a, divided by ℓ.
+                let unit = |k: usize| (positions[k] - positions[ia]) / ell;
+                let [ic, id] = level.opposite[i];
+                let mut m = DVec3::ZERO;
+                if ic != NONE {
+                    m += unit(ib).cross(unit(ic as usize));
+                }
+                if id != NONE {
+                    m += (-unit(ib)).cross(unit(id as usize) - unit(ib));
+                }
+                let m_len = scaled_length(m);
+                if m_len <= 0.0 {
+                    return undefined("no parent normal: its parent faces are degenerate");
                 }
                 let n = m / m_len;
-                let d = positions[first + i] - level.predict(i, positions);
-                let dn = d.dot(n);
-                let alpha = 1.0 / (2.0 * self.sigma * self.sigma * ell.powf(2.0 * h));
-                let beta = if self.tau > 0.0 {
-                    1.0 / (2.0 * self.tau * self.tau * ell * ell)
-                } else {
-                    0.0
-                };
-                let par2 = (d.length_squared() - dn * dn).max(0.0);
-                energy += alpha * dn * dn + beta * par2;
+                let r = (positions[vertex] - level.predict(i, positions)) / ell;
+                let rn = r.dot(n);
+                let par2 = (r.length_squared() - rn * rn).max(0.0);
+                let a_coef = ell.powf(2.0 - 2.0 * h) / (2.0 * self.sigma * self.sigma);
+                energy += a_coef * rn * rn + b_coef * par2;
 
-                // Through d.
-                let g_d = 2.0 * alpha * dn * n + 2.0 * beta * (d - dn * n);
-                grad[first + i] += g_d;
+                // Through d = ℓ r: ∂E/∂d = (2A r_n n + 2B (r − r_n n))/ℓ.
+                let g_d = (2.0 * a_coef * rn * n + 2.0 * b_coef * (r - rn * n)) / ell;
+                grad[vertex] += g_d;
                 let range = level.offsets[i] as usize..level.offsets[i + 1] as usize;
                 for (&k, &w) in level.indices[range.clone()]
                     .iter()
@@ -72,30 +116,37 @@ impl FractalPrior {
                 {
                     grad[k as usize] -= w * g_d;
                 }
-                // Through ℓ = ‖b − a‖.
-                let g_ell = -2.0 * h * alpha / ell * dn * dn - 2.0 * beta / ell * par2;
-                let u = (b - a) / ell;
+                // Through ℓ = ‖b − a‖ (d, n fixed): ∂E/∂ℓ = −(2H A r_n² + 2B ‖r_∥‖²)/ℓ.
+                let g_ell = -(2.0 * h * a_coef * rn * rn + 2.0 * b_coef * par2) / ell;
+                let u = unit(ib);
                 grad[ib] += g_ell * u;
                 grad[ia] -= g_ell * u;
-                // Through n = m/‖m‖, m = (b − a) × (c − a) + (a − b) × (d − b).
-                let g_n = 2.0 * (alpha - beta) * dn * d;
+                // Through n = m/‖m‖, m = (b − a) × (c − a) + (a − b) × (d − b) = ℓ² m′:
+                // ∂E/∂n = 2(A − B) r_n r, ∂E/∂m = (I − nnᵀ) ∂E/∂n / (ℓ² ‖m′‖), and a face term
+                // eu × ew contributes ew × ∂E/∂m to eu and ∂E/∂m × eu to ew (each ~ℓ).
+                let g_n = 2.0 * (a_coef - b_coef) * rn * r;
                 let g = (g_n - g_n.dot(n) * n) / m_len;
-                let [ic, id] = level.opposite[i];
                 for (x, y, z) in [(ia, ib, ic), (ib, ia, id)] {
                     if z == NONE {
                         continue;
                     }
                     let z = z as usize;
-                    let (eu, ew) = (positions[y] - positions[x], positions[z] - positions[x]);
-                    // ∂(g · (eu × ew)) = ew × g w.r.t. eu, g × eu w.r.t. ew.
-                    let (g_u, g_w) = (ew.cross(g), g.cross(eu));
+                    let (eu, ew) = (unit(y) - unit(x), unit(z) - unit(x));
+                    let (g_u, g_w) = (ew.cross(g) / ell, g.cross(eu) / ell);
                     grad[y] += g_u;
                     grad[z] += g_w;
                     grad[x] -= g_u + g_w;
                 }
             }
         }
-        (energy, grad)
+        if !energy.is_finite() || grad.iter().any(|g| !g.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "fractal prior: the energy ({energy:e}) or its gradient overflows (local scales \
+                 down to {:e})",
+                smallest_scale(mesh, positions)
+            )));
+        }
+        Ok((energy, grad))
     }
 
     /// Draws a surface from the prior: the root, then each level's prediction plus a detail
@@ -115,4 +166,23 @@ impl FractalPrior {
         }
         p
     }
+}
+
+/// ‖v‖ without underflow or overflow of the squares: k ‖v/k‖ with k = max |v_i|.
+fn scaled_length(v: DVec3) -> f64 {
+    let k = v.abs().max_element();
+    if k > 0.0 {
+        k * (v / k).length()
+    } else {
+        0.0
+    }
+}
+
+/// The smallest local scale ℓ of any level (for messages).
+fn smallest_scale(mesh: &SemiRegularMesh, positions: &[DVec3]) -> f64 {
+    mesh.levels
+        .iter()
+        .flat_map(|level| &level.edges)
+        .map(|&[a, b]| scaled_length(positions[b as usize] - positions[a as usize]))
+        .fold(f64::INFINITY, f64::min)
 }
