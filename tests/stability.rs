@@ -23,9 +23,18 @@ macro_rules! stability_tests {
 
 stability_tests!(
     // network
+    softplus_extreme_pre_activations,
+    wide_inference_matches_burn,
+    mask_loss_alpha_1600,
+    weight_norm_zero_columns_and_rows,
     // trace
     // raster
     // geometry
+    marching_cubes_zero_planes,
+    marching_cubes_zero_corners,
+    marching_cubes_signed_zero_checkerboard,
+    chamfer_degenerate_point_sets,
+    fractal_prior_small_scales,
     // data
     sixteen_bit_images,
     saturated_white_images,
