@@ -1,13 +1,16 @@
 //! Sphere tracing on analytic SDFs: hits within 1e-4 of the exact intersection (sphere, torus,
-//! thin box), the search after the sphere-tracing iterations, misses with their minimal-SDF point, rays starting inside,
-//! grazing rays and rays outside the bounding sphere.
+//! thin box), the search after the sphere-tracing iterations, misses with their minimal-SDF
+//! point, rays starting inside, rays outside the bounding sphere; grazing rays just inside and
+//! just outside a silhouette (decided at the tracer's resolution, every hit within the
+//! threshold), surfaces outside the bounding sphere, non-finite fields, chords of far cameras.
 
 mod common;
 
 use common::Rng;
 use glam::{DVec2, DVec3};
 use idr::config::RayTracerConfig;
-use idr::trace::sphere_tracing::{trace_rays, Trace};
+use idr::stability::trace::Ball;
+use idr::trace::sphere_tracing::{sphere_chord, trace_rays, Trace};
 
 fn sphere_sdf(r: f64) -> impl Fn(&[DVec3]) -> Vec<f64> {
     move |p: &[DVec3]| p.iter().map(|x| x.length() - r).collect()
@@ -171,24 +174,17 @@ fn rays_left_after_the_iterations_are_found_at_the_sampling_resolution() {
 }
 
 #[test]
-fn misses_grazing_rays_inside_starts_and_outside_rays() {
+fn misses_inside_starts_and_outside_rays() {
     let config = RayTracerConfig::default();
     let f = sphere_sdf(0.5);
     let o = DVec3::new(0.0, 0.0, 3.0);
     // A miss: the minimal-SDF sample is near the ray's closest approach to the sphere.
     let d_miss = (DVec3::new(0.7, 0.0, 0.0) - o).normalize();
-    // A grazing ray: passes 1e-6 outside the sphere.
-    let grazing_offset = 0.5 + 1e-6;
-    let d_graze = {
-        // Tangent direction from o to a circle of radius grazing_offset.
-        let s = grazing_offset / 3.0;
-        DVec3::new(s, 0.0, -(1.0 - s * s).sqrt())
-    };
     // Starting inside the object; and a ray outside the bounding sphere.
     let (o_inside, d_inside) = (DVec3::new(0.1, 0.0, 0.0), DVec3::X);
     let d_out = DVec3::new(1.0, 0.0, 0.0);
-    let origins = [o, o, o_inside, o];
-    let dirs = [d_miss, d_graze, d_inside, d_out];
+    let origins = [o, o_inside, o];
+    let dirs = [d_miss, d_inside, d_out];
     let traces = trace_rays(&f, &origins, &dirs, &config);
     match traces[0] {
         Trace::Miss { t, sdf } => {
@@ -202,13 +198,8 @@ fn misses_grazing_rays_inside_starts_and_outside_rays() {
         }
         other => panic!("{other:?}"),
     }
-    match traces[1] {
-        Trace::Miss { sdf, .. } => assert!(sdf > 0.0 && sdf < 1e-3, "grazing: {sdf}"),
-        Trace::Hit { t } => assert!(((o + t * d_graze).length() - 0.5).abs() < 1e-4),
-        other => panic!("{other:?}"),
-    }
-    assert_eq!(traces[2], Trace::Hit { t: 0.0 }, "starts inside");
-    assert_eq!(traces[3], Trace::OutsideSphere);
+    assert_eq!(traces[1], Trace::Hit { t: 0.0 }, "starts inside");
+    assert_eq!(traces[2], Trace::OutsideSphere);
     assert!(traces.iter().all(|t| t.t().is_none_or(f64::is_finite)));
 }
 
@@ -249,7 +240,7 @@ fn rays_that_miss_report_the_minimal_sdf_along_the_chord() {
         let Trace::Miss { t, sdf } = trace_rays(&f, &[o], &[d], &config)[0] else {
             continue;
         };
-        let (a, b) = idr::trace::sphere_tracing::sphere_chord(o, d, 1.0).unwrap();
+        let (a, b) = sphere_chord(o, d, 1.0).unwrap();
         let dense: Vec<DVec3> = (0..=20_000)
             .map(|k| o + (a + (b - a) * k as f64 / 20_000.0) * d)
             .collect();
@@ -280,4 +271,196 @@ fn rays_that_miss_report_the_minimal_sdf_along_the_chord() {
         excess.iter().sum::<f64>() / checked as f64,
         idr_total / checked as f64
     );
+}
+
+/// IDR's sampling resolution of the ray's chord: Δ = (t₁ − t₀)/(n_steps − 1).
+fn resolution(o: DVec3, d: DVec3, config: &RayTracerConfig) -> f64 {
+    let (a, b) = sphere_chord(o, d, config.bounding_sphere).expect("the ray enters the sphere");
+    (b - a) / (config.n_steps - 1) as f64
+}
+
+#[test]
+fn grazing_rays_just_outside_miss_and_just_inside_hit() {
+    // Rays passing a sphere of radius 0.5 at known margins, from cameras in many directions.
+    // Outside by more than the threshold: a miss whose f is the minimum along the ray to IDR's
+    // sampling (one of 100 even samples within Δ/2 of the closest approach, where
+    // f ≈ m + s²/(2(r + m))). Inside by a margin whose crossing 2√(r² − (r − m)²) is at least
+    // Δ: a hit at the entry, |f| ≤ threshold.
+    let config = RayTracerConfig::default();
+    let threshold = config.sdf_threshold;
+    let ball = Ball {
+        center: DVec3::ZERO,
+        radius: 0.5,
+    };
+    let f = sphere_sdf(ball.radius);
+    let mut rng = Rng::new(61);
+    let (mut misses, mut hits) = (0, 0);
+    for _ in 0..40 {
+        let camera = rng.vec3(-1.0, 1.0).normalize() * rng.uniform(1.5, 4.0);
+        let side = rng.vec3(-1.0, 1.0);
+        for margin in [1.01 * threshold, 2.0 * threshold, 1e-3, 1e-2] {
+            let d = ball.ray_past(camera, ball.radius + margin, side);
+            let m = ball.margin(camera, d);
+            let delta = resolution(camera, d, &config);
+            let bound = (0.5 * delta).powi(2) / (2.0 * (ball.radius + m));
+            match trace_rays(&f, &[camera], &[d], &config)[0] {
+                Trace::Miss { sdf, .. } => {
+                    assert!(sdf >= m - 1e-12 && sdf - m <= bound, "margin {m}: f {sdf}");
+                    misses += 1;
+                }
+                other => panic!("outside by {m}: {other:?}"),
+            }
+        }
+        // Crossings of Δ (r − √(r² − Δ²/4) deep), 2Δ, and deeper.
+        let delta = resolution(camera, ball.ray_past(camera, ball.radius, side), &config);
+        let shallowest = ball.radius - (ball.radius.powi(2) - 0.25 * delta * delta).sqrt();
+        for depth in [1.05 * shallowest, 4.0 * shallowest, 1e-2] {
+            let d = ball.ray_past(camera, ball.radius - depth, side);
+            let (t_in, t_out) = ball.crossings(camera, d).expect("through the ball");
+            assert!(t_out - t_in >= resolution(camera, d, &config));
+            match trace_rays(&f, &[camera], &[d], &config)[0] {
+                Trace::Hit { t } => {
+                    let value = f(&[camera + t * d])[0];
+                    // Within the threshold band at the entry: |t − t_in| ≲ threshold / cos θ.
+                    let cos = (t_out - t_in) / (2.0 * ball.radius);
+                    assert!(
+                        value.abs() <= threshold && (t - t_in).abs() <= 2.0 * threshold / cos,
+                        "inside by {depth}: t {t} vs {t_in}, f {value}"
+                    );
+                    hits += 1;
+                }
+                other => panic!("inside by {depth}: {other:?}"),
+            }
+        }
+    }
+    assert_eq!((misses, hits), (160, 120));
+}
+
+#[test]
+fn converged_hits_at_grazing_incidence_are_within_the_threshold() {
+    // Rays past the tube of a torus within the threshold (f's minimum along them in (0, 5e-5]:
+    // they may converge) or crossing it by less: the front converges where f falls slowly,
+    // and the secant step of its last two points is long (up to Δ). That step is kept only
+    // where f was evaluated at its end and |f| did not grow (before, 202 of these 4000 rays
+    // were hits with |f| up to 5.0e-4, 10× the threshold). In a vertical plane through the z
+    // axis the torus is two discs, so the margins are exact.
+    let config = RayTracerConfig::default();
+    let threshold = config.sdf_threshold;
+    let (major, minor) = (0.45, 0.15);
+    let f = torus_sdf(major, minor);
+    let mut rng = Rng::new(67);
+    let (mut origins, mut dirs) = (Vec::new(), Vec::new());
+    for k in 0..4000usize {
+        let phi = rng.uniform(0.0, std::f64::consts::TAU);
+        let e = DVec3::new(phi.cos(), phi.sin(), 0.0);
+        let camera = e * rng.uniform(-2.5, 2.5) + DVec3::Z * rng.uniform(1.2, 3.0);
+        let tube = Ball {
+            center: e * major,
+            radius: minor,
+        };
+        let margin =
+            threshold * rng.uniform(-1.0, 1.0) * if k.is_multiple_of(2) { 1.0 } else { 1e-2 };
+        let side = e * rng.uniform(-1.0, 1.0) + DVec3::Z * rng.uniform(-1.0, 1.0);
+        origins.push(camera);
+        dirs.push(tube.ray_past(camera, minor + margin, side));
+    }
+    let traces = trace_rays(&f, &origins, &dirs, &config);
+    let mut hits = 0;
+    for ((o, d), trace) in origins.iter().zip(&dirs).zip(&traces) {
+        if let Trace::Hit { t } = *trace {
+            let value = f(&[*o + t * *d])[0];
+            assert!(value.abs() <= threshold, "{o} {d}: hit at f {value}");
+            hits += 1;
+        }
+    }
+    assert!(hits > 1000, "{hits} hits");
+}
+
+#[test]
+fn surfaces_outside_the_bounding_sphere_are_not_hit() {
+    // A wall 0.05 beyond the bounding sphere, rays along its normal: the front's first step
+    // (f, the distance to the wall) ends on the wall, outside the sphere; it is a miss, its t
+    // in the chord, for both tracers.
+    let config = RayTracerConfig::default();
+    let wall = |p: &[DVec3]| p.iter().map(|x| 1.05 - x.x).collect::<Vec<f64>>();
+    let origins: Vec<DVec3> = (0..20)
+        .map(|k| DVec3::new(-3.0, 0.03 * k as f64, -0.02 * k as f64))
+        .collect();
+    let dirs = vec![DVec3::X; origins.len()];
+    for traces in [
+        trace_rays(&wall, &origins, &dirs, &config),
+        idr::trace::sphere_tracing::trace_surface(&wall, &origins, &dirs, &config),
+    ] {
+        for (o, trace) in origins.iter().zip(traces) {
+            let (a, b) = sphere_chord(*o, DVec3::X, 1.0).unwrap();
+            match trace {
+                Trace::Miss { t, .. } => assert!((a..=b).contains(&t), "{o}: t {t}"),
+                other => panic!("{o}: {other:?}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn infinite_and_nan_values_give_finite_results() {
+    // +∞ in a ball poking out of a sphere: a bracket from f = +∞ to f < 0 made regula falsi's
+    // guess ∞/∞ = NaN, a hit at t = NaN. NaN in the same ball, and everywhere.
+    let config = RayTracerConfig::default();
+    let bad = DVec3::new(0.45, 0.0, 0.0);
+    let mut rng = Rng::new(71);
+    let (origins, dirs): (Vec<DVec3>, Vec<DVec3>) = (0..400)
+        .map(|_| {
+            let o = rng.vec3(-1.0, 1.0).normalize() * 3.0;
+            (o, (rng.vec3(-0.5, 0.5) - o).normalize())
+        })
+        .unzip();
+    for value in [f64::INFINITY, f64::NAN] {
+        for everywhere in [false, true] {
+            let f = |p: &[DVec3]| {
+                p.iter()
+                    .map(|x| {
+                        if everywhere || (*x - bad).length() < 0.2 {
+                            value
+                        } else {
+                            x.length() - 0.5
+                        }
+                    })
+                    .collect::<Vec<f64>>()
+            };
+            for (k, trace) in trace_rays(&f, &origins, &dirs, &config).iter().enumerate() {
+                let t = trace.t().expect("every ray enters the sphere");
+                assert!(t.is_finite(), "{value} ray {k}: {trace:?}");
+                if let Trace::Hit { t } = trace {
+                    assert!(
+                        !f(&[origins[k] + *t * dirs[k]])[0].is_nan(),
+                        "a hit at a NaN"
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn chords_of_far_cameras_are_exact_to_rounding() {
+    // Axis-aligned rays passing b = 1 − ε from the centre of the unit sphere, 10³ away: the
+    // chord is 10³ ∓ √((1 − b)(1 + b)) exactly (to rounding). The discriminant
+    // (o·d)² − (‖o‖² − 1) cancelled ~10⁻¹⁰: tangent rays were decided by rounding and their
+    // ends moved by up to 10⁻¹⁰/half-chord.
+    for epsilon in [1e-4, 1e-8, 1e-12, 1e-15, 0.0, -1e-15] {
+        let b = 1.0 - epsilon;
+        let o = DVec3::new(b, -1e3, 0.0);
+        let exact = (b < 1.0).then(|| {
+            let half = ((1.0 - b) * (1.0 + b)).sqrt();
+            (1e3 - half, 1e3 + half)
+        });
+        match (sphere_chord(o, DVec3::Y, 1.0), exact) {
+            (Some(c), Some(e)) => assert!(
+                (c.0 - e.0).abs() <= 2.3e-13 && (c.1 - e.1).abs() <= 2.3e-13,
+                "ε {epsilon}: {c:?} vs {e:?}"
+            ),
+            (None, None) => {}
+            (c, e) => panic!("ε {epsilon}: {c:?} vs {e:?}"),
+        }
+    }
 }

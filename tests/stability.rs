@@ -23,6 +23,14 @@ macro_rules! stability_tests {
 stability_tests!(
     // network
     // trace
+    trace_grazing_silhouette,
+    trace_grazing_gradient,
+    trace_grazing_network_gradient,
+    trace_thin_sheet,
+    trace_starts_inside,
+    trace_surface_outside_sphere,
+    trace_non_finite_sdf,
+    trace_bounding_sphere_tangent,
     // raster
     // geometry
     // data

@@ -3,7 +3,11 @@
 //! 1. clip each ray to its chord [t₀, t₁] through the bounding sphere;
 //! 2. sphere-trace from both ends — the front moves forward by f, the back backward by f — until
 //!    |f| < threshold (converged), the two ends cross (nothing in between), or the iterations
-//!    run out;
+//!    run out. A converged front takes the secant step of its last two points onto the surface
+//!    (second order where the surface is oblique and sphere tracing slow), and f is evaluated
+//!    where the step ends: the step is kept only where |f| did not grow, a step into f < 0 is
+//!    a bracket for 4., so a converged hit has |f| < threshold ([`Tracer::polished_hits`]).
+//!    The front never steps past the chord's end: what lies beyond is outside the sphere;
 //! 3. rays that did not converge: IDR samples what is left between the two ends at n_steps even
 //!    points and refines the first sign change (+ → −). Here the rays go on being traced with
 //!    steps of at least that spacing Δ = (back − front)/(n_steps − 1): a step of max(f, Δ) from
@@ -58,16 +62,24 @@ impl Trace {
 /// A ray with a sign change: (its index in [`Tracer::rays`], (t, f > 0), (t, f ≤ 0)).
 type Bracket = (usize, (f64, f64), (f64, f64));
 
-/// [t₀, t₁] of the ray inside the sphere of `radius` at the origin (t₀ ≥ 0), if any.
-pub fn sphere_chord(origin: DVec3, dir: DVec3, radius: f64) -> Option<(f64, f64)> {
-    let b = origin.dot(dir);
-    let c = origin.length_squared() - radius * radius;
-    let disc = b * b - c;
-    if disc <= 0.0 {
+/// Where the line origin + t dir (dir unit) crosses the sphere of `radius` at the origin, if it
+/// does: t_c ∓ √((r − p)(r + p)), with t_c = −origin · dir the closest point to the centre and
+/// p = ‖origin + t_c dir‖ its distance. (The usual discriminant (o·d)² − (‖o‖² − r²) cancels
+/// catastrophically for an origin far away: at ‖o‖ = 10³ it carries an absolute error of
+/// ~10⁻¹⁰, which decides tangent rays and moves their ends by ~10⁻¹⁰/half-chord.)
+pub fn line_sphere_crossings(origin: DVec3, dir: DVec3, radius: f64) -> Option<(f64, f64)> {
+    let tc = -origin.dot(dir);
+    let p = (origin + tc * dir).length();
+    if p >= radius {
         return None;
     }
-    let s = disc.sqrt();
-    let (t0, t1) = (-b - s, -b + s);
+    let s = ((radius - p) * (radius + p)).sqrt();
+    Some((tc - s, tc + s))
+}
+
+/// [t₀, t₁] of the ray inside the sphere of `radius` at the origin (t₀ ≥ 0), if any.
+pub fn sphere_chord(origin: DVec3, dir: DVec3, radius: f64) -> Option<(f64, f64)> {
+    let (t0, t1) = line_sphere_crossings(origin, dir, radius)?;
     (t1 > 0.0).then_some((t0.max(0.0), t1))
 }
 
@@ -105,10 +117,12 @@ fn trace(
 ) -> Vec<Trace> {
     let mut tracer = Tracer::new(sdf, origins, dirs, config, minima);
     let SphereTraced {
-        brackets,
+        mut brackets,
         ends_met,
         mut unresolved,
+        polish,
     } = tracer.sphere_tracing();
+    brackets.extend(tracer.polished_hits(&polish));
     // A step that crossed the surface may have crossed more than once (a long step of a steep
     // f): the first sign change in it at the resolution of n_steps samples of the chord.
     let mut brackets = first_crossings(
@@ -168,8 +182,12 @@ struct RayState {
 enum Step {
     /// Nothing yet: both ends moved on.
     Moved,
-    /// The front converged (or the ray starts inside): the hit's t.
+    /// The ray starts inside or within the threshold at its entry, or the front is exactly on
+    /// the surface: the hit's t.
     Converged(f64),
+    /// The front converged at (t, f) with 0 < f < threshold; the secant step of its last two
+    /// points ends at t = `to`, to be checked ([`Tracer::polished_hits`]).
+    Polish { front: (f64, f64), to: f64 },
     /// The front's last step crossed the surface: from (t, f > 0) to (t, f < 0).
     Overshot((f64, f64), (f64, f64)),
     /// The ends crossed without a surface between them: f at the front.
@@ -219,13 +237,18 @@ impl RayState {
             // Converged, or the ray starts inside (f < 0 at the sphere's entry point). After
             // the sphere-tracing iterations only a sign change counts (IDR's sampler). A
             // converged front is |f| short of the surface, |f|/cos θ along the ray: the
-            // secant step of its last two points takes it to the surface to second order.
-            let polish = if iter > 0 && f_front > 0.0 {
-                front_step(self.last_outside, (self.front, f_front), self.spacing)
+            // secant step of its last two points takes it to the surface to second order —
+            // where f is smooth along the ray and crosses zero; at grazing incidence the step
+            // is long and can end past a closest approach that never crosses, or inside.
+            return if iter > 0 && f_front > 0.0 {
+                let step = front_step(self.last_outside, (self.front, f_front), self.spacing);
+                Step::Polish {
+                    front: (self.front, f_front),
+                    to: (self.front + step).min(self.chord.1),
+                }
             } else {
-                0.0
+                Step::Converged(self.front)
             };
-            return Step::Converged(self.front + polish);
         }
         if self.front >= self.back {
             return Step::EndsMet(f_front);
@@ -238,7 +261,9 @@ impl RayState {
         }
         let step = front_step(self.last_outside, (self.front, f_front), self.spacing);
         self.last_outside = (self.front, f_front);
-        self.front += step.max(self.floor);
+        // Not past the chord: otherwise a step ending on a surface outside the sphere would be
+        // a hit there (IDR's tracer keeps to the sphere), and one of f = +∞ would end at ∞.
+        self.front = (self.front + step.max(self.floor)).min(self.chord.1);
         if f_back > 0.0 {
             self.back -= f_back.max(self.floor);
         }
@@ -255,6 +280,8 @@ struct SphereTraced {
     ends_met: Vec<usize>,
     /// Rays the iterations ran out on.
     unresolved: Vec<usize>,
+    /// Converged rays, their front (t, f) and the t their secant step ends at.
+    polish: Vec<(usize, (f64, f64), f64)>,
 }
 
 /// The rays being traced against `sdf` and what they found.
@@ -323,6 +350,7 @@ impl<'a> Tracer<'a> {
                 match ray.advance(iter, f_front[k], f_back[k], self.schedule) {
                     Step::Moved => still.push(s),
                     Step::Converged(t) => self.result[ray.index] = Trace::Hit { t },
+                    Step::Polish { front, to } => traced.polish.push((s, front, to)),
                     Step::Overshot(lo, hi) => traced.brackets.push((s, lo, hi)),
                     Step::EndsMet(_) if self.minima => traced.ends_met.push(s),
                     Step::EndsMet(sdf) => {
@@ -334,6 +362,39 @@ impl<'a> Tracer<'a> {
             active = still;
         }
         traced
+    }
+
+    /// The converged rays (s, front (t, f), t of the secant step), in one batch: f at the end
+    /// of the step decides where the hit is, so that every converged hit has |f| ≤ f(front) <
+    /// threshold, or is refined from a bracket:
+    /// - |f(step)| ≤ f(front): a hit at the end of the step (the usual case, |f| of second
+    ///   order);
+    /// - f(step) < −f(front): the step crossed the surface; returned as a bracket for the
+    ///   secant method;
+    /// - otherwise (f rose again: a ray passing within the threshold of the surface beyond its
+    ///   closest approach, or NaN): a hit at the front.
+    fn polished_hits(&mut self, polish: &[(usize, (f64, f64), f64)]) -> Vec<Bracket> {
+        if polish.is_empty() {
+            return Vec::new();
+        }
+        let points: Vec<DVec3> = polish
+            .iter()
+            .map(|&(s, _, to)| self.rays[s].point(to))
+            .collect();
+        let values = (self.sdf)(&points);
+        let mut brackets = Vec::new();
+        for (&(s, front, to), &f) in polish.iter().zip(&values) {
+            let t = if f.abs() <= front.1 {
+                to
+            } else if f < 0.0 {
+                brackets.push((s, front, (to, f)));
+                continue;
+            } else {
+                front.0
+            };
+            self.result[self.rays[s].index] = Trace::Hit { t };
+        }
+        brackets
     }
 
     /// f at the front and at the back of the rays `active`, in one batch.
@@ -599,12 +660,14 @@ fn first_crossings(
 
 /// Secant refinement of a root of f in each bracket (index, (t_lo, f_lo > 0), (t_hi, f_hi ≤ 0))
 /// along its ray `ray(index)` = (origin, direction), keeping the bracket (regula falsi, as IDR),
-/// all rays evaluated together per iteration; a flat bracket takes its midpoint; a bracket ends
-/// early once its guess has |f| < `tolerance`. With the Illinois rule — an end kept twice in a
-/// row has its f halved — so that a curved f does not pin one end and slow convergence to
-/// linear (IDR's brackets are 1/100 of the chord; an overshooting sphere-tracing step gives
-/// wider ones).
-/// Returns the final t of each ray.
+/// all rays evaluated together per iteration; a bracket ends early once its guess has
+/// |f| < `tolerance`. With the Illinois rule — an end kept twice in a row has its f halved — so
+/// that a curved f does not pin one end and slow convergence to linear (IDR's brackets are 1/100
+/// of the chord; an overshooting sphere-tracing step gives wider ones). An end with an infinite
+/// (or NaN) f makes the guess the midpoint (regula falsi's would be NaN or that end); a guess
+/// where f is NaN ends its bracket, as nothing says on which side the root is.
+/// Returns the t of least |f| seen on each ray, the ends included (the last guess, where the
+/// method converged).
 fn secant(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     ray: impl Fn(usize) -> (DVec3, DVec3),
@@ -613,20 +676,29 @@ fn secant(
     tolerance: f64,
 ) -> Vec<f64> {
     let guess = |lo: (f64, f64), hi: (f64, f64)| {
-        let denom = lo.1 - hi.1;
-        if denom.abs() > 1e-300 {
-            lo.0 + (hi.0 - lo.0) * lo.1 / denom
+        // lo.0 + (hi.0 − lo.0) f_lo/(f_lo − f_hi): between the ends, as f_lo > 0 ≥ f_hi.
+        let falsi = lo.0 + (hi.0 - lo.0) * lo.1 / (lo.1 - hi.1);
+        if lo.1.is_finite() && hi.1.is_finite() && falsi.is_finite() {
+            falsi
         } else {
             0.5 * (lo.0 + hi.0)
         }
     };
-    let mut ts: Vec<f64> = brackets
+    // The point of least |f| so far, (t, |f|); NaN never compares less.
+    let mut best: Vec<(f64, f64)> = brackets
         .iter()
-        .map(|&(_, lo, hi)| 0.5 * (lo.0 + hi.0))
+        .map(|&(_, lo, hi)| {
+            if lo.1.abs() <= hi.1.abs() || hi.1.is_nan() {
+                (lo.0, lo.1.abs())
+            } else {
+                (hi.0, hi.1.abs())
+            }
+        })
         .collect();
+    let mut ts = vec![0.0; brackets.len()];
     // Which end each bracket replaced last (+1 lo, −1 hi, 0 none yet).
     let mut replaced = vec![0i8; brackets.len()];
-    // Brackets still refined: a guess with |f| < `tolerance` ends its bracket.
+    // Brackets still refined.
     let mut open: Vec<usize> = (0..brackets.len()).collect();
     for _ in 0..steps {
         if open.is_empty() {
@@ -645,6 +717,12 @@ fn secant(
         let values = sdf(&points);
         let mut still = Vec::with_capacity(open.len());
         for (&r, &f) in open.iter().zip(&values) {
+            if f.is_nan() {
+                continue;
+            }
+            if f.abs() < best[r].1 {
+                best[r] = (ts[r], f.abs());
+            }
             let (_, lo, hi) = &mut brackets[r];
             let last = &mut replaced[r];
             if f > 0.0 {
@@ -666,5 +744,5 @@ fn secant(
         }
         open = still;
     }
-    ts
+    best.into_iter().map(|(t, _)| t).collect()
 }
