@@ -28,6 +28,14 @@ stability_tests!(
     mask_loss_alpha_1600,
     weight_norm_zero_columns_and_rows,
     // trace
+    trace_grazing_silhouette,
+    trace_grazing_gradient,
+    trace_grazing_network_gradient,
+    trace_thin_sheet,
+    trace_starts_inside,
+    trace_surface_outside_sphere,
+    trace_non_finite_sdf,
+    trace_bounding_sphere_tangent,
     // raster
     // geometry
     marching_cubes_zero_planes,
