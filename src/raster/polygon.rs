@@ -11,54 +11,85 @@ pub type Polygon<R> = Vec<V2<R>>;
 /// left by nearly coincident edges, far below what any pixel can show.
 pub const MIN_AREA: f64 = 1e-14;
 
-/// Twice the signed area: Σ p_i × p_{i+1}.
+/// The vertices relative to the first one, d_i = p_i − p_0 (empty for an empty polygon).
+/// Area and centroid sum products of these: in absolute coordinates the terms p_i × p_{i+1}
+/// are of size |p|², and at pixel coordinates ~10³ their rounding (~10⁻¹⁰) would swamp the
+/// area of a small piece; relative to p_0 they are of the polygon's own size.
+fn relative<R: Real>(poly: &[V2<R>]) -> Vec<V2<R>> {
+    poly.iter().map(|p| p.sub(&poly[0])).collect()
+}
+
+/// Twice the signed area: Σ d_i × d_{i+1} over d_i = p_i − p_0 (the shoelace formula,
+/// translated to p_0).
 pub fn twice_signed_area<R: Real>(poly: &[V2<R>]) -> R {
-    let n = poly.len();
+    let d = relative(poly);
     let mut s = R::constant(0.0);
-    for i in 0..n {
-        s = s + poly[i].cross(&poly[(i + 1) % n]);
+    for i in 1..d.len().saturating_sub(1) {
+        s = s + d[i].cross(&d[i + 1]);
     }
     s
 }
 
-/// Area of a counter-clockwise polygon.
+/// Area of a counter-clockwise polygon (negative for a clockwise one).
 pub fn area<R: Real>(poly: &[V2<R>]) -> R {
     twice_signed_area(poly).scaled(0.5)
 }
 
-/// Centroid: (1 / 6A) Σ (p_i + p_{i+1}) (p_i × p_{i+1}); the vertex mean for a degenerate one.
+/// [`area`] of the vertices' values only: for decisions on size or orientation, which need no
+/// derivatives (with [`super::real::Dual`] vertices, far cheaper than `area(…).value()`).
+pub fn area_value<R: Real>(poly: &[V2<R>]) -> f64 {
+    let values: Polygon<f64> = poly
+        .iter()
+        .map(|p| V2::new(p.x.value(), p.y.value()))
+        .collect();
+    area(&values)
+}
+
+/// Centroid: p_0 + (1 / 6A) Σ (d_i + d_{i+1}) (d_i × d_{i+1}), d_i = p_i − p_0; the vertex
+/// mean for a degenerate polygon.
 pub fn centroid<R: Real>(poly: &[V2<R>]) -> V2<R> {
     let n = poly.len();
     let a2 = twice_signed_area(poly);
+    let mut s = V2::new(R::constant(0.0), R::constant(0.0));
     if a2.value().abs() < 1e-300 {
         let k = R::constant(1.0 / n.max(1) as f64);
-        let mut s = V2::new(R::constant(0.0), R::constant(0.0));
         for p in poly {
             s = s.add(p);
         }
         return s.mul(&k);
     }
-    let mut s = V2::new(R::constant(0.0), R::constant(0.0));
-    for i in 0..n {
-        let (p, q) = (&poly[i], &poly[(i + 1) % n]);
+    let d = relative(poly);
+    for i in 1..n - 1 {
+        let (p, q) = (&d[i], &d[i + 1]);
         s = s.add(&p.add(q).mul(&p.cross(q)));
     }
     let k = R::constant(1.0) / (a2.scaled(3.0));
-    s.mul(&k)
+    poly[0].add(&s.mul(&k))
 }
 
 /// The polygon made counter-clockwise.
 pub fn counter_clockwise<R: Real>(mut poly: Polygon<R>) -> Polygon<R> {
-    if twice_signed_area(&poly).value() < 0.0 {
+    if area_value(&poly) < 0.0 {
         poly.reverse();
     }
     poly
 }
 
-/// The part of `poly` where a·x + b·y + c ≥ 0.
-pub fn clip_halfplane<R: Real>(poly: &[V2<R>], a: &R, b: &R, c: &R) -> Polygon<R> {
-    let f = |p: &V2<R>| a.clone() * p.x.clone() + b.clone() * p.y.clone() + c.clone();
-    let values: Vec<R> = poly.iter().map(f).collect();
+/// A polygon vertex that clipping can place on an edge: p + t (q − p), for t ∈ [0, 1].
+pub trait Lerp<R> {
+    fn lerp(&self, other: &Self, t: &R) -> Self;
+}
+
+impl<R: Real> Lerp<R> for V2<R> {
+    fn lerp(&self, other: &Self, t: &R) -> Self {
+        self.add(&other.sub(self).mul(t))
+    }
+}
+
+/// One Sutherland–Hodgman step: the part of the convex polygon `poly` where an affine function,
+/// whose values at the vertices are `values`, is ≥ 0. A crossing edge p_i → p_j is cut at
+/// t = f_i / (f_i − f_j); fewer than 3 vertices left is the empty polygon.
+pub fn clip_by_values<R: Real, P: Lerp<R> + Clone>(poly: &[P], values: &[R]) -> Vec<P> {
     let mut out = Vec::with_capacity(poly.len() + 1);
     let n = poly.len();
     for i in 0..n {
@@ -69,15 +100,21 @@ pub fn clip_halfplane<R: Real>(poly: &[V2<R>], a: &R, b: &R, c: &R) -> Polygon<R
             out.push(poly[i].clone());
         }
         if inside_i != inside_j {
-            // p_i + t (p_j − p_i), t = f_i / (f_i − f_j).
             let t = fi.clone() / (fi.clone() - fj.clone());
-            out.push(poly[i].add(&poly[j].sub(&poly[i]).mul(&t)));
+            out.push(poly[i].lerp(&poly[j], &t));
         }
     }
     if out.len() < 3 {
         out.clear();
     }
     out
+}
+
+/// The part of `poly` where a·x + b·y + c ≥ 0.
+pub fn clip_halfplane<R: Real>(poly: &[V2<R>], a: &R, b: &R, c: &R) -> Polygon<R> {
+    let f = |p: &V2<R>| a.clone() * p.x.clone() + b.clone() * p.y.clone() + c.clone();
+    let values: Vec<R> = poly.iter().map(f).collect();
+    clip_by_values(poly, &values)
 }
 
 /// The half-plane to the left of the directed edge p → q (inside of a counter-clockwise
@@ -98,26 +135,41 @@ fn left_of<R: Real>(p: &V2<R>, q: &V2<R>) -> Option<(R, R, R)> {
     Some((a, b, c))
 }
 
-/// subject ∩ clipper (both convex, the clipper counter-clockwise).
+/// The half-planes of a convex counter-clockwise polygon's edges, edges too short to define a
+/// line left out; fewer than three means the polygon has no area to speak of (its edges are
+/// all below rounding, or it is a segment).
+fn edge_halfplanes<R: Real>(poly: &[V2<R>]) -> Vec<(R, R, R)> {
+    let n = poly.len();
+    (0..n)
+        .filter_map(|i| left_of(&poly[i], &poly[(i + 1) % n]))
+        .collect()
+}
+
+/// subject ∩ clipper (both convex, the clipper counter-clockwise); empty for a clipper without
+/// three edges that define lines.
 pub fn clip_convex<R: Real>(subject: &[V2<R>], clipper: &[V2<R>]) -> Polygon<R> {
+    let planes = edge_halfplanes(clipper);
+    if planes.len() < 3 {
+        return Vec::new();
+    }
     let mut out = subject.to_vec();
-    let n = clipper.len();
-    for i in 0..n {
+    for (a, b, c) in &planes {
         if out.is_empty() {
             break;
         }
-        if let Some((a, b, c)) = left_of(&clipper[i], &clipper[(i + 1) % n]) {
-            out = clip_halfplane(&out, &a, &b, &c);
-        }
+        out = clip_halfplane(&out, a, b, c);
     }
     out
 }
 
 /// Pieces minus a convex cutter (counter-clockwise): each piece is split by the cutter's edges,
 /// the parts outside each edge kept, the part inside the cutter dropped. The result is a set of
-/// disjoint convex pieces.
+/// disjoint convex pieces. A cutter without three edges that define lines removes nothing.
 pub fn subtract_convex<R: Real>(pieces: Vec<Polygon<R>>, cutter: &[V2<R>]) -> Vec<Polygon<R>> {
-    let n = cutter.len();
+    let planes = edge_halfplanes(cutter);
+    if planes.len() < 3 {
+        return pieces;
+    }
     let cb = bounds(cutter);
     let mut out = Vec::with_capacity(pieces.len());
     for piece in pieces {
@@ -127,16 +179,13 @@ pub fn subtract_convex<R: Real>(pieces: Vec<Polygon<R>>, cutter: &[V2<R>]) -> Ve
             continue;
         }
         let mut rest = piece;
-        for i in 0..n {
-            let Some((a, b, c)) = left_of(&cutter[i], &cutter[(i + 1) % n]) else {
-                continue;
-            };
+        for (a, b, c) in &planes {
             let outside = clip_halfplane(&rest, &-a.clone(), &-b.clone(), &-c.clone());
-            if !outside.is_empty() && area(&outside).value() > MIN_AREA {
+            if !outside.is_empty() && area_value(&outside) > MIN_AREA {
                 out.push(outside);
             }
-            rest = clip_halfplane(&rest, &a, &b, &c);
-            if rest.is_empty() || area(&rest).value() <= MIN_AREA {
+            rest = clip_halfplane(&rest, a, b, c);
+            if rest.is_empty() || area_value(&rest) <= MIN_AREA {
                 rest.clear();
                 break;
             }
@@ -160,4 +209,182 @@ pub fn bounds<R: Real>(poly: &[V2<R>]) -> [f64; 4] {
             [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)]
         },
     )
+}
+
+#[cfg(test)]
+mod tests {
+    //! Area conservation of clipping and subtraction, A = (A ∖ B) + (A ∩ B), on random and
+    //! on special configurations (nested, disjoint, sharing an edge, coincident), and
+    //! degenerate input.
+
+    use super::*;
+    use rand::rngs::StdRng;
+    use rand::{Rng, SeedableRng};
+
+    fn poly(points: &[(f64, f64)]) -> Polygon<f64> {
+        points.iter().map(|&(x, y)| V2::new(x, y)).collect()
+    }
+
+    /// A random convex polygon: 3 to 8 points at sorted random angles on a rotated ellipse
+    /// (centre in [−1, 1]², semi-axes in [0.05, 1.5]), scaled by `scale` about `offset`.
+    fn random_convex(rng: &mut StdRng, scale: f64, offset: f64) -> Polygon<f64> {
+        let n = rng.random_range(3..=8);
+        let (cx, cy) = (rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        let (ra, rb) = (rng.random_range(0.05..1.5), rng.random_range(0.05..1.5));
+        let tilt: f64 = rng.random_range(0.0..std::f64::consts::PI);
+        let mut angles: Vec<f64> = (0..n)
+            .map(|_| rng.random_range(0.0..std::f64::consts::TAU))
+            .collect();
+        angles.sort_by(f64::total_cmp);
+        angles
+            .iter()
+            .map(|&t| {
+                let (x, y) = (ra * t.cos(), rb * t.sin());
+                let (x, y) = (
+                    x * tilt.cos() - y * tilt.sin(),
+                    x * tilt.sin() + y * tilt.cos(),
+                );
+                V2::new(offset + scale * (cx + x), offset + scale * (cy + y))
+            })
+            .collect()
+    }
+
+    fn total_area(pieces: &[Polygon<f64>]) -> f64 {
+        pieces.iter().map(|p| area(p)).sum()
+    }
+
+    /// Checks A = (A ∖ B) + (A ∩ B) to `tol` · max(1, area A), that A ∖ B misses B and that its
+    /// pieces are convex, counter-clockwise and pairwise disjoint; returns (area of A ∖ B,
+    /// area of A ∩ B).
+    fn conserves(a: &Polygon<f64>, b: &Polygon<f64>, tol: f64) -> (f64, f64) {
+        let rest = subtract_convex(vec![a.clone()], b);
+        let both = clip_convex(a, b);
+        let (ra, ba) = (total_area(&rest), area(&both));
+        let bound = tol * area(a).max(1.0);
+        assert!(
+            (area(a) - ra - ba).abs() <= bound,
+            "A = {a:?}, B = {b:?}: {} vs {ra} + {ba}",
+            area(a)
+        );
+        for (i, p) in rest.iter().enumerate() {
+            assert!(
+                twice_signed_area(p) > 0.0,
+                "piece {p:?} not counter-clockwise"
+            );
+            for k in 0..p.len() {
+                let (u, v, w) = (&p[k], &p[(k + 1) % p.len()], &p[(k + 2) % p.len()]);
+                let turn = v.sub(u).cross(&w.sub(v));
+                assert!(turn >= -bound, "piece {p:?} not convex");
+            }
+            assert!(area(&clip_convex(p, b)) <= bound, "piece {p:?} meets B");
+            for q in &rest[i + 1..] {
+                assert!(area(&clip_convex(p, q)) <= bound, "pieces overlap");
+            }
+        }
+        (ra, ba)
+    }
+
+    #[test]
+    fn subtraction_conserves_area_on_random_convex_polygons() {
+        let mut rng = StdRng::seed_from_u64(17);
+        // Unit scale, and pixel scale far from the origin (rounding relative to 1e3).
+        for (scale, offset, tol) in [(1.0, 0.0, 1e-12), (40.0, 1e3, 1e-12)] {
+            let mut overlapping = 0;
+            for _ in 0..3000 {
+                let a = random_convex(&mut rng, scale, offset);
+                let b = random_convex(&mut rng, scale, offset);
+                let (_, both) = conserves(&a, &b, tol);
+                overlapping += usize::from(both > 0.0);
+            }
+            assert!(
+                overlapping > 1000,
+                "only {overlapping} of 3000 pairs overlap"
+            );
+        }
+    }
+
+    #[test]
+    fn halfplane_clipping_conserves_area() {
+        let mut rng = StdRng::seed_from_u64(5);
+        for _ in 0..3000 {
+            let p = random_convex(&mut rng, 1.0, 0.0);
+            let t: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let (a, b, c) = (t.cos(), t.sin(), rng.random_range(-1.5..1.5));
+            let (inside, outside) = (
+                clip_halfplane(&p, &a, &b, &c),
+                clip_halfplane(&p, &-a, &-b, &-c),
+            );
+            let sum = area(&inside) + area(&outside);
+            assert!((sum - area(&p)).abs() <= 1e-12, "{sum} vs {}", area(&p));
+        }
+    }
+
+    #[test]
+    fn nested_disjoint_edge_sharing_and_coincident_polygons() {
+        let square =
+            |x: f64, y: f64, s: f64| poly(&[(x, y), (x + s, y), (x + s, y + s), (x, y + s)]);
+        let a = square(0.0, 0.0, 2.0);
+        // B inside A: A ∖ B is a frame of area 4 − 1.
+        let (rest, both) = conserves(&a, &square(0.5, 0.5, 1.0), 1e-12);
+        assert!((rest - 3.0).abs() < 1e-12 && (both - 1.0).abs() < 1e-12);
+        // A inside B: nothing left.
+        let (rest, both) = conserves(&square(0.5, 0.5, 1.0), &a, 1e-12);
+        assert!(rest == 0.0 && (both - 1.0).abs() < 1e-12);
+        // Disjoint: A untouched, as one piece.
+        let far = square(5.0, 5.0, 1.0);
+        assert_eq!(subtract_convex(vec![a.clone()], &far).len(), 1);
+        let (rest, both) = conserves(&a, &far, 1e-12);
+        assert!(rest == 4.0 && both == 0.0);
+        // Sharing an edge (a square beside A, a triangle on A's diagonal): A ∖ B = A.
+        for b in [
+            square(2.0, 0.0, 2.0),
+            poly(&[(0.0, 0.0), (2.0, 2.0), (0.0, 2.0)]),
+            poly(&[(2.0, 0.0), (3.0, 1.0), (2.0, 2.0)]),
+        ] {
+            let (rest, both) = conserves(&a, &b, 1e-12);
+            let expected = 4.0 - area(&clip_convex(&b, &a));
+            assert!((rest - expected).abs() < 1e-12, "{rest} vs {expected}");
+            assert!((both - (4.0 - expected)).abs() < 1e-12);
+        }
+        // Coincident, also with the vertices renumbered or doubled: nothing left.
+        let shifted: Polygon<f64> = (0..4).map(|k| a[(k + 1) % 4].clone()).collect();
+        let doubled: Polygon<f64> = a.iter().flat_map(|p| [p.clone(), p.clone()]).collect();
+        for b in [a.clone(), shifted, doubled] {
+            let (rest, both) = conserves(&a, &b, 1e-12);
+            assert!(
+                rest <= 1e-12 && (both - 4.0).abs() < 1e-12,
+                "{rest}, {both}"
+            );
+        }
+    }
+
+    #[test]
+    fn degenerate_polygons_have_zero_area_and_cut_nothing() {
+        let a = poly(&[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0)]);
+        let degenerate = [
+            poly(&[]),
+            poly(&[(0.5, 0.5)]),
+            poly(&[(0.2, 0.5), (0.8, 0.5)]),
+            poly(&[(0.5, 0.5), (0.5, 0.5), (0.5, 0.5)]),
+            poly(&[(0.1, 0.1), (0.5, 0.5), (0.9, 0.9)]),
+            poly(&[(0.1, 0.1), (0.9, 0.9), (0.5, 0.5), (0.1, 0.1)]),
+        ];
+        for d in &degenerate {
+            assert_eq!(area(d), 0.0, "{d:?}");
+            let c = centroid(d);
+            assert!(c.x.is_finite() && c.y.is_finite(), "centroid of {d:?}");
+            // As a cutter it removes nothing; as a subject it leaves nothing of area.
+            let (rest, both) = conserves(&a, d, 1e-15);
+            assert!(rest == 1.0 && both == 0.0, "{d:?}: {rest}, {both}");
+            assert_eq!(total_area(&subtract_convex(vec![d.clone()], &a)), 0.0);
+            assert_eq!(area(&clip_convex(d, &a)), 0.0);
+        }
+        // A clipper with a repeated vertex still clips along its other edges.
+        let half = poly(&[(0.0, 0.0), (2.0, 0.0), (2.0, 0.0), (0.0, 2.0)]);
+        assert!((area(&clip_convex(&a, &half)) - 1.0).abs() < 1e-15);
+        let tri = poly(&[(0.0, 0.0), (1.0, 0.0), (0.0, 1.0)]);
+        assert!((area(&clip_convex(&a, &tri)) - 0.5).abs() < 1e-15);
+        let c = centroid(&a);
+        assert!((c.x - 0.5).abs() < 1e-15 && (c.y - 0.5).abs() < 1e-15);
+    }
 }
