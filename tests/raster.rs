@@ -582,3 +582,148 @@ fn psf_blur_and_noise() {
     add_noise(&mut again, 0.1, 7);
     assert_eq!(noisy, again, "seeded");
 }
+
+/// A camera at height 1 over the ground z = 0 looking along +y (image x = world x, image
+/// down = world −z), focal 40 in the 64 × 48 image.
+fn level_camera() -> Camera {
+    let pose = Pose::look_at(
+        DVec3::new(0.0, 0.0, 1.0),
+        DVec3::new(0.0, 10.0, 1.0),
+        DVec3::Z,
+    )
+    .unwrap();
+    Camera::from_intrinsics(40.0, 40.0, 31.5, 23.5, 0.0, pose)
+}
+
+/// Ground triangle (faces 0) from (0, −5, 0) behind the camera to the far edge y = `far`,
+/// |x| ≤ `half_width`, and a wall square (faces 1, 2) at y = `wall`, |x| ≤ `half_wall`,
+/// z ∈ [−1, 0.8], reaching below the ground.
+fn ground_and_wall(far: f64, half_width: f64, wall: f64, half_wall: f64) -> TriMesh {
+    TriMesh::new(
+        vec![
+            DVec3::new(0.0, -5.0, 0.0),
+            DVec3::new(half_width, far, 0.0),
+            DVec3::new(-half_width, far, 0.0),
+            DVec3::new(-half_wall, wall, -1.0),
+            DVec3::new(half_wall, wall, -1.0),
+            DVec3::new(half_wall, wall, 0.8),
+            DVec3::new(-half_wall, wall, 0.8),
+        ],
+        vec![[0, 1, 2], [3, 4, 5], [3, 5, 6]],
+    )
+}
+
+/// Length of [a, b] ∩ [c, d].
+fn overlap(a: f64, b: f64, c: f64, d: f64) -> f64 {
+    (b.min(d) - a.max(c)).max(0.0)
+}
+
+#[test]
+fn a_triangle_crossing_the_camera_plane_shows_and_occludes_its_front_part() {
+    let cam = level_camera();
+    let (far, wall, half_wall) = (19.0, 10.3, 3.0);
+    // The ground's side edges stay outside the image (|u − cx| ≥ f·60/19 > 32.5 at every
+    // depth up to the far edge), so the ground shows as every row below the far edge,
+    // v ≥ cy + f·1/far; the wall covers the columns |u − cx| ≤ f·3/10.3 from its top
+    // v = cy + f·0.2/10.3 down to where the ground in front of it starts, v = cy + f·1/10.3.
+    let mesh = ground_and_wall(far, 60.0, wall, half_wall);
+    let mut albedo = vec![[1.0, 0.0, 0.0]; 3];
+    albedo.extend([[0.0, 1.0, 0.0]; 4]);
+    let img = render(&mesh, &albedo, &cam, W, H, &ambient_only(), &no_shadows());
+    let (cx, cy, f) = (31.5, 23.5, 40.0);
+    let v_far = cy + f / far;
+    let (u0, u1) = (cx - f * half_wall / wall, cx + f * half_wall / wall);
+    let (v_top, v_ground) = (cy + f * 0.2 / wall, cy + f / wall);
+    let mut worst: f64 = 0.0;
+    for j in 0..H {
+        for i in 0..W {
+            let (x0, x1, y0, y1) = (
+                i as f64 - 0.5,
+                i as f64 + 0.5,
+                j as f64 - 0.5,
+                j as f64 + 0.5,
+            );
+            let wall_part = overlap(x0, x1, u0, u1) * overlap(y0, y1, v_top, v_ground);
+            let ground = overlap(y0, y1, v_far, f64::INFINITY)
+                - overlap(x0, x1, u0, u1) * overlap(y0, y1, v_far, v_ground);
+            let p = img.rgb[(j * W + i) as usize];
+            worst = worst
+                .max((p[0] - ground).abs())
+                .max((p[1] - wall_part).abs());
+        }
+    }
+    assert!(worst < 1e-9, "worst pixel error {worst}");
+}
+
+#[test]
+fn a_triangle_crossing_the_camera_plane_matches_its_front_part_and_finite_differences() {
+    let cam = level_camera();
+    // No edge on a pixel boundary, so central differences see no kinks.
+    let mesh = ground_and_wall(19.0, 60.0, 10.3, 3.0);
+    // The ground's front part, cut at depth y = 0.01 (which projects 4000 rows below the
+    // image): the quad (P, B, C, Q) as two triangles.
+    let cut = |a: DVec3, b: DVec3| a + (b - a) * ((0.01 - a.y) / (b.y - a.y));
+    let p = &mesh.positions;
+    let mut front = TriMesh::new(
+        vec![cut(p[0], p[1]), p[1], p[2], cut(p[0], p[2])],
+        vec![[0, 1, 2], [0, 2, 3]],
+    );
+    front.positions.extend(&p[3..]);
+    front.faces.extend([[4, 5, 6], [4, 6, 7]]);
+    let light = Light {
+        direction: DVec3::new(1.0, 0.3, 0.6),
+        ambient: 0.3,
+        direct: 0.7,
+    };
+    let options = RenderOptions::default();
+    let colours = |n: usize| {
+        let mut a = vec![[0.9, 0.5, 0.2]; n];
+        a.extend([[0.2, 0.6, 0.9]; 4]);
+        a
+    };
+    let img = render(&mesh, &colours(3), &cam, W, H, &light, &options);
+    let reference = render(&front, &colours(4), &cam, W, H, &light, &options);
+    let worst = img
+        .rgb
+        .iter()
+        .zip(&reference.rgb)
+        .flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs()))
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 1e-9,
+        "worst difference from the pre-cut ground {worst}"
+    );
+    // The wall's shadow falls on the ground to its left.
+    let unshadowed = render(&mesh, &colours(3), &cam, W, H, &light, &no_shadows());
+    let shadow: f64 = (0..img.rgb.len())
+        .map(|p| unshadowed.rgb[p][0] - img.rgb[p][0])
+        .sum();
+    assert!(shadow > 1.0, "shadow sum {shadow}");
+
+    // Derivatives w.r.t. the vertex behind the camera (its height tilts the ground; moving it
+    // within the ground plane changes nothing in view), the far corners and a wall corner,
+    // against central differences.
+    let (_, der) = render_with_derivatives(&mesh, &colours(3), &cam, W, H, &light, &options);
+    let h = 1e-6;
+    for (v, axis) in [(0usize, 2usize), (1, 1), (2, 2), (5, 0)] {
+        let moved = |e: f64| {
+            let mut m = mesh.clone();
+            m.positions[v][axis] += e;
+            render(&m, &colours(3), &cam, W, H, &light, &options)
+        };
+        let (plus, minus) = (moved(h), moved(-h));
+        let mut nonzero = 0;
+        for p in 0..(W * H) as usize {
+            for c in 0..3 {
+                let fd = (plus.rgb[p][c] - minus.rgb[p][c]) / (2.0 * h);
+                let exact = der.rgb[p][c].derivative(der.layout.position(v, axis));
+                assert!(
+                    (fd - exact).abs() <= 1e-4 * (1.0 + exact.abs()),
+                    "vertex {v} axis {axis} pixel {p} channel {c}: fd {fd} vs {exact}"
+                );
+                nonzero += usize::from(exact.abs() > 1e-6);
+            }
+        }
+        assert!(nonzero > 0, "vertex {v} axis {axis} moves some pixel");
+    }
+}

@@ -2,8 +2,9 @@
 //! pixel square, of the radiance of the visible parts of the triangles. This file holds the
 //! public entry points and the per-triangle sequence; the steps live in their own files.
 //!
-//! For a triangle T (projected by the pinhole camera, `projection.rs`; triangles with a vertex
-//! at or behind [`NEAR`] are dropped):
+//! For a triangle T (projected by the pinhole camera, `projection.rs`; a triangle reaching
+//! behind the near plane z = [`NEAR`] or far outside the image is first clipped to a guard
+//! frustum, so the front part of one crossing the camera plane is kept):
 //! 1. visible(T) = T − ∪_O (O ∩ {u : 1/z_O(u) > 1/z_T(u)}), exact because 1/z is affine on
 //!    the image (`visibility.rs`), done tile by tile over 8×8-pixel tiles of occluder
 //!    candidates (`bins.rs`).
@@ -122,7 +123,7 @@ impl<'a, R: Real> Frame<'a, R> {
         options: &RenderOptions,
         cull_back_faces: bool,
     ) -> Self {
-        let view = View::new(camera);
+        let view = View::new(camera, size);
         let image = image_triangles(&input.positions, input.faces, &view, size, cull_back_faces);
         let light = input.light_direction.normalized();
         let use_shadows = options.shadows && input.direct.value() != 0.0;
@@ -146,7 +147,7 @@ impl<'a, R: Real> Frame<'a, R> {
         let Some(t) = &self.image.triangles[index] else {
             return out;
         };
-        let visible = self.image.uncovered(index, &t.poly, &t.inv_depth);
+        let visible = self.image.uncovered(index, &t.poly, &t.inv_depth, t.scale);
         if visible.is_empty() {
             return out;
         }

@@ -5,12 +5,14 @@
 //!
 //! The albedo is interpolated affinely over T's image (so its integral over a convex piece is
 //! area × albedo(centroid), exactly); this is the screen-space approximation of the
-//! perspective-correct interpolation, exact for per-face albedo.
+//! perspective-correct interpolation, exact for per-face albedo. A face clipped to the guard
+//! frustum (`projection.rs`) is interpolated piecewise, over the fan of its clipped polygon,
+//! whose corners carry the albedo of their point on the face.
 
 use glam::{DVec2, DVec3};
 
 use super::plane::barycentric;
-use super::polygon::{area, bounds, centroid, clip_halfplane, Polygon, MIN_AREA};
+use super::polygon::{area, bounds, centroid, clip_convex, clip_halfplane, Polygon, MIN_AREA};
 use super::projection::Tri;
 use super::real::{Real, V2};
 
@@ -40,24 +42,37 @@ pub(super) struct Fragment<R> {
 /// coverage, depth and normal it adds.
 pub(super) struct Surface<'t, R> {
     tri: &'t Tri<R>,
-    /// Albedo at the corners, in face order.
-    albedo: [&'t [R; 3]; 3],
+    /// Per shading triangle of `tri`, the albedo at its corners: Σⱼ wᵢⱼ albedoⱼ over the
+    /// face's corners j.
+    albedo: Vec<[[R; 3]; 3]>,
     normal: DVec3,
 }
 
 impl<'t, R: Real> Surface<'t, R> {
+    /// `albedo`: at the face's corners, in face order.
     pub(super) fn new(tri: &'t Tri<R>, albedo: [&'t [R; 3]; 3]) -> Self {
+        let at = |w: &[R; 3]| {
+            [0, 1, 2].map(|ch| {
+                w[0].clone() * albedo[0][ch].clone()
+                    + w[1].clone() * albedo[1][ch].clone()
+                    + w[2].clone() * albedo[2][ch].clone()
+            })
+        };
         Surface {
             tri,
-            albedo,
+            albedo: tri
+                .shading
+                .iter()
+                .map(|s| s.weights.each_ref().map(at))
+                .collect(),
             normal: tri.normal.value(),
         }
     }
 
-    /// The albedo at image point c: Σ bᵢ(c) albedoᵢ, affine over the image.
-    fn albedo_at(&self, c: &V2<R>) -> [R; 3] {
-        let [b0, b1, b2] = barycentric(c, &self.tri.corners);
-        let albedo = self.albedo;
+    /// The albedo at image point c of shading triangle k: Σ bᵢ(c) albedoᵢ, affine over it.
+    fn albedo_at(&self, k: usize, c: &V2<R>) -> [R; 3] {
+        let [b0, b1, b2] = barycentric(c, &self.tri.shading[k].corners);
+        let albedo = &self.albedo[k];
         [0, 1, 2].map(|ch| {
             b0.clone() * albedo[0][ch].clone()
                 + b1.clone() * albedo[1][ch].clone()
@@ -78,7 +93,7 @@ impl<'t, R: Real> Surface<'t, R> {
 
     /// Emits one fragment per (piece, pixel) of a width × height image for pieces lit with
     /// radiance albedo · weight; `with_coverage` (the ambient pass) also records coverage,
-    /// depth and normal.
+    /// depth and normal. With several shading triangles, each piece is split among them.
     pub(super) fn rasterize(
         &self,
         pieces: &[Polygon<R>],
@@ -87,17 +102,30 @@ impl<'t, R: Real> Surface<'t, R> {
         with_coverage: bool,
         out: &mut Vec<Fragment<R>>,
     ) {
-        for piece in pieces {
-            for_each_pixel_cell(piece, size, |pixel, cell| {
-                out.extend(self.fragment(pixel, &cell, weight, with_coverage));
+        let mut emit = |k: usize, part: &[V2<R>]| {
+            for_each_pixel_cell(part, size, |pixel, cell| {
+                out.extend(self.fragment(k, pixel, &cell, weight, with_coverage));
             });
+        };
+        for piece in pieces {
+            if self.tri.shading.len() == 1 {
+                emit(0, piece);
+                continue;
+            }
+            for (k, s) in self.tri.shading.iter().enumerate() {
+                let part = clip_convex(piece, &s.corners);
+                if !part.is_empty() {
+                    emit(k, &part);
+                }
+            }
         }
     }
 
-    /// The fragment of a piece's `cell` in one pixel: area × radiance at the centroid (and
-    /// area, area × depth, area × normal); `None` for a sliver.
+    /// The fragment of a piece's `cell` (in shading triangle k) in one pixel: area × radiance
+    /// at the centroid (and area, area × depth, area × normal); `None` for a sliver.
     fn fragment(
         &self,
+        k: usize,
         pixel: u32,
         cell: &[V2<R>],
         weight: &R,
@@ -108,7 +136,7 @@ impl<'t, R: Real> Surface<'t, R> {
             return None;
         }
         let c = centroid(cell);
-        let rad = self.albedo_at(&c).map(|a| a * weight.clone());
+        let rad = self.albedo_at(k, &c).map(|a| a * weight.clone());
         let av = a.value();
         Some(Fragment {
             pixel,

@@ -1,21 +1,27 @@
 //! Light-space shadows: lit(T) is the occluder subtraction of [`super::visibility`] done in
 //! light space — orthographic along the light direction ℓ, a point X at q = (X·e₁, X·e₂) with
-//! height h = X·ℓ (h grows towards the light) — mapped back onto T's image through T's plane.
+//! height h = X·ℓ (h grows towards the light) — mapped back onto T's image through T's plane
+//! (after cutting it to the part of T inside the view's guard frustum, where that map is
+//! defined and convex polygons stay convex).
 
 use glam::DVec3;
 
 use super::bins::Bins;
 use super::plane::{affine_plane, barycentric};
-use super::polygon::{area, bounds, clip_convex, counter_clockwise, Polygon, MIN_AREA};
+use super::polygon::{
+    area_value, bounds, clip_convex, clip_halfplane, counter_clockwise, Polygon, MIN_AREA,
+};
 use super::projection::{face_corners, View};
 use super::real::{Real, V2, V3};
-use super::visibility::{Occluder, Occluders, DEPTH_TOLERANCE};
+use super::visibility::{Occluder, Occluders};
 
 /// A triangle in light space.
 pub(super) struct LightTri<R> {
     poly: Polygon<R>,
     /// h = a·q₁ + b·q₂ + c over the light plane (h grows towards the light).
     height: [R; 3],
+    /// The largest coordinate of its world corners: the scale of the rounding of h = X·ℓ.
+    scale: f64,
     bbox: [f64; 4],
 }
 
@@ -23,6 +29,16 @@ impl<R> Occluder<R> for LightTri<R> {
     fn parts(&self) -> (&Polygon<R>, &[R; 3], &[f64; 4]) {
         (&self.poly, &self.height, &self.bbox)
     }
+    fn rounding_scale(&self) -> f64 {
+        self.scale
+    }
+}
+
+/// The largest coordinate of the world corners `x`.
+fn coordinate_scale<R: Real>(x: [&V3<R>; 3]) -> f64 {
+    x.iter()
+        .map(|p| p.value().abs().max_element())
+        .fold(0.0, f64::max)
 }
 
 /// Light-space frame (e₁, e₂, ℓ) for a unit light direction ℓ.
@@ -77,11 +93,16 @@ impl<R: Real> LightPlane<R> {
             return None;
         }
         let LightFace { height, poly, .. } = self.project(x)?;
-        if area(&poly).value() <= MIN_AREA {
+        if area_value(&poly) <= MIN_AREA {
             return None;
         }
         let bbox = bounds(&poly);
-        Some(LightTri { poly, height, bbox })
+        Some(LightTri {
+            poly,
+            height,
+            scale: coordinate_scale(x),
+            bbox,
+        })
     }
 }
 
@@ -113,18 +134,15 @@ impl<R: Real> LightSpace<R> {
             faces.len(),
             triangles.iter().map(|t| t.as_ref().map(|t| &t.bbox)),
         );
-        let casters = Occluders {
-            triangles,
-            bins,
-            margin: light_margin(positions),
-        };
+        let casters = Occluders { triangles, bins };
         LightSpace { plane, casters }
     }
 
     /// The parts of the `visible` image pieces of face `index` (world corners `x`) that the
-    /// light reaches: the face's light-space polygon less the casters above it, mapped onto
-    /// the image and intersected with the visible pieces; `None` when the face is degenerate
-    /// in light space.
+    /// light reaches: the face's light-space polygon less the casters above it, cut to the
+    /// view's guard frustum (for a face reaching outside it, e.g. behind the camera), mapped
+    /// onto the image and intersected with the visible pieces; `None` when the face is
+    /// degenerate in light space.
     pub(super) fn lit_pieces(
         &self,
         index: usize,
@@ -133,23 +151,23 @@ impl<R: Real> LightSpace<R> {
         visible: &[Polygon<R>],
     ) -> Option<Vec<Polygon<R>>> {
         let face = self.plane.project(x)?;
-        let lit_light = self.casters.uncovered(index, &face.poly, &face.height);
-        let lit_image: Vec<Polygon<R>> = lit_light
-            .iter()
-            .map(|p| counter_clockwise(p.iter().map(|p| to_image(p, &face.q, x, view)).collect()))
+        let frustum = view.frustum_on(&face.q, x)?;
+        let lit_image: Vec<Polygon<R>> = self
+            .casters
+            .uncovered(index, &face.poly, &face.height, coordinate_scale(x))
+            .into_iter()
+            .filter_map(|p| {
+                let p = frustum.iter().try_fold(p, |p, [a, b, c]| {
+                    let p = clip_halfplane(&p, a, b, c);
+                    (!p.is_empty()).then_some(p)
+                })?;
+                Some(counter_clockwise(
+                    p.iter().map(|p| to_image(p, &face.q, x, view)).collect(),
+                ))
+            })
             .collect();
         Some(intersections(visible, &lit_image))
     }
-}
-
-/// Rounding margin of the light-height tests: relative to the scene's size.
-fn light_margin<R: Real>(positions: &[V3<R>]) -> f64 {
-    DEPTH_TOLERANCE
-        * positions
-            .iter()
-            .map(|p| p.value().abs().max_element())
-            .filter(|v| v.is_finite())
-            .fold(0.0, f64::max)
 }
 
 /// Light plane → T (barycentrics in light space, T's light-plane corners `q` and world
@@ -167,7 +185,7 @@ fn intersections<R: Real>(a: &[Polygon<R>], b: &[Polygon<R>]) -> Vec<Polygon<R>>
     for v in a {
         for lp in b {
             let c = clip_convex(v, lp);
-            if !c.is_empty() && area(&c).value() > MIN_AREA {
+            if !c.is_empty() && area_value(&c) > MIN_AREA {
                 both.push(c);
             }
         }

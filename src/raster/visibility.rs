@@ -10,12 +10,15 @@
 use super::bins::{overlaps, Bins};
 use super::plane::eval_affine;
 use super::polygon::{
-    area, bounds, clip_convex, clip_halfplane, subtract_convex, Polygon, MIN_AREA,
+    area_value, bounds, clip_convex, clip_halfplane, subtract_convex, Polygon, MIN_AREA,
 };
 use super::real::{Real, V2};
 
 /// Relative margin by which an occluder's inverse depth (or light height) must exceed the
-/// target's to hide it: rounding noise along shared edges is ignored.
+/// target's to hide it, relative to the larger rounding scale of the two faces
+/// ([`Occluder::rounding_scale`]): rounding noise along shared edges is ignored. Per pair,
+/// so a face near the camera does not widen the margin — and the bands where intersecting
+/// faces both show — everywhere else.
 pub(super) const DEPTH_TOLERANCE: f64 = 1e-11;
 
 /// A triangle that can hide others.
@@ -23,23 +26,27 @@ pub(super) trait Occluder<R> {
     /// Its polygon, the affine plane it is compared by (larger is in front) and the polygon's
     /// bounding box.
     fn parts(&self) -> (&Polygon<R>, &[R; 3], &[f64; 4]);
+    /// The size its plane's rounding is relative to: the largest inverse depth at its image
+    /// corners, or the largest coordinate of its world corners (light heights).
+    fn rounding_scale(&self) -> f64;
 }
 
 /// The triangles of one space (image or light plane), by face index (`None`: not there),
-/// binned, with the rounding margin of their planes.
+/// binned.
 pub(super) struct Occluders<O> {
     pub(super) triangles: Vec<Option<O>>,
     pub(super) bins: Bins,
-    pub(super) margin: f64,
 }
 
 impl<O> Occluders<O> {
-    /// The parts of face `index` (`poly`, with affine `plane`) that no other triangle covers.
+    /// The parts of face `index` (`poly`, with affine `plane` of rounding scale `scale`) that
+    /// no other triangle covers.
     pub(super) fn uncovered<R: Real>(
         &self,
         index: usize,
         poly: &[V2<R>],
         plane: &[R; 3],
+        scale: f64,
     ) -> Vec<Polygon<R>>
     where
         O: Occluder<R>,
@@ -48,25 +55,25 @@ impl<O> Occluders<O> {
             index,
             poly,
             plane,
-            margin: self.margin,
+            scale,
         };
         uncovered_by_cells(self, &target)
     }
 }
 
 /// The triangle whose uncovered parts are sought: index, polygon, affine plane (inverse depth
-/// or light height) and the rounding margin of that plane.
+/// or light height) and the rounding scale of that plane.
 struct Occludee<'t, R> {
     index: usize,
     poly: &'t [V2<R>],
     plane: &'t [R; 3],
-    margin: f64,
+    scale: f64,
 }
 
 /// Subtracts from `pieces` (parts of `target`, within `piece_bbox`) the parts of the
-/// occluders that lie in front of the target's plane (larger by more than its margin); planes
-/// within the margin of each other at the target's corners count as coincident, and the lower
-/// face index is in front.
+/// occluders that lie in front of the target's plane (larger by more than the pair's margin);
+/// planes within the margin of each other at the target's corners count as coincident, and the
+/// lower face index is in front.
 fn subtract_nearer<R: Real, O: Occluder<R>>(
     mut pieces: Vec<Polygon<R>>,
     target: &Occludee<R>,
@@ -74,7 +81,7 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
     candidates: &[u32],
     occluders: &[Option<O>],
 ) -> Vec<Polygon<R>> {
-    let (target_poly, target_plane, margin) = (target.poly, target.plane, target.margin);
+    let (target_poly, target_plane) = (target.poly, target.plane);
     for &o in candidates {
         let o = o as usize;
         if o == target.index {
@@ -87,6 +94,7 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
         if !overlaps(bbox, piece_bbox) {
             continue;
         }
+        let margin = DEPTH_TOLERANCE * target.scale.max(occluder.rounding_scale());
         let diff = [
             plane[0].clone() - target_plane[0].clone(),
             plane[1].clone() - target_plane[1].clone(),
@@ -116,7 +124,7 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
                 &(diff[2].clone() - R::constant(margin)),
             )
         };
-        if region.is_empty() || area(&region).value() <= MIN_AREA {
+        if region.is_empty() || area_value(&region) <= MIN_AREA {
             continue;
         }
         pieces = subtract_convex(pieces, &region);
@@ -138,7 +146,7 @@ fn uncovered_by_cells<R: Real, O: Occluder<R>>(
     let mut pieces = Vec::new();
     for (cell, ids) in occluders.bins.cells_of::<R>(&bounds(poly)) {
         let piece = clip_convex(poly, &cell);
-        if piece.is_empty() || area(&piece).value() <= MIN_AREA {
+        if piece.is_empty() || area_value(&piece) <= MIN_AREA {
             continue;
         }
         let piece_box = bounds(&piece);
