@@ -24,6 +24,15 @@ stability_tests!(
     // network
     // trace
     // raster
+    raster_zero_area_triangle,
+    raster_collinear_triangle,
+    raster_coincident_vertex_triangle,
+    raster_edge_on_triangle,
+    raster_sliver_triangles,
+    raster_camera_plane_crossing,
+    raster_coplanar_overlapping_faces,
+    raster_closed_icosphere_coverage,
+    raster_closed_asteroid_coverage,
     // geometry
     // data
     // scenes
