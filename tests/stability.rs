@@ -37,6 +37,15 @@ stability_tests!(
     trace_non_finite_sdf,
     trace_bounding_sphere_tangent,
     // raster
+    raster_zero_area_triangle,
+    raster_collinear_triangle,
+    raster_coincident_vertex_triangle,
+    raster_edge_on_triangle,
+    raster_sliver_triangles,
+    raster_camera_plane_crossing,
+    raster_coplanar_overlapping_faces,
+    raster_closed_icosphere_coverage,
+    raster_closed_asteroid_coverage,
     // geometry
     marching_cubes_zero_planes,
     marching_cubes_zero_corners,
