@@ -171,6 +171,10 @@ pub struct TrainConfig {
     /// Fractions of training at which the learning rate is multiplied by `lr_factor`.
     pub lr_milestones: Vec<f64>,
     pub lr_factor: f64,
+    /// Fraction a of training at its end over which the learning rate falls to 0 along a half
+    /// cosine, lr · ½(1 + cos(π (p − (1 − a)) / a)) for progress p > 1 − a (0 = none, IDR's
+    /// step schedule only): the weights settle instead of wandering to the last step.
+    pub lr_anneal: f64,
     /// ε of Adam's update m̂/(√v̂ + ε), for the networks and the poses (IDR, i.e. PyTorch: 1e-8;
     /// burn's default is 1e-5).
     pub adam_epsilon: f64,
@@ -222,6 +226,7 @@ impl Default for TrainConfig {
             learning_rate: 1e-4,
             lr_milestones: vec![0.5, 0.75],
             lr_factor: 0.5,
+            lr_anneal: 0.0,
             adam_epsilon: 1e-8,
             weight_average: 0.0,
             train_cameras: false,
@@ -379,6 +384,12 @@ impl RunConfig {
         positive("train.camera_learning_rate", t.camera_learning_rate)?;
         positive("train.lr_factor", t.lr_factor)?;
         positive("train.adam_epsilon", t.adam_epsilon)?;
+        if !(0.0..1.0).contains(&t.lr_anneal) {
+            return Err(format!(
+                "train.lr_anneal must be in [0, 1), got {}",
+                t.lr_anneal
+            ));
+        }
         if !(0.0..1.0).contains(&t.weight_average) {
             return Err(format!(
                 "train.weight_average must be in [0, 1), got {}",
@@ -419,14 +430,17 @@ impl RunConfig {
         self.loss.alpha * self.loss.alpha_factor.powi(passed as i32)
     }
 
-    /// Learning rate after `progress`: lr₀ · factor^(milestones passed).
+    /// Learning rate after `progress`: lr₀ · factor^(milestones passed), times the end's half
+    /// cosine ½(1 + cos(π (p − (1 − a)) / a)) past 1 − a (a = `lr_anneal` > 0).
     pub fn learning_rate_at(&self, progress: f64) -> f64 {
-        let passed = self
-            .train
-            .lr_milestones
-            .iter()
-            .filter(|&&m| progress >= m)
-            .count();
-        self.train.learning_rate * self.train.lr_factor.powi(passed as i32)
+        let t = &self.train;
+        let passed = t.lr_milestones.iter().filter(|&&m| progress >= m).count();
+        let anneal = if t.lr_anneal > 0.0 && progress > 1.0 - t.lr_anneal {
+            let x = ((progress - (1.0 - t.lr_anneal)) / t.lr_anneal).min(1.0);
+            0.5 * (1.0 + (std::f64::consts::PI * x).cos())
+        } else {
+            1.0
+        };
+        t.learning_rate * t.lr_factor.powi(passed as i32) * anneal
     }
 }

@@ -54,6 +54,7 @@ fn unknown_keys_and_impossible_values_are_refused() {
         ),
         ("[train]\nlearning_rate = -1.0\n", "train.learning_rate"),
         ("[train]\nsteps = 0\n", "train.steps"),
+        ("[train]\nlr_anneal = 1.0\n", "train.lr_anneal"),
         (
             "[train]\ncamera_learning_rate = 0.0\n",
             "train.camera_learning_rate",
@@ -101,4 +102,15 @@ fn alpha_and_learning_rate_schedules() {
     assert_eq!(c.learning_rate_at(0.49), 1e-4);
     assert_eq!(c.learning_rate_at(0.5), 5e-5);
     assert_eq!(c.learning_rate_at(0.8), 2.5e-5);
+    // The end's half cosine over the last 10%: full at 0.9, half at 0.95, 0 at the end.
+    let mut c = RunConfig::default();
+    c.train.lr_anneal = 0.1;
+    assert_eq!(c.learning_rate_at(0.9), 2.5e-5);
+    assert!((c.learning_rate_at(0.95) - 1.25e-5).abs() < 1e-18);
+    assert!(
+        (c.learning_rate_at(0.925) - 2.5e-5 * 0.5 * (1.0 + (0.25 * std::f64::consts::PI).cos()))
+            .abs()
+            < 1e-18
+    );
+    assert!(c.learning_rate_at(1.0).abs() < 1e-20);
 }
