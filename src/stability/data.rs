@@ -108,28 +108,14 @@ fn sixteen_bit_images(budget: Budget) -> Result<Observed> {
             .iter()
             .flat_map(|p| p.map(quantise))
             .collect();
-        let file = path.join("image").join(format!("{i:06}.png"));
-        image::ImageBuffer::<image::Rgb<u16>, _>::from_raw(w, h, rgb)
-            .expect("sized above")
-            .save(&file)
-            .map_err(|source| Error::Image {
-                path: file.clone(),
-                source,
-            })?;
+        save_png16::<image::Rgb<u16>>(&path.join("image").join(format!("{i:06}.png")), w, h, rgb)?;
         let mask = view.mask.as_ref().expect("ray-cast scenes have masks");
         let grey: Vec<u16> = mask
             .data
             .iter()
             .map(|&m| if m { 65535 } else { 0 })
             .collect();
-        let file = path.join("mask").join(format!("{i:03}.png"));
-        image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, grey)
-            .expect("sized above")
-            .save(&file)
-            .map_err(|source| Error::Image {
-                path: file.clone(),
-                source,
-            })?;
+        save_png16::<image::Luma<u16>>(&path.join("mask").join(format!("{i:03}.png")), w, h, grey)?;
     }
     let loaded = load_scene(&path, &LoadOptions::default())?;
     let mut error: f64 = 0.0;
@@ -150,6 +136,22 @@ fn sixteen_bit_images(budget: Budget) -> Result<Observed> {
             if masks_equal { "equal" } else { "DIFFER" }
         ),
     ))
+}
+
+/// Writes 16-bit samples (`P`: RGB or grey) as a PNG.
+fn save_png16<P: image::Pixel<Subpixel = u16> + image::PixelWithColorType>(
+    file: &std::path::Path,
+    width: u32,
+    height: u32,
+    samples: Vec<u16>,
+) -> Result<()> {
+    image::ImageBuffer::<P, _>::from_raw(width, height, samples)
+        .expect("one sample per channel and pixel")
+        .save(file)
+        .map_err(|source| Error::Image {
+            path: file.to_path_buf(),
+            source,
+        })
 }
 
 fn constant_images(budget: Budget, value: f32) -> Result<Observed> {
