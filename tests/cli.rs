@@ -116,6 +116,43 @@ fn inspect_fails_cleanly_on_bad_input() {
     assert!(!err.contains("panicked"));
 }
 
+#[test]
+fn a_zero_or_nan_chamfer_density_is_refused() {
+    // A density of 0 would sample the ground-truth mesh without end.
+    let data = common::dtu();
+    let mesh = common::shared_data().join("meshes/stanford_bunny/bunny.ply");
+    let run = common::tempdir().unwrap();
+    for density in ["0", "NaN", "-1"] {
+        let (ok, _, err) = idr(&[
+            "train",
+            "--data",
+            data.to_str().unwrap(),
+            "--gt",
+            mesh.to_str().unwrap(),
+            &format!("--gt-density={density}"),
+            "--steps",
+            "1",
+            "--out",
+            run.path().join("run").to_str().unwrap(),
+        ]);
+        assert!(
+            !ok && err.contains("--gt-density must be a finite number > 0"),
+            "{err}"
+        );
+        let (ok, _, err) = idr(&[
+            "eval",
+            mesh.to_str().unwrap(),
+            "--gt",
+            mesh.to_str().unwrap(),
+            &format!("--density={density}"),
+        ]);
+        assert!(
+            !ok && err.contains("--density must be a finite number > 0"),
+            "{err}"
+        );
+    }
+}
+
 /// A config with tiny networks, for runs of a few steps.
 const TINY_CONFIG: &str = "feature_size = 8\n[sdf]\nhidden = [32, 32]\nskip_in = []\nmultires = 2\n\
 [appearance]\nhidden = [32]\n[train]\npixels_per_step = 256\nrender_every = 0\neval_seconds = 0.0\n";

@@ -79,11 +79,13 @@ pub fn run(args: EvalArgs) -> idr::Result<()> {
             "give one mesh or run folder (several only with --curve)".into(),
         ));
     };
-    if !(args.density > 0.0 && args.max_dist > 0.0) {
-        return Err(Error::Invalid(
-            "--density and --max-dist must be > 0".into(),
-        ));
+    ChamferOptions {
+        density: args.density,
+        max_dist: args.max_dist,
+        seed: 0,
     }
+    .validate(["--density", "--max-dist"])
+    .map_err(Error::Invalid)?;
     let is_run = input.join("run.json").is_file();
     let out = args.out.clone().unwrap_or_else(|| {
         if is_run {

@@ -130,6 +130,9 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
                 max_dist: args.gt_max_dist,
                 seed: 0,
             };
+            chamfer_options
+                .validate(["--gt-density", "--gt-max-dist"])
+                .map_err(Error::Invalid)?;
             let mesh = read_mesh(path, true)?;
             Some((evaluation_points(&mesh, &chamfer_options), chamfer_options))
         }

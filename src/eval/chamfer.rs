@@ -38,6 +38,19 @@ pub struct ChamferOptions {
     pub seed: u64,
 }
 
+impl ChamferOptions {
+    /// The density and the cut-off must be finite and positive (a density of 0 or NaN would
+    /// sample a mesh without end); `what` names them as the user gave them.
+    pub fn validate(&self, what: [&str; 2]) -> std::result::Result<(), String> {
+        for (name, v) in what.iter().zip([self.density, self.max_dist]) {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} must be a finite number > 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl Default for ChamferOptions {
     fn default() -> Self {
         ChamferOptions {
