@@ -4,7 +4,9 @@
 
 use glam::DVec3;
 
-use super::harness::{score, scratch, small_config, soundness, torus_scene, train_scratch};
+use super::harness::{
+    score, scratch, small_config, soundness, torus_scene, train_and_score, train_scratch,
+};
 use super::{Budget, Case, Observed};
 use crate::camera::Pose;
 use crate::data::writer::write_idr_scene;
@@ -159,14 +161,10 @@ fn constant_images(budget: Budget, value: f32) -> Result<Observed> {
     for view in &mut scene.views {
         view.image.data.fill([value; 3]);
     }
-    let steps = steps(budget);
-    let config = small_config(steps);
-    let trained = train_scratch(&scene, &config)?;
-    let (sound, text) = soundness(&trained, steps);
-    let scores = score(&trained.run.model, &config, &scene, &truth, 48);
+    let (sound, text, scores) = train_and_score(&scene, &truth, steps(budget), 48)?;
     Ok(Observed::new(
         sound && scores.psnr.is_some_and(|p| p >= 20.0),
-        format!("{text}; {scores}"),
+        text,
     ))
 }
 
@@ -176,12 +174,8 @@ fn masks_changed(budget: Budget, change: fn(usize, &mut crate::data::Mask)) -> R
     for (i, view) in scene.views.iter_mut().enumerate() {
         change(i, view.mask.as_mut().expect("ray-cast scenes have masks"));
     }
-    let steps = steps(budget);
-    let config = small_config(steps);
-    let trained = train_scratch(&scene, &config)?;
-    let (sound, text) = soundness(&trained, steps);
-    let scores = score(&trained.run.model, &config, &scene, &truth, 48);
-    Ok(Observed::new(sound, format!("{text}; {scores}")))
+    let (sound, text, _) = train_and_score(&scene, &truth, steps(budget), 48)?;
+    Ok(Observed::new(sound, text))
 }
 
 fn masks_empty_in_some_views(budget: Budget) -> Result<Observed> {

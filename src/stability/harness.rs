@@ -133,6 +133,22 @@ pub fn score(
     }
 }
 
+/// Trains `scene` for `steps` with the small config and scores the returned model against
+/// `truth` ([`score`] at `resolution`): whether the run was sound, a line saying how it went,
+/// and the scores.
+pub fn train_and_score(
+    scene: &Scene,
+    truth: &TriMesh,
+    steps: usize,
+    resolution: usize,
+) -> Result<(bool, String, Scores)> {
+    let config = small_config(steps);
+    let trained = train_scratch(scene, &config)?;
+    let (sound, text) = soundness(&trained, steps);
+    let scores = score(&trained.run.model, &config, scene, truth, resolution);
+    Ok((sound, format!("{text}; {scores}"), scores))
+}
+
 /// |a − b| / |b|, with 0 for two zeros and ∞ when only `b` vanishes.
 pub fn relative_difference(a: f64, b: f64) -> f64 {
     if a == b {

@@ -5,16 +5,13 @@
 
 use glam::{DMat4, DVec3};
 
-use super::harness::{
-    relative_difference, score, scratch, small_config, soundness, torus_scene, train_scratch,
-    Scores,
-};
+use super::harness::{relative_difference, scratch, torus_scene, train_and_score, Scores};
 use super::{Budget, Case, Observed};
 use crate::camera::{Camera, Pose};
 use crate::data::writer::write_idr_scene;
 use crate::data::{load_scene, LoadOptions, Scene};
 use crate::error::Result;
-use crate::mesh::{shapes, TriMesh};
+use crate::mesh::shapes;
 use crate::synth::{camera_directions, CameraLayout};
 use crate::synth_sdf::{raycast_views, AnalyticShape, RaycastSettings};
 
@@ -82,26 +79,6 @@ fn steps(budget: Budget) -> usize {
     budget.pick(100, 600)
 }
 
-/// Trains `scene` with the small config and scores it against `truth`.
-fn train_and_score(
-    budget: Budget,
-    scene: &Scene,
-    truth: &TriMesh,
-) -> Result<(bool, String, Scores)> {
-    let steps = steps(budget);
-    let config = small_config(steps);
-    let trained = train_scratch(scene, &config)?;
-    let (sound, text) = soundness(&trained, steps);
-    let scores = score(
-        &trained.run.model,
-        &config,
-        scene,
-        truth,
-        budget.pick(64, 128),
-    );
-    Ok((sound, format!("{text}; {scores}"), scores))
-}
-
 /// Largest difference between two scenes' cameras, relative to the size of K (intrinsics)
 /// and in normalised units (centres, rotations).
 fn camera_difference(a: &Scene, b: &Scene) -> f64 {
@@ -139,7 +116,8 @@ fn scene_scale_and_offset(budget: Budget) -> Result<Observed> {
         let path = dir.path().join(format!("scene{k}"));
         write_idr_scene(&path, &scene.views, &scale_mat, false)?;
         let loaded = load_scene(&path, &LoadOptions::default())?;
-        let (ok, _, scores) = train_and_score(budget, &loaded, &truth)?;
+        let (ok, _, scores) =
+            train_and_score(&loaded, &truth, steps(budget), budget.pick(64, 128))?;
         sound &= ok;
         runs.push((scale, offset, camera_difference(&loaded, &scene), scores));
     }
@@ -178,7 +156,12 @@ fn sphere_case(
     let cameras = cameras_at(&ring(budget), 3.0, radius, settings.width, settings.height);
     let bound = chamfer_bound(3.0 / (2.0 * cameras[0].k.x_axis.x));
     let scene = raycast_views(AnalyticShape::Sphere { radius }, &cameras, &settings);
-    let (sound, text, scores) = train_and_score(budget, &scene, &shapes::sphere(radius, 4))?;
+    let (sound, text, scores) = train_and_score(
+        &scene,
+        &shapes::sphere(radius, 4),
+        steps(budget),
+        budget.pick(64, 128),
+    )?;
     let chamfer_ok = scores.chamfer.is_some_and(|c| c <= bound);
     let iou_ok = scores.mask_iou.is_some_and(|i| i >= min_iou);
     Ok(Observed::new(
@@ -234,7 +217,8 @@ fn camera_case(budget: Budget, distance: f64, directions: &[DVec3]) -> Result<Ob
         &settings,
     );
     let truth = shapes::sphere(CAMERA_CASE_RADIUS, 4);
-    let (sound, text, scores) = train_and_score(budget, &scene, &truth)?;
+    let (sound, text, scores) =
+        train_and_score(&scene, &truth, steps(budget), budget.pick(64, 128))?;
     let iou_ok = scores.mask_iou.is_some_and(|i| i >= 0.8);
     Ok(Observed::new(sound && iou_ok, text))
 }
