@@ -231,3 +231,114 @@ pub fn bench_step(
         peak_memory_mib().unwrap_or(f64::NAN)
     )
 }
+
+/// One Gauss-Newton iteration of `idr fit` on a fractal asteroid at subdivision `level`
+/// (H = 0.8, σ = 0.05) seen in `views` views of w × h with shadows, from the sphere that covers
+/// the masks: the forward renders of all views, the linearisation (derivative renders and the
+/// sparse Jacobian), 10 CG iterations on the normal equations, and a whole damped iteration.
+pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<String> {
+    use crate::fit::gauss_newton::{GaussNewtonSettings, Problem};
+    use crate::fit::init::{sphere_positions, sphere_radius_from_masks};
+    use crate::fit::likelihood::{observations, ImageModel};
+    use crate::fit::map::initial_state;
+    use crate::fit::state::{level_meshes, AlbedoModel, Unknowns};
+    use crate::mesh::fractal::{fractal_surface, FractalShape};
+    use crate::mesh::prior::FractalPrior;
+    use crate::raster::Light;
+    use crate::synth::{synthesize, AlbedoPattern, CameraLayout, SynthSettings};
+    use glam::DVec3;
+
+    if views == 0 || level > 7 || w == 0 || h == 0 {
+        return Err(crate::error::Error::Invalid(
+            "bench fit: need --views >= 1, --level <= 7 and a non-empty image".into(),
+        ));
+    }
+    let prior = FractalPrior {
+        hurst: 0.8,
+        sigma: 0.05,
+        tau: 0.05,
+    };
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &prior, level, 1);
+    let light = Light {
+        direction: DVec3::new(0.3, -0.5, 0.8),
+        ambient: 0.3,
+        direct: 0.7,
+    };
+    let settings = SynthSettings {
+        views,
+        layout: CameraLayout::Dtu,
+        width: w,
+        height: h,
+        albedo: AlbedoPattern::Constant,
+        light,
+        shadows: true,
+        psf: 0.0,
+        noise: 0.01,
+        seed: 0,
+    };
+    let scene = synthesize(&srm.mesh(&positions), &settings)?;
+    let obs = observations(&scene.views);
+    let meshes = level_meshes(12, &icosahedron().faces, level);
+    let r = sphere_radius_from_masks(&obs)?;
+    let state = initial_state(sphere_positions(&meshes[level], r), [0.5; 3], light);
+    let problem = Problem {
+        mesh: &meshes[level],
+        observations: &obs,
+        image: ImageModel {
+            noise: 0.01,
+            psf: 0.0,
+            shadows: true,
+        },
+        prior,
+        normaliser: true,
+        unknowns: Unknowns {
+            vertices: state.positions.len(),
+            albedo: AlbedoModel::Constant,
+            light: false,
+        },
+    };
+    let t = Instant::now();
+    let energy = problem.energy(&state)?;
+    let forward_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let (j_data, j_prior, gradient) = problem.linearise(&state)?;
+    let linearise_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let diagonal = j_data.column_squares();
+    let b: Vec<f64> = gradient.iter().map(|g| -g).collect();
+    let apply = |v: &[f64]| {
+        let mut out = j_data.normal_mul(v);
+        for (o, p) in out.iter_mut().zip(j_prior.normal_mul(v)) {
+            *o += p;
+        }
+        out
+    };
+    std::hint::black_box(crate::fit::cg::conjugate_gradient(
+        apply, &b, &diagonal, 10, 0.0,
+    ));
+    let cg_s = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let mut damping = GaussNewtonSettings::default().damping;
+    let step = problem.iterate(
+        &state,
+        &energy,
+        &mut damping,
+        &GaussNewtonSettings::default(),
+    )?;
+    let iteration_s = t.elapsed().as_secs_f64();
+    Ok(format!(
+        "fit: level {level} ({} vertices, {} faces), {views} views of {w}x{h}, shadows; \
+         forward renders {forward_s:.2} s, linearise {linearise_s:.2} s (J: {} rows, {} non-zeros), \
+         10 CG iterations {cg_s:.2} s; one damped Gauss-Newton iteration {iteration_s:.2} s \
+         ({} CG iterations, accepted: {}, E {:.4e} -> {:.4e}); peak memory {} MiB",
+        state.positions.len(),
+        meshes[level].faces[level].len(),
+        j_data.rows(),
+        j_data.nonzeros(),
+        step.cg_iterations,
+        step.accepted,
+        energy.total,
+        step.energy.total,
+        peak_memory_mib().map_or("n/a".to_string(), |m| format!("{m:.0}")),
+    ))
+}

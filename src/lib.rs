@@ -21,6 +21,7 @@ pub mod data;
 pub mod error;
 pub mod eval;
 pub mod field;
+pub mod fit;
 pub mod mesh;
 pub mod plot;
 pub mod raster;

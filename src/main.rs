@@ -11,6 +11,7 @@ use cli::bench::BenchCommand;
 use cli::demo::DemoArgs;
 use cli::eval::EvalArgs;
 use cli::extract::ExtractArgs;
+use cli::fit::FitArgs;
 use cli::render::{RenderArgs, SwapArgs};
 use cli::spectrum::SpectrumArgs;
 use cli::synth::SynthArgs;
@@ -58,6 +59,14 @@ enum Command {
     #[command(after_help = "Example:\n  idr synth --shape torus --out torus\n  \
                             idr eval torus/gt_mesh.ply --gt torus/gt_points.ply --density 0.01 --max-dist 1 --data torus")]
     Eval(EvalArgs),
+    /// Seed 000's MAP surface from posed images: a sphere sized to the masks (or a given mesh)
+    /// fitted coarse to fine by Gauss-Newton + conjugate gradient with the exact renderer and the
+    /// fractal wavelet prior, optional light calibration, and the posterior σ per vertex.
+    #[command(
+        after_help = "Example:\n  idr synth --shape asteroid --levels 4 --views 12 --res 96x72 --albedo constant --out ast\n  \
+                            idr fit --data ast --levels 2..4 --gt ast/gt_mesh.ply --out ast_fit"
+    )]
+    Fit(FitArgs),
     /// Trains an IDR model (SDF + appearance networks) on posed images with masks and writes
     /// the run folder: config.toml, run.json, log.csv, checkpoints/, renders/.
     #[command(
@@ -103,6 +112,7 @@ fn run(cli: Cli) -> idr::Result<()> {
         Command::Spectrum(args) => cli::spectrum::run(args),
         Command::Synth(args) => cli::synth::run(args),
         Command::Eval(args) => cli::eval::run(args),
+        Command::Fit(args) => cli::fit::run(args),
         Command::Train(args) => cli::train::run(args),
         Command::Extract(args) => cli::extract::run(args),
         Command::Demo(args) => cli::demo::run(args),

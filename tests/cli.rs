@@ -29,7 +29,8 @@ fn help_shows_examples() {
 
 /// Every command of `src/cli/`, as `idr --help` must list it.
 const COMMANDS: &[&str] = &[
-    "inspect", "spectrum", "synth", "eval", "train", "extract", "demo", "render", "swap", "bench",
+    "inspect", "spectrum", "synth", "eval", "fit", "train", "extract", "demo", "render", "swap",
+    "bench",
 ];
 
 #[test]

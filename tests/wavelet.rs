@@ -203,3 +203,55 @@ fn prior_gradient_matches_finite_differences() {
         .sum();
     assert!((direct - e).abs() < 1e-9 * e);
 }
+
+#[test]
+fn prior_normaliser_is_the_log_of_the_local_scales_and_its_gradient_matches_finite_differences() {
+    let ico = icosahedron();
+    let srm = SemiRegularMesh::new(12, &ico.faces, 2);
+    let prior = FractalPrior {
+        hurst: 0.7,
+        sigma: 0.1,
+        tau: 0.2,
+    };
+    let p = prior.sample(
+        &srm,
+        &ico.positions,
+        &mut rand::rngs::StdRng::seed_from_u64(9),
+    );
+    let (e, grad) = prior.log_normaliser(&srm, &p).expect("regular");
+    let direct: f64 = srm
+        .levels
+        .iter()
+        .flat_map(|l| &l.edges)
+        .map(|&[a, b]| 2.7 * (p[b as usize] - p[a as usize]).length().ln())
+        .sum();
+    assert!((e - direct).abs() < 1e-12 * direct.abs());
+    // Scaling the surface by s adds (H + 2) · (vertices above the root) · log s.
+    let scaled: Vec<DVec3> = p.iter().map(|&x| 3.0 * x).collect();
+    let (e3, _) = prior.log_normaliser(&srm, &scaled).unwrap();
+    let added = (srm.vertex_count() - 12) as f64 * 2.7 * 3f64.ln();
+    assert!((e3 - e - added).abs() < 1e-9 * added);
+    let h = 1e-6;
+    for v in [0, 5, 13, 40, 100, 161] {
+        for axis in 0..3 {
+            let (mut plus, mut minus) = (p.clone(), p.clone());
+            plus[v][axis] += h;
+            minus[v][axis] -= h;
+            let energy = |q: &[DVec3]| prior.log_normaliser(&srm, q).unwrap().0;
+            let fd = (energy(&plus) - energy(&minus)) / (2.0 * h);
+            assert!(
+                (fd - grad[v][axis]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "vertex {v} axis {axis}: fd {fd} vs {}",
+                grad[v][axis]
+            );
+        }
+    }
+    let mut degenerate = p.clone();
+    let [a, b] = srm.levels[0].edges[0];
+    degenerate[b as usize] = degenerate[a as usize];
+    let message = prior
+        .log_normaliser(&srm, &degenerate)
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("zero local scale"), "{message}");
+}

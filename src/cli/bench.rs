@@ -56,6 +56,17 @@ pub enum BenchCommand {
         #[arg(long)]
         only: Option<String>,
     },
+    /// One Gauss-Newton iteration of `idr fit` (renders, Jacobian, CG) on a synthetic asteroid.
+    Fit {
+        #[arg(long, default_value_t = 16)]
+        views: usize,
+        /// Image size WIDTHxHEIGHT.
+        #[arg(long, default_value = "200x150", value_parser = super::synth::parse_resolution)]
+        res: (u32, u32),
+        /// Subdivision level of the mesh (5: 20 480 faces).
+        #[arg(long, default_value_t = 5)]
+        level: usize,
+    },
     /// Subdivision, wavelet transform and spectrum of an icosphere.
     Wavelet {
         #[arg(long, default_value_t = 7)]
@@ -71,6 +82,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             idr::bench::bench_load(&scene.dataset, &scene.options(), repeats)?
         }
         BenchCommand::Chamfer => idr::bench::bench_chamfer(),
+        BenchCommand::Fit { views, res, level } => idr::bench::bench_fit(views, res, level)?,
         BenchCommand::Render { repeats } => idr::bench::bench_render(repeats),
         BenchCommand::Step {
             scene,

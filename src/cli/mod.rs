@@ -6,6 +6,7 @@ pub mod bench;
 pub mod demo;
 pub mod eval;
 pub mod extract;
+pub mod fit;
 pub mod inspect;
 pub mod render;
 pub mod spectrum;

@@ -95,7 +95,7 @@ pub struct SynthArgs {
     pub overwrite: bool,
 }
 
-fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
+pub fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     let (w, h) = s
         .split_once('x')
         .ok_or_else(|| format!("expected WIDTHxHEIGHT, got `{s}`"))?;
@@ -109,7 +109,7 @@ fn parse_resolution(s: &str) -> Result<(u32, u32), String> {
     Ok((parse(w)?, parse(h)?))
 }
 
-fn parse_vec3(s: &str) -> Result<DVec3, String> {
+pub fn parse_vec3(s: &str) -> Result<DVec3, String> {
     let v: Vec<f64> = s
         .split(',')
         .map(|t| t.trim().parse::<f64>())
@@ -199,6 +199,7 @@ pub fn run(args: SynthArgs) -> idr::Result<()> {
     };
     let scene = synthesize(&mesh, &settings)?;
     write_synth_scene(&args.out, &mesh, &scene, args.seed, true)?;
+    super::fit::write_light_file(&args.out, &settings.light)?;
     let seconds = start.elapsed().as_secs_f64();
     println!(
         "{} views of {}x{} of a {}-triangle mesh -> {} ({:.2} s, {:.3} s per view)",

@@ -353,6 +353,26 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
 /// Writes `mesh` as PLY; big-endian output is not offered (little-endian is what every tool
 /// reads).
 pub fn write_ply(path: &Path, mesh: &TriMesh, encoding: PlyEncoding) -> Result<()> {
+    write_ply_with_scalars(path, mesh, encoding, &[])
+}
+
+/// [`write_ply`] with extra per-vertex `float` properties (name, one value per vertex) after
+/// the position, normal and colour, e.g. a fit's posterior σ.
+pub fn write_ply_with_scalars(
+    path: &Path,
+    mesh: &TriMesh,
+    encoding: PlyEncoding,
+    scalars: &[(&str, &[f64])],
+) -> Result<()> {
+    if let Some((name, _)) = scalars
+        .iter()
+        .find(|(_, v)| v.len() != mesh.positions.len())
+    {
+        return Err(Error::data(
+            path,
+            format!("vertex property `{name}` does not have one value per vertex"),
+        ));
+    }
     mesh.validate()
         .map_err(|msg| Error::data(path, format!("refusing to write an invalid mesh: {msg}")))?;
     let io = |e| Error::io(path, e);
@@ -378,6 +398,9 @@ pub fn write_ply(path: &Path, mesh: &TriMesh, encoding: PlyEncoding) -> Result<(
     if mesh.colors.is_some() {
         header.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
     }
+    for (name, _) in scalars {
+        header.push_str(&format!("property float {name}\n"));
+    }
     header.push_str(&format!(
         "element face {}\nproperty list uchar int vertex_indices\nend_header\n",
         mesh.faces.len()
@@ -398,6 +421,9 @@ pub fn write_ply(path: &Path, mesh: &TriMesh, encoding: PlyEncoding) -> Result<(
             if let Some(c) = color {
                 w.write_all(&c).map_err(io)?;
             }
+            for (_, values) in scalars {
+                w.write_all(&(values[i] as f32).to_le_bytes()).map_err(io)?;
+            }
         } else {
             write!(w, "{:?} {:?} {:?}", p.x, p.y, p.z).map_err(io)?;
             if let Some(n) = normal {
@@ -405,6 +431,9 @@ pub fn write_ply(path: &Path, mesh: &TriMesh, encoding: PlyEncoding) -> Result<(
             }
             if let Some(c) = color {
                 write!(w, " {} {} {}", c[0], c[1], c[2]).map_err(io)?;
+            }
+            for (_, values) in scalars {
+                write!(w, " {:?}", values[i] as f32).map_err(io)?;
             }
             writeln!(w).map_err(io)?;
         }

@@ -3,8 +3,9 @@
 //! scale — the 3-D analogue of fractional Brownian motion with Hurst exponent H. The parallel
 //! term keeps the mesh regular (vertices near their predicted place along the surface).
 //!
-//! Negative log-prior, up to a constant:
-//!   E(p) = Σ_v d_n² / (2σ² ℓ^{2H}) + ‖d_∥‖² / (2τ² ℓ²),
+//! Negative log-prior: the quadratic part
+//!   E(p) = Σ_v d_n² / (2σ² ℓ^{2H}) + ‖d_∥‖² / (2τ² ℓ²)
+//! plus the normalising term (H + 2) Σ_v log ℓ_v + const ([`FractalPrior::log_normaliser`]),
 //! with d = p_v − Σ w_k p_k, d_n = d · n, ‖d_∥‖² = ‖d‖² − d_n². Its gradient with respect to
 //! every vertex position goes through d, through the normal n = m/‖m‖ of the parent faces and
 //! through ℓ = ‖b − a‖; τ = 0 drops the parallel term (and samples no parallel detail).
@@ -145,6 +146,44 @@ impl FractalPrior {
                  down to {:e})",
                 smallest_scale(mesh, positions)
             )));
+        }
+        Ok((energy, grad))
+    }
+
+    /// The normalising term of the negative log-prior, which depends on the positions through
+    /// the local scales: each new vertex's detail has the density N(d_n; 0, σ²ℓ^{2H}) ·
+    /// N(d_∥; 0, τ²ℓ² I₂), whose normalisers add log(σℓ^H) + 2 log(τℓ) to −log p; the map from
+    /// (root, details) to positions has unit Jacobian (orthonormal frames, triangular), so
+    ///   E_norm(p) = (H + k) Σ_v log ℓ_v + const,  k = 2 with a parallel term (τ > 0), else 0,
+    /// and ∂E_norm/∂p_b = (H + k)(p_b − p_a)/ℓ² = −∂E_norm/∂p_a for the parent edge (a, b).
+    /// It rewards smaller local scales, i.e. it pulls a MAP fit towards *shrinking* (the
+    /// quadratic terms do too, for H < 1); the data term holds the size. Errors as
+    /// [`Self::energy_and_gradient`] for a zero local scale.
+    pub fn log_normaliser(
+        &self,
+        mesh: &SemiRegularMesh,
+        positions: &[DVec3],
+    ) -> Result<(f64, Vec<DVec3>)> {
+        let k = self.hurst + if self.tau > 0.0 { 2.0 } else { 0.0 };
+        let mut energy = 0.0;
+        let mut grad = vec![DVec3::ZERO; positions.len()];
+        for (j, level) in mesh.levels.iter().enumerate() {
+            for (i, &[a, b]) in level.edges.iter().enumerate() {
+                let (a, b) = (a as usize, b as usize);
+                let ell = scaled_length(positions[b] - positions[a]);
+                if !(ell > 0.0 && ell.is_finite()) {
+                    return Err(Error::Invalid(format!(
+                        "fractal prior: vertex {} (level {}) has a zero local scale: its parent \
+                         edge's ends {a} and {b} coincide",
+                        level.first_vertex as usize + i,
+                        j + 1
+                    )));
+                }
+                energy += k * ell.ln();
+                let g = k * ((positions[b] - positions[a]) / ell) / ell;
+                grad[b] += g;
+                grad[a] -= g;
+            }
         }
         Ok((energy, grad))
     }

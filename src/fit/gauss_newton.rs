@@ -1,0 +1,217 @@
+//! MAP estimation on one subdivision level by damped Gauss-Newton (Levenberg–Marquardt) with a
+//! matrix-free preconditioned conjugate gradient. The energy is the negative log-posterior
+//!
+//!   E(x) = ½ ‖r_data(x)‖² + E_prior(x) + E_norm(x),
+//!
+//! (`likelihood.rs`, `prior_terms.rs`, [`FractalPrior::log_normaliser`]). Each iteration
+//! linearises the renderer and the prior around x, r ≈ r + J δ, and solves
+//!
+//!   (JᵀJ + λ D) δ = −g,   D = diag(JᵀJ) (floored),  g = ∇E (exact gradient),
+//!
+//! by PCG (Jacobi preconditioner, JᵀJ·v = Jᵀ(J v) from the sparse rows, never formed); the
+//! step is kept when E falls (then λ ← λ/3), otherwise λ ← 4λ and the system is solved again.
+//! A level ends when the relative decrease falls below a tolerance, after a number of
+//! iterations, or when no damping gives a decrease (reported, not an error: the state is the
+//! last one that lowered E).
+
+use super::cg::conjugate_gradient;
+use super::likelihood::{DataFit, ImageModel, Observation};
+use super::prior_terms::prior_rows;
+use super::sparse::SparseRows;
+use super::state::{FitState, Unknowns};
+use crate::error::{Error, Result};
+use crate::mesh::prior::FractalPrior;
+use crate::mesh::subdivision::SemiRegularMesh;
+
+/// Settings of the Gauss-Newton iterations (every constant of the solver).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GaussNewtonSettings {
+    /// Iterations per level at most.
+    pub max_iterations: usize,
+    /// CG iterations per solve at most.
+    pub cg_iterations: usize,
+    /// CG stops at ‖residual‖ ≤ this × ‖g‖.
+    pub cg_tolerance: f64,
+    /// A level is done when an accepted step lowers E by less than this fraction.
+    pub tolerance: f64,
+    /// λ₀, the initial Marquardt damping.
+    pub damping: f64,
+    /// Damping increases tried per iteration before the level stops.
+    pub retries: usize,
+}
+
+impl Default for GaussNewtonSettings {
+    fn default() -> Self {
+        GaussNewtonSettings {
+            max_iterations: 12,
+            cg_iterations: 40,
+            cg_tolerance: 1e-3,
+            tolerance: 1e-3,
+            damping: 1e-2,
+            retries: 6,
+        }
+    }
+}
+
+/// The terms of E at one state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Energy {
+    pub total: f64,
+    /// ½ ‖r_data‖².
+    pub data: f64,
+    /// The prior's quadratic terms.
+    pub prior: f64,
+    /// The prior's normalising term (H + k) Σ log ℓ (0 when left out).
+    pub normaliser: f64,
+    pub fit: DataFit,
+}
+
+/// One level's MAP problem.
+pub struct Problem<'a> {
+    /// This level's connectivity (depth = the level).
+    pub mesh: &'a SemiRegularMesh,
+    pub observations: &'a [Observation],
+    pub image: ImageModel,
+    pub prior: FractalPrior,
+    /// Whether E includes the prior's normalising term.
+    pub normaliser: bool,
+    pub unknowns: Unknowns,
+}
+
+/// The outcome of one iteration.
+#[derive(Clone, Debug)]
+pub struct Iteration {
+    pub state: FitState,
+    pub energy: Energy,
+    /// CG iterations over every solve tried.
+    pub cg_iterations: usize,
+    /// Whether a step lowered E (false: `state` is the input state).
+    pub accepted: bool,
+}
+
+impl Problem<'_> {
+    pub fn faces(&self) -> &[[u32; 3]] {
+        &self.mesh.faces[self.mesh.depth()]
+    }
+
+    /// E and its terms; an error when a term is undefined (a degenerate surface) or not finite.
+    pub fn energy(&self, state: &FitState) -> Result<Energy> {
+        let fit = self.image.data_fit(self.faces(), state, self.observations);
+        let data = fit.energy(self.image.noise);
+        let (prior, _) = self
+            .prior
+            .energy_and_gradient(self.mesh, &state.positions)?;
+        let normaliser = if self.normaliser {
+            self.prior.log_normaliser(self.mesh, &state.positions)?.0
+        } else {
+            0.0
+        };
+        let total = data + prior + normaliser;
+        if !total.is_finite() {
+            return Err(Error::Invalid(format!(
+                "fit: the energy is not finite (data {data:e}, prior {prior:e})"
+            )));
+        }
+        Ok(Energy {
+            total,
+            data,
+            prior,
+            normaliser,
+            fit,
+        })
+    }
+
+    /// The linearised data and prior rows and the exact gradient ∇E at `state`.
+    pub fn linearise(&self, state: &FitState) -> Result<(SparseRows, SparseRows, Vec<f64>)> {
+        let (r_data, j_data) =
+            self.image
+                .linearise(self.faces(), state, self.observations, &self.unknowns);
+        let (_, j_prior) = prior_rows(&self.prior, self.mesh, &state.positions, &self.unknowns);
+        let mut gradient = j_data.mul_transpose(&r_data);
+        let (_, prior_gradient) = self
+            .prior
+            .energy_and_gradient(self.mesh, &state.positions)?;
+        let normaliser_gradient = if self.normaliser {
+            Some(self.prior.log_normaliser(self.mesh, &state.positions)?.1)
+        } else {
+            None
+        };
+        for (v, g) in prior_gradient.iter().enumerate() {
+            let n = normaliser_gradient
+                .as_ref()
+                .map_or(glam::DVec3::ZERO, |n| n[v]);
+            for axis in 0..3 {
+                gradient[self.unknowns.position(v, axis) as usize] += g[axis] + n[axis];
+            }
+        }
+        Ok((j_data, j_prior, gradient))
+    }
+
+    /// One damped Gauss-Newton iteration from `state` (energy `energy`); `damping` is λ, updated.
+    pub fn iterate(
+        &self,
+        state: &FitState,
+        energy: &Energy,
+        damping: &mut f64,
+        settings: &GaussNewtonSettings,
+    ) -> Result<Iteration> {
+        let (j_data, j_prior, gradient) = self.linearise(state)?;
+        let mut diagonal = j_data.column_squares();
+        for (d, p) in diagonal.iter_mut().zip(j_prior.column_squares()) {
+            *d += p;
+        }
+        let floor = 1e-9 * diagonal.iter().sum::<f64>() / diagonal.len().max(1) as f64;
+        let d: Vec<f64> = diagonal
+            .iter()
+            .map(|&x| x.max(floor).max(f64::MIN_POSITIVE))
+            .collect();
+        let b: Vec<f64> = gradient.iter().map(|g| -g).collect();
+        let mut cg_iterations = 0;
+        for _ in 0..=settings.retries {
+            let lambda = *damping;
+            let apply = |v: &[f64]| {
+                let mut out = j_data.normal_mul(v);
+                for (o, p) in out.iter_mut().zip(j_prior.normal_mul(v)) {
+                    *o += p;
+                }
+                for ((o, &x), &di) in out.iter_mut().zip(v).zip(&d) {
+                    *o += lambda * di * x;
+                }
+                out
+            };
+            let preconditioner: Vec<f64> = diagonal
+                .iter()
+                .zip(&d)
+                .map(|(&a, &di)| a + lambda * di)
+                .collect();
+            let solution = conjugate_gradient(
+                apply,
+                &b,
+                &preconditioner,
+                settings.cg_iterations,
+                settings.cg_tolerance,
+            );
+            cg_iterations += solution.iterations;
+            let candidate = self.unknowns.apply(state, &solution.x);
+            match self.energy(&candidate) {
+                Ok(e) if e.total < energy.total => {
+                    *damping = (lambda / 3.0).max(1e-9);
+                    return Ok(Iteration {
+                        state: candidate,
+                        energy: e,
+                        cg_iterations,
+                        accepted: true,
+                    });
+                }
+                // A rise, or a step onto a degenerate surface: more damping.
+                _ => *damping = lambda * 4.0,
+            }
+        }
+        Ok(Iteration {
+            state: state.clone(),
+            energy: *energy,
+            cg_iterations,
+            accepted: false,
+        })
+    }
+}

@@ -1,0 +1,100 @@
+//! Starting surfaces of a fit, as positions of the icosahedron subdivided to the first level:
+//! a sphere whose silhouettes have the masks' total area (radius by bisection: the covered area
+//! grows with the radius), or a given closed genus-0 mesh remeshed semi-regularly
+//! ([`crate::mesh::remesh`]) — e.g. the masks' visual hull or an earlier fit.
+
+use glam::DVec3;
+
+use super::likelihood::Observation;
+use crate::error::{Error, Result};
+use crate::mesh::remesh::{icosphere_directions, remesh, Projection};
+use crate::mesh::subdivision::SemiRegularMesh;
+use crate::mesh::TriMesh;
+use crate::raster::{render, Light, RenderOptions};
+
+/// Bisection steps for the sphere radius (relative precision 2⁻²⁰ of the unit sphere).
+const RADIUS_STEPS: usize = 20;
+/// Subdivision level of the sphere used to measure silhouette areas.
+const AREA_LEVEL: usize = 3;
+
+/// Σ over views of the rendered coverage of the centred sphere of radius `r`.
+fn covered_area(observations: &[Observation], r: f64) -> f64 {
+    let srm = SemiRegularMesh::new(
+        12,
+        &crate::mesh::subdivision::icosahedron().faces,
+        AREA_LEVEL,
+    );
+    let sphere = TriMesh::new(
+        icosphere_directions(&srm)
+            .into_iter()
+            .map(|d| r * d)
+            .collect(),
+        srm.faces[AREA_LEVEL].clone(),
+    );
+    let albedo = vec![[1.0; 3]; sphere.positions.len()];
+    let light = Light {
+        direction: DVec3::Z,
+        ambient: 1.0,
+        direct: 0.0,
+    };
+    let options = RenderOptions {
+        shadows: false,
+        background: [0.0; 3],
+    };
+    observations
+        .iter()
+        .map(|o| {
+            render(
+                &sphere, &albedo, &o.camera, o.width, o.height, &light, &options,
+            )
+            .coverage
+            .iter()
+            .sum::<f64>()
+        })
+        .sum()
+}
+
+/// The radius (normalised units, centre at the origin) of the sphere whose silhouettes cover
+/// as many pixels as the masks; an error when the masks are empty.
+pub fn sphere_radius_from_masks(observations: &[Observation]) -> Result<f64> {
+    let target: f64 = observations
+        .iter()
+        .map(|o| o.mask.iter().filter(|&&m| m).count() as f64)
+        .sum();
+    if target == 0.0 {
+        return Err(Error::Invalid(
+            "fit: every mask is empty, so no starting sphere can be sized".into(),
+        ));
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    if covered_area(observations, hi) <= target {
+        return Ok(hi);
+    }
+    for _ in 0..RADIUS_STEPS {
+        let mid = 0.5 * (lo + hi);
+        if covered_area(observations, mid) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    Ok(0.5 * (lo + hi))
+}
+
+/// The icosphere of radius `r` at `level` (vertices on the sphere).
+pub fn sphere_positions(mesh: &SemiRegularMesh, r: f64) -> Vec<DVec3> {
+    icosphere_directions(mesh)
+        .into_iter()
+        .map(|d| r * d)
+        .collect()
+}
+
+/// `target` (normalised coordinates; closed, genus 0) remeshed on the icosahedron at `level`.
+pub fn mesh_positions(target: &TriMesh, level: usize, name: &str) -> Result<Vec<DVec3>> {
+    let remeshed = remesh(target, level, Projection::Auto).map_err(|why| {
+        Error::Invalid(format!(
+            "fit: the starting mesh {name} cannot be used: {why}"
+        ))
+    })?;
+    Ok(remeshed.positions)
+}

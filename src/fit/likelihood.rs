@@ -1,0 +1,206 @@
+//! The likelihood of the photographs given the surface: each pixel channel
+//!
+//!   y_p ~ N((PSF ∗ I(S, Θ))_p, σ²),
+//!
+//! I the exact renderer (occlusions, shadows), so −log p(y | S, Θ) = ½ Σ_p r_p² + const with
+//! the residual r_p = ((PSF ∗ I)_p − y_p)/σ. Pixels outside the masks are *used*, as background:
+//! the observation there is the renderer's background (black), which is what carries the
+//! silhouette; without masks the photographs are taken as they are (their background must then
+//! be black, as in `idr synth` scenes). Linearised around the current state, r(x + δ) ≈ r + J δ
+//! with J's rows the renderer's exact derivatives (one row per pixel channel, blurred by the
+//! PSF like the image: the blur is linear), mapped onto the fit's unknowns.
+
+use rayon::prelude::*;
+
+use super::sparse::SparseRows;
+use super::state::{FitState, Unknowns};
+use crate::camera::Camera;
+use crate::data::View;
+use crate::mesh::TriMesh;
+use crate::raster::formation::blur;
+use crate::raster::{render, render_with_derivatives, RenderOptions};
+
+/// One photograph as the fit sees it.
+#[derive(Clone, Debug)]
+pub struct Observation {
+    pub name: String,
+    pub camera: Camera,
+    pub width: u32,
+    pub height: u32,
+    /// The photograph with the background (outside the mask) set to black, linear RGB.
+    pub rgb: Vec<[f64; 3]>,
+    /// The foreground mask (all true without masks).
+    pub mask: Vec<bool>,
+}
+
+/// A scene's views as observations (normalised space, the scene's cameras).
+pub fn observations(views: &[View]) -> Vec<Observation> {
+    views
+        .iter()
+        .map(|view| {
+            let n = view.image.data.len();
+            let mask: Vec<bool> = view
+                .mask
+                .as_ref()
+                .map_or_else(|| vec![true; n], |m| m.data.clone());
+            let rgb = view
+                .image
+                .data
+                .iter()
+                .zip(&mask)
+                .map(
+                    |(c, &inside)| {
+                        if inside {
+                            c.map(f64::from)
+                        } else {
+                            [0.0; 3]
+                        }
+                    },
+                )
+                .collect();
+            Observation {
+                name: view.name.clone(),
+                camera: view.camera,
+                width: view.image.width,
+                height: view.image.height,
+                rgb,
+                mask,
+            }
+        })
+        .collect()
+}
+
+/// How images are formed from the surface: noise σ, PSF σ (pixels, 0 = none), shadows.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImageModel {
+    pub noise: f64,
+    pub psf: f64,
+    pub shadows: bool,
+}
+
+/// Squared residuals of a state over all observations.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct DataFit {
+    /// Σ (I − y)² over every pixel channel.
+    pub sum_squares: f64,
+    /// Σ (I − y)² and the channel count over the pixels that the mask or the render covers
+    /// (what the noise estimate and the PSNR use).
+    pub object_sum_squares: f64,
+    pub object_channels: usize,
+}
+
+impl DataFit {
+    /// The data term ½ Σ r² at noise σ.
+    pub fn energy(&self, noise: f64) -> f64 {
+        0.5 * self.sum_squares / (noise * noise)
+    }
+
+    /// RMS residual over the object's pixels (the noise estimate); 0 when nothing is covered.
+    pub fn object_rms(&self) -> f64 {
+        if self.object_channels == 0 {
+            0.0
+        } else {
+            (self.object_sum_squares / self.object_channels as f64).sqrt()
+        }
+    }
+}
+
+impl ImageModel {
+    fn options(&self) -> RenderOptions {
+        RenderOptions {
+            shadows: self.shadows,
+            background: [0.0; 3],
+        }
+    }
+
+    /// PSF ∗ I for one observation, and the render's coverage.
+    pub fn predict(
+        &self,
+        mesh: &TriMesh,
+        state: &FitState,
+        obs: &Observation,
+    ) -> (Vec<[f64; 3]>, Vec<f64>) {
+        let r = render(
+            mesh,
+            &state.albedo,
+            &obs.camera,
+            obs.width,
+            obs.height,
+            &state.light,
+            &self.options(),
+        );
+        (blur(&r.rgb, r.width, r.height, self.psf), r.coverage)
+    }
+
+    /// The squared residuals of `state` (mesh faces `faces`) over all observations.
+    pub fn data_fit(
+        &self,
+        faces: &[[u32; 3]],
+        state: &FitState,
+        observations: &[Observation],
+    ) -> DataFit {
+        let mesh = TriMesh::new(state.positions.clone(), faces.to_vec());
+        let mut fit = DataFit::default();
+        for obs in observations {
+            let (rgb, coverage) = self.predict(&mesh, state, obs);
+            for p in 0..rgb.len() {
+                let sq: f64 = (0..3).map(|c| (rgb[p][c] - obs.rgb[p][c]).powi(2)).sum();
+                fit.sum_squares += sq;
+                if obs.mask[p] || coverage[p] > 0.0 {
+                    fit.object_sum_squares += sq;
+                    fit.object_channels += 3;
+                }
+            }
+        }
+        fit
+    }
+
+    /// The residuals r and their Jacobian J (columns: `unknowns`) over all observations. Rows
+    /// with a zero residual and no derivative (background seen as background) are left out: they
+    /// add nothing to ‖r‖², Jᵀr or JᵀJ.
+    pub fn linearise(
+        &self,
+        faces: &[[u32; 3]],
+        state: &FitState,
+        observations: &[Observation],
+        unknowns: &Unknowns,
+    ) -> (Vec<f64>, SparseRows) {
+        let mesh = TriMesh::new(state.positions.clone(), faces.to_vec());
+        let inv_noise = 1.0 / self.noise;
+        let mut residuals = Vec::new();
+        let mut jacobian = SparseRows::new(unknowns.count());
+        for obs in observations {
+            let (_, derivatives) = render_with_derivatives(
+                &mesh,
+                &state.albedo,
+                &obs.camera,
+                obs.width,
+                obs.height,
+                &state.light,
+                &self.options(),
+            );
+            let columns = &unknowns.raster_columns(&derivatives.layout);
+            let rgb = blur(&derivatives.rgb, obs.width, obs.height, self.psf);
+            let rows: Vec<(f64, Vec<(u32, f64)>)> = rgb
+                .par_iter()
+                .zip(&obs.rgb)
+                .flat_map_iter(|(pixel, y)| {
+                    (0..3).map(move |c| {
+                        let entries = pixel[c]
+                            .eps
+                            .iter()
+                            .filter_map(|&(k, d)| columns[k as usize].map(|u| (u, d * inv_noise)))
+                            .collect();
+                        ((pixel[c].re - y[c]) * inv_noise, entries)
+                    })
+                })
+                .filter(|(r, entries): &(f64, Vec<(u32, f64)>)| *r != 0.0 || !entries.is_empty())
+                .collect();
+            for (r, entries) in rows {
+                residuals.push(r);
+                jacobian.push_row(entries);
+            }
+        }
+        (residuals, jacobian)
+    }
+}

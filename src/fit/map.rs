@@ -1,0 +1,239 @@
+//! The coarse-to-fine MAP fit: solve level j by Gauss-Newton (`gauss_newton.rs`), predict
+//! level j + 1 (new vertices at their butterfly prediction, i.e. zero details), go on, up to
+//! the finest level; then the uncertainty at the estimate (`uncertainty.rs`).
+//!
+//! The noise σ is given, or estimated: at the start of every level it is set to the RMS
+//! residual over the object's pixels (an EM-like update; within a level it is fixed, so the
+//! energies Gauss-Newton compares are of one function). The light direction is estimated by
+//! alternating with the surface when asked (`calibrate_light`): it is part of the unknowns of
+//! each Gauss-Newton step, a joint step of the alternation's two blocks.
+
+use std::time::Instant;
+
+use glam::DVec3;
+
+use super::gauss_newton::{Energy, GaussNewtonSettings, Problem};
+use super::likelihood::{ImageModel, Observation};
+use super::state::{level_meshes, AlbedoModel, FitState, Unknowns};
+use super::uncertainty::{normal_sigma, ProbingSettings};
+use crate::error::{Error, Result};
+use crate::mesh::measure::vertex_normals;
+use crate::mesh::prior::FractalPrior;
+use crate::mesh::subdivision::SemiRegularMesh;
+use crate::mesh::TriMesh;
+
+/// Smallest noise σ an estimate may give (a perfect fit would make the data weight infinite).
+pub const MIN_NOISE: f64 = 1e-4;
+
+/// Everything that sets up a fit.
+#[derive(Clone, Debug)]
+pub struct FitSettings {
+    /// First and last subdivision level of the icosahedron (coarse to fine).
+    pub levels: (usize, usize),
+    pub albedo: AlbedoModel,
+    pub calibrate_light: bool,
+    pub prior: FractalPrior,
+    /// Whether E includes the prior's normalising term.
+    pub normaliser: bool,
+    /// Noise σ; `None` estimates it.
+    pub noise: Option<f64>,
+    /// PSF σ in pixels (0 = none).
+    pub psf: f64,
+    pub shadows: bool,
+    pub solver: GaussNewtonSettings,
+    /// Seconds after which the fit stops (keeping its last state).
+    pub time_limit: Option<f64>,
+    /// `None`: no uncertainty.
+    pub probing: Option<ProbingSettings>,
+}
+
+/// One row of the fit's log.
+#[derive(Clone, Copy, Debug)]
+pub struct LogRow {
+    pub iteration: usize,
+    pub seconds: f64,
+    pub level: usize,
+    pub energy: Energy,
+    pub noise: f64,
+    pub cg_iterations: usize,
+}
+
+/// The result of a fit.
+#[derive(Clone, Debug)]
+pub struct FitOutcome {
+    /// The connectivity of the last level fitted.
+    pub mesh: SemiRegularMesh,
+    pub state: FitState,
+    pub noise: f64,
+    /// Posterior σ along the vertex normals (normalised units), when computed.
+    pub sigma: Option<Vec<f64>>,
+    /// Why a level or the fit stopped early (time limit, no decrease), if it did.
+    pub notes: Vec<String>,
+    pub seconds: f64,
+}
+
+/// Fits the surface to `observations` from `start` (its positions those of level
+/// `settings.levels.0`), calling `on_step` after every accepted iteration.
+pub fn fit_surface(
+    observations: &[Observation],
+    start: FitState,
+    settings: &FitSettings,
+    mut on_step: impl FnMut(&LogRow, &FitState, &SemiRegularMesh),
+) -> Result<FitOutcome> {
+    let clock = Instant::now();
+    let (first, last) = settings.levels;
+    if first > last {
+        return Err(Error::Invalid(format!(
+            "fit: levels {first}..{last}: the first level is above the last"
+        )));
+    }
+    if settings.prior.tau.is_nan() || settings.prior.tau <= 0.0 {
+        return Err(Error::Invalid(
+            "fit: the parallel prior τ must be > 0 (it keeps the mesh regular)".into(),
+        ));
+    }
+    let root = crate::mesh::subdivision::icosahedron();
+    let meshes = level_meshes(12, &root.faces, last);
+    if start.positions.len() != meshes[first].vertex_count() {
+        return Err(Error::Invalid(format!(
+            "fit: the start has {} vertices, level {first} has {}",
+            start.positions.len(),
+            meshes[first].vertex_count()
+        )));
+    }
+    let mut state = start;
+    let mut notes = Vec::new();
+    let mut iteration = 0;
+    let mut noise = settings.noise.unwrap_or(1.0);
+    let mut fitted_level = first;
+    'levels: for (level, level_mesh) in meshes.iter().enumerate().skip(first) {
+        if level > first {
+            state = state.subdivided(&level_mesh.levels[level - 1]);
+        }
+        fitted_level = level;
+        let mut problem = problem(level_mesh, observations, settings, noise);
+        if settings.noise.is_none() {
+            let fit = problem
+                .image
+                .data_fit(problem.faces(), &state, observations);
+            noise = fit.object_rms().max(MIN_NOISE);
+            problem.image.noise = noise;
+        }
+        let mut energy = problem.energy(&state)?;
+        let mut damping = settings.solver.damping;
+        on_step(
+            &LogRow {
+                iteration,
+                seconds: clock.elapsed().as_secs_f64(),
+                level,
+                energy,
+                noise,
+                cg_iterations: 0,
+            },
+            &state,
+            level_mesh,
+        );
+        for _ in 0..settings.solver.max_iterations {
+            if let Some(limit) = settings.time_limit {
+                if clock.elapsed().as_secs_f64() > limit {
+                    notes.push(format!("time limit {limit} s reached at level {level}"));
+                    break 'levels;
+                }
+            }
+            let step = problem.iterate(&state, &energy, &mut damping, &settings.solver)?;
+            if !step.accepted {
+                notes.push(format!(
+                    "level {level}: no damping lowered the energy after iteration {iteration}; \
+                     the level ends at its last improvement"
+                ));
+                break;
+            }
+            iteration += 1;
+            let decrease =
+                (energy.total - step.energy.total) / energy.total.abs().max(f64::MIN_POSITIVE);
+            state = step.state;
+            energy = step.energy;
+            on_step(
+                &LogRow {
+                    iteration,
+                    seconds: clock.elapsed().as_secs_f64(),
+                    level,
+                    energy,
+                    noise,
+                    cg_iterations: step.cg_iterations,
+                },
+                &state,
+                level_mesh,
+            );
+            if decrease < settings.solver.tolerance {
+                break;
+            }
+        }
+    }
+    let mesh = meshes[fitted_level].clone();
+    let sigma = match settings.probing {
+        Some(probing) => {
+            let problem = problem(&mesh, observations, settings, noise);
+            let (j_data, j_prior, _) = problem.linearise(&state)?;
+            let faces = problem.faces();
+            let normals = vertex_normals(&TriMesh::new(state.positions.clone(), faces.to_vec()));
+            Some(normal_sigma(
+                &[&j_data, &j_prior],
+                &problem.unknowns,
+                faces,
+                &normals,
+                &probing,
+            ))
+        }
+        None => None,
+    };
+    Ok(FitOutcome {
+        mesh,
+        state,
+        noise,
+        sigma,
+        notes,
+        seconds: clock.elapsed().as_secs_f64(),
+    })
+}
+
+/// The MAP problem of one level at noise σ.
+fn problem<'a>(
+    mesh: &'a SemiRegularMesh,
+    observations: &'a [Observation],
+    settings: &FitSettings,
+    noise: f64,
+) -> Problem<'a> {
+    Problem {
+        mesh,
+        observations,
+        image: ImageModel {
+            noise,
+            psf: settings.psf,
+            shadows: settings.shadows,
+        },
+        prior: settings.prior,
+        normaliser: settings.normaliser,
+        unknowns: Unknowns {
+            vertices: mesh.vertex_count(),
+            albedo: settings.albedo,
+            light: settings.calibrate_light,
+        },
+    }
+}
+
+/// A state at `mesh`'s level with the given positions, one albedo and the light.
+pub fn initial_state(
+    positions: Vec<DVec3>,
+    albedo: [f64; 3],
+    light: crate::raster::Light,
+) -> FitState {
+    FitState {
+        albedo: vec![albedo; positions.len()],
+        positions,
+        light: crate::raster::Light {
+            direction: light.direction.normalize(),
+            ..light
+        },
+    }
+}

@@ -1,0 +1,409 @@
+//! Seed 000's MAP fit (`idr::fit`): derivatives of the data term against finite differences, the
+//! uncertainty against the dense inverse, and fits of small synthetic scenes made by the exact
+//! renderer (asteroid from a sphere, light calibration), plus `idr fit`'s errors.
+
+mod common;
+
+use glam::{DMat4, DVec3};
+use idr::fit::gauss_newton::{GaussNewtonSettings, Problem};
+use idr::fit::init::{sphere_positions, sphere_radius_from_masks};
+use idr::fit::likelihood::{observations, ImageModel, Observation};
+use idr::fit::map::{fit_surface, initial_state, FitSettings};
+use idr::fit::state::{level_meshes, AlbedoModel, Unknowns};
+use idr::fit::uncertainty::{normal_sigma, ProbingSettings};
+use idr::mesh::bvh::Bvh;
+use idr::mesh::fractal::{fractal_surface, FractalShape};
+use idr::mesh::measure::{bounding_sphere, vertex_normals};
+use idr::mesh::prior::FractalPrior;
+use idr::mesh::subdivision::icosahedron;
+use idr::mesh::TriMesh;
+use idr::raster::Light;
+use idr::synth::{synthesize, AlbedoPattern, CameraLayout, SynthSettings};
+
+const PRIOR: FractalPrior = FractalPrior {
+    hurst: 0.8,
+    sigma: 0.05,
+    tau: 0.05,
+};
+
+fn light() -> Light {
+    Light {
+        direction: DVec3::new(0.3, -0.5, 0.8).normalize(),
+        ambient: 0.3,
+        direct: 0.7,
+    }
+}
+
+/// A fractal asteroid (world = its own coordinates) rendered into `views` views of w × h, and
+/// the truth in the scene's normalised space.
+fn asteroid_scene(levels: usize, views: usize, (w, h): (u32, u32)) -> (Vec<Observation>, TriMesh) {
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &PRIOR, levels, 7);
+    let mesh = srm.mesh(&positions);
+    let settings = SynthSettings {
+        views,
+        layout: CameraLayout::Full,
+        width: w,
+        height: h,
+        albedo: AlbedoPattern::Constant,
+        light: light(),
+        shadows: true,
+        psf: 0.0,
+        noise: 0.0,
+        seed: 0,
+    };
+    let scene = synthesize(&mesh, &settings).expect("synth");
+    let inverse: DMat4 = scene.scale_mat.inverse();
+    let truth = TriMesh::new(
+        mesh.positions
+            .iter()
+            .map(|&p| inverse.transform_point3(p))
+            .collect(),
+        mesh.faces.clone(),
+    );
+    (observations(&scene.views), truth)
+}
+
+/// Two-sided RMS distance between `mesh` and `truth` (each one's vertices to the other's
+/// surface), relative to the truth's bounding radius.
+fn rms_distance(mesh: &TriMesh, truth: &TriMesh) -> f64 {
+    let one_side = |from: &TriMesh, to: &TriMesh| {
+        let bvh = Bvh::new(to);
+        from.positions
+            .iter()
+            .map(|&p| bvh.closest_point(p).expect("a face").distance.powi(2))
+            .sum::<f64>()
+            / from.positions.len() as f64
+    };
+    (0.5 * (one_side(mesh, truth) + one_side(truth, mesh))).sqrt()
+        / bounding_sphere(&truth.positions).radius
+}
+
+fn settings(levels: (usize, usize)) -> FitSettings {
+    FitSettings {
+        levels,
+        albedo: AlbedoModel::Constant,
+        calibrate_light: false,
+        prior: PRIOR,
+        normaliser: true,
+        noise: None,
+        psf: 0.0,
+        shadows: true,
+        solver: GaussNewtonSettings::default(),
+        time_limit: None,
+        probing: None,
+    }
+}
+
+#[test]
+fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
+    let (obs, _) = asteroid_scene(2, 3, (40, 30));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let mut state = initial_state(sphere_positions(&meshes[1], 0.8), [0.6; 3], light());
+    // A bumpy start, so that occlusion and shadows are in play.
+    for (i, p) in state.positions.iter_mut().enumerate() {
+        *p *= 1.0 + 0.08 * ((i * 7 % 5) as f64 - 2.0) / 2.0;
+    }
+    let image = ImageModel {
+        noise: 0.05,
+        psf: 0.7,
+        shadows: true,
+    };
+    let unknowns = Unknowns {
+        vertices: state.positions.len(),
+        albedo: AlbedoModel::Constant,
+        light: true,
+    };
+    let faces = &meshes[1].faces[1];
+    let (r, j) = image.linearise(faces, &state, &obs, &unknowns);
+    let gradient = j.mul_transpose(&r);
+    let energy = |delta: &[f64]| {
+        let s = unknowns.apply(&state, delta);
+        image.data_fit(faces, &s, &obs).energy(image.noise)
+    };
+    let e0 = image.data_fit(faces, &state, &obs).energy(image.noise);
+    assert!((0.5 * r.iter().map(|v| v * v).sum::<f64>() - e0).abs() < 1e-9 * e0);
+    let h = 1e-6;
+    let mut checked = 0;
+    for k in [0, 4, 17, 30, 41, 60, 88, 125, 126, 127, 128, 129, 130] {
+        let (mut plus, mut minus) = (vec![0.0; unknowns.count()], vec![0.0; unknowns.count()]);
+        plus[k] = h;
+        minus[k] = -h;
+        let fd = (energy(&plus) - energy(&minus)) / (2.0 * h);
+        assert!(
+            (fd - gradient[k]).abs() <= 1e-4 * (1.0 + gradient[k].abs()),
+            "unknown {k}: finite difference {fd} vs Jᵀr {}",
+            gradient[k]
+        );
+        checked += usize::from(gradient[k] != 0.0);
+    }
+    assert!(
+        checked >= 10,
+        "most probed unknowns move the image: {checked}"
+    );
+}
+
+/// Inverts a small symmetric positive definite matrix (Cholesky).
+fn dense_inverse(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
+    let n = a.len();
+    let mut l = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for k in 0..=i {
+            let s: f64 = a[i][k] - (0..k).map(|m| l[i][m] * l[k][m]).sum::<f64>();
+            l[i][k] = if i == k { s.sqrt() } else { s / l[k][k] };
+        }
+    }
+    (0..n)
+        .map(|c| {
+            // Solve L Lᵀ x = e_c.
+            let mut y = vec![0.0; n];
+            for i in 0..n {
+                let e = if i == c { 1.0 } else { 0.0 };
+                y[i] = (e - (0..i).map(|m| l[i][m] * y[m]).sum::<f64>()) / l[i][i];
+            }
+            let mut x = vec![0.0; n];
+            for i in (0..n).rev() {
+                x[i] = (y[i] - (i + 1..n).map(|m| l[m][i] * x[m]).sum::<f64>()) / l[i][i];
+            }
+            x
+        })
+        .collect()
+}
+
+#[test]
+fn probed_uncertainty_matches_the_dense_inverse_on_a_small_mesh() {
+    let (obs, truth) = asteroid_scene(2, 6, (40, 30));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let r = sphere_radius_from_masks(&obs).unwrap();
+    let state = initial_state(sphere_positions(&meshes[1], r), [0.7; 3], light());
+    let problem = Problem {
+        mesh: &meshes[1],
+        observations: &obs,
+        image: ImageModel {
+            noise: 0.02,
+            psf: 0.0,
+            shadows: true,
+        },
+        prior: PRIOR,
+        normaliser: true,
+        unknowns: Unknowns {
+            vertices: state.positions.len(),
+            albedo: AlbedoModel::Constant,
+            light: false,
+        },
+    };
+    let (j_data, j_prior, _) = problem.linearise(&state).unwrap();
+    let faces = problem.faces();
+    let normals = vertex_normals(&TriMesh::new(state.positions.clone(), faces.to_vec()));
+    let n = problem.unknowns.count();
+    let mut dense = vec![vec![0.0; n]; n];
+    for j in [&j_data, &j_prior] {
+        for (i, row) in j.to_dense().iter().enumerate() {
+            let _ = i;
+            for a in 0..n {
+                if row[a] == 0.0 {
+                    continue;
+                }
+                for b in 0..n {
+                    dense[a][b] += row[a] * row[b];
+                }
+            }
+        }
+    }
+    let inverse = dense_inverse(&dense);
+    let exact: Vec<f64> = (0..state.positions.len())
+        .map(|v| {
+            let s: f64 = (0..3)
+                .flat_map(|a| (0..3).map(move |b| (a, b)))
+                .map(|(a, b)| normals[v][a] * inverse[3 * v + a][3 * v + b] * normals[v][b])
+                .sum();
+            s.sqrt()
+        })
+        .collect();
+    let probed = normal_sigma(
+        &[&j_data, &j_prior],
+        &problem.unknowns,
+        faces,
+        &normals,
+        &ProbingSettings {
+            draws: 8,
+            ..ProbingSettings::default()
+        },
+    );
+    let mut worst: f64 = 0.0;
+    for (p, e) in probed.iter().zip(&exact) {
+        worst = worst.max((p - e).abs() / e);
+    }
+    assert!(
+        worst < 0.1,
+        "probed σ within 10% of the dense inverse's: worst {worst}"
+    );
+    let spread =
+        exact.iter().cloned().fold(0.0, f64::max) / exact.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread > 1.2, "σ varies over the surface: max/min {spread}");
+    drop(truth);
+}
+
+#[test]
+fn coarse_to_fine_fit_recovers_an_asteroid_from_a_sphere() {
+    let (obs, truth) = asteroid_scene(3, 6, (40, 30));
+    let mut s = settings((1, 2));
+    s.solver.max_iterations = 5;
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let r = sphere_radius_from_masks(&obs).unwrap();
+    let start = initial_state(sphere_positions(&meshes[1], r), [0.5; 3], light());
+    let start_error = rms_distance(&meshes[1].mesh(&start.positions), &truth);
+    let mut energies = Vec::new();
+    let outcome = fit_surface(&obs, start, &s, |row, _, _| {
+        energies.push((row.level, row.energy.total))
+    })
+    .expect("fit");
+    let error = rms_distance(&outcome.mesh.mesh(&outcome.state.positions), &truth);
+    assert!(
+        error < 0.6 * start_error && error < 0.03,
+        "RMS distance {error} (sphere: {start_error})"
+    );
+    for pair in energies.windows(2) {
+        if pair[0].0 == pair[1].0 {
+            assert!(
+                pair[1].1 < pair[0].1,
+                "energy falls within a level: {energies:?}"
+            );
+        }
+    }
+    assert_eq!(energies.last().unwrap().0, 2, "the fit reached level 2");
+    assert!(
+        (outcome.state.albedo[0][0] - 0.7).abs() < 0.05,
+        "albedo {:?}",
+        outcome.state.albedo[0]
+    );
+}
+
+#[test]
+fn light_direction_started_ten_degrees_off_is_recovered() {
+    let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
+    let (obs, _) = asteroid_scene(2, 6, (40, 30));
+    // The scene's normalised positions of the same surface.
+    let world = srm.mesh(&truth);
+    let sphere = bounding_sphere(&world.positions);
+    let positions: Vec<DVec3> = world
+        .positions
+        .iter()
+        .map(|&p| (p - sphere.centre) / (sphere.radius * idr::synth::SPHERE_MARGIN))
+        .collect();
+    let true_light = light();
+    let axis = true_light.direction.any_orthonormal_vector();
+    let off = glam::DQuat::from_axis_angle(axis, 10f64.to_radians()) * true_light.direction;
+    let mut s = settings((2, 2));
+    s.calibrate_light = true;
+    s.noise = Some(0.01);
+    s.solver.max_iterations = 4;
+    let start = initial_state(
+        positions,
+        [0.7; 3],
+        Light {
+            direction: off,
+            ..true_light
+        },
+    );
+    let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
+    let angle = outcome
+        .state
+        .light
+        .direction
+        .angle_between(true_light.direction)
+        .to_degrees();
+    assert!(angle < 1.0, "light recovered to {angle}° (started 10° off)");
+}
+
+#[test]
+fn fit_command_writes_its_outputs_and_refuses_bad_input() {
+    let dir = common::tempdir().expect("temporary folder");
+    let scene = dir.path().join("scene");
+    let exe = env!("CARGO_BIN_EXE_idr");
+    let run = |args: &[&str]| {
+        let out = std::process::Command::new(exe)
+            .args(args)
+            .output()
+            .expect("idr runs");
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let s = scene.to_str().unwrap();
+    let (ok, _, err) = run(&[
+        "synth", "--shape", "asteroid", "--levels", "2", "--views", "3", "--layout", "full",
+        "--res", "32x24", "--albedo", "constant", "--out", s,
+    ]);
+    assert!(ok, "{err}");
+    let fit = dir.path().join("fit");
+    let f = fit.to_str().unwrap();
+    let gt = scene.join("gt_mesh.ply");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--levels",
+        "1..1",
+        "--iterations",
+        "2",
+        "--gt",
+        gt.to_str().unwrap(),
+        "--out",
+        f,
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    assert!(stdout.contains("init: sphere of radius"), "{stdout}");
+    assert!(stdout.contains("uncertainty: posterior σ"), "{stdout}");
+    for file in [
+        "mesh.ply",
+        "calibration.json",
+        "log.csv",
+        "eval.png",
+        "uncertainty.png",
+    ] {
+        assert!(fit.join(file).is_file(), "{file} written");
+    }
+    let log = std::fs::read_to_string(fit.join("log.csv")).unwrap();
+    let rows: Vec<&str> = log.lines().collect();
+    assert!(rows[0].starts_with("iteration,seconds,level,energy"));
+    assert!(rows.len() >= 2 && rows[1].split(',').count() == 12, "{log}");
+    let header = std::fs::read(fit.join("mesh.ply")).unwrap();
+    let header = String::from_utf8_lossy(&header[..300]);
+    assert!(header.contains("property float sigma"), "{header}");
+    let mesh = idr::mesh::ply::read_ply(&fit.join("mesh.ply")).unwrap();
+    assert_eq!(mesh.positions.len(), 42);
+    // An existing result is not overwritten unasked.
+    let (ok, _, err) = run(&["fit", "--data", s, "--levels", "1..1", "--out", f]);
+    assert!(!ok && err.contains("--overwrite"), "{err}");
+    // A starting mesh that is not closed is refused, naming it.
+    let open = dir.path().join("open.ply");
+    let mut grid = idr::mesh::subdivision::square_grid(2);
+    grid.colors = None;
+    idr::mesh::ply::write_ply(&open, &grid, idr::mesh::ply::PlyEncoding::Ascii).unwrap();
+    let other = dir.path().join("fit_open");
+    let (ok, _, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--init",
+        open.to_str().unwrap(),
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert!(
+        !ok && err.contains("open.ply") && err.contains("not closed"),
+        "{err}"
+    );
+    let (ok, _, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--levels",
+        "3..2",
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("FIRST <= LAST"), "{err}");
+}
