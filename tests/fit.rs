@@ -407,3 +407,82 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
     ]);
     assert!(!ok && err.contains("FIRST <= LAST"), "{err}");
 }
+
+#[test]
+fn posterior_sigma_is_honest_and_larger_where_fewer_views_see() {
+    // The truth at the fit's own level (no unresolved detail), noisy images, cameras above.
+    let noise = 0.02;
+    let (srm, truth_positions) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 11);
+    let world = srm.mesh(&truth_positions);
+    let scene = synthesize(
+        &world,
+        &SynthSettings {
+            views: 8,
+            layout: CameraLayout::Dtu,
+            width: 48,
+            height: 36,
+            albedo: AlbedoPattern::Constant,
+            light: light(),
+            shadows: true,
+            psf: 0.0,
+            noise,
+            seed: 3,
+        },
+    )
+    .unwrap();
+    let inverse = scene.scale_mat.inverse();
+    let truth = TriMesh::new(
+        world
+            .positions
+            .iter()
+            .map(|&p| inverse.transform_point3(p))
+            .collect(),
+        world.faces.clone(),
+    );
+    let obs = observations(&scene.views);
+    let mut s = settings((2, 2));
+    s.noise = Some(noise);
+    s.solver.max_iterations = 4;
+    s.probing = Some(ProbingSettings::default());
+    let start = initial_state(truth.positions.clone(), [0.7; 3], light());
+    let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
+    let sigma = outcome.sigma.expect("σ computed");
+    let fitted = outcome.mesh.mesh(&outcome.state.positions);
+    let normals = vertex_normals(&fitted);
+    let bvh = Bvh::new(&truth);
+    // Signed normal error of each vertex seen by at least one view (the others are held by the
+    // prior alone, and their σ is the prior's).
+    let z: Vec<f64> = fitted
+        .positions
+        .iter()
+        .zip(&normals)
+        .zip(&sigma)
+        .filter(|((p, _), _)| p.z > -0.2)
+        .map(|((&p, n), &sv)| {
+            let c = bvh.closest_point(p).unwrap();
+            (p - c.point).dot(*n) / sv
+        })
+        .collect();
+    let mean = z.iter().sum::<f64>() / z.len() as f64;
+    let std = (z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64).sqrt();
+    assert!(
+        (0.5..=2.0).contains(&std),
+        "std of error/σ: {std} over {} vertices",
+        z.len()
+    );
+    let mean_sigma = |keep: &dyn Fn(f64) -> bool| {
+        let v: Vec<f64> = fitted
+            .positions
+            .iter()
+            .zip(&sigma)
+            .filter(|(p, _)| keep(p.z))
+            .map(|(_, &s)| s)
+            .collect();
+        v.iter().sum::<f64>() / v.len() as f64
+    };
+    let (top, bottom) = (mean_sigma(&|z| z > 0.4), mean_sigma(&|z| z < -0.6));
+    assert!(
+        bottom > 1.5 * top,
+        "σ below (seen by no camera) {bottom} vs above {top}"
+    );
+}

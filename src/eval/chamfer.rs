@@ -223,27 +223,7 @@ pub fn chamfer(predicted: &[DVec3], reference: &[DVec3], max_dist: f64) -> Chamf
     }
 }
 
-/// Square dilation of a mask by `radius` pixels (two passes of a running maximum).
-pub fn dilate(mask: &Mask, radius: u32) -> Mask {
-    let (w, h, r) = (mask.width as i64, mask.height as i64, radius as i64);
-    let pass = |src: &[bool], horizontal: bool| -> Vec<bool> {
-        (0..h)
-            .flat_map(|y| (0..w).map(move |x| (x, y)))
-            .map(|(x, y)| {
-                (-r..=r).any(|o| {
-                    let (sx, sy) = if horizontal { (x + o, y) } else { (x, y + o) };
-                    sx >= 0 && sy >= 0 && sx < w && sy < h && src[(sy * w + sx) as usize]
-                })
-            })
-            .collect()
-    };
-    let data = pass(&pass(&mask.data, true), false);
-    Mask {
-        width: mask.width,
-        height: mask.height,
-        data,
-    }
-}
+pub use crate::data::image::dilate;
 
 /// Drops the world points that some view sees (in front of the camera, inside the image)
 /// outside its mask dilated by `dilation` pixels; views without masks cull nothing.

@@ -5,8 +5,13 @@
 //! I the exact renderer (occlusions, shadows), so −log p(y | S, Θ) = ½ Σ_p r_p² + const with
 //! the residual r_p = ((PSF ∗ I)_p − y_p)/σ. Pixels outside the masks are *used*, as background:
 //! the observation there is the renderer's background (black), which is what carries the
-//! silhouette; without masks the photographs are taken as they are (their background must then
-//! be black, as in `idr synth` scenes). Linearised around the current state, r(x + δ) ≈ r + J δ
+//! silhouette. A binary mask cannot say how much of a pixel on the silhouette is object, so the
+//! one-pixel band just outside each mask is taken as photographed when the photograph's
+//! background is black (mean below [`BLACK_BACKGROUND`], as in `idr synth` scenes: there the
+//! band holds the exact partial coverage) and left out otherwise (a real background mixes into
+//! it); setting it to black instead biased a fit inwards (errors of −3.6 posterior σ on
+//! average). Without masks the photographs are taken as they are (their background must then
+//! be black). Linearised around the current state, r(x + δ) ≈ r + J δ
 //! with J's rows the renderer's exact derivatives (one row per pixel channel, blurred by the
 //! PSF like the image: the blur is linear), mapped onto the fit's unknowns.
 
@@ -15,10 +20,15 @@ use rayon::prelude::*;
 use super::sparse::SparseRows;
 use super::state::{FitState, Unknowns};
 use crate::camera::Camera;
+use crate::data::image::dilate;
 use crate::data::View;
 use crate::mesh::TriMesh;
 use crate::raster::formation::blur;
 use crate::raster::{render, render_with_derivatives, RenderOptions};
+
+/// Largest mean intensity of a photograph outside its mask (dilated by one pixel) for its
+/// background to count as black.
+pub const BLACK_BACKGROUND: f64 = 0.02;
 
 /// One photograph as the fit sees it.
 #[derive(Clone, Debug)]
@@ -31,43 +41,64 @@ pub struct Observation {
     pub rgb: Vec<[f64; 3]>,
     /// The foreground mask (all true without masks).
     pub mask: Vec<bool>,
+    /// Pixels in the likelihood (false: the silhouette band of a photograph whose background is
+    /// not black).
+    pub used: Vec<bool>,
+    /// Whether the photograph's background is black (then its silhouette band is used).
+    pub black_background: bool,
+}
+
+impl Observation {
+    /// `view`'s photograph, mask and camera (see the module doc for the silhouette band).
+    pub fn new(view: &View) -> Observation {
+        let (width, height) = (view.image.width, view.image.height);
+        let n = view.image.data.len();
+        let photo = |p: usize| view.image.data[p].map(f64::from);
+        let Some(mask) = &view.mask else {
+            return Observation {
+                name: view.name.clone(),
+                camera: view.camera,
+                width,
+                height,
+                rgb: (0..n).map(photo).collect(),
+                mask: vec![true; n],
+                used: vec![true; n],
+                black_background: true,
+            };
+        };
+        let band = dilate(mask, 1);
+        let outside: Vec<usize> = (0..n).filter(|&p| !band.data[p]).collect();
+        let background = outside
+            .iter()
+            .map(|&p| photo(p).iter().sum::<f64>() / 3.0)
+            .sum::<f64>()
+            / outside.len().max(1) as f64;
+        let black_background = background < BLACK_BACKGROUND;
+        let in_band = |p: usize| band.data[p] && !mask.data[p];
+        Observation {
+            name: view.name.clone(),
+            camera: view.camera,
+            width,
+            height,
+            rgb: (0..n)
+                .map(|p| {
+                    if mask.data[p] || (black_background && in_band(p)) {
+                        photo(p)
+                    } else {
+                        [0.0; 3]
+                    }
+                })
+                .collect(),
+            mask: mask.data.clone(),
+            used: (0..n).map(|p| black_background || !in_band(p)).collect(),
+            black_background,
+        }
+    }
 }
 
 /// A scene's views as observations (normalised space, the scene's cameras).
 pub fn observations(views: &[View]) -> Vec<Observation> {
-    views
-        .iter()
-        .map(|view| {
-            let n = view.image.data.len();
-            let mask: Vec<bool> = view
-                .mask
-                .as_ref()
-                .map_or_else(|| vec![true; n], |m| m.data.clone());
-            let rgb = view
-                .image
-                .data
-                .iter()
-                .zip(&mask)
-                .map(
-                    |(c, &inside)| {
-                        if inside {
-                            c.map(f64::from)
-                        } else {
-                            [0.0; 3]
-                        }
-                    },
-                )
-                .collect();
-            Observation {
-                name: view.name.clone(),
-                camera: view.camera,
-                width: view.image.width,
-                height: view.image.height,
-                rgb,
-                mask,
-            }
-        })
-        .collect()
+    views.iter().map(Observation::new).collect()
 }
 
 /// How images are formed from the surface: noise σ, PSF σ (pixels, 0 = none), shadows.
@@ -143,7 +174,7 @@ impl ImageModel {
         let mut fit = DataFit::default();
         for obs in observations {
             let (rgb, coverage) = self.predict(&mesh, state, obs);
-            for p in 0..rgb.len() {
+            for p in (0..rgb.len()).filter(|&p| obs.used[p]) {
                 let sq: f64 = (0..3).map(|c| (rgb[p][c] - obs.rgb[p][c]).powi(2)).sum();
                 fit.sum_squares += sq;
                 if obs.mask[p] || coverage[p] > 0.0 {
@@ -184,7 +215,9 @@ impl ImageModel {
             let rows: Vec<(f64, Vec<(u32, f64)>)> = rgb
                 .par_iter()
                 .zip(&obs.rgb)
-                .flat_map_iter(|(pixel, y)| {
+                .zip(&obs.used)
+                .filter(|(_, &used)| used)
+                .flat_map_iter(|((pixel, y), _)| {
                     (0..3).map(move |c| {
                         let entries = pixel[c]
                             .eps
