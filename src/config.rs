@@ -6,7 +6,9 @@
 //! with a skip at layer 4, softplus β = 100, 6 encoding octaves, geometric initialisation to a
 //! sphere of radius 0.6; rendering network 4 × 512, mode `idr`, 4 view octaves; 256-d feature;
 //! 2048 pixels per step; Adam 1e-4 halved at 50% and 75% of training; α = 50 doubled five times
-//! (→ 1600) at 1/8 … 5/8 of training; loss = rgb + 100 mask + 0.1 eikonal.
+//! (→ 1600) at 1/8 … 5/8 of training; loss = rgb + 100 mask + 0.1 eikonal. The `[init]`
+//! section (IDR has none: it always starts from the sphere) sets the visual hull and the
+//! pre-fit of `idr train --init`.
 
 use std::path::Path;
 
@@ -248,6 +250,69 @@ impl Default for TrainConfig {
     }
 }
 
+/// The start of the SDF network for `idr train --init hull|MESH` (IDR's sphere needs none of
+/// it): the visual hull's grid and the pre-fit of f to the signed distance d of the surface —
+/// `prefit_points` samples per step, a fraction `surface_fraction` of them surface points
+/// displaced by N(0, σ²) with σ cycling through `surface_sigmas`, the rest uniform in the
+/// bounding sphere; loss mean |f − d| + `eikonal_weight` · mean (‖∇f‖ − 1)², Adam at
+/// `learning_rate`; at most `prefit_steps` steps and `prefit_seconds` seconds, ending early once
+/// the mean |f − d| over `validation_points` held-out near-surface samples, checked every
+/// `check_every` steps, is below `tolerance` (normalised units, bounding sphere radius 1).
+/// Training after a pre-fit warms its learning rate up over `lr_warmup_steps`: a fresh Adam's
+/// first step moves every weight by about the learning rate (m̂/√v̂ = ±1), which at 1e-3 undid a
+/// pre-fit in one step (a torus: Chamfer 0.007 → 0.106, mask IoU 0.98 → 0.49).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct InitConfig {
+    /// Grid points per axis of the visual hull over the bounding sphere's cube.
+    pub hull_resolution: usize,
+    pub prefit_steps: usize,
+    pub prefit_seconds: f64,
+    pub prefit_points: usize,
+    /// Samples drawn (with their signed distances) once, before the steps draw from them.
+    pub sample_pool: usize,
+    pub surface_fraction: f64,
+    pub surface_sigmas: Vec<f64>,
+    pub learning_rate: f64,
+    pub eikonal_weight: f64,
+    pub tolerance: f64,
+    pub validation_points: usize,
+    pub check_every: usize,
+    pub lr_warmup_steps: usize,
+}
+
+impl InitConfig {
+    /// The factor on training's learning rate at `step` after a pre-fit: (step + 1)/W for the
+    /// first W = `lr_warmup_steps` steps, then 1.
+    pub fn warmup_factor(&self, step: usize) -> f64 {
+        if step < self.lr_warmup_steps {
+            (step + 1) as f64 / self.lr_warmup_steps as f64
+        } else {
+            1.0
+        }
+    }
+}
+
+impl Default for InitConfig {
+    fn default() -> Self {
+        InitConfig {
+            hull_resolution: 96,
+            prefit_steps: 2000,
+            prefit_seconds: 60.0,
+            prefit_points: 4096,
+            sample_pool: 131_072,
+            surface_fraction: 0.75,
+            surface_sigmas: vec![0.005, 0.05],
+            learning_rate: 5e-4,
+            eikonal_weight: 0.1,
+            tolerance: 0.005,
+            validation_points: 8192,
+            check_every: 50,
+            lr_warmup_steps: 100,
+        }
+    }
+}
+
 /// A whole run configuration; `Default` is IDR's released settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -259,6 +324,7 @@ pub struct RunConfig {
     pub ray_tracer: RayTracerConfig,
     pub loss: LossConfig,
     pub train: TrainConfig,
+    pub init: InitConfig,
 }
 
 impl Default for RunConfig {
@@ -270,6 +336,7 @@ impl Default for RunConfig {
             ray_tracer: RayTracerConfig::default(),
             loss: LossConfig::default(),
             train: TrainConfig::default(),
+            init: InitConfig::default(),
         }
     }
 }
@@ -416,6 +483,30 @@ impl RunConfig {
         }
         non_negative("loss.eikonal_uniform_fraction", l.eikonal_uniform_fraction)?;
         fractions("train.lr_milestones", &t.lr_milestones)?;
+        let i = &self.init;
+        if i.hull_resolution < 8
+            || [i.prefit_steps, i.prefit_points, i.sample_pool].contains(&0)
+            || i.validation_points == 0
+            || i.check_every == 0
+        {
+            return Err("init.hull_resolution must be >= 8; init.prefit_steps, init.prefit_points, init.sample_pool, init.validation_points and init.check_every >= 1".into());
+        }
+        positive("init.prefit_seconds", i.prefit_seconds)?;
+        positive("init.learning_rate", i.learning_rate)?;
+        positive("init.tolerance", i.tolerance)?;
+        non_negative("init.eikonal_weight", i.eikonal_weight)?;
+        if !(0.0..=1.0).contains(&i.surface_fraction) {
+            return Err(format!(
+                "init.surface_fraction must be in [0, 1], got {}",
+                i.surface_fraction
+            ));
+        }
+        if i.surface_sigmas.is_empty() {
+            return Err("init.surface_sigmas needs at least one value".into());
+        }
+        for &sigma in &i.surface_sigmas {
+            positive("init.surface_sigmas", sigma)?;
+        }
         Ok(())
     }
 

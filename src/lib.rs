@@ -7,8 +7,9 @@
 //!   [`field`] (the SDF and appearance networks), [`plot`], [`camera_path`];
 //! - [`trace`] (sphere tracing, the differentiable intersection), [`raster`] (the exact
 //!   renderer);
-//! - [`render`] (rendering and extracting a trained model), [`run`] (the run folder,
-//!   checkpoints, loading runs), [`synth`] and [`synth_sdf`] (synthetic scenes);
+//! - [`render`] (rendering and extracting a trained model), [`fit`] (seed 000 inference: the
+//!   visual hull), [`run`] (the run folder, checkpoints, loading runs), [`synth`] and
+//!   [`synth_sdf`] (synthetic scenes);
 //! - [`train`] (the IDR trainer), [`eval`] (Chamfer, PSNR, periodic evaluation);
 //! - [`bench`] (timed runs behind `idr bench`), [`stability`] (the stiff and extreme cases of
 //!   `idr bench stability`); the command line sits on top (`src/cli/`).
@@ -21,6 +22,7 @@ pub mod data;
 pub mod error;
 pub mod eval;
 pub mod field;
+pub mod fit;
 pub mod mesh;
 pub mod plot;
 pub mod raster;

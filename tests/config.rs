@@ -18,6 +18,7 @@ fn presets_load_and_idr_preset_equals_the_defaults() {
     assert_eq!(idr.sdf, defaults.sdf);
     assert_eq!(idr.appearance, defaults.appearance);
     assert_eq!(idr.loss, defaults.loss);
+    assert_eq!(idr.init, defaults.init);
     assert_eq!(idr.feature_size, 256);
     assert_eq!(idr.sdf.hidden, vec![512; 8]);
     assert_eq!(idr.appearance.mode, AppearanceMode::Idr);
@@ -79,6 +80,11 @@ fn unknown_keys_and_impossible_values_are_refused() {
             "[ray_tracer]\nsdf_threshold = 0.0\n",
             "ray_tracer.sdf_threshold",
         ),
+        ("[init]\ntolerance = 0.0\n", "init.tolerance"),
+        ("[init]\nsurface_sigmas = []\n", "init.surface_sigmas"),
+        ("[init]\nsurface_fraction = 1.5\n", "init.surface_fraction"),
+        ("[init]\nhull_resolution = 4\n", "init.hull_resolution"),
+        ("[init]\nprefit_seconds = 0.0\n", "init.prefit_seconds"),
     ];
     for (text, expected) in cases {
         let err = RunConfig::from_toml(text).unwrap_err();

@@ -1,6 +1,7 @@
 //! `idr train`: reads the scene and the run configuration, sets up camera refinement (initial
 //! poses from another camera file or perturbed, the reference the pose errors are measured
-//! against), says what the run leaves out, and trains with periodic evaluation into RUN.
+//! against), says what the run leaves out, and trains with periodic evaluation into RUN,
+//! starting the SDF network from IDR's sphere or, with `--init hull|MESH`, from a surface.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -15,6 +16,7 @@ use idr::eval::periodic::PeriodicEval;
 use idr::mesh::read_mesh;
 use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
+use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
 use idr::train::trainer::{loss_switches, train, TrainOptions};
 use idr::Error;
@@ -94,6 +96,11 @@ pub struct TrainArgs {
     /// Chamfer distance cut-off for --gt (DTU: 20 mm).
     #[arg(long, default_value_t = 20.0)]
     pub gt_max_dist: f64,
+    /// What the SDF network starts from: `sphere` (IDR's geometric initialisation), `hull`
+    /// (the masks' visual hull) or a closed mesh file in world coordinates (e.g. a fit's
+    /// FIT_DIR/mesh.ply), which the network is pre-fitted to first ([init] of the config).
+    #[arg(long, value_name = "sphere|hull|MESH", default_value = "sphere", value_parser = SurfaceInit::parse)]
+    pub init: SurfaceInit,
 }
 
 pub fn run(args: TrainArgs) -> idr::Result<()> {
@@ -122,6 +129,9 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         (None, None)
     };
     describe(&args, &config, &scene);
+    if args.resume && args.init != SurfaceInit::Sphere {
+        println!("note: --init is ignored on resume: the run continues from its checkpoint (run.json records how it started)");
+    }
     let stop = stop_on_ctrl_c();
     let gt = match &args.gt {
         Some(path) => {
@@ -145,6 +155,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         evaluation: PeriodicEval::for_training(&args.out, &scene, &config, gt, reference.clone()),
         reference_poses: reference,
         camera_reference,
+        init: args.init.clone(),
     };
     let device = training_device()?;
     let summary = train(

@@ -150,11 +150,38 @@ impl Bvh {
     /// The nearest intersection of the ray origin + t·dir, 0 ≤ t ≤ t_max, with the surface
     /// (both sides of each triangle).
     pub fn first_hit(&self, origin: DVec3, dir: DVec3, t_max: f64) -> Option<RayHit> {
+        let mut best: Option<RayHit> = None;
+        self.visit_ray_hits(origin, dir, t_max, |hit| {
+            best = Some(hit);
+            hit.t
+        });
+        best
+    }
+
+    /// The number of triangles the ray origin + t·dir, t ≥ 0, crosses (either side; a hit
+    /// on an edge or a vertex counts once for each triangle there).
+    pub fn crossings(&self, origin: DVec3, dir: DVec3) -> usize {
+        let mut count = 0;
+        self.visit_ray_hits(origin, dir, f64::INFINITY, |_| {
+            count += 1;
+            f64::INFINITY
+        });
+        count
+    }
+
+    /// Calls `on_hit` with each hit of the ray at 0 ≤ t ≤ limit, in no particular order; it
+    /// returns the new limit (the hit's t to keep only nearer ones, ∞ to see them all).
+    fn visit_ray_hits(
+        &self,
+        origin: DVec3,
+        dir: DVec3,
+        t_max: f64,
+        mut on_hit: impl FnMut(RayHit) -> f64,
+    ) {
         if self.nodes.is_empty() {
-            return None;
+            return;
         }
         let inv_dir = dir.recip();
-        let mut best: Option<RayHit> = None;
         let mut limit = t_max;
         let mut stack = vec![0usize];
         while let Some(n) = stack.pop() {
@@ -167,8 +194,7 @@ impl Bvh {
                     if let Some((t, bary)) = ray_triangle(origin, dir, &self.triangles[f as usize])
                     {
                         if t <= limit {
-                            limit = t;
-                            best = Some(RayHit {
+                            limit = on_hit(RayHit {
                                 face: f as usize,
                                 t,
                                 barycentric: bary,
@@ -181,7 +207,6 @@ impl Bvh {
                 stack.push(node.start as usize + 1);
             }
         }
-        best
     }
 
     /// The closest point of the surface to `p` (`None` for a mesh without faces).

@@ -14,6 +14,7 @@ pub mod prior;
 pub mod remesh;
 pub mod sampling;
 pub mod shapes;
+pub mod signed_distance;
 pub mod spectrum;
 pub mod spectrum_report;
 pub mod subdivision;

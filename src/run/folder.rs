@@ -35,6 +35,32 @@ pub struct RunInfo {
     /// With camera refinement: the camera file the pose errors are measured against.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera_reference: Option<CameraReference>,
+    /// How the SDF network started when not from IDR's sphere (`idr train --init`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<InitRecord>,
+}
+
+/// The start of a run from a surface (`idr train --init hull|MESH`): the surface and the
+/// pre-fit of the SDF network to its signed distance. Distances in normalised units.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct InitRecord {
+    /// `visual hull` or the mesh file.
+    pub surface: String,
+    /// Grid points inside the visual hull, and per axis of its grid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hull_cells: Option<(usize, usize)>,
+    /// Faces of the surface the network was fitted to.
+    pub faces: usize,
+    /// Seconds to make (or read and check) the surface.
+    pub surface_seconds: f64,
+    pub prefit_steps: usize,
+    pub prefit_seconds: f64,
+    /// Mean |f − d| over held-out samples near the surface and uniform in the bounding sphere.
+    pub mean_error_near: f64,
+    pub mean_error_uniform: f64,
+    pub tolerance: f64,
+    /// Whether mean_error_near fell below the tolerance (the pre-fit then stopped there).
+    pub reached: bool,
 }
 
 /// The reference cameras of a run that refines its cameras.
@@ -69,6 +95,7 @@ impl RunInfo {
             },
             scale_mat: scene.scale_mat.to_cols_array(),
             camera_reference: None,
+            init: None,
         }
     }
 

@@ -4,7 +4,9 @@
 
 pub mod cameras;
 pub mod evaluation;
+pub mod init;
 pub mod loss;
+pub mod prefit;
 pub mod sampling;
 pub mod step;
 pub mod trainer;

@@ -5,6 +5,9 @@
 //! rate, as IDR), and with reference poses their errors are reported at the start and the end.
 //! With `train.weight_average` the moving average of the weights ([`crate::field::average`]) is
 //! what evaluation and renders see and what checkpoints hand to later jobs.
+//! A new run with [`TrainOptions::init`] other than the sphere first pre-fits the SDF network to
+//! that surface ([`super::init`]); the time it takes is training time (RUN/eval.csv's seconds,
+//! the time limit), it is recorded in run.json, and a resumed run does not do it again.
 //! An attempt the NaN guard rejects is named and the step tried again with other samples; after
 //! `train.max_bad_steps` rejected attempts in a row training stops with an error, and the
 //! checkpoints keep the last good state. `steps`, a time
@@ -21,6 +24,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use super::cameras::{load_cameras, CameraRefinement};
 use super::evaluation::Evaluation;
+use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
 use super::step::LossSwitches;
 use super::update::{train_step, Learned, Schedule, StepValues};
@@ -38,7 +42,7 @@ use crate::run::checkpoint::{
     save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
-use crate::run::folder::{prepare_run_dir, CameraReference, RunInfo, RunStart};
+use crate::run::folder::{prepare_run_dir, CameraReference, InitRecord, RunInfo, RunStart};
 
 /// How a training session runs.
 #[derive(Default)]
@@ -55,6 +59,8 @@ pub struct TrainOptions {
     pub camera_reference: Option<CameraReference>,
     /// Periodic evaluation (RUN/eval.csv); none: no evaluation during training.
     pub evaluation: Option<Box<dyn Evaluation>>,
+    /// What a new run's SDF network starts from (ignored on resume).
+    pub init: SurfaceInit,
 }
 
 /// Why training ended.
@@ -81,6 +87,8 @@ pub struct TrainSummary {
     pub switches: LossSwitches,
     /// Pose errors against the reference at the start and the end of this session.
     pub pose_errors: Option<(PoseErrors, PoseErrors)>,
+    /// The pre-fit this session started with (a new run with a surface to start from).
+    pub init: Option<InitRecord>,
 }
 
 /// The loss terms a scene supports.
@@ -102,11 +110,25 @@ pub fn train(
     options: &mut TrainOptions,
     device: &Device,
 ) -> Result<TrainSummary> {
+    let began = Instant::now();
     if scene.views.is_empty() {
         return Err(Error::data(&scene.root, "the scene has no views"));
     }
+    // Before the run folder is touched, so a bad surface never replaces a previous run.
+    let surface = match start {
+        RunStart::Resume => None,
+        _ => initial_surface(&options.init, scene, config)?,
+    };
     prepare_run_dir(run, start)?;
-    let (mut learned, state) = start_state(scene, config, run, start, device)?;
+    let (mut learned, state, init) = start_state(
+        scene,
+        config,
+        run,
+        start,
+        surface.as_ref(),
+        &options.stop,
+        device,
+    )?;
     let names: Vec<String> = scene.views.iter().map(|v| v.name.clone()).collect();
     let report = |learned: &Learned| {
         options
@@ -124,9 +146,16 @@ pub fn train(
     // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
     let path = run.join("config.toml");
     std::fs::write(&path, config.to_toml()).map_err(|e| Error::io(&path, e))?;
+    // A resumed run warms up as it started (a run folder of an older version may lack run.json:
+    // it started from the sphere).
+    let warm_up = match start {
+        RunStart::Resume => RunInfo::read(run).ok().and_then(|i| i.init).is_some(),
+        _ => init.is_some(),
+    };
     if start != RunStart::Resume {
         let mut info = RunInfo::new(scene, load);
         info.camera_reference = options.camera_reference.clone();
+        info.init = init.clone();
         info.write(run)?;
     }
     let session = Session {
@@ -134,7 +163,8 @@ pub fn train(
         config,
         run,
         switches: loss_switches(config, scene),
-        start: Instant::now(),
+        warm_up,
+        start: began,
         seconds_before: state.seconds,
         time_limit: options.time_limit,
         stop: &options.stop,
@@ -169,40 +199,42 @@ pub fn train(
         final_checkpoint,
         switches: session.switches,
         pose_errors: start_errors.zip(end_errors),
+        init,
     })
 }
 
-/// The networks, Adam state and cameras to start from — new, or on resume the newest
-/// checkpoint's (loaded with `config`, the run's own config as the caller read it, possibly with
-/// a longer schedule); refinement starts from the scene's poses or continues a checkpoint's.
+/// The networks, Adam state and cameras to start from — new (the SDF network pre-fitted to
+/// `surface` if given), or on resume the newest checkpoint's (loaded with `config`, the run's
+/// own config as the caller read it, possibly with a longer schedule); refinement starts from
+/// the scene's poses or continues a checkpoint's.
 fn start_state(
     scene: &Scene,
     config: &RunConfig,
     run: &Path,
     start: RunStart,
+    surface: Option<&InitSurface>,
+    stop: &AtomicBool,
     device: &Device,
-) -> Result<(Learned, TrainState)> {
+) -> Result<(Learned, TrainState, Option<InitRecord>)> {
     let checkpoint = if start == RunStart::Resume {
         latest_checkpoint(run)?
     } else {
         None
     };
     let adam = config.train.adam();
-    let (model, optimizer, state, loaded_cameras, loaded_average) = match &checkpoint {
+    let (model, optimizer, state, loaded_cameras, loaded_average, init) = match &checkpoint {
         Some(dir) => (
             load_model(dir, config, device)?,
             load_optimizer(dir, adam.init())?,
             load_state(dir)?,
             load_cameras(dir, adam.init(), device)?,
             load_average(dir, config, device)?,
-        ),
-        None => (
-            IdrModel::new(config, device),
-            adam.init(),
-            TrainState::default(),
-            None,
             None,
         ),
+        None => {
+            let (model, init) = new_model(config, surface, stop, device);
+            (model, adam.init(), TrainState::default(), None, None, init)
+        }
     };
     // The average starts from the weights (or continues a checkpoint's).
     let average = (config.train.weight_average > 0.0)
@@ -231,7 +263,23 @@ fn start_state(
         cameras,
         average,
     };
-    Ok((learned, state))
+    Ok((learned, state, init))
+}
+
+/// New networks; with a surface, the SDF network pre-fitted to it, and the pre-fit's record.
+fn new_model(
+    config: &RunConfig,
+    surface: Option<&InitSurface>,
+    stop: &AtomicBool,
+    device: &Device,
+) -> (IdrModel, Option<InitRecord>) {
+    let mut model = IdrModel::new(config, device);
+    let record = surface.map(|surface| {
+        let (sdf, record) = start_from_surface(model.sdf.clone(), surface, config, stop, device);
+        model.sdf = sdf;
+        record
+    });
+    (model, record)
 }
 
 /// One training session of a run: what the steps share.
@@ -240,6 +288,8 @@ struct Session<'a> {
     config: &'a RunConfig,
     run: &'a Path,
     switches: LossSwitches,
+    /// Whether the run started from a pre-fit (its learning rate warms up).
+    warm_up: bool,
     start: Instant,
     /// Training seconds of the run's earlier sessions.
     seconds_before: f64,
@@ -293,7 +343,7 @@ impl Session<'_> {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
             }
-            let schedule = Schedule::at(self.config, step, bad_in_a_row);
+            let schedule = Schedule::at(self.config, step, bad_in_a_row, self.warm_up);
             let values = match train_step(
                 learned,
                 self.scene,

@@ -76,14 +76,20 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    /// IDR's schedule at `step` of `config.train.steps`, attempt `attempt` of it.
-    pub fn at(config: &RunConfig, step: usize, attempt: usize) -> Self {
+    /// IDR's schedule at `step` of `config.train.steps`, attempt `attempt` of it; `warm_up`
+    /// (a run started from a pre-fit) scales the learning rate by `init.warmup_factor`.
+    pub fn at(config: &RunConfig, step: usize, attempt: usize, warm_up: bool) -> Self {
         let progress = step as f64 / config.train.steps as f64;
+        let warmup = if warm_up {
+            config.init.warmup_factor(step)
+        } else {
+            1.0
+        };
         Schedule {
             step,
             attempt,
             alpha: config.alpha_at(progress),
-            learning_rate: config.learning_rate_at(progress),
+            learning_rate: config.learning_rate_at(progress) * warmup,
         }
     }
 }

@@ -1,0 +1,108 @@
+//! The visual hull of a scene's masks (Laurentini 1994), carved on a grid: the points of an
+//! n³ grid over the cube [−r, r]³ of the bounding sphere, kept when they lie strictly inside
+//! the sphere, at least one view sees them, and every view that sees them (the point projects
+//! in front of the camera into its image) has them inside its mask. A view whose image a
+//! point falls outside of says nothing about it: objects cut off by the image border (DTU)
+//! keep their parts outside the frame, and the views that do see those parts carve them.
+//!
+//! The surface is the boundary between kept and carved grid points — marching cubes on the
+//! values −½ (kept) and +½ (carved) at level 0, so its vertices are the midpoints of the grid
+//! edges that cross it — reduced to its largest connected component. Points outside the sphere
+//! are carved, so the surface is closed. Everything is in the scene's normalised space.
+
+use glam::DVec3;
+use rayon::prelude::*;
+
+use crate::data::Scene;
+use crate::error::{Error, Result};
+use crate::mesh::marching_cubes::{marching_cubes, ScalarGrid};
+use crate::mesh::topology::largest_component;
+use crate::mesh::TriMesh;
+
+/// A carved visual hull.
+#[derive(Clone, Debug)]
+pub struct VisualHull {
+    /// The hull's surface (normalised space), closed, one connected component.
+    pub mesh: TriMesh,
+    /// Grid points kept (inside the hull).
+    pub kept: usize,
+    /// Grid points per axis.
+    pub resolution: usize,
+}
+
+/// The visual hull of `scene`'s masks on a `resolution`³ grid over the bounding sphere of
+/// radius `radius`. Errors (naming the scene folder, and the view where one is at fault): a
+/// scene without masks, a view whose mask holds no point of the sphere that it sees, and a
+/// hull with no point left.
+pub fn visual_hull(scene: &Scene, radius: f64, resolution: usize) -> Result<VisualHull> {
+    if let Some(view) = scene.views.iter().find(|v| v.mask.is_none()) {
+        return Err(Error::data(
+            &scene.root,
+            format!(
+                "view `{}` has no mask: the visual hull needs every view's mask",
+                view.name
+            ),
+        ));
+    }
+    let n = resolution.max(2);
+    let spacing = 2.0 * radius / (n - 1) as f64;
+    let origin = DVec3::splat(-radius);
+    let points: Vec<DVec3> = (0..n * n * n)
+        .map(|k| {
+            origin
+                + spacing * DVec3::new((k % n) as f64, ((k / n) % n) as f64, (k / (n * n)) as f64)
+        })
+        .collect();
+    let in_sphere: Vec<bool> = points.iter().map(|p| p.length() < radius).collect();
+    let mut kept = in_sphere.clone();
+    let mut seen = vec![false; points.len()];
+    for view in &scene.views {
+        let mask = view.mask.as_ref().expect("checked above");
+        // Per point: None when the view does not see it, else whether its mask holds it.
+        let verdicts: Vec<Option<bool>> = points
+            .par_iter()
+            .zip(&in_sphere)
+            .map(|(&p, &inside)| {
+                inside
+                    .then(|| view.camera.pixel_of(p, mask.width, mask.height))
+                    .flatten()
+                    .map(|(col, row)| mask.get(col, row))
+            })
+            .collect();
+        if !verdicts.contains(&Some(true)) {
+            return Err(Error::data(
+                &scene.root,
+                format!(
+                    "view `{}`: its mask holds no point of the bounding sphere (radius {radius}) that the view sees — an empty mask, or a camera that does not look at the object",
+                    view.name
+                ),
+            ));
+        }
+        for ((k, s), v) in kept.iter_mut().zip(seen.iter_mut()).zip(verdicts) {
+            *k &= v != Some(false);
+            *s |= v.is_some();
+        }
+    }
+    kept.iter_mut().zip(&seen).for_each(|(k, s)| *k &= *s);
+    let count = kept.iter().filter(|&&k| k).count();
+    if count == 0 {
+        return Err(Error::data(
+            &scene.root,
+            format!(
+                "the visual hull is empty: no point of the {n}³ grid over the bounding sphere lies inside the mask of every view that sees it (masks and cameras disagree?)"
+            ),
+        ));
+    }
+    let values: Vec<f64> = kept.iter().map(|&k| if k { -0.5 } else { 0.5 }).collect();
+    let grid = ScalarGrid {
+        values: &values,
+        dims: [n; 3],
+        origin,
+        spacing: DVec3::splat(spacing),
+    };
+    Ok(VisualHull {
+        mesh: largest_component(&marching_cubes(&grid, 0.0)),
+        kept: count,
+        resolution: n,
+    })
+}
