@@ -117,7 +117,8 @@ pub fn normalised_mesh(
         .positions
         .iter()
         .map(|p| p.length())
-        .filter(|&r| !(r <= radius))
+        // NaN coordinates count as outside.
+        .filter(|&r| r.is_nan() || r > radius)
         .collect();
     if !outside.is_empty() {
         let farthest = outside.iter().copied().fold(f64::NAN, f64::max);
