@@ -333,21 +333,26 @@ fn run_setup() -> (Scene, TriMesh, RunConfig) {
     (scene, truth, config)
 }
 
+/// Chamfer of the 20-step run from the sphere, trained into `dir/sphere` (which records no
+/// init).
+fn from_the_sphere(
+    dir: &std::path::Path,
+    scene: &Scene,
+    truth: &TriMesh,
+    config: &RunConfig,
+) -> f64 {
+    let run = dir.join("sphere");
+    let summary = train_from(scene, config, &run, RunStart::Fresh, SurfaceInit::Sphere);
+    assert!(summary.init.is_none());
+    assert!(RunInfo::read(&run).unwrap().init.is_none());
+    chamfer_of(&run, config, scene, truth)
+}
+
 #[test]
 fn a_run_from_a_mesh_starts_far_closer_than_from_the_sphere_and_resumes_without_prefit() {
     let (scene, truth, mut config) = run_setup();
     let dir = common::tempdir().unwrap();
-    let sphere_run = dir.path().join("sphere");
-    let summary = train_from(
-        &scene,
-        &config,
-        &sphere_run,
-        RunStart::Fresh,
-        SurfaceInit::Sphere,
-    );
-    assert!(summary.init.is_none());
-    assert!(RunInfo::read(&sphere_run).unwrap().init.is_none());
-    let from_sphere = chamfer_of(&sphere_run, &config, &scene, &truth);
+    let from_sphere = from_the_sphere(dir.path(), &scene, &truth, &config);
 
     let mesh_path = dir.path().join("torus.ply");
     write_ply(&mesh_path, &truth, PlyEncoding::BinaryLittleEndian).unwrap();
@@ -401,15 +406,7 @@ fn a_run_from_the_visual_hull_starts_closer_than_from_the_sphere() {
     config.init.hull_resolution = 64;
     config.init.prefit_steps = 120;
     let dir = common::tempdir().unwrap();
-    let sphere_run = dir.path().join("sphere");
-    train_from(
-        &scene,
-        &config,
-        &sphere_run,
-        RunStart::Fresh,
-        SurfaceInit::Sphere,
-    );
-    let from_sphere = chamfer_of(&sphere_run, &config, &scene, &truth);
+    let from_sphere = from_the_sphere(dir.path(), &scene, &truth, &config);
     let hull_run = dir.path().join("hull");
     let summary = train_from(
         &scene,
