@@ -1,5 +1,6 @@
 //! The `idr` binary: help texts (every command listed), `inspect` on the shared scenes, a clean failure on bad input,
-//! and camera refinement from the command line (train with --init-cameras, eval --cameras-ref).
+//! camera refinement from the command line (train with --init-cameras, eval --cameras-ref), and
+//! `train --init` (the DTU hull, refused meshes).
 
 mod common;
 
@@ -230,4 +231,56 @@ fn train_refines_cameras_from_an_init_file_and_eval_reports_pose_errors() {
     let (ok, _, err) = idr(&args);
     assert!(!ok && err.contains("ROT_DEG,TRANS"), "{err}");
     assert!(!other.exists());
+}
+
+#[test]
+fn train_init_from_the_dtu_hull_and_refusals_that_leave_no_run() {
+    let dir = common::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        format!("{TINY_CONFIG}[init]\nhull_resolution = 48\nprefit_steps = 5\n"),
+    )
+    .unwrap();
+    let dtu = common::dtu();
+    let bunny = common::shared_data().join("meshes/stanford_bunny/bunny.ply");
+    let train = |init: &str, run: &std::path::Path| {
+        idr(&[
+            "train",
+            "--data",
+            dtu.to_str().unwrap(),
+            "--downscale",
+            "8",
+            "--config",
+            config.to_str().unwrap(),
+            "--steps",
+            "2",
+            "--quiet",
+            "--init",
+            init,
+            "--out",
+            run.to_str().unwrap(),
+        ])
+    };
+    // The shared bunny has holes: refused by name, before the run folder is made.
+    let run = dir.path().join("bunny");
+    let (ok, _, err) = train(bunny.to_str().unwrap(), &run);
+    assert!(
+        !ok && err.contains("bunny.ply") && err.contains("not closed"),
+        "{err}"
+    );
+    assert!(!run.exists());
+    let (ok, _, err) = train("fit", &run);
+    assert!(!ok && err.contains("FIT_DIR/mesh.ply"), "{err}");
+    // DTU's masks touch the image border; the hull keeps what the other views do not carve.
+    let run = dir.path().join("hull");
+    let (ok, out, err) = train("hull", &run);
+    assert!(ok, "{err}");
+    let line = out.lines().find(|l| l.starts_with("init: visual hull, "));
+    assert!(
+        line.is_some_and(|l| l.contains("(48³)") && l.contains("5 steps")),
+        "{out}"
+    );
+    let info = std::fs::read_to_string(run.join("run.json")).unwrap();
+    assert!(info.contains("\"surface\": \"visual hull\""), "{info}");
 }
