@@ -67,14 +67,21 @@ pub fn bench_wavelet(levels: usize, repeats: usize) -> String {
     )
 }
 
-/// A 400×300 render of a fractal asteroid with 20 480 triangles (level-5 icosahedron,
-/// H = 0.8, σ = 0.1: plenty of self-occlusion and self-shadowing), without and with shadows,
-/// and the derivative render of an 80×60 crop-sized view.
-pub fn bench_render(repeats: usize) -> String {
+/// A fractal asteroid with 20·4^`level` triangles (H = 0.8, σ = 0.1: plenty of
+/// self-occlusion and self-shadowing), grey, seen whole by a camera for a width × height image
+/// (focal 0.95 × width), lit from the side.
+fn asteroid_scene(
+    level: usize,
+    (width, height): (u32, u32),
+) -> (
+    crate::mesh::TriMesh,
+    Vec<[f64; 3]>,
+    crate::camera::Camera,
+    crate::raster::Light,
+) {
     use crate::camera::{Camera, Pose};
     use crate::mesh::fractal::{fractal_surface, FractalShape};
     use crate::mesh::prior::FractalPrior;
-    use crate::raster::{render, render_with_derivatives, Light, RenderOptions};
     use glam::DVec3;
 
     let prior = FractalPrior {
@@ -82,22 +89,33 @@ pub fn bench_render(repeats: usize) -> String {
         sigma: 0.1,
         tau: 0.0,
     };
-    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &prior, 5, 1);
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &prior, level, 1);
     let mesh = srm.mesh(&positions);
     let albedo = vec![[0.7, 0.6, 0.5]; mesh.positions.len()];
-    let (w, h) = (400u32, 300u32);
     let pose =
         Pose::look_at(DVec3::new(2.2, -1.6, 1.2), DVec3::ZERO, DVec3::Z).expect("valid pose");
-    let camera = Camera::from_intrinsics(380.0, 380.0, 199.5, 149.5, 0.0, pose);
-    let light = Light {
+    let f = 0.95 * width as f64;
+    let (cx, cy) = ((width as f64 - 1.0) / 2.0, (height as f64 - 1.0) / 2.0);
+    let camera = Camera::from_intrinsics(f, f, cx, cy, 0.0, pose);
+    let light = crate::raster::Light {
         direction: DVec3::new(-0.4, -0.8, 0.6),
         ambient: 0.2,
         direct: 0.8,
     };
+    (mesh, albedo, camera, light)
+}
+
+/// A 400×300 render of the level-5 asteroid of [`asteroid_scene`] (20 480 triangles), without
+/// and with shadows, and the derivative render of an 80×60 crop-sized view.
+pub fn bench_render(repeats: usize) -> String {
+    use crate::raster::{render, render_with_derivatives, RenderOptions};
+
+    let (w, h) = (400u32, 300u32);
+    let (mesh, albedo, camera, light) = asteroid_scene(5, (w, h));
     let time = |shadows: bool| {
         let options = RenderOptions {
             shadows,
-            background: [0.0; 3],
+            ..RenderOptions::default()
         };
         best_of(repeats, || {
             std::hint::black_box(render(&mesh, &albedo, &camera, w, h, &light, &options));
@@ -122,6 +140,82 @@ pub fn bench_render(repeats: usize) -> String {
         mesh.faces.len(),
         rayon::current_num_threads()
     )
+}
+
+/// A fingerprint of a derivative render: FNV-1a over the bits of every pixel's values and
+/// (index, value) gradient entries, to see that a change of the renderer left them as they were.
+fn fingerprint(der: &crate::raster::Derivatives) -> u64 {
+    let mut hash = 0xcbf2_9ce4_8422_2325u64;
+    let mut eat = |bits: u64| {
+        for byte in bits.to_le_bytes() {
+            hash = (hash ^ byte as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for d in der.rgb.iter().flatten().chain(&der.coverage) {
+        eat(d.re.to_bits());
+        for &(i, v) in &d.eps {
+            eat(i as u64);
+            eat(v.to_bits());
+        }
+    }
+    hash
+}
+
+/// Best of `repeats` runs of `f`: (wall seconds, CPU seconds of the process — all threads —
+/// over the same run, NaN where unknown). On a shared machine the CPU time is the steadier.
+fn best_of_with_cpu(repeats: usize, mut f: impl FnMut()) -> (f64, f64) {
+    (0..repeats.max(1))
+        .map(|_| {
+            let cpu = cpu_seconds();
+            let wall = best_of(1, &mut f);
+            let cpu = cpu_seconds().zip(cpu).map_or(f64::NAN, |(b, a)| b - a);
+            (wall, cpu)
+        })
+        .fold((f64::INFINITY, f64::INFINITY), |a, b| {
+            (a.0.min(b.0), a.1.min(b.1))
+        })
+}
+
+/// Seconds per view of the exact renderer on the asteroid of [`asteroid_scene`] at `level`
+/// in a width × height view: `render` and `render_with_derivatives`, without and with shadows
+/// (best of `repeats`, wall and CPU), with the mean gradient length per pixel value and the
+/// fingerprint of each derivative render.
+pub fn bench_raster(width: u32, height: u32, level: usize, repeats: usize) -> String {
+    use crate::raster::{render, render_with_derivatives, RenderOptions};
+
+    let (mesh, albedo, camera, light) = asteroid_scene(level, (width, height));
+    let mut lines = vec![format!(
+        "raster: asteroid level {level}, {} triangles, {width}x{height}, best of {repeats}, {} rayon threads",
+        mesh.faces.len(),
+        rayon::current_num_threads()
+    )];
+    for shadows in [false, true] {
+        let options = RenderOptions {
+            shadows,
+            ..RenderOptions::default()
+        };
+        let (plain, plain_cpu) = best_of_with_cpu(repeats, || {
+            std::hint::black_box(render(
+                &mesh, &albedo, &camera, width, height, &light, &options,
+            ));
+        });
+        let mut der = None;
+        let (dual, dual_cpu) = best_of_with_cpu(repeats, || {
+            der = Some(render_with_derivatives(
+                &mesh, &albedo, &camera, width, height, &light, &options,
+            ));
+        });
+        let (_, der) = der.expect("ran at least once");
+        let entries: usize = der.rgb.iter().flatten().map(|d| d.eps.len()).sum();
+        lines.push(format!(
+            "  shadows {shadows}: render {plain:.4} s/view ({plain_cpu:.2} CPU s), \
+             render_with_derivatives {dual:.3} s/view ({dual_cpu:.2} CPU s) \
+             ({:.1} gradient entries per pixel value, fingerprint {:016x})",
+            entries as f64 / (3 * der.rgb.len()) as f64,
+            fingerprint(&der)
+        ));
+    }
+    lines.join("\n")
 }
 
 /// Chamfer (both directions, k-d trees built and queried) of 10⁶ against 10⁶ random points on

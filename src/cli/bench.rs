@@ -25,6 +25,19 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
+    /// The exact renderer per view, plain and with derivatives, without and with shadows, on a
+    /// fractal asteroid of 20·4^level triangles.
+    Raster {
+        #[arg(long, default_value_t = 80)]
+        width: u32,
+        #[arg(long, default_value_t = 60)]
+        height: u32,
+        /// Subdivision level of the asteroid (5: 20 480 triangles).
+        #[arg(long, default_value_t = 5)]
+        level: usize,
+        #[arg(long, default_value_t = 1)]
+        repeats: usize,
+    },
     /// Training steps (tracing, forward, backward, Adam) on a scene with a config: seconds per
     /// step and peak memory.
     Step {
@@ -72,6 +85,19 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
         }
         BenchCommand::Chamfer => idr::bench::bench_chamfer(),
         BenchCommand::Render { repeats } => idr::bench::bench_render(repeats),
+        BenchCommand::Raster {
+            width,
+            height,
+            level,
+            repeats,
+        } => {
+            if width == 0 || height == 0 || level > 7 {
+                return Err(Error::Invalid(
+                    "--width and --height must be > 0 and --level at most 7".into(),
+                ));
+            }
+            idr::bench::bench_raster(width, height, level, repeats)
+        }
         BenchCommand::Step {
             scene,
             config,
