@@ -185,7 +185,7 @@ pub fn synthesize(mesh: &TriMesh, settings: &SynthSettings) -> Result<SynthScene
     );
     let options = RenderOptions {
         shadows: settings.shadows,
-        background: [0.0; 3],
+        ..RenderOptions::default()
     };
     let mut views = Vec::with_capacity(cameras.len());
     let mut renders = Vec::with_capacity(cameras.len());

@@ -11,7 +11,7 @@ use idr::mesh::measure::triangle_normal;
 use idr::mesh::subdivision::{icosahedron, SemiRegularMesh};
 use idr::mesh::TriMesh;
 use idr::raster::formation::{add_noise, blur, gaussian_kernel};
-use idr::raster::{render, render_with_derivatives, Light, RenderOptions};
+use idr::raster::{render, render_with_derivatives, Derivatives, Light, RenderOptions};
 
 const W: u32 = 64;
 const H: u32 = 48;
@@ -46,7 +46,7 @@ fn ambient_only() -> Light {
 fn no_shadows() -> RenderOptions {
     RenderOptions {
         shadows: false,
-        background: [0.0; 3],
+        ..RenderOptions::default()
     }
 }
 
@@ -396,6 +396,7 @@ fn derivatives_match_finite_differences() {
     let options = RenderOptions {
         shadows: true,
         background: [0.1, 0.2, 0.3],
+        ..RenderOptions::default()
     };
     let (img, der) = render_with_derivatives(&mesh, &albedo, &cam, W, H, &light, &options);
     let plain = render(&mesh, &albedo, &cam, W, H, &light, &options);
@@ -517,6 +518,133 @@ fn derivatives_match_finite_differences() {
     }
 }
 
+/// The largest |a − b| over the derivatives of `a` and `b` with respect to the parameters
+/// below `first_pose` (that is, all but the pose), both ways round.
+fn non_pose_difference(a: &Derivatives, b: &Derivatives, first_pose: u32) -> f64 {
+    let one_way = |x: &Derivatives, y: &Derivatives| {
+        x.rgb
+            .iter()
+            .flatten()
+            .zip(y.rgb.iter().flatten())
+            .flat_map(|(p, q)| {
+                p.eps
+                    .iter()
+                    .filter(|e| e.0 < first_pose)
+                    .map(move |&(i, v)| (v - q.derivative(i)).abs())
+            })
+            .fold(0.0, f64::max)
+    };
+    one_way(a, b).max(one_way(b, a))
+}
+
+/// Checks the camera-pose derivatives of a 64 × 48 render against central differences of
+/// [`render`] with the camera moved by [`Pose::perturbed`] (by ±h about and along each world
+/// axis) to `tol` · (1 + |exact|), and that asking for them changes neither the image nor the
+/// other derivatives.
+fn check_pose_derivatives(
+    mesh: &TriMesh,
+    albedo: &[[f64; 3]],
+    cam: &Camera,
+    light: &Light,
+    options: RenderOptions,
+    (h, tol): (f64, f64),
+) {
+    let with_pose = RenderOptions {
+        pose_derivatives: true,
+        ..options
+    };
+    let (img, der) = render_with_derivatives(mesh, albedo, cam, W, H, light, &with_pose);
+    let (plain, plain_der) = render_with_derivatives(mesh, albedo, cam, W, H, light, &options);
+    let layout = der.layout;
+    assert!(layout.pose && !plain_der.layout.pose);
+    assert_eq!(layout.count(), plain_der.layout.count() + 6);
+    assert_eq!(plain_der.layout.rotation(0), None);
+    assert_eq!(
+        img.rgb, plain.rgb,
+        "the pose variables leave the image as it was"
+    );
+    let first_pose = layout.rotation(0).unwrap();
+    assert_eq!(first_pose as usize, plain_der.layout.count());
+    let unchanged = non_pose_difference(&der, &plain_der, first_pose);
+    assert!(unchanged <= 1e-12, "other derivatives moved by {unchanged}");
+    for k in 0..6 {
+        let axis = DVec3::AXES[k % 3];
+        let param = if k < 3 {
+            layout.rotation(k)
+        } else {
+            layout.centre(k - 3)
+        }
+        .unwrap();
+        let moved = |e: f64| {
+            let pose = if k < 3 {
+                cam.pose.perturbed(e * axis, DVec3::ZERO)
+            } else {
+                cam.pose.perturbed(DVec3::ZERO, e * axis)
+            };
+            render(
+                mesh,
+                albedo,
+                &Camera { pose, ..*cam },
+                W,
+                H,
+                light,
+                &options,
+            )
+        };
+        let (plus, minus) = (moved(h), moved(-h));
+        let mut nonzero = 0;
+        for p in 0..(W * H) as usize {
+            for c in 0..3 {
+                let fd = (plus.rgb[p][c] - minus.rgb[p][c]) / (2.0 * h);
+                let exact = der.rgb[p][c].derivative(param);
+                assert!(
+                    (fd - exact).abs() <= tol * (1.0 + exact.abs()),
+                    "pose parameter {k} pixel {p} channel {c}: fd {fd} vs {exact}"
+                );
+                nonzero += usize::from(exact.abs() > 1e-6);
+            }
+        }
+        assert!(nonzero > 0, "pose parameter {k} moves some pixel");
+    }
+}
+
+#[test]
+fn pose_derivatives_match_finite_differences() {
+    // The sphere hides part of the ground. Without shadows: with them, some fully lit pixels
+    // of this scene get derivatives (w.r.t. vertices as well as the pose) up to ~0.1 off
+    // (README, "what is left").
+    let (mesh, cam, light) = sphere_scene(2);
+    let albedo: Vec<[f64; 3]> = (0..mesh.positions.len())
+        .map(|v| [0.3 + 0.5 * ((v * 7) % 11) as f64 / 11.0, 0.6, 0.4])
+        .collect();
+    let options = RenderOptions {
+        shadows: false,
+        background: [0.1, 0.2, 0.3],
+        ..RenderOptions::default()
+    };
+    check_pose_derivatives(&mesh, &albedo, &cam, &light, options, (1e-5, 2e-4));
+    // The ground reaches behind the camera (clipped to the guard frustum, which moves with
+    // the pose), the wall hides part of it and shadows it. Some of its pixels change by
+    // ~5e3·h·|h| under a rotation by h (their derivative is 0), so h is smaller here.
+    let mesh = ground_and_wall(19.0, 60.0, 10.3, 3.0);
+    let mut albedo = vec![[0.9, 0.5, 0.2]; 3];
+    albedo.extend([[0.2, 0.6, 0.9]; 4]);
+    let light = Light {
+        direction: DVec3::new(1.0, 0.3, 0.6),
+        ambient: 0.3,
+        direct: 0.7,
+    };
+    let options = RenderOptions::default();
+    check_pose_derivatives(
+        &mesh,
+        &albedo,
+        &level_camera(),
+        &light,
+        options,
+        (1e-7, 1e-3),
+    );
+}
+
 #[test]
 fn degenerate_input_gives_a_finite_image() {
     let cam = top_camera(5.0, 40.0);
@@ -543,7 +671,7 @@ fn degenerate_input_gives_a_finite_image() {
     for shadows in [false, true] {
         let options = RenderOptions {
             shadows,
-            background: [0.0; 3],
+            ..RenderOptions::default()
         };
         let img = render(&mesh, &[[1.0; 3]; 10], &cam, W, H, &light, &options);
         assert!(img.rgb.iter().flatten().all(|v| v.is_finite()));

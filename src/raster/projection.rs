@@ -59,26 +59,55 @@ fn guard_frustum(k: &DMat3, (width, height): (u32, u32)) -> [FrustumPlane; 5] {
 }
 
 /// A pinhole camera and the guard frustum of its W × H image, in the scalar type R.
+///
+/// The pose may carry variables, for derivatives with respect to it. The camera rendered is
+/// then `camera.pose.perturbed(ω, ΔC)`: its camera-to-world rotation exp([ω]×) R₀ᵀ (an
+/// increment in the world frame, applied on the left, as camera refinement's (ω, Δc) in
+/// `train/cameras.rs`) and its centre C = C₀ + ΔC. With R₀ the world-to-camera rotation,
+///   x_c = R₀ exp(−[ω]×) (X − C) = R₀ (y + y × ω) + O(|ω|²),   y = X − C,
+/// so at ω = 0 the first derivatives of the first-order form are exact:
+/// ∂x_c/∂ω_k = R₀ (y × e_k), ∂x_c/∂C = −R₀. ω is evaluated at 0, where the value is R₀ y
+/// exactly (y + y × 0 = y).
 pub(super) struct View<R> {
     world_to_camera: DMat3,
     centre: V3<R>,
+    /// ω (at value 0) when the rotation is differentiated; `None` for a constant rotation.
+    rotation: Option<V3<R>>,
     k: DMat3,
     frustum: [FrustumPlane; 5],
 }
 
 impl<R: Real> View<R> {
+    /// A constant camera.
     pub(super) fn new(camera: &Camera, size: (u32, u32)) -> Self {
+        Self::with_pose(camera, size, V3::<R>::constant(camera.pose.centre), None)
+    }
+
+    /// The camera with centre `centre` (of value C) and rotation increment `rotation` (of
+    /// value 0; `None`: no increment).
+    pub(super) fn with_pose(
+        camera: &Camera,
+        size: (u32, u32),
+        centre: V3<R>,
+        rotation: Option<V3<R>>,
+    ) -> Self {
         View {
             world_to_camera: camera.pose.world_to_camera(),
-            centre: V3::<R>::constant(camera.pose.centre),
+            centre,
+            rotation,
             k: camera.k,
             frustum: guard_frustum(&camera.k, size),
         }
     }
 
-    /// x_c = R (X − C).
+    /// x_c = R₀ (y + y × ω), y = X − C (x_c = R₀ y without a rotation increment).
     fn camera_space(&self, x: &V3<R>) -> V3<R> {
-        x.sub(&self.centre).transformed(&self.world_to_camera)
+        let y = x.sub(&self.centre);
+        let y = match &self.rotation {
+            Some(omega) => y.add(&y.cross(omega)),
+            None => y,
+        };
+        y.transformed(&self.world_to_camera)
     }
 
     /// The pixel of a camera-space point: (K x_c)_{x,y} / z.

@@ -18,7 +18,8 @@
 //!    radiance, the coverage gets the area (`shading.rs`).
 //!
 //! The code is generic over [`Real`], so running it with [`Dual`] numbers gives exact
-//! derivatives of the same integrals with respect to vertex positions, albedo and light.
+//! derivatives of the same integrals with respect to vertex positions, albedo and light, and
+//! optionally the camera pose (a rotation increment ω and the centre C, `projection.rs`).
 
 use std::borrow::Cow;
 
@@ -51,6 +52,10 @@ pub struct RenderOptions {
     pub shadows: bool,
     /// Colour of uncovered pixel area.
     pub background: [f64; 3],
+    /// [`render_with_derivatives`] also differentiates with respect to the camera pose
+    /// ([`ParamLayout::rotation`], [`ParamLayout::centre`]); [`render`] ignores it. Off by
+    /// default: the pose variables cost a few more entries in most gradients.
+    pub pose_derivatives: bool,
 }
 
 impl Default for RenderOptions {
@@ -58,14 +63,21 @@ impl Default for RenderOptions {
         RenderOptions {
             shadows: true,
             background: [0.0; 3],
+            pose_derivatives: false,
         }
     }
 }
 
-/// Where each parameter sits in a derivative's sparse index.
+/// Where each parameter sits in a derivative's sparse index: the vertex positions, the light
+/// (direction vector, ambient, direct), the vertex albedo, then — with `pose` — the camera
+/// pose: the rendered camera is `camera.pose.perturbed(ω, ΔC)` (camera-to-world rotation
+/// exp([ω]×) R, the increment in the world frame applied on the left, as camera refinement's
+/// (ω, Δc); centre C + ΔC), differentiated at ω = 0, ΔC = 0.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ParamLayout {
     pub vertices: usize,
+    /// Whether the six pose parameters (ω, ΔC) are there.
+    pub pose: bool,
 }
 
 impl ParamLayout {
@@ -87,8 +99,20 @@ impl ParamLayout {
     pub fn albedo(&self, v: usize, c: usize) -> u32 {
         (3 * self.vertices + 5 + 3 * v + c) as u32
     }
+    /// Pose parameter `k`: ω for k < 3, the centre for k = 3..6 (whether or not `pose`).
+    fn pose_index(&self, k: usize) -> u32 {
+        (6 * self.vertices + 5 + k) as u32
+    }
+    /// Component `k` of the camera's rotation increment ω (`None` without pose parameters).
+    pub fn rotation(&self, k: usize) -> Option<u32> {
+        self.pose.then(|| self.pose_index(k))
+    }
+    /// Component `k` of the camera centre (`None` without pose parameters).
+    pub fn centre(&self, k: usize) -> Option<u32> {
+        self.pose.then(|| self.pose_index(3 + k))
+    }
     pub fn count(&self) -> usize {
-        6 * self.vertices + 5
+        6 * self.vertices + 5 + if self.pose { 6 } else { 0 }
     }
 }
 
@@ -118,12 +142,11 @@ struct Frame<'a, R> {
 impl<'a, R: Real> Frame<'a, R> {
     fn new(
         input: &'a Inputs<'a, R>,
-        camera: &Camera,
+        view: View<R>,
         size: (u32, u32),
         options: &RenderOptions,
         cull_back_faces: bool,
     ) -> Self {
-        let view = View::new(camera, size);
         let image = image_triangles(&input.positions, input.faces, &view, size, cull_back_faces);
         let light = input.light_direction.normalized();
         let use_shadows = options.shadows && input.direct.value() != 0.0;
@@ -186,17 +209,26 @@ impl<'a, R: Real> Frame<'a, R> {
 /// Every (piece, pixel) fragment of the scene in one view, face by face in parallel.
 fn render_fragments<R: Real + Send + Sync>(
     input: &Inputs<R>,
-    camera: &Camera,
+    view: View<R>,
     width: u32,
     height: u32,
     options: &RenderOptions,
     cull_back_faces: bool,
 ) -> Vec<Fragment<R>> {
-    let frame = Frame::new(input, camera, (width, height), options, cull_back_faces);
+    let frame = Frame::new(input, view, (width, height), options, cull_back_faces);
     (0..frame.image.triangles.len())
         .into_par_iter()
         .flat_map_iter(|index| frame.triangle_fragments(index))
         .collect()
+}
+
+/// The point `p` as variables, coordinate k indexed by `index(k)`.
+fn dual_point(p: DVec3, index: impl Fn(usize) -> u32) -> V3<Dual> {
+    V3::new(
+        Dual::variable(p.x, index(0)),
+        Dual::variable(p.y, index(1)),
+        Dual::variable(p.z, index(2)),
+    )
 }
 
 /// The layout of a mesh's derivative parameters and its inputs as [`Dual`] numbers.
@@ -204,41 +236,46 @@ fn dual_inputs<'a>(
     mesh: &'a TriMesh,
     albedo: &[[f64; 3]],
     light: &Light,
+    pose: bool,
 ) -> (ParamLayout, Inputs<'a, Dual>) {
     let layout = ParamLayout {
         vertices: mesh.positions.len(),
+        pose,
     };
     let positions = mesh
         .positions
         .iter()
         .enumerate()
-        .map(|(v, p)| {
-            V3::new(
-                Dual::variable(p.x, layout.position(v, 0)),
-                Dual::variable(p.y, layout.position(v, 1)),
-                Dual::variable(p.z, layout.position(v, 2)),
-            )
-        })
+        .map(|(v, &p)| dual_point(p, |k| layout.position(v, k)))
         .collect();
     let albedo = albedo
         .iter()
         .enumerate()
         .map(|(v, a)| [0, 1, 2].map(|c| Dual::variable(a[c], layout.albedo(v, c))))
         .collect();
-    let d = light.direction;
     let inputs = Inputs {
         positions,
         albedo,
         faces: &mesh.faces,
-        light_direction: V3::new(
-            Dual::variable(d.x, layout.light_direction(0)),
-            Dual::variable(d.y, layout.light_direction(1)),
-            Dual::variable(d.z, layout.light_direction(2)),
-        ),
+        light_direction: dual_point(light.direction, |k| layout.light_direction(k)),
         ambient: Dual::variable(light.ambient, layout.ambient()),
         direct: Dual::variable(light.direct, layout.direct()),
     };
     (layout, inputs)
+}
+
+/// `camera` for a width × height image as [`Dual`] numbers: with the pose variables of
+/// `layout` when it has them (ω at 0, the centre at C), else constant.
+fn dual_view(camera: &Camera, size: (u32, u32), layout: &ParamLayout) -> View<Dual> {
+    if !layout.pose {
+        return View::new(camera, size);
+    }
+    View::with_pose(
+        camera,
+        size,
+        dual_point(camera.pose.centre, |k| layout.pose_index(3 + k)),
+        Some(dual_point(DVec3::ZERO, |k| layout.pose_index(k))),
+    )
 }
 
 /// Back faces can be culled when the mesh is closed and outward (then they are never seen).
@@ -265,7 +302,8 @@ pub fn render(
         ambient: light.ambient,
         direct: light.direct,
     };
-    let fragments = render_fragments(&inputs, camera, width, height, options, cullable(mesh));
+    let view = View::new(camera, (width, height));
+    let fragments = render_fragments(&inputs, view, width, height, options, cullable(mesh));
     accumulate(fragments, width, height, options.background).2
 }
 
@@ -279,7 +317,8 @@ pub struct Derivatives {
 }
 
 /// [`render`] with the derivatives of every pixel with respect to vertex positions, vertex
-/// albedo and the light (direction vector, ambient, direct intensity).
+/// albedo and the light (direction vector, ambient, direct intensity), and with
+/// `options.pose_derivatives` the camera pose ([`ParamLayout`]).
 pub fn render_with_derivatives(
     mesh: &TriMesh,
     albedo: &[[f64; 3]],
@@ -290,8 +329,9 @@ pub fn render_with_derivatives(
     options: &RenderOptions,
 ) -> (Rendered, Derivatives) {
     assert_eq!(albedo.len(), mesh.positions.len(), "one albedo per vertex");
-    let (layout, inputs) = dual_inputs(mesh, albedo, light);
-    let fragments = render_fragments(&inputs, camera, width, height, options, cullable(mesh));
+    let (layout, inputs) = dual_inputs(mesh, albedo, light, options.pose_derivatives);
+    let view = dual_view(camera, (width, height), &layout);
+    let fragments = render_fragments(&inputs, view, width, height, options, cullable(mesh));
     let (rgb, coverage, rendered) = accumulate(fragments, width, height, options.background);
     (
         rendered,

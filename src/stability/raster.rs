@@ -151,7 +151,7 @@ fn ambient_only() -> Light {
 fn options(shadows: bool) -> RenderOptions {
     RenderOptions {
         shadows,
-        background: [0.0; 3],
+        ..RenderOptions::default()
     }
 }
 
