@@ -610,15 +610,13 @@ fn check_pose_derivatives(
 
 #[test]
 fn pose_derivatives_match_finite_differences() {
-    // The sphere hides part of the ground. Without shadows: with them, some fully lit pixels
-    // of this scene get derivatives (w.r.t. vertices as well as the pose) up to ~0.1 off
-    // (README, "what is left").
+    // The sphere hides part of the ground and shadows itself and the ground.
     let (mesh, cam, light) = sphere_scene(2);
     let albedo: Vec<[f64; 3]> = (0..mesh.positions.len())
         .map(|v| [0.3 + 0.5 * ((v * 7) % 11) as f64 / 11.0, 0.6, 0.4])
         .collect();
     let options = RenderOptions {
-        shadows: false,
+        shadows: true,
         background: [0.1, 0.2, 0.3],
         ..RenderOptions::default()
     };

@@ -1,6 +1,15 @@
 //! Convex polygons of the plane, generic over [`Real`]: clipping by a half-plane and by a
 //! convex polygon (Sutherland–Hodgman), subtraction of a convex polygon (into convex pieces),
 //! area and centroid. Polygons are counter-clockwise (positive signed area).
+//!
+//! Clipping decides sides from values only: f = a·x + b·y + c at a vertex is evaluated on the
+//! values of a, b, c, x, y (in f64 that is the value of the same sum in R, bit for bit), and
+//! f in R — whose derivatives a cut point carries — is formed only at the ends of an edge that
+//! is cut, the coefficients a, b, c in R only when some edge is. With [`super::real::Dual`]
+//! numbers most clips cut nothing (a pixel band holding the whole piece, an occluder edge
+//! missing it), and then no derivative arithmetic is done at all.
+
+use std::cell::OnceCell;
 
 use super::real::{Real, V2};
 
@@ -36,27 +45,39 @@ pub fn area<R: Real>(poly: &[V2<R>]) -> R {
 }
 
 /// [`area`] of the vertices' values only: for decisions on size or orientation, which need no
-/// derivatives (with [`super::real::Dual`] vertices, far cheaper than `area(…).value()`).
+/// derivatives (with [`super::real::Dual`] vertices, far cheaper than `area(…).value()`); the
+/// same operations as [`twice_signed_area`] in f64, so the same value bit for bit.
 pub fn area_value<R: Real>(poly: &[V2<R>]) -> f64 {
-    let values: Polygon<f64> = poly
-        .iter()
-        .map(|p| V2::new(p.x.value(), p.y.value()))
-        .collect();
-    area(&values)
+    let Some(p0) = poly.first().map(V2::value) else {
+        return 0.0;
+    };
+    let d = |p: &V2<R>| p.value() - p0;
+    let mut s = 0.0;
+    for w in poly.windows(2).skip(1) {
+        let (p, q) = (d(&w[0]), d(&w[1]));
+        s += p.x * q.y - p.y * q.x;
+    }
+    s * 0.5
 }
 
 /// Centroid: p_0 + (1 / 6A) Σ (d_i + d_{i+1}) (d_i × d_{i+1}), d_i = p_i − p_0; the vertex
 /// mean for a degenerate polygon.
 pub fn centroid<R: Real>(poly: &[V2<R>]) -> V2<R> {
+    area_and_centroid(poly).1
+}
+
+/// ([`area`], [`centroid`]) with the signed area computed once.
+pub fn area_and_centroid<R: Real>(poly: &[V2<R>]) -> (R, V2<R>) {
     let n = poly.len();
     let a2 = twice_signed_area(poly);
+    let area = a2.scaled(0.5);
     let mut s = V2::new(R::constant(0.0), R::constant(0.0));
     if a2.value().abs() < 1e-300 {
         let k = R::constant(1.0 / n.max(1) as f64);
         for p in poly {
             s = s.add(p);
         }
-        return s.mul(&k);
+        return (area, s.mul(&k));
     }
     let d = relative(poly);
     for i in 1..n - 1 {
@@ -64,7 +85,7 @@ pub fn centroid<R: Real>(poly: &[V2<R>]) -> V2<R> {
         s = s.add(&p.add(q).mul(&p.cross(q)));
     }
     let k = R::constant(1.0) / (a2.scaled(3.0));
-    poly[0].add(&s.mul(&k))
+    (area, poly[0].add(&s.mul(&k)))
 }
 
 /// The polygon made counter-clockwise.
@@ -86,78 +107,165 @@ impl<R: Real> Lerp<R> for V2<R> {
     }
 }
 
-/// One Sutherland–Hodgman step: the part of the convex polygon `poly` where an affine function,
-/// whose values at the vertices are `values`, is ≥ 0. A crossing edge p_i → p_j is cut at
-/// t = f_i / (f_i − f_j); fewer than 3 vertices left is the empty polygon.
-pub fn clip_by_values<R: Real, P: Lerp<R> + Clone>(poly: &[P], values: &[R]) -> Vec<P> {
-    let mut out = Vec::with_capacity(poly.len() + 1);
+/// One Sutherland–Hodgman step on the convex polygon `poly`, for an affine function whose
+/// values at the vertices are `values` (they decide the sides) and whose value at vertex i in
+/// R is `exact(i, vertex)`: (the part where f ≥ 0, with `keep_outside` the part where f ≤ 0 — the
+/// part where −f ≥ 0 — else empty). A crossing edge p_i → p_j is cut at t = f_i / (f_i − f_j)
+/// (for −f the same t, bit for bit), `exact` called only there; fewer than 3 vertices left is
+/// the empty polygon. A polygon wholly on one side comes back as it is, nothing copied.
+pub fn cut_by_values<R: Real, P: Lerp<R> + Clone>(
+    poly: Vec<P>,
+    values: &[f64],
+    exact: impl Fn(usize, &P) -> R,
+    keep_outside: bool,
+) -> (Vec<P>, Vec<P>) {
     let n = poly.len();
+    let uniform = |side: fn(f64) -> bool| {
+        let count = values.iter().filter(|&&v| side(v)).count();
+        (count == n, count == 0)
+    };
+    let (all_in, none_in) = uniform(|v| v >= 0.0);
+    let (all_out, none_out) = uniform(|v| v <= 0.0);
+    let whole = |keep: bool, poly: Vec<P>| if keep && n >= 3 { poly } else { Vec::new() };
+    if (all_in || none_in) && (!keep_outside || all_out || none_out) {
+        let outside = keep_outside && all_out;
+        return if all_in && outside {
+            (whole(true, poly.clone()), whole(true, poly))
+        } else if all_in {
+            (whole(true, poly), Vec::new())
+        } else {
+            (Vec::new(), whole(outside, poly))
+        };
+    }
+    let mut inside = Vec::with_capacity(n + 1);
+    let mut outside = Vec::with_capacity(if keep_outside { n + 1 } else { 0 });
     for i in 0..n {
         let j = (i + 1) % n;
-        let (fi, fj) = (&values[i], &values[j]);
-        let (inside_i, inside_j) = (fi.value() >= 0.0, fj.value() >= 0.0);
-        if inside_i {
-            out.push(poly[i].clone());
+        let (fi, fj) = (values[i], values[j]);
+        let (in_i, out_i) = (fi >= 0.0, fi <= 0.0);
+        let crosses_in = in_i != (fj >= 0.0);
+        let crosses_out = keep_outside && out_i != (fj <= 0.0);
+        let cut = (crosses_in || crosses_out).then(|| {
+            let (ei, ej) = (exact(i, &poly[i]), exact(j, &poly[j]));
+            let t = ei.clone() / (ei - ej);
+            poly[i].lerp(&poly[j], &t)
+        });
+        if in_i {
+            inside.push(poly[i].clone());
         }
-        if inside_i != inside_j {
-            let t = fi.clone() / (fi.clone() - fj.clone());
-            out.push(poly[i].lerp(&poly[j], &t));
+        if crosses_in {
+            inside.extend(cut.clone());
+        }
+        if keep_outside && out_i {
+            outside.push(poly[i].clone());
+        }
+        if crosses_out {
+            outside.extend(cut);
         }
     }
-    if out.len() < 3 {
-        out.clear();
+    for part in [&mut inside, &mut outside] {
+        if part.len() < 3 {
+            part.clear();
+        }
     }
-    out
+    (inside, outside)
+}
+
+/// The parts of `poly` where a·x + b·y + c ≥ 0 and (with `keep_outside`) ≤ 0, for the
+/// coefficients' values `(a, b, c)`; `exact()` gives them in R, called at most once and only
+/// when an edge is cut ([`cut_by_values`]).
+pub(super) fn cut_by_line<R: Real>(
+    poly: Polygon<R>,
+    [a, b, c]: [f64; 3],
+    exact: impl Fn() -> [R; 3],
+    keep_outside: bool,
+) -> (Polygon<R>, Polygon<R>) {
+    let values: Vec<f64> = poly
+        .iter()
+        .map(|p| a * p.x.value() + b * p.y.value() + c)
+        .collect();
+    let coefficients = OnceCell::new();
+    let at = |_: usize, p: &V2<R>| {
+        let [a, b, c] = coefficients.get_or_init(&exact);
+        a.clone() * p.x.clone() + b.clone() * p.y.clone() + c.clone()
+    };
+    cut_by_values(poly, &values, at, keep_outside)
 }
 
 /// The part of `poly` where a·x + b·y + c ≥ 0.
 pub fn clip_halfplane<R: Real>(poly: &[V2<R>], a: &R, b: &R, c: &R) -> Polygon<R> {
-    let f = |p: &V2<R>| a.clone() * p.x.clone() + b.clone() * p.y.clone() + c.clone();
-    let values: Vec<R> = poly.iter().map(f).collect();
-    clip_by_values(poly, &values)
+    clip_halfplane_owned(poly.to_vec(), a, b, c)
 }
 
-/// The half-plane to the left of the directed edge p → q (inside of a counter-clockwise
-/// polygon): (a, b, c) with a·x + b·y + c ≥ 0 on the left; `None` for an edge too short to
-/// define a line (its coefficients would be rounding noise, and both sides would keep
-/// everything).
-fn left_of<R: Real>(p: &V2<R>, q: &V2<R>) -> Option<(R, R, R)> {
-    let d = q.sub(p);
-    let (pv, qv) = (p.value(), q.value());
-    let scale = 1.0 + pv.abs().max_element().max(qv.abs().max_element());
-    if d.value().length() <= 1e-12 * scale {
-        return None;
+/// [`clip_halfplane`] of an owned polygon (returned as it is when wholly inside).
+pub fn clip_halfplane_owned<R: Real>(poly: Polygon<R>, a: &R, b: &R, c: &R) -> Polygon<R> {
+    let values = [a.value(), b.value(), c.value()];
+    cut_by_line(poly, values, || [a.clone(), b.clone(), c.clone()], false).0
+}
+
+/// The line of a directed edge p → q whose half-plane to the left (inside of a
+/// counter-clockwise polygon) is a·x + b·y + c ≥ 0: a = −d.y, b = d.x, c = d.y·p.x − d.x·p.y
+/// for d = q − p, i.e. cross(d, x − p) ≥ 0.
+struct EdgeLine<'p, R> {
+    p: &'p V2<R>,
+    q: &'p V2<R>,
+    /// The values of (a, b, c).
+    values: [f64; 3],
+}
+
+impl<'p, R: Real> EdgeLine<'p, R> {
+    /// `None` for an edge too short to define a line (its coefficients would be rounding
+    /// noise, and both sides would keep everything).
+    fn new(p: &'p V2<R>, q: &'p V2<R>) -> Option<Self> {
+        let (pv, qv) = (p.value(), q.value());
+        let d = qv - pv;
+        let scale = 1.0 + pv.abs().max_element().max(qv.abs().max_element());
+        if d.length() <= 1e-12 * scale {
+            return None;
+        }
+        Some(EdgeLine {
+            p,
+            q,
+            values: [-d.y, d.x, d.y * pv.x - d.x * pv.y],
+        })
     }
-    // cross(d, x − p) ≥ 0  ⇔  −d.y·x + d.x·y + (d.y·p.x − d.x·p.y) ≥ 0.
-    let a = -d.y.clone();
-    let b = d.x.clone();
-    let c = d.y.clone() * p.x.clone() - d.x.clone() * p.y.clone();
-    Some((a, b, c))
+
+    /// (a, b, c) in R.
+    fn coefficients(&self) -> [R; 3] {
+        let d = self.q.sub(self.p);
+        let c = d.y.clone() * self.p.x.clone() - d.x.clone() * self.p.y.clone();
+        [-d.y, d.x, c]
+    }
+
+    /// The parts of `poly` left of the line and (with `keep_outside`) right of it.
+    fn cut(&self, poly: Polygon<R>, keep_outside: bool) -> (Polygon<R>, Polygon<R>) {
+        cut_by_line(poly, self.values, || self.coefficients(), keep_outside)
+    }
 }
 
-/// The half-planes of a convex counter-clockwise polygon's edges, edges too short to define a
-/// line left out; fewer than three means the polygon has no area to speak of (its edges are
-/// all below rounding, or it is a segment).
-fn edge_halfplanes<R: Real>(poly: &[V2<R>]) -> Vec<(R, R, R)> {
+/// The lines of a convex counter-clockwise polygon's edges, edges too short to define a line
+/// left out; fewer than three means the polygon has no area to speak of (its edges are all
+/// below rounding, or it is a segment).
+fn edge_lines<R: Real>(poly: &[V2<R>]) -> Vec<EdgeLine<'_, R>> {
     let n = poly.len();
     (0..n)
-        .filter_map(|i| left_of(&poly[i], &poly[(i + 1) % n]))
+        .filter_map(|i| EdgeLine::new(&poly[i], &poly[(i + 1) % n]))
         .collect()
 }
 
 /// subject ∩ clipper (both convex, the clipper counter-clockwise); empty for a clipper without
 /// three edges that define lines.
 pub fn clip_convex<R: Real>(subject: &[V2<R>], clipper: &[V2<R>]) -> Polygon<R> {
-    let planes = edge_halfplanes(clipper);
-    if planes.len() < 3 {
+    let lines = edge_lines(clipper);
+    if lines.len() < 3 {
         return Vec::new();
     }
     let mut out = subject.to_vec();
-    for (a, b, c) in &planes {
+    for line in &lines {
         if out.is_empty() {
             break;
         }
-        out = clip_halfplane(&out, a, b, c);
+        out = line.cut(out, false).0;
     }
     out
 }
@@ -166,8 +274,8 @@ pub fn clip_convex<R: Real>(subject: &[V2<R>], clipper: &[V2<R>]) -> Polygon<R> 
 /// the parts outside each edge kept, the part inside the cutter dropped. The result is a set of
 /// disjoint convex pieces. A cutter without three edges that define lines removes nothing.
 pub fn subtract_convex<R: Real>(pieces: Vec<Polygon<R>>, cutter: &[V2<R>]) -> Vec<Polygon<R>> {
-    let planes = edge_halfplanes(cutter);
-    if planes.len() < 3 {
+    let lines = edge_lines(cutter);
+    if lines.len() < 3 {
         return pieces;
     }
     let cb = bounds(cutter);
@@ -179,12 +287,12 @@ pub fn subtract_convex<R: Real>(pieces: Vec<Polygon<R>>, cutter: &[V2<R>]) -> Ve
             continue;
         }
         let mut rest = piece;
-        for (a, b, c) in &planes {
-            let outside = clip_halfplane(&rest, &-a.clone(), &-b.clone(), &-c.clone());
+        for line in &lines {
+            let (inside, outside) = line.cut(rest, true);
             if !outside.is_empty() && area_value(&outside) > MIN_AREA {
                 out.push(outside);
             }
-            rest = clip_halfplane(&rest, a, b, c);
+            rest = inside;
             if rest.is_empty() || area_value(&rest) <= MIN_AREA {
                 rest.clear();
                 break;

@@ -14,7 +14,7 @@ use glam::{DMat3, DVec3};
 
 use super::bins::Bins;
 use super::plane::{affine_plane, eval_affine};
-use super::polygon::{area_value, bounds, clip_by_values, Lerp, Polygon, MIN_AREA};
+use super::polygon::{area_value, bounds, cut_by_values, Lerp, Polygon, MIN_AREA};
 use super::real::{Real, V2, V3};
 use super::visibility::{Occluder, Occluders};
 use crate::camera::Camera;
@@ -259,7 +259,8 @@ fn image_triangle<R: Real>(
         .collect();
     for plane in view.planes_cutting(&xc) {
         let values: Vec<R> = clipped.iter().map(|v| plane.value(&v.xc)).collect();
-        clipped = clip_by_values(&clipped, &values);
+        let sides: Vec<f64> = values.iter().map(R::value).collect();
+        clipped = cut_by_values(clipped, &sides, |i, _| values[i].clone(), false).0;
         if clipped.is_empty() {
             return None;
         }

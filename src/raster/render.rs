@@ -170,7 +170,10 @@ impl<'a, R: Real> Frame<'a, R> {
         let Some(t) = &self.image.triangles[index] else {
             return out;
         };
-        let visible = self.image.uncovered(index, &t.poly, &t.inv_depth, t.scale);
+        let visible = self
+            .image
+            .uncovered(index, &t.poly, &t.inv_depth, t.scale)
+            .pieces;
         if visible.is_empty() {
             return out;
         }
@@ -200,9 +203,7 @@ impl<'a, R: Real> Frame<'a, R> {
             return Some(Cow::Borrowed(visible));
         };
         let x = face_corners(&self.input.positions, &self.input.faces[index]);
-        light
-            .lit_pieces(index, x, &self.view, visible)
-            .map(Cow::Owned)
+        light.lit_pieces(index, x, &self.view, visible)
     }
 }
 

@@ -12,7 +12,9 @@
 use glam::{DVec2, DVec3};
 
 use super::plane::barycentric;
-use super::polygon::{area, bounds, centroid, clip_convex, clip_halfplane, Polygon, MIN_AREA};
+use super::polygon::{
+    area_and_centroid, area_value, bounds, clip_convex, clip_halfplane_owned, Polygon, MIN_AREA,
+};
 use super::projection::Tri;
 use super::real::{Real, V2};
 
@@ -131,11 +133,10 @@ impl<'t, R: Real> Surface<'t, R> {
         weight: &R,
         with_coverage: bool,
     ) -> Option<Fragment<R>> {
-        let a = area(cell);
-        if a.value() <= MIN_AREA {
+        if area_value(cell) <= MIN_AREA {
             return None;
         }
-        let c = centroid(cell);
+        let (a, c) = area_and_centroid(cell);
         let rad = self.albedo_at(k, &c).map(|a| a * weight.clone());
         let av = a.value();
         Some(Fragment {
@@ -165,7 +166,7 @@ enum Axis {
 
 /// The part of `poly` within ½ of the integer `centre` along `axis` (pixel (col, row) is the
 /// square [col − ½, col + ½] × [row − ½, row + ½]): e.g. x ≥ col − ½ and x ≤ col + ½.
-fn clip_band<R: Real>(poly: &[V2<R>], axis: Axis, centre: i64) -> Polygon<R> {
+fn clip_band<R: Real>(poly: Polygon<R>, axis: Axis, centre: i64) -> Polygon<R> {
     let half = R::constant(0.5);
     let t = R::constant(centre as f64);
     // (a, b) of a·x + b·y + c ≥ 0: the lower side, then the upper one.
@@ -173,11 +174,11 @@ fn clip_band<R: Real>(poly: &[V2<R>], axis: Axis, centre: i64) -> Polygon<R> {
         Axis::X => ((1.0, 0.0), (-1.0, 0.0)),
         Axis::Y => ((0.0, 1.0), (0.0, -1.0)),
     };
-    let side = |p: &[V2<R>], (a, b): (f64, f64), c: R| {
-        clip_halfplane(p, &R::constant(a), &R::constant(b), &c)
+    let side = |p: Polygon<R>, (a, b): (f64, f64), c: R| {
+        clip_halfplane_owned(p, &R::constant(a), &R::constant(b), &c)
     };
     let band = side(poly, lower, half.clone() - t.clone());
-    side(&band, upper, t + half)
+    side(band, upper, t + half)
 }
 
 /// Calls `emit(pixel, cell)` for every pixel square of a width × height image that the
@@ -197,12 +198,12 @@ fn for_each_pixel_cell<R: Real>(
         ((b[3] + 0.5).floor() as i64).min(height as i64 - 1),
     );
     for col in c0..=c1 {
-        let strip = clip_band(piece, Axis::X, col);
+        let strip = clip_band(piece.to_vec(), Axis::X, col);
         if strip.is_empty() {
             continue;
         }
         for row in r0..=r1 {
-            let cell = clip_band(&strip, Axis::Y, row);
+            let cell = clip_band(strip.clone(), Axis::Y, row);
             if cell.is_empty() {
                 continue;
             }

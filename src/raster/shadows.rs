@@ -4,6 +4,8 @@
 //! (after cutting it to the part of T inside the view's guard frustum, where that map is
 //! defined and convex polygons stay convex).
 
+use std::borrow::Cow;
+
 use glam::DVec3;
 
 use super::bins::Bins;
@@ -141,20 +143,26 @@ impl<R: Real> LightSpace<R> {
     /// The parts of the `visible` image pieces of face `index` (world corners `x`) that the
     /// light reaches: the face's light-space polygon less the casters above it, cut to the
     /// view's guard frustum (for a face reaching outside it, e.g. behind the camera), mapped
-    /// onto the image and intersected with the visible pieces; `None` when the face is
+    /// onto the image and intersected with the visible pieces — or the visible pieces
+    /// themselves when no caster is above any part of the face; `None` when the face is
     /// degenerate in light space.
-    pub(super) fn lit_pieces(
+    pub(super) fn lit_pieces<'v>(
         &self,
         index: usize,
         x: [&V3<R>; 3],
         view: &View<R>,
-        visible: &[Polygon<R>],
-    ) -> Option<Vec<Polygon<R>>> {
+        visible: &'v [Polygon<R>],
+    ) -> Option<Cow<'v, [Polygon<R>]>> {
         let face = self.plane.project(x)?;
-        let frustum = view.frustum_on(&face.q, x)?;
-        let lit_image: Vec<Polygon<R>> = self
+        let lit = self
             .casters
-            .uncovered(index, &face.poly, &face.height, coordinate_scale(x))
+            .uncovered(index, &face.poly, &face.height, coordinate_scale(x));
+        if lit.whole {
+            return Some(Cow::Borrowed(visible));
+        }
+        let frustum = view.frustum_on(&face.q, x)?;
+        let lit_image: Vec<Polygon<R>> = lit
+            .pieces
             .into_iter()
             .filter_map(|p| {
                 let p = frustum.iter().try_fold(p, |p, [a, b, c]| {
@@ -166,7 +174,7 @@ impl<R: Real> LightSpace<R> {
                 ))
             })
             .collect();
-        Some(intersections(visible, &lit_image))
+        Some(Cow::Owned(intersections(visible, &lit_image)))
     }
 }
 

@@ -10,7 +10,7 @@
 use super::bins::{overlaps, Bins};
 use super::plane::eval_affine;
 use super::polygon::{
-    area_value, bounds, clip_convex, clip_halfplane, subtract_convex, Polygon, MIN_AREA,
+    area_value, bounds, clip_convex, cut_by_line, subtract_convex, Polygon, MIN_AREA,
 };
 use super::real::{Real, V2};
 
@@ -38,6 +38,14 @@ pub(super) struct Occluders<O> {
     pub(super) bins: Bins,
 }
 
+/// The parts of a triangle that no other triangle covers.
+pub(super) struct Uncovered<R> {
+    /// Convex pieces, cell by cell.
+    pub(super) pieces: Vec<Polygon<R>>,
+    /// Whether no occluder was subtracted at all: then the pieces are the whole triangle.
+    pub(super) whole: bool,
+}
+
 impl<O> Occluders<O> {
     /// The parts of face `index` (`poly`, with affine `plane` of rounding scale `scale`) that
     /// no other triangle covers.
@@ -47,7 +55,7 @@ impl<O> Occluders<O> {
         poly: &[V2<R>],
         plane: &[R; 3],
         scale: f64,
-    ) -> Vec<Polygon<R>>
+    ) -> Uncovered<R>
     where
         O: Occluder<R>,
     {
@@ -73,14 +81,15 @@ struct Occludee<'t, R> {
 /// Subtracts from `pieces` (parts of `target`, within `piece_bbox`) the parts of the
 /// occluders that lie in front of the target's plane (larger by more than the pair's margin);
 /// planes within the margin of each other at the target's corners count as coincident, and the
-/// lower face index is in front.
+/// lower face index is in front. Also says whether any occluder was subtracted.
 fn subtract_nearer<R: Real, O: Occluder<R>>(
     mut pieces: Vec<Polygon<R>>,
     target: &Occludee<R>,
     piece_bbox: &[f64; 4],
     candidates: &[u32],
     occluders: &[Option<O>],
-) -> Vec<Polygon<R>> {
+) -> (Vec<Polygon<R>>, bool) {
+    let mut subtracted = false;
     let (target_poly, target_plane) = (target.poly, target.plane);
     for &o in candidates {
         let o = o as usize;
@@ -95,14 +104,13 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
             continue;
         }
         let margin = DEPTH_TOLERANCE * target.scale.max(occluder.rounding_scale());
-        let diff = [
-            plane[0].clone() - target_plane[0].clone(),
-            plane[1].clone() - target_plane[1].clone(),
-            plane[2].clone() - target_plane[2].clone(),
-        ];
+        // The difference of the planes, in values (what the decisions need) and, only when
+        // the occluder is cut, in R.
+        let diff_value = |k: usize| plane[k].value() - target_plane[k].value();
+        let diff = [diff_value(0), diff_value(1), diff_value(2)];
         let at_corners: Vec<f64> = target_poly
             .iter()
-            .map(|p| eval_affine(&diff, p).value())
+            .map(|p| eval_affine(&diff, &V2::new(p.x.value(), p.y.value())))
             .collect();
         let coplanar = at_corners.iter().all(|v| v.abs() <= margin);
         let region = if coplanar {
@@ -117,22 +125,28 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
             }
             // Only where O is in front by more than rounding: a shared edge of two faces gives
             // an empty region, not a sliver of noise.
-            clip_halfplane(
-                poly,
-                &diff[0],
-                &diff[1],
-                &(diff[2].clone() - R::constant(margin)),
+            let exact = || {
+                let d = |k: usize| plane[k].clone() - target_plane[k].clone();
+                [d(0), d(1), d(2) - R::constant(margin)]
+            };
+            cut_by_line(
+                poly.clone(),
+                [diff[0], diff[1], diff[2] - margin],
+                exact,
+                false,
             )
+            .0
         };
         if region.is_empty() || area_value(&region) <= MIN_AREA {
             continue;
         }
         pieces = subtract_convex(pieces, &region);
+        subtracted = true;
         if pieces.is_empty() {
             break;
         }
     }
-    pieces
+    (pieces, subtracted)
 }
 
 /// The parts of `target` that no occluder covers, computed cell by cell: the polygon is
@@ -141,22 +155,20 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
 fn uncovered_by_cells<R: Real, O: Occluder<R>>(
     occluders: &Occluders<O>,
     target: &Occludee<R>,
-) -> Vec<Polygon<R>> {
+) -> Uncovered<R> {
     let poly = target.poly;
     let mut pieces = Vec::new();
+    let mut whole = true;
     for (cell, ids) in occluders.bins.cells_of::<R>(&bounds(poly)) {
         let piece = clip_convex(poly, &cell);
         if piece.is_empty() || area_value(&piece) <= MIN_AREA {
             continue;
         }
         let piece_box = bounds(&piece);
-        pieces.extend(subtract_nearer(
-            vec![piece],
-            target,
-            &piece_box,
-            ids,
-            &occluders.triangles,
-        ));
+        let (rest, subtracted) =
+            subtract_nearer(vec![piece], target, &piece_box, ids, &occluders.triangles);
+        pieces.extend(rest);
+        whole &= !subtracted;
     }
-    pieces
+    Uncovered { pieces, whole }
 }
