@@ -4,6 +4,7 @@
 
 mod bins;
 pub mod formation;
+mod jacobian;
 mod plane;
 pub mod polygon;
 mod projection;
