@@ -27,11 +27,36 @@ pub(super) fn eval_affine<R: Real>(plane: &[R; 3], p: &V2<R>) -> R {
 
 /// Barycentric coordinates of p in the triangle q (affine in p).
 pub(super) fn barycentric<R: Real>(p: &V2<R>, q: &[V2<R>; 3]) -> [R; 3] {
-    let (e1, e2) = (q[1].sub(&q[0]), q[2].sub(&q[0]));
-    let s = e1.cross(&e2);
-    let rel = p.sub(&q[0]);
-    let b1 = rel.cross(&e2) / s.clone();
-    let b2 = e1.cross(&rel) / s;
-    let b0 = R::constant(1.0) - b1.clone() - b2.clone();
-    [b0, b1, b2]
+    BarycentricFrame::new(q).at(p)
+}
+
+/// What the barycentric coordinates in a triangle q need of q, for many points:
+/// q₀, e₁ = q₁ − q₀, e₂ = q₂ − q₀ and s = e₁ × e₂.
+pub(super) struct BarycentricFrame<R> {
+    q0: V2<R>,
+    e1: V2<R>,
+    e2: V2<R>,
+    s: R,
+}
+
+impl<R: Real> BarycentricFrame<R> {
+    pub(super) fn new(q: &[V2<R>; 3]) -> Self {
+        let (e1, e2) = (q[1].sub(&q[0]), q[2].sub(&q[0]));
+        let s = e1.cross(&e2);
+        BarycentricFrame {
+            q0: q[0].clone(),
+            e1,
+            e2,
+            s,
+        }
+    }
+
+    /// b₁ = (p − q₀) × e₂ / s, b₂ = e₁ × (p − q₀) / s, b₀ = 1 − b₁ − b₂.
+    pub(super) fn at(&self, p: &V2<R>) -> [R; 3] {
+        let rel = p.sub(&self.q0);
+        let b1 = rel.cross(&self.e2) / self.s.clone();
+        let b2 = self.e1.cross(&rel) / self.s.clone();
+        let b0 = R::constant(1.0) - b1.clone() - b2.clone();
+        [b0, b1, b2]
+    }
 }

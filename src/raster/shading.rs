@@ -11,7 +11,7 @@
 
 use glam::{DVec2, DVec3};
 
-use super::plane::barycentric;
+use super::plane::BarycentricFrame;
 use super::polygon::{
     area_and_centroid, area_value, bounds, clip_convex, clip_halfplane_owned, Polygon, MIN_AREA,
 };
@@ -47,6 +47,8 @@ pub(super) struct Surface<'t, R> {
     /// Per shading triangle of `tri`, the albedo at its corners: Σⱼ wᵢⱼ albedoⱼ over the
     /// face's corners j.
     albedo: Vec<[[R; 3]; 3]>,
+    /// Per shading triangle, its frame for barycentric coordinates.
+    frames: Vec<BarycentricFrame<R>>,
     normal: DVec3,
 }
 
@@ -67,13 +69,18 @@ impl<'t, R: Real> Surface<'t, R> {
                 .iter()
                 .map(|s| s.weights.each_ref().map(at))
                 .collect(),
+            frames: tri
+                .shading
+                .iter()
+                .map(|s| BarycentricFrame::new(&s.corners))
+                .collect(),
             normal: tri.normal.value(),
         }
     }
 
     /// The albedo at image point c of shading triangle k: Σ bᵢ(c) albedoᵢ, affine over it.
     fn albedo_at(&self, k: usize, c: &V2<R>) -> [R; 3] {
-        let [b0, b1, b2] = barycentric(c, &self.tri.shading[k].corners);
+        let [b0, b1, b2] = self.frames[k].at(c);
         let albedo = &self.albedo[k];
         [0, 1, 2].map(|ch| {
             b0.clone() * albedo[0][ch].clone()
