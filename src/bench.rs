@@ -177,9 +177,9 @@ fn best_of_with_cpu(repeats: usize, mut f: impl FnMut()) -> (f64, f64) {
 }
 
 /// Seconds per view of the exact renderer on the asteroid of [`asteroid_scene`] at `level`
-/// in a width × height view: `render` and `render_with_derivatives`, without and with shadows
-/// (best of `repeats`, wall and CPU), with the mean gradient length per pixel value and the
-/// fingerprint of each derivative render.
+/// in a width × height view: `render` and `render_with_derivatives`, without and with shadows,
+/// and with shadows and the pose derivatives (best of `repeats`, wall and CPU), with the mean
+/// gradient length per pixel value and the fingerprint of each derivative render.
 pub fn bench_raster(width: u32, height: u32, level: usize, repeats: usize) -> String {
     use crate::raster::{render, render_with_derivatives, RenderOptions};
 
@@ -189,9 +189,10 @@ pub fn bench_raster(width: u32, height: u32, level: usize, repeats: usize) -> St
         mesh.faces.len(),
         rayon::current_num_threads()
     )];
-    for shadows in [false, true] {
+    for (shadows, pose_derivatives) in [(false, false), (true, false), (true, true)] {
         let options = RenderOptions {
             shadows,
+            pose_derivatives,
             ..RenderOptions::default()
         };
         let (plain, plain_cpu) = best_of_with_cpu(repeats, || {
@@ -208,7 +209,7 @@ pub fn bench_raster(width: u32, height: u32, level: usize, repeats: usize) -> St
         let (_, der) = der.expect("ran at least once");
         let entries: usize = der.rgb.iter().flatten().map(|d| d.eps.len()).sum();
         lines.push(format!(
-            "  shadows {shadows}: render {plain:.4} s/view ({plain_cpu:.2} CPU s), \
+            "  shadows {shadows}, pose derivatives {pose_derivatives}: render {plain:.4} s/view ({plain_cpu:.2} CPU s), \
              render_with_derivatives {dual:.3} s/view ({dual_cpu:.2} CPU s) \
              ({:.1} gradient entries per pixel value, fingerprint {:016x})",
             entries as f64 / (3 * der.rgb.len()) as f64,

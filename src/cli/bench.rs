@@ -25,8 +25,8 @@ pub enum BenchCommand {
         #[arg(long, default_value_t = 3)]
         repeats: usize,
     },
-    /// The exact renderer per view, plain and with derivatives, without and with shadows, on a
-    /// fractal asteroid of 20·4^level triangles.
+    /// The exact renderer per view, plain and with derivatives, without and with shadows (and
+    /// with the camera-pose derivatives), on a fractal asteroid of 20·4^level triangles.
     Raster {
         #[arg(long, default_value_t = 80)]
         width: u32,
