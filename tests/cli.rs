@@ -51,8 +51,24 @@ fn help_lists_every_command() {
     }
     let (ok, out, _) = idr(&["bench", "--help"]);
     assert!(ok);
-    for bench in ["load", "chamfer", "render", "step", "wavelet"] {
+    for bench in ["load", "chamfer", "render", "raster", "step", "wavelet"] {
         assert!(out.contains(bench), "bench {bench}: {out}");
+    }
+}
+
+#[test]
+fn bench_raster_runs_and_refuses_bad_sizes() {
+    let (ok, out, err) = idr(&[
+        "bench", "raster", "--width", "8", "--height", "6", "--level", "1",
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(out.matches("render_with_derivatives").count(), 3, "{out}");
+    for bad in [["--width", "0"], ["--level", "9"]] {
+        let (ok, _, err) = idr(&["bench", "raster", bad[0], bad[1]]);
+        assert!(
+            !ok && err.contains("--width") && err.contains("--level"),
+            "{err}"
+        );
     }
 }
 
