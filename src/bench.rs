@@ -375,7 +375,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
     let obs = observations(&scene.views);
     let meshes = level_meshes(12, &icosahedron().faces, level);
     let r = sphere_radius_from_masks(&obs)?;
-    let state = initial_state(sphere_positions(&meshes[level], r), [0.5; 3], light);
+    let state = initial_state(sphere_positions(&meshes[level], r), [0.5; 3], light, &obs);
     let problem = Problem {
         mesh: &meshes[level],
         observations: &obs,
@@ -390,6 +390,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
             vertices: state.positions.len(),
             albedo: AlbedoModel::Constant,
             light: false,
+            cameras: 0,
         },
     };
     let t = Instant::now();

@@ -83,6 +83,7 @@ fn settings(levels: (usize, usize)) -> FitSettings {
         levels,
         albedo: AlbedoModel::Constant,
         calibrate_light: false,
+        calibrate_cameras: false,
         prior: PRIOR,
         normaliser: true,
         noise: None,
@@ -98,7 +99,7 @@ fn settings(levels: (usize, usize)) -> FitSettings {
 fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
     let (obs, _) = asteroid_scene(2, 3, (40, 30));
     let meshes = level_meshes(12, &icosahedron().faces, 1);
-    let mut state = initial_state(sphere_positions(&meshes[1], 0.8), [0.6; 3], light());
+    let mut state = initial_state(sphere_positions(&meshes[1], 0.8), [0.6; 3], light(), &obs);
     // A bumpy start, so that occlusion and shadows are in play.
     for (i, p) in state.positions.iter_mut().enumerate() {
         *p *= 1.0 + 0.08 * ((i * 7 % 5) as f64 - 2.0) / 2.0;
@@ -112,6 +113,7 @@ fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
         vertices: state.positions.len(),
         albedo: AlbedoModel::Constant,
         light: true,
+        cameras: obs.len(),
     };
     let faces = &meshes[1].faces[1];
     let (r, j) = image.linearise(faces, &state, &obs, &unknowns);
@@ -124,7 +126,10 @@ fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
     assert!((0.5 * r.iter().map(|v| v * v).sum::<f64>() - e0).abs() < 1e-9 * e0);
     let h = 1e-6;
     let mut checked = 0;
-    for k in [0, 4, 17, 30, 41, 60, 88, 125, 126, 127, 128, 129, 130] {
+    // Positions, the constant albedo, the light direction and the three views' rotations.
+    for k in [
+        0, 4, 17, 30, 41, 60, 88, 125, 126, 127, 128, 129, 130, 132, 136, 140,
+    ] {
         let (mut plus, mut minus) = (vec![0.0; unknowns.count()], vec![0.0; unknowns.count()]);
         plus[k] = h;
         minus[k] = -h;
@@ -174,7 +179,7 @@ fn probed_uncertainty_matches_the_dense_inverse_on_a_small_mesh() {
     let (obs, truth) = asteroid_scene(2, 6, (40, 30));
     let meshes = level_meshes(12, &icosahedron().faces, 1);
     let r = sphere_radius_from_masks(&obs).unwrap();
-    let state = initial_state(sphere_positions(&meshes[1], r), [0.7; 3], light());
+    let state = initial_state(sphere_positions(&meshes[1], r), [0.7; 3], light(), &obs);
     let problem = Problem {
         mesh: &meshes[1],
         observations: &obs,
@@ -189,6 +194,7 @@ fn probed_uncertainty_matches_the_dense_inverse_on_a_small_mesh() {
             vertices: state.positions.len(),
             albedo: AlbedoModel::Constant,
             light: false,
+            cameras: 0,
         },
     };
     let (j_data, j_prior, _) = problem.linearise(&state).unwrap();
@@ -250,7 +256,7 @@ fn coarse_to_fine_fit_recovers_an_asteroid_from_a_sphere() {
     s.solver.max_iterations = 5;
     let meshes = level_meshes(12, &icosahedron().faces, 1);
     let r = sphere_radius_from_masks(&obs).unwrap();
-    let start = initial_state(sphere_positions(&meshes[1], r), [0.5; 3], light());
+    let start = initial_state(sphere_positions(&meshes[1], r), [0.5; 3], light(), &obs);
     let start_error = rms_distance(&meshes[1].mesh(&start.positions), &truth);
     let mut energies = Vec::new();
     let outcome = fit_surface(&obs, start, &s, |row, _, _| {
@@ -304,6 +310,7 @@ fn light_direction_started_ten_degrees_off_is_recovered() {
             direction: off,
             ..true_light
         },
+        &obs,
     );
     let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
     let angle = outcome
@@ -444,7 +451,7 @@ fn posterior_sigma_is_honest_and_larger_where_fewer_views_see() {
     s.noise = Some(noise);
     s.solver.max_iterations = 4;
     s.probing = Some(ProbingSettings::default());
-    let start = initial_state(truth.positions.clone(), [0.7; 3], light());
+    let start = initial_state(truth.positions.clone(), [0.7; 3], light(), &obs);
     let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
     let sigma = outcome.sigma.expect("σ computed");
     let fitted = outcome.mesh.mesh(&outcome.state.positions);
@@ -485,4 +492,56 @@ fn posterior_sigma_is_honest_and_larger_where_fewer_views_see() {
         bottom > 1.5 * top,
         "σ below (seen by no camera) {bottom} vs above {top}"
     );
+}
+
+#[test]
+fn camera_rotations_perturbed_by_one_degree_are_recovered() {
+    let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
+    let (mut obs, _) = asteroid_scene(2, 6, (40, 30));
+    let world = srm.mesh(&truth);
+    let sphere = bounding_sphere(&world.positions);
+    let positions: Vec<DVec3> = world
+        .positions
+        .iter()
+        .map(|&p| (p - sphere.centre) / (sphere.radius * idr::synth::SPHERE_MARGIN))
+        .collect();
+    let true_cameras: Vec<_> = obs.iter().map(|o| o.camera).collect();
+    let mut rng = common::Rng::new(4);
+    for o in &mut obs {
+        let axis = DVec3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+        )
+        .normalize();
+        o.camera.pose = o
+            .camera
+            .pose
+            .perturbed(1f64.to_radians() * axis, DVec3::ZERO);
+    }
+    let mut s = settings((2, 2));
+    s.calibrate_cameras = true;
+    s.noise = Some(0.01);
+    s.solver.max_iterations = 4;
+    let start = initial_state(positions, [0.7; 3], light(), &obs);
+    let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
+    for (view, (fitted, truth)) in outcome.state.cameras.iter().zip(&true_cameras).enumerate() {
+        let before = idr::camera::rotation_angle_between(
+            &obs[view].camera.pose.rotation,
+            &truth.pose.rotation,
+        )
+        .to_degrees();
+        let after =
+            idr::camera::rotation_angle_between(&fitted.pose.rotation, &truth.pose.rotation)
+                .to_degrees();
+        assert!((before - 1.0).abs() < 1e-6, "perturbed by {before}°");
+        assert!(
+            after < 0.2,
+            "view {view}: rotation error {after}° after calibration"
+        );
+        assert_eq!(
+            fitted.pose.centre, obs[view].camera.pose.centre,
+            "centres stay fixed"
+        );
+    }
 }

@@ -106,6 +106,8 @@ pub struct FitArgs {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Calibrate {
     Light,
+    /// Every view's rotation (the centres stay fixed).
+    Cameras,
 }
 
 fn parse_levels(s: &str) -> std::result::Result<(usize, usize), String> {
@@ -279,7 +281,7 @@ fn start_state(
         println!("init: {} remeshed at level {first}", path.display());
         p
     };
-    Ok(initial_state(positions, [0.5; 3], light))
+    Ok(initial_state(positions, [0.5; 3], light, obs))
 }
 
 /// Writes the fitted mesh in world coordinates (albedo as colour, σ in world units), through a
@@ -333,6 +335,7 @@ fn write_uncertainty_png(
     let options = RenderOptions {
         shadows: false,
         background: [0.0, 0.0, 0.3],
+        ..RenderOptions::default()
     };
     let r = render(
         mesh,
@@ -360,8 +363,8 @@ fn fitted_psnr(settings: &FitSettings, outcome: &FitOutcome, obs: &[Observation]
     };
     let mesh = outcome.mesh.mesh(&outcome.state.positions);
     let (mut sum, mut count) = (0.0, 0usize);
-    for o in obs {
-        let (rgb, _) = image.predict(&mesh, &outcome.state, o);
+    for (view, o) in obs.iter().enumerate() {
+        let (rgb, _) = image.predict(&mesh, &outcome.state, view, o);
         for p in (0..rgb.len()).filter(|&p| o.mask[p]) {
             sum += (0..3)
                 .map(|c| (rgb[p][c] - o.rgb[p][c]).powi(2))
@@ -405,6 +408,7 @@ pub fn run(args: FitArgs) -> Result<()> {
         levels: args.levels,
         albedo: args.albedo,
         calibrate_light: args.calibrate.contains(&Calibrate::Light),
+        calibrate_cameras: args.calibrate.contains(&Calibrate::Cameras),
         prior: FractalPrior {
             hurst: args.hurst,
             sigma: args.sigma,

@@ -40,6 +40,7 @@ fn covered_area(observations: &[Observation], r: f64) -> f64 {
     let options = RenderOptions {
         shadows: false,
         background: [0.0; 3],
+        ..RenderOptions::default()
     };
     observations
         .iter()

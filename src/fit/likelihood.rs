@@ -137,28 +137,31 @@ impl DataFit {
 }
 
 impl ImageModel {
-    fn options(&self) -> RenderOptions {
+    fn options(&self, pose_derivatives: bool) -> RenderOptions {
         RenderOptions {
             shadows: self.shadows,
             background: [0.0; 3],
+            pose_derivatives,
         }
     }
 
-    /// PSF ∗ I for one observation, and the render's coverage.
+    /// PSF ∗ I for observation `view` (seen by the state's camera of that view), and the
+    /// render's coverage.
     pub fn predict(
         &self,
         mesh: &TriMesh,
         state: &FitState,
+        view: usize,
         obs: &Observation,
     ) -> (Vec<[f64; 3]>, Vec<f64>) {
         let r = render(
             mesh,
             &state.albedo,
-            &obs.camera,
+            &state.cameras[view],
             obs.width,
             obs.height,
             &state.light,
-            &self.options(),
+            &self.options(false),
         );
         (blur(&r.rgb, r.width, r.height, self.psf), r.coverage)
     }
@@ -172,8 +175,8 @@ impl ImageModel {
     ) -> DataFit {
         let mesh = TriMesh::new(state.positions.clone(), faces.to_vec());
         let mut fit = DataFit::default();
-        for obs in observations {
-            let (rgb, coverage) = self.predict(&mesh, state, obs);
+        for (view, obs) in observations.iter().enumerate() {
+            let (rgb, coverage) = self.predict(&mesh, state, view, obs);
             for p in (0..rgb.len()).filter(|&p| obs.used[p]) {
                 let sq: f64 = (0..3).map(|c| (rgb[p][c] - obs.rgb[p][c]).powi(2)).sum();
                 fit.sum_squares += sq;
@@ -200,17 +203,17 @@ impl ImageModel {
         let inv_noise = 1.0 / self.noise;
         let mut residuals = Vec::new();
         let mut jacobian = SparseRows::new(unknowns.count());
-        for obs in observations {
+        for (view, obs) in observations.iter().enumerate() {
             let (_, derivatives) = render_with_derivatives(
                 &mesh,
                 &state.albedo,
-                &obs.camera,
+                &state.cameras[view],
                 obs.width,
                 obs.height,
                 &state.light,
-                &self.options(),
+                &self.options(unknowns.rotation(view, 0).is_some()),
             );
-            let columns = &unknowns.raster_columns(&derivatives.layout);
+            let columns = &unknowns.raster_columns(&derivatives.layout, view);
             let rgb = blur(&derivatives.rgb, obs.width, obs.height, self.psf);
             let rows: Vec<(f64, Vec<(u32, f64)>)> = rgb
                 .par_iter()

@@ -32,6 +32,8 @@ pub struct FitSettings {
     pub levels: (usize, usize),
     pub albedo: AlbedoModel,
     pub calibrate_light: bool,
+    /// Estimate every view's rotation (the centres stay fixed).
+    pub calibrate_cameras: bool,
     pub prior: FractalPrior,
     /// Whether E includes the prior's normalising term.
     pub normaliser: bool,
@@ -218,17 +220,24 @@ fn problem<'a>(
             vertices: mesh.vertex_count(),
             albedo: settings.albedo,
             light: settings.calibrate_light,
+            cameras: if settings.calibrate_cameras {
+                observations.len()
+            } else {
+                0
+            },
         },
     }
 }
 
-/// A state at `mesh`'s level with the given positions, one albedo and the light.
+/// A state with the given positions, one albedo, the light and the observations' cameras.
 pub fn initial_state(
     positions: Vec<DVec3>,
     albedo: [f64; 3],
     light: crate::raster::Light,
+    observations: &[Observation],
 ) -> FitState {
     FitState {
+        cameras: observations.iter().map(|o| o.camera).collect(),
         albedo: vec![albedo; positions.len()],
         positions,
         light: crate::raster::Light {

@@ -82,6 +82,7 @@ mod tests {
             vertices: positions.len(),
             albedo: AlbedoModel::Constant,
             light: false,
+            cameras: 0,
         };
         let (r, j) = prior_rows(&prior, &mesh, &positions, &unknowns);
         let half: f64 = 0.5 * r.iter().map(|v| v * v).sum::<f64>();

@@ -1,14 +1,18 @@
 //! What a fit estimates and how its unknowns are laid out: the surface (every vertex position of
 //! the semi-regular mesh), the albedo (one RGB for the whole surface — the asteroid case — or one
-//! per vertex) and, with light calibration, the light direction. The unknown vector is
+//! per vertex), with light calibration the light direction, and with camera calibration each
+//! view's rotation increment ω (the pose parametrisation of [`crate::camera::Pose::perturbed`],
+//! derivatives at ω = 0 around the current estimate; the centres stay fixed, which also fixes
+//! the similarity gauge that free centres and a free surface would leave). The unknown vector is
 //!
-//!   x = (p₀.x, p₀.y, p₀.z, …, p_{N−1}.z | albedo: 3 or 3N | light direction: 3 or none),
+//!   x = (p₀.x, …, p_{N−1}.z | albedo: 3 or 3N | light direction: 3 or none | ω per view: 3V or none),
 //!
 //! and [`Unknowns::raster_columns`] maps the renderer's derivative parameters
 //! ([`ParamLayout`]) onto it (a constant albedo sums the derivatives of every vertex's albedo).
 
 use glam::DVec3;
 
+use crate::camera::Camera;
 use crate::mesh::subdivision::SemiRegularMesh;
 use crate::raster::{Light, ParamLayout};
 
@@ -31,6 +35,8 @@ pub struct FitState {
     pub albedo: Vec<[f64; 3]>,
     /// The light; its direction is kept of unit length.
     pub light: Light,
+    /// The current camera of every view.
+    pub cameras: Vec<Camera>,
 }
 
 impl FitState {
@@ -49,6 +55,7 @@ impl FitState {
             positions,
             albedo,
             light: self.light,
+            cameras: self.cameras.clone(),
         }
     }
 }
@@ -60,6 +67,8 @@ pub struct Unknowns {
     pub albedo: AlbedoModel,
     /// Whether the light direction is estimated.
     pub light: bool,
+    /// Views whose rotation is estimated (0: cameras fixed).
+    pub cameras: usize,
 }
 
 impl Unknowns {
@@ -78,8 +87,17 @@ impl Unknowns {
         self.albedo_start() + self.albedo_count()
     }
 
-    pub fn count(&self) -> usize {
+    fn cameras_start(&self) -> usize {
         self.light_start() + if self.light { 3 } else { 0 }
+    }
+
+    pub fn count(&self) -> usize {
+        self.cameras_start() + 3 * self.cameras
+    }
+
+    /// The unknown of view `view`'s rotation increment component `k`, when cameras are estimated.
+    pub fn rotation(&self, view: usize, k: usize) -> Option<u32> {
+        (view < self.cameras).then(|| (self.cameras_start() + 3 * view + k) as u32)
     }
 
     /// Vertex `v`'s coordinate `axis`.
@@ -101,9 +119,10 @@ impl Unknowns {
         self.light.then(|| (self.light_start() + k) as u32)
     }
 
-    /// For every parameter of the renderer's derivative `layout`, the unknown it moves (`None`:
-    /// held fixed — ambient and direct intensity, which only scale the albedo).
-    pub fn raster_columns(&self, layout: &ParamLayout) -> Vec<Option<u32>> {
+    /// For every parameter of the renderer's derivative `layout` of view `view`, the unknown it
+    /// moves (`None`: held fixed — ambient and direct intensity, which only scale the albedo, and
+    /// the camera centre).
+    pub fn raster_columns(&self, layout: &ParamLayout, view: usize) -> Vec<Option<u32>> {
         assert_eq!(layout.vertices, self.vertices, "layout of another mesh");
         let mut map = vec![None; layout.count()];
         for v in 0..self.vertices {
@@ -114,6 +133,9 @@ impl Unknowns {
         }
         for k in 0..3 {
             map[layout.light_direction(k) as usize] = self.light_direction(k);
+            if let Some(column) = layout.rotation(k) {
+                map[column as usize] = self.rotation(view, k);
+            }
         }
         map
     }
@@ -136,10 +158,27 @@ impl Unknowns {
             let direction = light.direction.normalize() + d;
             light.direction = direction.try_normalize().unwrap_or(light.direction);
         }
+        let cameras = state
+            .cameras
+            .iter()
+            .enumerate()
+            .map(|(view, camera)| match self.rotation(view, 0) {
+                Some(start) => {
+                    let s = start as usize;
+                    let omega = DVec3::new(delta[s], delta[s + 1], delta[s + 2]);
+                    Camera {
+                        pose: camera.pose.perturbed(omega, DVec3::ZERO),
+                        ..*camera
+                    }
+                }
+                None => *camera,
+            })
+            .collect();
         FitState {
             positions,
             albedo,
             light,
+            cameras,
         }
     }
 }
@@ -166,10 +205,14 @@ mod tests {
             vertices: 4,
             albedo: AlbedoModel::Constant,
             light: true,
+            cameras: 0,
         };
         assert_eq!(u.count(), 12 + 3 + 3);
-        let layout = ParamLayout { vertices: 4 };
-        let map = u.raster_columns(&layout);
+        let layout = ParamLayout {
+            vertices: 4,
+            pose: false,
+        };
+        let map = u.raster_columns(&layout, 0);
         assert_eq!(map[layout.albedo(3, 1) as usize], Some(13));
         assert_eq!(map[layout.albedo(0, 1) as usize], Some(13));
         assert_eq!(map[layout.light_direction(2) as usize], Some(17));
@@ -183,6 +226,7 @@ mod tests {
             vertices: 1,
             albedo: AlbedoModel::Vertex,
             light: true,
+            cameras: 0,
         };
         let state = FitState {
             positions: vec![DVec3::ONE],
@@ -192,6 +236,7 @@ mod tests {
                 ambient: 0.3,
                 direct: 0.7,
             },
+            cameras: Vec::new(),
         };
         let next = u.apply(&state, &[1.0, 0.0, 0.0, 0.1, 0.2, 0.3, 1.0, 0.0, 0.0]);
         assert_eq!(next.positions[0], DVec3::new(2.0, 1.0, 1.0));
