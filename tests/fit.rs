@@ -100,9 +100,18 @@ fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
     let (obs, _) = asteroid_scene(2, 3, (40, 30));
     let meshes = level_meshes(12, &icosahedron().faces, 1);
     let mut state = initial_state(sphere_positions(&meshes[1], 0.8), [0.6; 3], light(), &obs);
-    // A bumpy start, so that occlusion and shadows are in play.
+    // A bumpy start, so that occlusion and shadows are in play, and off the symmetric places
+    // where an edge would lie exactly on a pixel boundary (a vertex on the optical axis: there
+    // the pose derivative is that of a degenerate configuration).
+    let mut rng = common::Rng::new(2);
     for (i, p) in state.positions.iter_mut().enumerate() {
         *p *= 1.0 + 0.08 * ((i * 7 % 5) as f64 - 2.0) / 2.0;
+        *p += 0.01
+            * DVec3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            );
     }
     let image = ImageModel {
         noise: 0.05,
