@@ -231,3 +231,118 @@ fn train_refines_cameras_from_an_init_file_and_eval_reports_pose_errors() {
     assert!(!ok && err.contains("ROT_DEG,TRANS"), "{err}");
     assert!(!other.exists());
 }
+
+#[test]
+fn training_chamfer_is_culled_like_eval_data() {
+    // A scene of the exact renderer, a few steps, one evaluation at the last step: the Chamfer
+    // in RUN/eval.csv is the figure `idr eval RUN --gt GT --data DATA` gives on the same
+    // checkpoint at the same grid (both culled by the scene's masks). The initial sphere
+    // (radius 0.6) stands out of the flat box (half height 0.34, normalised) by about 19 pixels
+    // in the side views, more than the 12-pixel dilation, so the culling matters.
+    let dir = common::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let (ok, _, err) = idr(&[
+        "synth",
+        "--shape",
+        "box",
+        "--views",
+        "8",
+        "--res",
+        "192x144",
+        "--out",
+        scene.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        TINY_CONFIG.replace(
+            "eval_seconds = 0.0",
+            "eval_seconds = 1000.0\neval_resolution = 32",
+        ),
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let gt = scene.join("gt_mesh.ply");
+    let (ok, out, err) = idr(&[
+        "train",
+        "--data",
+        scene.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--gt-density",
+        "0.01",
+        "--config",
+        config.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // The density is given (the default, 0.1% of r, would sample millions of points); the
+    // cut-off is derived.
+    assert!(
+        out.contains("Chamfer: density 1.0000e-2 (given)") && out.contains("(10% of r)"),
+        "{out}"
+    );
+    let rows = idr::eval::eval_csv::read_eval_csv(&run.join("eval.csv")).unwrap();
+    let last = rows.last().unwrap();
+    assert_eq!(last.step, 2);
+    let periodic = last.chamfer.expect("a Chamfer distance");
+    let json = dir.path().join("eval.json");
+    let (ok, out, err) = idr(&[
+        "eval",
+        run.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--data",
+        scene.to_str().unwrap(),
+        "--density",
+        "0.01",
+        "--resolution",
+        "32",
+        "--views",
+        "0",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("after thinning and culling"), "{out}");
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let eval = value["chamfer"]["overall"].as_f64().unwrap();
+    assert!(
+        (periodic - eval).abs() <= 1e-5 + 1e-4 * eval,
+        "eval.csv {periodic} against idr eval --data {eval}"
+    );
+    // The culling matters here: without --data, another figure.
+    let (ok, _, err) = idr(&[
+        "eval",
+        run.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--density",
+        "0.01",
+        "--resolution",
+        "32",
+        "--views",
+        "0",
+        "--out",
+        dir.path().join("uncut.json").to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("uncut.json")).unwrap())
+            .unwrap();
+    let uncut = value["chamfer"]["predicted_points"].as_u64().unwrap();
+    let cut = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&json).unwrap())
+        .unwrap()["chamfer"]["predicted_points"]
+        .as_u64()
+        .unwrap();
+    assert!(cut < uncut, "culled {cut} of {uncut} points");
+    // The multiscale comparison is reported, in eval.json and in eval.csv.
+    assert_eq!(value["multiscale"]["available"], true, "{value}");
+    assert!(last.resolved_scale.is_some());
+}

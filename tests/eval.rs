@@ -7,8 +7,11 @@ use common::Rng;
 use glam::DVec3;
 use idr::data::Grid;
 use idr::eval::chamfer::{
-    chamfer, cull_by_masks, dilate, evaluation_points, sample_mesh_dtu, ChamferOptions,
+    chamfer, evaluation_points, sample_mesh_dtu, ChamferOptions, DENSITY_PER_RADIUS,
+    MAX_DIST_PER_RADIUS,
 };
+use idr::eval::ground_truth::GroundTruth;
+use idr::eval::mask_culling::{dilate, MaskCulling};
 use idr::eval::metrics::{mask_iou, masked_psnr, psnr_from_mse};
 use idr::eval::nearest::PointIndex;
 use idr::mesh::shapes::sphere;
@@ -39,6 +42,69 @@ fn kd_tree_matches_brute_force() {
         assert_eq!(within, brute);
     }
     assert!(PointIndex::new(&[]).is_none());
+}
+
+/// A strip [−s, s] × [0, s w] (w = 0.01) in z = 0 whose middle line x = 0 is raised to z = s h:
+/// two planes folded at x = 0, four triangles.
+fn folded_strip(s: f64, h: f64) -> TriMesh {
+    let w = 0.01;
+    let positions = [
+        (-1.0, 0.0, 0.0),
+        (0.0, 0.0, h),
+        (1.0, 0.0, 0.0),
+        (-1.0, w, 0.0),
+        (0.0, w, h),
+        (1.0, w, 0.0),
+    ]
+    .map(|(x, y, z)| s * DVec3::new(x, y, z));
+    TriMesh::new(
+        positions.to_vec(),
+        vec![[0, 1, 4], [0, 4, 3], [1, 2, 5], [1, 5, 4]],
+    )
+}
+
+#[test]
+fn default_chamfer_settings_follow_the_reference_size() {
+    // The folded strip (h = 0.05) against the flat one: accuracy h/2 (heights spread evenly
+    // over [0, h]), completeness (h/2) cos θ with tan θ = h, over the bounding radius
+    // r = √(1 + (w/2)²), the same at every world scale.
+    let h = 0.05;
+    let radius = (1.0f64 + 0.005 * 0.005).sqrt();
+    let expected = 100.0 * 0.25 * h * (1.0 + 1.0 / (1.0 + h * h).sqrt()) / radius;
+    let flags = ["--density", "--max-dist"];
+    for scale in [1e-3, 1.0, 1e3] {
+        let reference = folded_strip(scale, 0.0);
+        let derived = ChamferOptions::for_reference(&reference, None, None, flags).unwrap();
+        assert!((derived.radius / scale - radius).abs() < 1e-9 * radius);
+        let per_radius = |v: f64| v / derived.radius;
+        assert!((per_radius(derived.options.density) - DENSITY_PER_RADIUS).abs() < 1e-15);
+        assert!((per_radius(derived.options.max_dist) - MAX_DIST_PER_RADIUS).abs() < 1e-15);
+        assert!(
+            derived.summary.contains("0.1% of r") && derived.summary.contains("10% of r"),
+            "{}",
+            derived.summary
+        );
+        let gt = GroundTruth::new(&reference, derived.options, None);
+        let percent = 100.0 * gt.chamfer(&folded_strip(scale, h)).unwrap() / derived.radius;
+        assert!(
+            (percent - expected).abs() < 0.02 * expected,
+            "scale {scale}: {percent} % of r, expected {expected}"
+        );
+    }
+    // Given values are kept; a reference of radius 0 has no defaults.
+    let strip = folded_strip(1.0, 0.0);
+    let given = ChamferOptions::for_reference(&strip, Some(0.5), Some(2.0), flags).unwrap();
+    assert_eq!((given.options.density, given.options.max_dist), (0.5, 2.0));
+    assert!(given.summary.contains("given"));
+    let point = TriMesh::new(vec![DVec3::ONE], Vec::new());
+    let err = ChamferOptions::for_reference(&point, None, None, flags).unwrap_err();
+    assert!(err.contains("give --density"), "{err}");
+    assert!(ChamferOptions::for_reference(&point, Some(0.1), Some(1.0), flags).is_ok());
+    let err = ChamferOptions::for_reference(&strip, Some(0.0), None, flags).unwrap_err();
+    assert!(
+        err.contains("--density must be a finite number > 0"),
+        "{err}"
+    );
 }
 
 /// A flat square [0, s]² at z, subdivided into n × n cells.
@@ -196,12 +262,10 @@ fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
         warnings: Vec::new(),
     };
     let on_surface = idr::mesh::sampling::sample_surface(&mesh, 2000, 1);
-    assert_eq!(
-        cull_by_masks(&on_surface, &scene, 1).len(),
-        on_surface.len()
-    );
+    let culling = MaskCulling::new(&scene, 1);
+    assert_eq!(culling.cull(&on_surface).len(), on_surface.len());
     let outside: Vec<DVec3> = on_surface.iter().map(|p| *p * 1.3).collect();
-    assert!(cull_by_masks(&outside, &scene, 1).len() < outside.len() / 10);
+    assert!(culling.cull(&outside).len() < outside.len() / 10);
     let m = Grid {
         width: 5,
         height: 5,
@@ -253,4 +317,94 @@ fn eval_command_writes_json_and_refuses_to_overwrite() {
         dir.path().join("e2.json").to_str().unwrap(),
     ]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
+}
+
+/// A fractal asteroid of 5 levels (seeded), the mesh as `idr synth` writes it, and the same
+/// surface with the details of levels 4 and 5 removed.
+fn asteroid_and_smoothed() -> (TriMesh, TriMesh) {
+    use idr::mesh::fractal::{fractal_surface, FractalShape};
+    use idr::mesh::prior::FractalPrior;
+    use idr::mesh::wavelet::{forward, inverse};
+    let prior = FractalPrior {
+        hurst: 0.7,
+        sigma: 0.05,
+        tau: 0.0,
+    };
+    let (srm, p) = fractal_surface(FractalShape::Asteroid, &prior, 5, 1);
+    let mut details = forward(&srm, &p);
+    for level in details.levels.iter_mut().skip(3) {
+        level.fill(DVec3::ZERO);
+    }
+    (srm.mesh(&p), srm.mesh(&inverse(&srm, &details)))
+}
+
+#[test]
+fn resolved_scale_is_where_the_prediction_keeps_less_than_half_the_detail() {
+    use idr::eval::resolved_scale::{multiscale, reference_spectrum, Multiscale};
+    use idr::mesh::mesh_spectrum::SpectrumSource;
+    let (gt, smooth) = asteroid_and_smoothed();
+    let reference = reference_spectrum(&gt, 5).unwrap();
+    assert!(matches!(reference.source, SpectrumSource::Native { .. }));
+    assert_eq!(reference.trusted, 5);
+    let Multiscale::Compared { test, comparison } = multiscale(&smooth, &reference, 5) else {
+        panic!("a genus-0 prediction is compared");
+    };
+    assert!(matches!(test.source, SpectrumSource::Native { .. }));
+    // Levels 1-3 are the same surface; levels 4 and 5 have no detail left.
+    for j in 0..3 {
+        assert!(
+            (comparison.ratio[j] - 1.0).abs() < 1e-9,
+            "{:?}",
+            comparison.ratio
+        );
+    }
+    assert!(comparison.ratio[3] < 1e-9 && comparison.ratio[4] < 1e-9);
+    assert_eq!(comparison.lost_from, Some(4));
+    assert_eq!(
+        comparison.resolved_scale,
+        Some(reference.levels[3].mean_scale)
+    );
+    // Against itself nothing is lost: the resolved scale is at most the finest level's.
+    let same = multiscale(&gt, &reference, 5);
+    let Multiscale::Compared { comparison, .. } = &same else {
+        panic!("compared")
+    };
+    assert_eq!(comparison.lost_from, None);
+    assert_eq!(same.resolved_scale(), Some(reference.levels[4].mean_scale));
+    // A torus, and a point cloud, have no spectrum: not available, not an error.
+    let torus = idr::mesh::shapes::torus(1.0, 0.4, 32, 16);
+    assert_eq!(
+        multiscale(&torus, &reference, 3),
+        Multiscale::NotAvailable("genus 1".into())
+    );
+    assert_eq!(reference_spectrum(&torus, 3).unwrap_err(), "genus 1");
+    let cloud = TriMesh::new(gt.positions.clone(), Vec::new());
+    assert!(reference_spectrum(&cloud, 3)
+        .unwrap_err()
+        .contains("point cloud"));
+}
+
+#[test]
+fn eval_csv_of_the_older_header_is_read_and_upgraded() {
+    use idr::eval::eval_csv::{read_eval_csv, upgrade_eval_csv, EVAL_HEADER};
+    let dir = common::tempdir().unwrap();
+    let path = dir.path().join("eval.csv");
+    std::fs::write(
+        &path,
+        "seconds,step,psnr,mask_iou,chamfer,rotation_mean_deg,rotation_median_deg,centre_mean,eval_seconds\n\
+         1.500,10,20.00000,0.90000,0.01000,,,,0.250\n",
+    )
+    .unwrap();
+    let before = read_eval_csv(&path).unwrap();
+    assert_eq!(before.len(), 1);
+    assert_eq!((before[0].step, before[0].chamfer), (10, Some(0.01)));
+    assert_eq!(before[0].resolved_scale, None);
+    upgrade_eval_csv(&path).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert_eq!(text.lines().next(), Some(EVAL_HEADER));
+    assert_eq!(read_eval_csv(&path).unwrap(), before);
+    // A malformed row is refused with its line number.
+    std::fs::write(&path, format!("{EVAL_HEADER}\n1.0,2,3\n")).unwrap();
+    let err = read_eval_csv(&path).unwrap_err().to_string();
+    assert!(err.contains("line 2"), "{err}");
 }

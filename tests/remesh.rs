@@ -6,10 +6,11 @@ mod common;
 use common::Rng;
 use glam::DVec3;
 use idr::mesh::bvh::{closest_point_on_triangle, ray_triangle, Bvh};
+use idr::mesh::mesh_spectrum::{mesh_spectrum, SpectrumSource};
 use idr::mesh::obj::read_obj;
 use idr::mesh::ply::read_ply;
 use idr::mesh::remesh::{icosphere_directions, remesh, Projection};
-use idr::mesh::spectrum::{detail_loss_level, detail_ratio, spectrum};
+use idr::mesh::spectrum::{detail_loss_level, detail_ratio, fit_power_law, spectrum};
 use idr::mesh::subdivision::{icosahedron, SemiRegularMesh};
 use idr::mesh::TriMesh;
 
@@ -248,5 +249,79 @@ fn synth_and_spectrum_commands() {
     assert!(
         !ok && err.contains("bunny.ply") && err.contains("not closed"),
         "{err}"
+    );
+}
+
+/// The fit line of `idr spectrum`'s table: H.
+fn fitted_hurst(stdout: &str) -> f64 {
+    let line = stdout
+        .lines()
+        .find(|l| l.starts_with("fit: Hurst exponent H = "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    line["fit: Hurst exponent H = ".len()..]
+        .split(',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+#[test]
+fn spectrum_of_a_synthesised_asteroid_recovers_its_hurst_exponent() {
+    let dir = common::tempdir().unwrap();
+    let out = dir.path().join("ast");
+    let (ok, _, err) = idr(&[
+        "synth",
+        "--shape",
+        "asteroid",
+        "--hurst",
+        "0.7",
+        "--levels",
+        "6",
+        "--mesh-only",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let mesh_path = out.join("gt_mesh.ply");
+    let plot = dir.path().join("s.png");
+    let (ok, stdout, err) = idr(&[
+        "spectrum",
+        mesh_path.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        stdout.contains("subdivision connectivity of its own"),
+        "{stdout}"
+    );
+    let h = fitted_hurst(&stdout);
+    assert!((h - 0.7).abs() < 0.05, "H = {h}");
+
+    // The same surface with its vertices renumbered has no subdivision connectivity: it is
+    // remeshed, and the levels finer than its sampling are flagged and left out of the fit.
+    let mesh = read_ply(&mesh_path).unwrap();
+    let n = mesh.positions.len();
+    let order: Vec<usize> = (0..n).map(|i| (i * 7919) % n).collect();
+    let mut new_index = vec![0u32; n];
+    for (k, &i) in order.iter().enumerate() {
+        new_index[i] = k as u32;
+    }
+    let renumbered = TriMesh::new(
+        order.iter().map(|&i| mesh.positions[i]).collect(),
+        mesh.faces
+            .iter()
+            .map(|f| f.map(|v| new_index[v as usize]))
+            .collect(),
+    );
+    let s = mesh_spectrum(&renumbered, 6, Projection::Auto).unwrap();
+    assert!(matches!(s.source, SpectrumSource::Remeshed { .. }));
+    assert!(s.trusted < 6, "{}", s.describe());
+    let h = fit_power_law(s.trusted_levels()).unwrap().hurst;
+    assert!(
+        (h - 0.7).abs() < 0.05,
+        "remeshed: H = {h}; {}",
+        s.describe()
     );
 }

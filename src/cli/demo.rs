@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args;
-use glam::DVec3;
 use idr::config::RunConfig;
 use idr::data::writer::write_idr_scene;
 use idr::data::{load_scene, LoadOptions, Scene};
-use idr::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
+use idr::eval::chamfer::ChamferOptions;
+use idr::eval::ground_truth::GroundTruth;
 use idr::eval::periodic::PeriodicEval;
 use idr::eval::view_metrics::{mean_of, view_metrics};
 use idr::mesh::ply::{write_ply, PlyEncoding};
@@ -66,14 +66,8 @@ pub fn run(args: DemoArgs) -> idr::Result<()> {
         max_dist: 0.5,
         seed: 0,
     };
-    let gt_points = evaluation_points(&gt_mesh, &chamfer_options);
-    let summary = train_demo(
-        &args,
-        &scene,
-        &config,
-        &run_dir,
-        (gt_points.clone(), chamfer_options),
-    )?;
+    let gt = GroundTruth::new(&gt_mesh, chamfer_options, None);
+    let summary = train_demo(&args, &scene, &config, &run_dir, gt.clone())?;
     let run = load_run(&run_dir, &training_device()?)?;
     let mut mesh = extract_surface(&run.model, &run.config, &scene.scale_mat, 128, true);
     mesh.colors = Some(mesh_colours(&run.model, &mesh, &scene.scale_mat));
@@ -82,8 +76,6 @@ pub fn run(args: DemoArgs) -> idr::Result<()> {
         &mesh,
         PlyEncoding::BinaryLittleEndian,
     )?;
-    let points = evaluation_points(&mesh, &chamfer_options);
-    let result = chamfer(&points, &gt_points, chamfer_options.max_dist);
     let metrics = view_metrics(
         &run.model,
         &run.config,
@@ -94,7 +86,7 @@ pub fn run(args: DemoArgs) -> idr::Result<()> {
         "{} steps in {:.0} s; Chamfer {} (normalised units; torus tube radius {MINOR}), PSNR {:.2} dB, mask IoU {:.3} over the {} training views",
         summary.end_step,
         summary.seconds,
-        result.overall.map_or("n/a".into(), |v| format!("{v:.4}")),
+        gt.chamfer(&mesh).map_or("n/a".into(), |v| format!("{v:.4}")),
         mean_of(metrics.iter().map(|m| m.psnr)).unwrap_or(f64::NAN),
         mean_of(metrics.iter().map(|m| m.mask_iou)).unwrap_or(f64::NAN),
         metrics.len()
@@ -144,7 +136,7 @@ fn train_demo(
     scene: &Scene,
     config: &RunConfig,
     run_dir: &Path,
-    gt: (Vec<DVec3>, ChamferOptions),
+    gt: GroundTruth,
 ) -> idr::Result<TrainSummary> {
     let mut options = TrainOptions {
         time_limit: Some(args.time_limit),

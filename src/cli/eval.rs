@@ -8,11 +8,15 @@ use std::time::Instant;
 use clap::Args;
 use idr::camera::alignment::{pose_errors, PoseErrors};
 use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
-use idr::eval::chamfer::{chamfer, cull_by_masks, evaluation_points, ChamferOptions};
+use idr::eval::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions};
 use idr::eval::curves::plot_eval_curves;
 use idr::eval::eval_csv::read_eval_csv;
+use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
+use idr::eval::resolved_scale::{multiscale, reference_spectrum, Multiscale};
 use idr::eval::view_metrics::{mean_of, view_metrics};
-use idr::mesh::measure::bounding_sphere;
+use idr::mesh::mesh_spectrum::MeshSpectrum;
+use idr::mesh::spectrum::LevelSpectrum;
+use idr::mesh::spectrum_report::{describe_comparison, format_table};
 use idr::mesh::{read_mesh, TriMesh};
 use idr::render::surface::extract_surface;
 use idr::run::loaded::{load_run, LoadedRun};
@@ -53,14 +57,20 @@ pub struct EvalArgs {
     #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// Mask dilation for culling, pixels.
-    #[arg(long, default_value_t = 12)]
+    #[arg(long, default_value_t = DEFAULT_DILATION)]
     pub dilation: u32,
-    /// Sampling density and thinning radius d (world units; DTU: 0.2 mm).
-    #[arg(long, default_value_t = 0.2)]
-    pub density: f64,
-    /// Distances at or above this are left out of the means (DTU: 20 mm).
-    #[arg(long, default_value_t = 20.0)]
-    pub max_dist: f64,
+    /// Sampling density and thinning radius d (world units); default 0.1% of the GT's
+    /// bounding radius (DTU: 0.2 mm).
+    #[arg(long)]
+    pub density: Option<f64>,
+    /// Distances at or above this are left out of the means (world units); default 10% of the
+    /// GT's bounding radius (DTU: 20 mm).
+    #[arg(long)]
+    pub max_dist: Option<f64>,
+    /// Subdivision levels of the multiscale comparison with --gt (remeshes of the prediction
+    /// and of a GT without subdivision connectivity of its own).
+    #[arg(long, default_value_t = 6)]
+    pub levels: usize,
     /// Where to write the JSON result (or the PNG with --curve).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -79,13 +89,14 @@ pub fn run(args: EvalArgs) -> idr::Result<()> {
             "give one mesh or run folder (several only with --curve)".into(),
         ));
     };
-    ChamferOptions {
-        density: args.density,
-        max_dist: args.max_dist,
-        seed: 0,
+    if args.levels == 0 || args.levels > 9 {
+        return Err(Error::Invalid("--levels must be between 1 and 9".into()));
     }
-    .validate(["--density", "--max-dist"])
-    .map_err(Error::Invalid)?;
+    let reference = args
+        .gt
+        .as_ref()
+        .map(|gt| read_reference(gt, &args))
+        .transpose()?;
     let is_run = input.join("run.json").is_file();
     let out = args.out.clone().unwrap_or_else(|| {
         if is_run {
@@ -101,9 +112,9 @@ pub fn run(args: EvalArgs) -> idr::Result<()> {
     } else {
         Some(read_mesh(input, true)?)
     };
-    match (&args.gt, mesh) {
-        (Some(gt), Some(mesh)) => {
-            if let Value::Object(fields) = chamfer_report(&mesh, gt, &args)? {
+    match (&reference, mesh) {
+        (Some(reference), Some(mesh)) => {
+            if let Value::Object(fields) = chamfer_report(&mesh, reference, &args)? {
                 for (key, value) in fields {
                     json[key] = value;
                 }
@@ -211,33 +222,65 @@ fn run_metrics(input: &Path, args: &EvalArgs, json: &mut Value) -> idr::Result<O
     }))
 }
 
-/// Chamfer of a mesh against a GT file in the DTU protocol, culled by `data`'s masks if given;
+/// The ground truth of `--gt`: its evaluation points and the Chamfer settings (the flags, or
+/// derived from its size), said in one line.
+struct Reference {
+    path: PathBuf,
+    points: Vec<glam::DVec3>,
+    options: ChamferOptions,
+    /// Bounding radius r of the GT.
+    radius: f64,
+    /// The GT's detail spectrum, or why it has none.
+    spectrum: Result<MeshSpectrum, String>,
+}
+
+/// Reads `--gt` and settles the Chamfer options for it.
+fn read_reference(path: &Path, args: &EvalArgs) -> idr::Result<Reference> {
+    let mesh = read_mesh(path, true)?;
+    let derived = ChamferOptions::for_reference(
+        &mesh,
+        args.density,
+        args.max_dist,
+        ["--density", "--max-dist"],
+    )
+    .map_err(|msg| Error::data(path, msg))?;
+    println!("{}", derived.summary);
+    Ok(Reference {
+        path: path.to_path_buf(),
+        points: evaluation_points(&mesh, &derived.options),
+        options: derived.options,
+        radius: derived.radius,
+        spectrum: reference_spectrum(&mesh, args.levels),
+    })
+}
+
+/// Chamfer of a mesh against the GT in the DTU protocol, culled by `--data`'s masks if given;
 /// prints the figures and returns them as JSON.
-fn chamfer_report(predicted: &TriMesh, gt: &Path, args: &EvalArgs) -> idr::Result<Value> {
-    let options = ChamferOptions {
-        density: args.density,
-        max_dist: args.max_dist,
-        seed: 0,
-    };
-    let reference = read_mesh(gt, true)?;
-    let mut points = evaluation_points(predicted, &options);
-    let sampled = points.len();
-    if let Some(dir) = &args.data {
-        let scene = load_scene(
-            dir,
-            &LoadOptions {
-                cameras: args.cameras.clone(),
-                ..Default::default()
-            },
-        )?;
-        if !scene.has_masks() {
-            eprintln!("warning: {} has no masks: no culling", dir.display());
+fn chamfer_report(
+    predicted: &TriMesh,
+    reference: &Reference,
+    args: &EvalArgs,
+) -> idr::Result<Value> {
+    let culling = match &args.data {
+        Some(dir) => {
+            let scene = load_scene(
+                dir,
+                &LoadOptions {
+                    cameras: args.cameras.clone(),
+                    ..Default::default()
+                },
+            )?;
+            if !scene.has_masks() {
+                eprintln!("warning: {} has no masks: no culling", dir.display());
+            }
+            Some(MaskCulling::new(&scene, args.dilation))
         }
-        points = cull_by_masks(&points, &scene, args.dilation);
-    }
-    let gt_points = evaluation_points(&reference, &options);
-    let result = chamfer(&points, &gt_points, args.max_dist);
-    let radius = bounding_sphere(&gt_points).radius;
+        None => None,
+    };
+    let options = reference.options;
+    let measured = mesh_chamfer(predicted, &reference.points, &options, culling.as_ref());
+    let result = measured.result;
+    let radius = reference.radius;
     let percent = |v: Option<f64>| v.filter(|_| radius > 0.0).map(|v| 100.0 * v / radius);
     let fmt = |v: Option<f64>| {
         v.map_or_else(
@@ -246,14 +289,15 @@ fn chamfer_report(predicted: &TriMesh, gt: &Path, args: &EvalArgs) -> idr::Resul
         )
     };
     println!(
-        "predicted points {} (of {sampled} after thinning{}), reference points {}",
-        points.len(),
+        "predicted points {} (of {} after thinning{}), reference points {}",
+        result.predicted_points,
+        measured.sampled,
         if args.data.is_some() {
             " and culling"
         } else {
             ""
         },
-        gt_points.len()
+        result.reference_points
     );
     println!("accuracy      {}", fmt(result.accuracy));
     println!("completeness  {}", fmt(result.completeness));
@@ -263,13 +307,52 @@ fn chamfer_report(predicted: &TriMesh, gt: &Path, args: &EvalArgs) -> idr::Resul
         fmt(percent(result.overall))
     );
     Ok(serde_json::json!({
-        "gt": gt.display().to_string(),
-        "density": args.density,
-        "max_dist": args.max_dist,
+        "gt": reference.path.display().to_string(),
+        "density": options.density,
+        "max_dist": options.max_dist,
         "culled_by": args.data.as_ref().map(|d| d.display().to_string()),
         "chamfer": result,
         "overall_percent_of_radius": percent(result.overall),
+        "multiscale": multiscale_report(predicted, reference, args.levels),
     }))
+}
+
+/// The multiscale comparison with the GT (seed 000's spectra), printed and as JSON; "not
+/// available (reason)" for surfaces that are not closed genus-0 ones.
+fn multiscale_report(predicted: &TriMesh, reference: &Reference, levels: usize) -> Value {
+    let outcome = match &reference.spectrum {
+        Ok(gt) => multiscale(predicted, gt, levels),
+        Err(reason) => Multiscale::NotAvailable(reason.clone()),
+    };
+    match (&outcome, &reference.spectrum) {
+        (Multiscale::Compared { test, comparison }, Ok(gt)) => {
+            println!("multiscale: prediction {}", test.describe());
+            println!("multiscale: GT {}", gt.describe());
+            print!("{}", format_table(test, Some(gt)));
+            let level = |l: &LevelSpectrum| {
+                serde_json::json!({
+                    "level": l.level,
+                    "mean_scale": l.mean_scale,
+                    "mean_abs_normal": l.mean_abs_normal,
+                })
+            };
+            serde_json::json!({
+                "available": true,
+                "prediction": test.levels.iter().map(level).collect::<Vec<_>>(),
+                "prediction_trusted_levels": test.trusted,
+                "gt": gt.levels.iter().map(level).collect::<Vec<_>>(),
+                "gt_trusted_levels": gt.trusted,
+                "ratio": comparison.ratio,
+                "lost_from_level": comparison.lost_from,
+                "resolved_scale": comparison.resolved_scale,
+                "summary": describe_comparison(comparison),
+            })
+        }
+        (Multiscale::NotAvailable(reason), _) | (_, Err(reason)) => {
+            println!("multiscale: not available ({reason})");
+            serde_json::json!({ "available": false, "reason": reason })
+        }
+    }
 }
 
 /// The pose errors of `run`'s cameras (refined, or the fixed ones it used) against `reference`

@@ -1,13 +1,16 @@
-//! `idr spectrum MESH`: the wavelet detail spectrum of a closed genus-0 mesh (remeshed
-//! semi-regularly first), per level and as a log–log plot, optionally against a reference.
+//! `idr spectrum MESH`: the wavelet detail spectrum of a closed genus-0 mesh (its own
+//! subdivision connectivity when it has one, else remeshed semi-regularly, with the levels finer
+//! than the input's sampling flagged), per level and as a log–log plot, optionally against a
+//! reference.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use clap::Args;
+use idr::mesh::mesh_spectrum::{mesh_spectrum, MeshSpectrum, SpectrumSource};
 use idr::mesh::read_mesh;
-use idr::mesh::remesh::{remesh, Projection, Remeshed};
-use idr::mesh::spectrum::{spectrum, LevelSpectrum};
+use idr::mesh::remesh::Projection;
+use idr::mesh::spectrum::LevelSpectrum;
 use idr::mesh::spectrum_report::{format_table, plot_spectra};
 use idr::Error;
 
@@ -20,7 +23,8 @@ pub struct SpectrumArgs {
     /// Reference mesh (e.g. the ground truth) to compare level by level.
     #[arg(long)]
     pub against: Option<PathBuf>,
-    /// Subdivision levels of the semi-regular remesh.
+    /// Subdivision levels of the semi-regular remesh (a mesh with subdivision connectivity of
+    /// its own keeps its levels).
     #[arg(long, default_value_t = 6)]
     pub levels: usize,
     /// How the subdivided sphere is put onto the mesh.
@@ -49,16 +53,16 @@ pub fn run(args: SpectrumArgs) -> idr::Result<()> {
         .as_ref()
         .map(|r| remeshed_spectrum(r, &args))
         .transpose()?;
-    print!("{}", format_table(&test, reference.as_deref()));
+    print!("{}", format_table(&test, reference.as_ref()));
     let name = |p: &Path| {
         p.file_name()
             .map_or_else(String::new, |n| n.to_string_lossy().into_owned())
     };
     let test_name = name(&args.mesh);
     let reference_name = args.against.as_deref().map(name).unwrap_or_default();
-    let mut curves: Vec<(&str, &[LevelSpectrum])> = vec![(&test_name, &test)];
+    let mut curves: Vec<(&str, &[LevelSpectrum])> = vec![(&test_name, &test.levels)];
     if let Some(r) = &reference {
-        curves.push((&reference_name, r));
+        curves.push((&reference_name, &r.levels));
     }
     plot_spectra(&args.plot, &curves)?;
     println!(
@@ -69,26 +73,22 @@ pub fn run(args: SpectrumArgs) -> idr::Result<()> {
     Ok(())
 }
 
-/// Reads and remeshes a mesh for its spectrum, warning about folds.
-fn remeshed_spectrum(path: &Path, args: &SpectrumArgs) -> idr::Result<Vec<LevelSpectrum>> {
+/// Reads a mesh and takes its spectrum, saying how, and warning about folds.
+fn remeshed_spectrum(path: &Path, args: &SpectrumArgs) -> idr::Result<MeshSpectrum> {
     let mesh = read_mesh(path, !args.keep_seams)?;
-    let Remeshed {
-        mesh: srm,
-        positions,
-        projection,
-        folded_faces,
-    } = remesh(&mesh, args.levels, args.projection).map_err(|msg| Error::data(path, msg))?;
+    let s =
+        mesh_spectrum(&mesh, args.levels, args.projection).map_err(|msg| Error::data(path, msg))?;
     println!(
-        "{}: {} vertices, {} faces; remeshed to level {} by {:?} projection ({} vertices)",
+        "{}: {} vertices, {} faces; {}",
         path.display(),
         mesh.positions.len(),
         mesh.faces.len(),
-        args.levels,
-        projection,
-        positions.len()
+        s.describe()
     );
-    if folded_faces > 0 {
-        eprintln!("warning: {}: the remesh folds {folded_faces} triangles; finer levels are less reliable", path.display());
+    if let SpectrumSource::Remeshed { folded_faces, .. } = s.source {
+        if folded_faces > 0 {
+            eprintln!("warning: {}: the remesh folds {folded_faces} triangles; finer levels are less reliable", path.display());
+        }
     }
-    Ok(spectrum(&srm, &positions))
+    Ok(s)
 }

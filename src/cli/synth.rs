@@ -8,9 +8,10 @@ use clap::Args;
 use glam::DVec3;
 use idr::data::writer::ensure_writable_dir;
 use idr::mesh::fractal::{fractal_surface, FractalShape};
+use idr::mesh::mesh_spectrum::mesh_spectrum;
 use idr::mesh::ply::{write_ply, PlyEncoding};
 use idr::mesh::prior::FractalPrior;
-use idr::mesh::spectrum::spectrum;
+use idr::mesh::remesh::Projection;
 use idr::mesh::spectrum_report::format_table;
 use idr::mesh::{read_mesh, shapes, TriMesh};
 use idr::raster::Light;
@@ -158,8 +159,11 @@ fn synth_mesh(args: &SynthArgs) -> idr::Result<TriMesh> {
                 FractalShape::Terrain
             };
             let (srm, positions) = fractal_surface(fractal, &prior, args.levels, args.seed);
-            print!("{}", format_table(&spectrum(&srm, &positions), None));
-            srm.mesh(&positions)
+            let mesh = srm.mesh(&positions);
+            // The path `idr spectrum gt_mesh.ply` takes: the mesh's own connectivity.
+            let s = mesh_spectrum(&mesh, args.levels, Projection::Auto).map_err(Error::Invalid)?;
+            print!("{}", format_table(&s, None));
+            mesh
         }
         (None, None) => unreachable!("clap requires --shape or --mesh"),
     })

@@ -10,7 +10,9 @@ use clap::Args;
 use idr::camera::Pose;
 use idr::config::RunConfig;
 use idr::data::{load_scene, Background, LoadOptions, Scene};
-use idr::eval::chamfer::{evaluation_points, ChamferOptions};
+use idr::eval::chamfer::ChamferOptions;
+use idr::eval::ground_truth::GroundTruth;
+use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
 use idr::eval::periodic::PeriodicEval;
 use idr::mesh::read_mesh;
 use idr::run::folder::{read_run_config, CameraReference, RunStart};
@@ -85,15 +87,18 @@ pub struct TrainArgs {
     #[arg(long)]
     pub quiet: bool,
     /// Ground truth (mesh or point cloud, world coordinates) for the Chamfer column of
-    /// RUN/eval.csv.
+    /// RUN/eval.csv; the predicted points are culled by the scene's masks (full resolution,
+    /// dilated 12 pixels) as `idr eval RUN --gt GT --data DATA` does.
     #[arg(long)]
     pub gt: Option<PathBuf>,
-    /// Chamfer sampling density for --gt (world units; DTU: 0.2 mm).
-    #[arg(long, default_value_t = 0.2)]
-    pub gt_density: f64,
-    /// Chamfer distance cut-off for --gt (DTU: 20 mm).
-    #[arg(long, default_value_t = 20.0)]
-    pub gt_max_dist: f64,
+    /// Chamfer sampling density for --gt (world units); default 0.1% of the GT's bounding
+    /// radius (DTU: 0.2 mm).
+    #[arg(long)]
+    pub gt_density: Option<f64>,
+    /// Chamfer distance cut-off for --gt (world units); default 10% of the GT's bounding
+    /// radius (DTU: 20 mm).
+    #[arg(long)]
+    pub gt_max_dist: Option<f64>,
 }
 
 pub fn run(args: TrainArgs) -> idr::Result<()> {
@@ -123,21 +128,11 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     };
     describe(&args, &config, &scene);
     let stop = stop_on_ctrl_c();
-    let gt = match &args.gt {
-        Some(path) => {
-            let chamfer_options = ChamferOptions {
-                density: args.gt_density,
-                max_dist: args.gt_max_dist,
-                seed: 0,
-            };
-            chamfer_options
-                .validate(["--gt-density", "--gt-max-dist"])
-                .map_err(Error::Invalid)?;
-            let mesh = read_mesh(path, true)?;
-            Some((evaluation_points(&mesh, &chamfer_options), chamfer_options))
-        }
-        None => None,
-    };
+    let gt = args
+        .gt
+        .as_ref()
+        .map(|path| ground_truth(path, &args))
+        .transpose()?;
     let mut options = TrainOptions {
         time_limit: args.time_limit,
         stop,
@@ -171,6 +166,33 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         summary.final_checkpoint.display()
     );
     Ok(())
+}
+
+/// The ground truth of `--gt`: the Chamfer settings (the flags, or derived from its size, said
+/// in one line) and the culling by the masks of `--data` with its reference `--cameras`, at
+/// full resolution, as `idr eval --data` culls.
+fn ground_truth(path: &std::path::Path, args: &TrainArgs) -> idr::Result<GroundTruth> {
+    let mesh = read_mesh(path, true)?;
+    let derived = ChamferOptions::for_reference(
+        &mesh,
+        args.gt_density,
+        args.gt_max_dist,
+        ["--gt-density", "--gt-max-dist"],
+    )
+    .map_err(|msg| Error::data(path, msg))?;
+    println!("{}", derived.summary);
+    let masks = load_scene(
+        &args.data,
+        &LoadOptions {
+            cameras: args.cameras.clone(),
+            ..Default::default()
+        },
+    )?;
+    Ok(GroundTruth::new(
+        &mesh,
+        derived.options,
+        Some(MaskCulling::new(&masks, DEFAULT_DILATION)),
+    ))
 }
 
 /// The run's configuration: RUN/config.toml on resume, else --config or IDR's settings; with

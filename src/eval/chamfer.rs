@@ -15,19 +15,30 @@
 //! An empty set has no means either (nothing to be near; `non_finite` is then `None`); one point is
 //! an ordinary set.
 //!
+//! The density and the cut-off scale with the object: DTU's 0.2 mm and 20 mm are 0.1% and 10%
+//! of its objects' bounding radius (≈ 200 mm), so by default d = 10⁻³ r and max_dist = 0.1 r
+//! for a reference of bounding radius r ([`ChamferOptions::for_reference`]); the same surface
+//! at any world scale then scores the same fraction of r.
+//!
 //! Without DTU's observation masks and ground-plane cut (not available here), optional culling
-//! by the scene's masks plays their part: a predicted point that any view sees outside its
-//! dilated mask is dropped, as NeuS and 2DGS do.
+//! by the scene's masks plays their part ([`super::mask_culling`]).
 
 use glam::DVec3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 
+use super::mask_culling::MaskCulling;
 use super::nearest::PointIndex;
-use crate::data::{Mask, Scene};
+use crate::mesh::measure::bounding_sphere;
 use crate::mesh::TriMesh;
 
-/// Settings of the protocol; the defaults are DTU's (millimetre units).
+/// The default density d / r and cut-off max_dist / r for a reference of bounding radius r
+/// (DTU: 0.2 mm and 20 mm on objects of radius ≈ 200 mm).
+pub const DENSITY_PER_RADIUS: f64 = 1e-3;
+pub const MAX_DIST_PER_RADIUS: f64 = 0.1;
+
+/// Settings of the protocol; `Default` is DTU's absolute millimetre values, the commands take
+/// [`ChamferOptions::for_reference`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChamferOptions {
     /// Sampling density d (and thinning radius), world units.
@@ -39,6 +50,44 @@ pub struct ChamferOptions {
 }
 
 impl ChamferOptions {
+    /// The settings for `reference` (mesh or point cloud): `density` and `max_dist` where given,
+    /// else [`DENSITY_PER_RADIUS`] and [`MAX_DIST_PER_RADIUS`] times its bounding radius r;
+    /// validated (`what` names the two flags). A reference of radius 0 (one point, or none)
+    /// has no defaults.
+    pub fn for_reference(
+        reference: &TriMesh,
+        density: Option<f64>,
+        max_dist: Option<f64>,
+        what: [&str; 2],
+    ) -> std::result::Result<ReferenceOptions, String> {
+        let radius = bounding_sphere(&reference.positions).radius;
+        let derived = |given: Option<f64>, per_radius: f64, name: &str| match given {
+            Some(v) => Ok((v, "given".to_string())),
+            None if radius > 0.0 && radius.is_finite() => {
+                Ok((per_radius * radius, format!("{}% of r", 100.0 * per_radius)))
+            }
+            None => Err(format!(
+                "the reference's bounding radius is {radius}: give {name} explicitly"
+            )),
+        };
+        let (density, density_source) = derived(density, DENSITY_PER_RADIUS, what[0])?;
+        let (max_dist, max_dist_source) = derived(max_dist, MAX_DIST_PER_RADIUS, what[1])?;
+        let options = ChamferOptions {
+            density,
+            max_dist,
+            seed: 0,
+        };
+        options.validate(what)?;
+        let summary = format!(
+            "Chamfer: density {density:.4e} ({density_source}), cut-off {max_dist:.4e} ({max_dist_source}); reference bounding radius r = {radius:.4e}"
+        );
+        Ok(ReferenceOptions {
+            options,
+            radius,
+            summary,
+        })
+    }
+
     /// The density and the cut-off must be finite and positive (a density of 0 or NaN would
     /// sample a mesh without end); `what` names them as the user gave them.
     pub fn validate(&self, what: [&str; 2]) -> std::result::Result<(), String> {
@@ -59,6 +108,15 @@ impl Default for ChamferOptions {
             seed: 0,
         }
     }
+}
+
+/// The settings of [`ChamferOptions::for_reference`], the reference's bounding radius r (the
+/// unit of the percentages reported) and the line that says what was used.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceOptions {
+    pub options: ChamferOptions,
+    pub radius: f64,
+    pub summary: String,
 }
 
 /// The result, in world units.
@@ -223,49 +281,32 @@ pub fn chamfer(predicted: &[DVec3], reference: &[DVec3], max_dist: f64) -> Chamf
     }
 }
 
-/// Square dilation of a mask by `radius` pixels (two passes of a running maximum).
-pub fn dilate(mask: &Mask, radius: u32) -> Mask {
-    let (w, h, r) = (mask.width as i64, mask.height as i64, radius as i64);
-    let pass = |src: &[bool], horizontal: bool| -> Vec<bool> {
-        (0..h)
-            .flat_map(|y| (0..w).map(move |x| (x, y)))
-            .map(|(x, y)| {
-                (-r..=r).any(|o| {
-                    let (sx, sy) = if horizontal { (x + o, y) } else { (x, y + o) };
-                    sx >= 0 && sy >= 0 && sx < w && sy < h && src[(sy * w + sx) as usize]
-                })
-            })
-            .collect()
-    };
-    let data = pass(&pass(&mask.data, true), false);
-    Mask {
-        width: mask.width,
-        height: mask.height,
-        data,
-    }
+/// The Chamfer distance of a predicted mesh against reference points, and how many points the
+/// prediction gave before culling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshChamfer {
+    pub result: ChamferResult,
+    /// Points after sampling and thinning, before culling.
+    pub sampled: usize,
 }
 
-/// Drops the world points that some view sees (in front of the camera, inside the image)
-/// outside its mask dilated by `dilation` pixels; views without masks cull nothing.
-pub fn cull_by_masks(points: &[DVec3], scene: &Scene, dilation: u32) -> Vec<DVec3> {
-    use rayon::prelude::*;
-    let to_normalised = scene.scale_mat.inverse();
-    let masks: Vec<Option<Mask>> = scene
-        .views
-        .iter()
-        .map(|v| v.mask.as_ref().map(|m| dilate(m, dilation)))
-        .collect();
-    points
-        .par_iter()
-        .copied()
-        .filter(|&p| {
-            let x = to_normalised.transform_point3(p);
-            scene.views.iter().zip(&masks).all(|(v, m)| {
-                let Some(m) = m else { return true };
-                v.camera
-                    .pixel_of(x, m.width, m.height)
-                    .is_none_or(|(c, r)| m.get(c, r))
-            })
-        })
-        .collect()
+/// Steps 1–3 for a predicted mesh against `reference` points (already sampled): the mesh's
+/// evaluation points, culled by `culling` when given, against the reference. The one path of
+/// `idr eval` and of the Chamfer column of RUN/eval.csv.
+pub fn mesh_chamfer(
+    predicted: &TriMesh,
+    reference: &[DVec3],
+    options: &ChamferOptions,
+    culling: Option<&MaskCulling>,
+) -> MeshChamfer {
+    let points = evaluation_points(predicted, options);
+    let sampled = points.len();
+    let points = match culling {
+        Some(c) => c.cull(&points),
+        None => points,
+    };
+    MeshChamfer {
+        result: chamfer(&points, reference, options.max_dist),
+        sampled,
+    }
 }

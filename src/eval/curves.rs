@@ -1,5 +1,5 @@
 //! Error-against-run-time curves of training runs (RUN/eval.png, `idr eval --curve`): PSNR and
-//! mask IoU against seconds, and the Chamfer distance and the mean camera rotation error when a
+//! mask IoU against seconds, and the Chamfer distance, the resolved scale and the mean camera rotation error when a
 //! run recorded them, one line per run.
 
 use std::path::Path;
@@ -8,8 +8,8 @@ use super::eval_csv::EvalRow;
 use crate::error::Result;
 use crate::plot::{plot_panels, Series};
 
-/// Error against run time of one or more runs: PSNR, mask IoU and (where recorded) Chamfer and
-/// the mean camera rotation error against wall-clock seconds.
+/// Error against run time of one or more runs: PSNR, mask IoU and (where recorded) Chamfer,
+/// resolved scale and the mean camera rotation error against wall-clock seconds.
 pub fn plot_eval_curves(path: &Path, runs: &[(String, Vec<EvalRow>)]) -> Result<()> {
     let series = |value: fn(&EvalRow) -> Option<f64>| -> Vec<Series> {
         runs.iter()
@@ -28,6 +28,11 @@ pub fn plot_eval_curves(path: &Path, runs: &[(String, Vec<EvalRow>)]) -> Result<
     ];
     let optional = [
         ("Chamfer", "distance (world units)", series(|r| r.chamfer)),
+        (
+            "resolved scale",
+            "local scale (world units)",
+            series(|r| r.resolved_scale),
+        ),
         (
             "camera rotation error (mean)",
             "degrees",

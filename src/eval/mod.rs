@@ -6,7 +6,10 @@
 pub mod chamfer;
 pub mod curves;
 pub mod eval_csv;
+pub mod ground_truth;
+pub mod mask_culling;
 pub mod metrics;
 pub mod nearest;
 pub mod periodic;
+pub mod resolved_scale;
 pub mod view_metrics;

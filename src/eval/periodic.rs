@@ -1,16 +1,15 @@
 //! The error-against-time record of a training run (RUN/eval.csv, drawn into RUN/eval.png at
 //! the end), as the trainer's [`Evaluation`]: PSNR and mask IoU on a few views at reduced
-//! resolution, with ground truth the Chamfer distance of a coarse extraction, with refined
-//! cameras their pose errors.
+//! resolution, with ground truth the Chamfer distance of a coarse extraction (culled by the
+//! masks as `idr eval --data` culls) and its resolved scale (at [`super::resolved_scale::PERIODIC_LEVELS`]
+//! levels), with refined cameras their pose errors.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use glam::DVec3;
-
-use super::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use super::curves::plot_eval_curves;
-use super::eval_csv::{read_eval_csv, EvalRow, EVAL_HEADER};
+use super::eval_csv::{format_row, read_eval_csv, upgrade_eval_csv, EvalRow, EVAL_HEADER};
+use super::ground_truth::GroundTruth;
 use super::view_metrics::{mean_of, view_metrics};
 use crate::camera::alignment::pose_errors;
 use crate::camera::Pose;
@@ -42,8 +41,8 @@ pub struct PeriodicEval {
     /// The evaluation scene (the training scene, usually downscaled).
     scene: Scene,
     views: Vec<usize>,
-    /// Ground-truth points (world) and the Chamfer settings, when the data has them.
-    gt: Option<(Vec<DVec3>, ChamferOptions)>,
+    /// The ground truth of the Chamfer column, when the data has it.
+    gt: Option<GroundTruth>,
     resolution: usize,
     /// Reference poses (the training scene's views, in order) for the pose-error columns.
     reference_poses: Option<Vec<Pose>>,
@@ -61,7 +60,7 @@ impl PeriodicEval {
         run: &Path,
         scene: &Scene,
         config: &RunConfig,
-        gt: Option<(Vec<DVec3>, ChamferOptions)>,
+        gt: Option<GroundTruth>,
         reference_poses: Option<Vec<Pose>>,
     ) -> Option<Box<dyn Evaluation>> {
         let t = &config.train;
@@ -105,7 +104,7 @@ impl PeriodicEval {
             .zip(self.reference_poses.as_deref())
             .and_then(|(p, r)| pose_errors(p, r, &names));
         let metrics = view_metrics(model, &self.config, &self.scene, &self.views);
-        let chamfer_distance = self.gt.as_ref().and_then(|(gt, options)| {
+        let (chamfer_distance, resolved_scale) = self.gt.as_ref().map_or((None, None), |gt| {
             let mesh = extract_surface(
                 model,
                 &self.config,
@@ -114,10 +113,9 @@ impl PeriodicEval {
                 true,
             );
             if mesh.faces.is_empty() {
-                return None;
+                return (None, None);
             }
-            let points = evaluation_points(&mesh, options);
-            chamfer(&points, gt, options.max_dist).overall
+            (gt.chamfer(&mesh), gt.multiscale(&mesh).resolved_scale())
         });
         EvalRow {
             seconds,
@@ -125,6 +123,7 @@ impl PeriodicEval {
             psnr: mean_of(metrics.iter().map(|m| m.psnr)),
             mask_iou: mean_of(metrics.iter().map(|m| m.mask_iou)),
             chamfer: chamfer_distance,
+            resolved_scale,
             rotation_mean_deg: errors.as_ref().map(|e| e.rotation_mean_deg),
             rotation_median_deg: errors.as_ref().map(|e| e.rotation_median_deg),
             centre_mean: errors.as_ref().map(|e| e.centre_mean),
@@ -145,8 +144,9 @@ impl Evaluation for PeriodicEval {
     }
 
     /// Opens RUN/eval.csv after the rows up to `step` (a resumed run drops those of the steps
-    /// it trains again).
+    /// it trains again; a file of the older header gains the resolved-scale column).
     fn start(&mut self, step: usize, _: f64) -> Result<()> {
+        upgrade_eval_csv(&self.run.join("eval.csv"))?;
         self.log = Some(CsvLog::open_after_step(
             &self.run.join("eval.csv"),
             EVAL_HEADER,
@@ -169,18 +169,7 @@ impl Evaluation for PeriodicEval {
         if self.log.is_none() {
             self.log = Some(CsvLog::open(&self.run.join("eval.csv"), EVAL_HEADER)?);
         }
-        let opt = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.5}"));
-        self.log.as_mut().expect("opened").row(&[
-            format!("{seconds:.3}"),
-            step.to_string(),
-            opt(row.psnr),
-            opt(row.mask_iou),
-            opt(row.chamfer),
-            opt(row.rotation_mean_deg),
-            opt(row.rotation_median_deg),
-            opt(row.centre_mean),
-            format!("{:.3}", row.eval_seconds),
-        ])?;
+        self.log.as_mut().expect("opened").row(&format_row(&row))?;
         // The next one waits until this one is at most a tenth of the time since it started.
         self.next_at = seconds + row.eval_seconds + self.every_seconds.max(9.0 * row.eval_seconds);
         self.last_step = Some(step);

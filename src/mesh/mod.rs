@@ -8,6 +8,7 @@ pub mod extract;
 pub mod fractal;
 pub mod marching_cubes;
 pub mod measure;
+pub mod mesh_spectrum;
 pub mod obj;
 pub mod ply;
 pub mod prior;
