@@ -68,7 +68,7 @@ fn default_chamfer_settings_follow_the_reference_size() {
     // The folded strip (h = 0.05) against the flat one: accuracy h/2 (heights spread evenly
     // over [0, h]), completeness (h/2) cos θ with tan θ = h, over the bounding radius
     // r = √(1 + (w/2)²), the same at every world scale.
-    let h = 0.05;
+    let h: f64 = 0.05;
     let radius = (1.0f64 + 0.005 * 0.005).sqrt();
     let expected = 100.0 * 0.25 * h * (1.0 + 1.0 / (1.0 + h * h).sqrt()) / radius;
     let flags = ["--density", "--max-dist"];
@@ -292,11 +292,14 @@ fn eval_command_writes_json_and_refuses_to_overwrite() {
     .unwrap();
     idr::mesh::ply::write_ply(&b, &sphere(10.5, 4), idr::mesh::ply::PlyEncoding::Ascii).unwrap();
     let out = dir.path().join("eval.json");
+    // Millimetre-like spheres at DTU's 0.2 (the default, 0.1% of r, would sample ~10⁷ points).
     let args = [
         "eval",
         a.to_str().unwrap(),
         "--gt",
         b.to_str().unwrap(),
+        "--density",
+        "0.2",
         "--out",
         out.to_str().unwrap(),
     ];

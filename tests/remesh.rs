@@ -317,7 +317,10 @@ fn spectrum_of_a_synthesised_asteroid_recovers_its_hurst_exponent() {
     );
     let s = mesh_spectrum(&renumbered, 6, Projection::Auto).unwrap();
     assert!(matches!(s.source, SpectrumSource::Remeshed { .. }));
-    assert!(s.trusted < 6, "{}", s.describe());
+    // Measured: levels 1-4 trusted (mean scale >= 4 input edges); the remeshed levels 3-6 keep
+    // 97%, 93%, 85% and 72% of the native detail at 14, 7.3, 3.7 and 1.9 input edges.
+    assert_eq!(s.trusted, 4, "{}", s.describe());
+    assert!(s.describe().contains("levels above 4"), "{}", s.describe());
     let h = fit_power_law(s.trusted_levels()).unwrap().hurst;
     assert!(
         (h - 0.7).abs() < 0.05,
