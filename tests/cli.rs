@@ -291,57 +291,46 @@ fn training_chamfer_is_culled_like_eval_data() {
     let last = rows.last().unwrap();
     assert_eq!(last.step, 2);
     let periodic = last.chamfer.expect("a Chamfer distance");
-    let json = dir.path().join("eval.json");
-    let (ok, out, err) = idr(&[
-        "eval",
-        run.to_str().unwrap(),
-        "--gt",
-        gt.to_str().unwrap(),
-        "--data",
-        scene.to_str().unwrap(),
-        "--density",
-        "0.01",
-        "--resolution",
-        "32",
-        "--views",
-        "0",
-        "--out",
-        json.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
+    // `idr eval RUN --gt GT` at the periodic grid, with `extra` flags: its stdout and JSON.
+    let eval = |extra: &[&str], name: &str| -> (String, serde_json::Value) {
+        let json = dir.path().join(name);
+        let mut args = vec![
+            "eval",
+            run.to_str().unwrap(),
+            "--gt",
+            gt.to_str().unwrap(),
+            "--density",
+            "0.01",
+            "--resolution",
+            "32",
+            "--views",
+            "0",
+            "--out",
+            json.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let (ok, out, err) = idr(&args);
+        assert!(ok, "{err}");
+        let value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (out, value)
+    };
+    let (out, value) = eval(&["--data", scene.to_str().unwrap()], "eval.json");
     assert!(out.contains("after thinning and culling"), "{out}");
-    let value: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    let eval = value["chamfer"]["overall"].as_f64().unwrap();
+    let chamfer = &value["chamfer"];
+    let figure = chamfer["overall"].as_f64().unwrap();
     assert!(
-        (periodic - eval).abs() <= 1e-5 + 1e-4 * eval,
-        "eval.csv {periodic} against idr eval --data {eval}"
+        (periodic - figure).abs() <= 1e-5 + 1e-4 * figure,
+        "eval.csv {periodic} against idr eval --data {figure}"
     );
-    // The culling matters here: without --data, another figure.
-    let (ok, _, err) = idr(&[
-        "eval",
-        run.to_str().unwrap(),
-        "--gt",
-        gt.to_str().unwrap(),
-        "--density",
-        "0.01",
-        "--resolution",
-        "32",
-        "--views",
-        "0",
-        "--out",
-        dir.path().join("uncut.json").to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
-    let value: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("uncut.json")).unwrap())
-            .unwrap();
-    let uncut = value["chamfer"]["predicted_points"].as_u64().unwrap();
-    let cut = serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&json).unwrap())
-        .unwrap()["chamfer"]["predicted_points"]
-        .as_u64()
-        .unwrap();
-    assert!(cut < uncut, "culled {cut} of {uncut} points");
+    // The culling matters here: without --data, more points.
+    let (_, uncut) = eval(&[], "uncut.json");
+    let points = |v: &serde_json::Value| v["predicted_points"].as_u64().unwrap();
+    assert!(
+        points(chamfer) < points(&uncut["chamfer"]),
+        "culled {} of {} points",
+        points(chamfer),
+        points(&uncut["chamfer"])
+    );
     // The multiscale comparison is reported, in eval.json and in eval.csv.
     assert_eq!(value["multiscale"]["available"], true, "{value}");
     assert!(last.resolved_scale.is_some());

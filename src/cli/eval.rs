@@ -7,11 +7,11 @@ use std::time::Instant;
 
 use clap::Args;
 use idr::camera::alignment::{pose_errors, PoseErrors};
-use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
+use idr::data::{matching_poses, Scene};
 use idr::eval::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions};
 use idr::eval::curves::plot_eval_curves;
 use idr::eval::eval_csv::read_eval_csv;
-use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
+use idr::eval::mask_culling::DEFAULT_DILATION;
 use idr::eval::resolved_scale::{multiscale, reference_spectrum, Multiscale};
 use idr::eval::view_metrics::{mean_of, view_metrics};
 use idr::mesh::mesh_spectrum::MeshSpectrum;
@@ -23,7 +23,7 @@ use idr::run::loaded::{load_run, LoadedRun};
 use idr::Error;
 use serde_json::Value;
 
-use super::{refuse_existing_file, training_device, view_indices};
+use super::{mask_culling, read_gt, refuse_existing_file, training_device, view_indices};
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -236,15 +236,12 @@ struct Reference {
 
 /// Reads `--gt` and settles the Chamfer options for it.
 fn read_reference(path: &Path, args: &EvalArgs) -> idr::Result<Reference> {
-    let mesh = read_mesh(path, true)?;
-    let derived = ChamferOptions::for_reference(
-        &mesh,
+    let (mesh, derived) = read_gt(
+        path,
         args.density,
         args.max_dist,
         ["--density", "--max-dist"],
-    )
-    .map_err(|msg| Error::data(path, msg))?;
-    println!("{}", derived.summary);
+    )?;
     Ok(Reference {
         path: path.to_path_buf(),
         points: evaluation_points(&mesh, &derived.options),
@@ -261,22 +258,11 @@ fn chamfer_report(
     reference: &Reference,
     args: &EvalArgs,
 ) -> idr::Result<Value> {
-    let culling = match &args.data {
-        Some(dir) => {
-            let scene = load_scene(
-                dir,
-                &LoadOptions {
-                    cameras: args.cameras.clone(),
-                    ..Default::default()
-                },
-            )?;
-            if !scene.has_masks() {
-                eprintln!("warning: {} has no masks: no culling", dir.display());
-            }
-            Some(MaskCulling::new(&scene, args.dilation))
-        }
-        None => None,
-    };
+    let culling = args
+        .data
+        .as_ref()
+        .map(|dir| mask_culling(dir, args.cameras.clone(), args.dilation))
+        .transpose()?;
     let options = reference.options;
     let measured = mesh_chamfer(predicted, &reference.points, &options, culling.as_ref());
     let result = measured.result;

@@ -51,6 +51,42 @@ impl SceneArgs {
 }
 
 /// The f32 CPU training device.
+/// Reads a ground-truth file and settles its Chamfer settings (`density` and `max_dist` where
+/// given, else from its size; `flags` names them), printing the line that says which.
+pub fn read_gt(
+    path: &Path,
+    density: Option<f64>,
+    max_dist: Option<f64>,
+    flags: [&str; 2],
+) -> idr::Result<(idr::mesh::TriMesh, idr::eval::chamfer::ReferenceOptions)> {
+    let mesh = idr::mesh::read_mesh(path, true)?;
+    let derived =
+        idr::eval::chamfer::ChamferOptions::for_reference(&mesh, density, max_dist, flags)
+            .map_err(|msg| Error::data(path, msg))?;
+    println!("{}", derived.summary);
+    Ok((mesh, derived))
+}
+
+/// The masks of the scene in `dir` (with `cameras`, at full resolution) dilated by `dilation`
+/// pixels for culling; warns when the scene has none.
+pub fn mask_culling(
+    dir: &Path,
+    cameras: Option<PathBuf>,
+    dilation: u32,
+) -> idr::Result<idr::eval::mask_culling::MaskCulling> {
+    let scene = idr::data::load_scene(
+        dir,
+        &LoadOptions {
+            cameras,
+            ..Default::default()
+        },
+    )?;
+    if !scene.has_masks() {
+        eprintln!("warning: {} has no masks: no culling", dir.display());
+    }
+    Ok(idr::eval::mask_culling::MaskCulling::new(&scene, dilation))
+}
+
 pub fn training_device() -> idr::Result<burn::tensor::Device> {
     cpu_device(burn::tensor::FloatDType::F32).map_err(Error::Invalid)
 }

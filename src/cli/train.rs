@@ -10,18 +10,16 @@ use clap::Args;
 use idr::camera::Pose;
 use idr::config::RunConfig;
 use idr::data::{load_scene, Background, LoadOptions, Scene};
-use idr::eval::chamfer::ChamferOptions;
 use idr::eval::ground_truth::GroundTruth;
-use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
+use idr::eval::mask_culling::DEFAULT_DILATION;
 use idr::eval::periodic::PeriodicEval;
-use idr::mesh::read_mesh;
 use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
 use idr::train::loss::LossTerm;
 use idr::train::trainer::{loss_switches, train, TrainOptions};
 use idr::Error;
 
-use super::training_device;
+use super::{mask_culling, read_gt, training_device};
 
 /// `ROT_DEG,TRANS` of --camera-noise.
 fn parse_camera_noise(text: &str) -> Result<(f64, f64), String> {
@@ -172,27 +170,14 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
 /// in one line) and the culling by the masks of `--data` with its reference `--cameras`, at
 /// full resolution, as `idr eval --data` culls.
 fn ground_truth(path: &std::path::Path, args: &TrainArgs) -> idr::Result<GroundTruth> {
-    let mesh = read_mesh(path, true)?;
-    let derived = ChamferOptions::for_reference(
-        &mesh,
+    let (mesh, derived) = read_gt(
+        path,
         args.gt_density,
         args.gt_max_dist,
         ["--gt-density", "--gt-max-dist"],
-    )
-    .map_err(|msg| Error::data(path, msg))?;
-    println!("{}", derived.summary);
-    let masks = load_scene(
-        &args.data,
-        &LoadOptions {
-            cameras: args.cameras.clone(),
-            ..Default::default()
-        },
     )?;
-    Ok(GroundTruth::new(
-        &mesh,
-        derived.options,
-        Some(MaskCulling::new(&masks, DEFAULT_DILATION)),
-    ))
+    let culling = mask_culling(&args.data, args.cameras.clone(), DEFAULT_DILATION)?;
+    Ok(GroundTruth::new(&mesh, derived.options, Some(culling)))
 }
 
 /// The run's configuration: RUN/config.toml on resume, else --config or IDR's settings; with

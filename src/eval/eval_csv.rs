@@ -95,9 +95,8 @@ pub fn format_row(row: &EvalRow) -> Vec<String> {
 /// Rewrites an eval.csv of the older header (no resolved-scale column) with [`EVAL_HEADER`],
 /// so that a resumed run appends rows of one shape; other files are left as they are.
 pub fn upgrade_eval_csv(path: &Path) -> Result<()> {
-    let old = std::fs::read_to_string(path).map_or(false, |text| {
-        text.lines().next() == Some(EVAL_HEADER_WITHOUT_RESOLVED_SCALE)
-    });
+    let old = std::fs::read_to_string(path)
+        .is_ok_and(|text| text.lines().next() == Some(EVAL_HEADER_WITHOUT_RESOLVED_SCALE));
     if !old {
         return Ok(());
     }
