@@ -99,6 +99,22 @@ fn default_chamfer_settings_follow_the_reference_size() {
     let point = TriMesh::new(vec![DVec3::ONE], Vec::new());
     let err = ChamferOptions::for_reference(&point, None, None, flags).unwrap_err();
     assert!(err.contains("give --density"), "{err}");
+    // A closed object: 0.1% of r would sample ~4π·10⁶ points; the default stops at ~10⁶,
+    // d = √(A / 10⁶) (A = 4π r² for a sphere), whatever the scale.
+    for scale in [1e-3, 1e3] {
+        let ball = sphere(scale, 4);
+        let d = ChamferOptions::for_reference(&ball, None, None, flags).unwrap();
+        let area = idr::mesh::measure::surface_area(&ball);
+        assert!((d.options.density - (area / 1e6).sqrt()).abs() < 1e-12 * scale);
+        assert!((d.options.max_dist / d.radius - MAX_DIST_PER_RADIUS).abs() < 1e-15);
+        assert!(
+            d.summary.contains("0.1% of r would sample ~1e7 points"),
+            "{}",
+            d.summary
+        );
+        let points = evaluation_points(&ball, &d.options).len();
+        assert!((500_000..1_000_000).contains(&points), "{points} points");
+    }
     assert!(ChamferOptions::for_reference(&point, Some(0.1), Some(1.0), flags).is_ok());
     let err = ChamferOptions::for_reference(&strip, Some(0.0), None, flags).unwrap_err();
     assert!(

@@ -17,8 +17,9 @@
 //!
 //! The density and the cut-off scale with the object: DTU's 0.2 mm and 20 mm are 0.1% and 10%
 //! of its objects' bounding radius (≈ 200 mm), so by default d = 10⁻³ r and max_dist = 0.1 r
-//! for a reference of bounding radius r ([`ChamferOptions::for_reference`]); the same surface
-//! at any world scale then scores the same fraction of r.
+//! for a reference of bounding radius r ([`ChamferOptions::for_reference`]), d no finer than
+//! √(A / 10⁶) for a reference of area A (at most ~10⁶ points); both scale with the object, so
+//! the same surface at any world scale scores the same fraction of r.
 //!
 //! Without DTU's observation masks and ground-plane cut (not available here), optional culling
 //! by the scene's masks plays their part ([`super::mask_culling`]).
@@ -29,13 +30,17 @@ use rand::SeedableRng;
 
 use super::mask_culling::MaskCulling;
 use super::nearest::PointIndex;
-use crate::mesh::measure::bounding_sphere;
+use crate::mesh::measure::{bounding_sphere, surface_area};
 use crate::mesh::TriMesh;
 
 /// The default density d / r and cut-off max_dist / r for a reference of bounding radius r
 /// (DTU: 0.2 mm and 20 mm on objects of radius ≈ 200 mm).
 pub const DENSITY_PER_RADIUS: f64 = 1e-3;
 pub const MAX_DIST_PER_RADIUS: f64 = 0.1;
+/// The most points a default density samples a reference with (sampling and thinning take
+/// about 2 µs a point here: 10⁶ points ≈ 2–4 s; DTU's 0.1% of r on a closed object of radius r,
+/// ≈ 4π · 10⁶ points, took over 5 minutes).
+pub const MAX_DEFAULT_POINTS: f64 = 1e6;
 
 /// Settings of the protocol; `Default` is DTU's absolute millimetre values, the commands take
 /// [`ChamferOptions::for_reference`].
@@ -51,9 +56,10 @@ pub struct ChamferOptions {
 
 impl ChamferOptions {
     /// The settings for `reference` (mesh or point cloud): `density` and `max_dist` where given,
-    /// else [`DENSITY_PER_RADIUS`] and [`MAX_DIST_PER_RADIUS`] times its bounding radius r;
-    /// validated (`what` names the two flags). A reference of radius 0 (one point, or none)
-    /// has no defaults.
+    /// else [`DENSITY_PER_RADIUS`] and [`MAX_DIST_PER_RADIUS`] times its bounding radius r —
+    /// the density no finer than √(A / [`MAX_DEFAULT_POINTS`]) for a reference of area A, so
+    /// that a default never samples more than about that many points; validated (`what` names
+    /// the two flags). A reference of radius 0 (one point, or none) has no defaults.
     pub fn for_reference(
         reference: &TriMesh,
         density: Option<f64>,
@@ -61,17 +67,36 @@ impl ChamferOptions {
         what: [&str; 2],
     ) -> std::result::Result<ReferenceOptions, String> {
         let radius = bounding_sphere(&reference.positions).radius;
-        let derived = |given: Option<f64>, per_radius: f64, name: &str| match given {
-            Some(v) => Ok((v, "given".to_string())),
-            None if radius > 0.0 && radius.is_finite() => {
-                Ok((per_radius * radius, format!("{}% of r", 100.0 * per_radius)))
-            }
-            None => Err(format!(
-                "the reference's bounding radius is {radius}: give {name} explicitly"
-            )),
+        if (density.is_none() || max_dist.is_none()) && !(radius > 0.0 && radius.is_finite()) {
+            return Err(format!(
+                "the reference's bounding radius is {radius}: give {} and {} explicitly",
+                what[0], what[1]
+            ));
+        }
+        // About area / d² points sample a surface of that area at density d.
+        let cap = (surface_area(reference) / MAX_DEFAULT_POINTS).sqrt();
+        let (density, density_source) = match density {
+            Some(d) => (d, "given".to_string()),
+            None if cap > DENSITY_PER_RADIUS * radius => (
+                cap,
+                format!(
+                    "√(area / {MAX_DEFAULT_POINTS:.0e}): {}% of r would sample ~{:.0e} points",
+                    100.0 * DENSITY_PER_RADIUS,
+                    MAX_DEFAULT_POINTS * (cap / (DENSITY_PER_RADIUS * radius)).powi(2)
+                ),
+            ),
+            None => (
+                DENSITY_PER_RADIUS * radius,
+                format!("{}% of r", 100.0 * DENSITY_PER_RADIUS),
+            ),
         };
-        let (density, density_source) = derived(density, DENSITY_PER_RADIUS, what[0])?;
-        let (max_dist, max_dist_source) = derived(max_dist, MAX_DIST_PER_RADIUS, what[1])?;
+        let (max_dist, max_dist_source) = match max_dist {
+            Some(m) => (m, "given".to_string()),
+            None => (
+                MAX_DIST_PER_RADIUS * radius,
+                format!("{}% of r", 100.0 * MAX_DIST_PER_RADIUS),
+            ),
+        };
         let options = ChamferOptions {
             density,
             max_dist,
