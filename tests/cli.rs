@@ -301,3 +301,107 @@ fn train_init_from_the_dtu_hull_and_refusals_that_leave_no_run() {
     let info = std::fs::read_to_string(run.join("run.json")).unwrap();
     assert!(info.contains("\"surface\": \"visual hull\""), "{info}");
 }
+
+#[test]
+fn training_chamfer_is_culled_like_eval_data() {
+    // A scene of the exact renderer, a few steps, one evaluation at the last step: the Chamfer
+    // in RUN/eval.csv is the figure `idr eval RUN --gt GT --data DATA` gives on the same
+    // checkpoint at the same grid (both culled by the scene's masks). The initial sphere
+    // (radius 0.6) stands out of the flat box (half height 0.34, normalised) by about 19 pixels
+    // in the side views, more than the 12-pixel dilation, so the culling matters.
+    let dir = common::tempdir().unwrap();
+    let scene = dir.path().join("scene");
+    let (ok, _, err) = idr(&[
+        "synth",
+        "--shape",
+        "box",
+        "--views",
+        "8",
+        "--res",
+        "192x144",
+        "--out",
+        scene.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        TINY_CONFIG.replace(
+            "eval_seconds = 0.0",
+            "eval_seconds = 1000.0\neval_resolution = 32",
+        ),
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let gt = scene.join("gt_mesh.ply");
+    let (ok, out, err) = idr(&[
+        "train",
+        "--data",
+        scene.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--gt-density",
+        "0.01",
+        "--config",
+        config.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--quiet",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    // The density is given (the default, 0.1% of r, would sample millions of points); the
+    // cut-off is derived.
+    assert!(
+        out.contains("Chamfer: density 1.0000e-2 (given)") && out.contains("(10% of r)"),
+        "{out}"
+    );
+    let rows = idr::eval::eval_csv::read_eval_csv(&run.join("eval.csv")).unwrap();
+    let last = rows.last().unwrap();
+    assert_eq!(last.step, 2);
+    let periodic = last.chamfer.expect("a Chamfer distance");
+    // `idr eval RUN --gt GT` at the periodic grid, with `extra` flags: its stdout and JSON.
+    let eval = |extra: &[&str], name: &str| -> (String, serde_json::Value) {
+        let json = dir.path().join(name);
+        let mut args = vec![
+            "eval",
+            run.to_str().unwrap(),
+            "--gt",
+            gt.to_str().unwrap(),
+            "--density",
+            "0.01",
+            "--resolution",
+            "32",
+            "--views",
+            "0",
+            "--out",
+            json.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let (ok, out, err) = idr(&args);
+        assert!(ok, "{err}");
+        let value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        (out, value)
+    };
+    let (out, value) = eval(&["--data", scene.to_str().unwrap()], "eval.json");
+    assert!(out.contains("after thinning and culling"), "{out}");
+    let chamfer = &value["chamfer"];
+    let figure = chamfer["overall"].as_f64().unwrap();
+    assert!(
+        (periodic - figure).abs() <= 1e-5 + 1e-4 * figure,
+        "eval.csv {periodic} against idr eval --data {figure}"
+    );
+    // The culling matters here: without --data, more points.
+    let (_, uncut) = eval(&[], "uncut.json");
+    let points = |v: &serde_json::Value| v["predicted_points"].as_u64().unwrap();
+    assert!(
+        points(chamfer) < points(&uncut["chamfer"]),
+        "culled {} of {} points",
+        points(chamfer),
+        points(&uncut["chamfer"])
+    );
+    // The multiscale comparison is reported, in eval.json and in eval.csv.
+    assert_eq!(value["multiscale"]["available"], true, "{value}");
+    assert!(last.resolved_scale.is_some());
+}

@@ -15,19 +15,35 @@
 //! An empty set has no means either (nothing to be near; `non_finite` is then `None`); one point is
 //! an ordinary set.
 //!
+//! The density and the cut-off scale with the object: DTU's 0.2 mm and 20 mm are 0.1% and 10%
+//! of its objects' bounding radius (≈ 200 mm), so by default d = 10⁻³ r and max_dist = 0.1 r
+//! for a reference of bounding radius r ([`ChamferOptions::for_reference`]), d no finer than
+//! √(A / 10⁶) for a reference of area A (at most ~10⁶ points); both scale with the object, so
+//! the same surface at any world scale scores the same fraction of r.
+//!
 //! Without DTU's observation masks and ground-plane cut (not available here), optional culling
-//! by the scene's masks plays their part: a predicted point that any view sees outside its
-//! dilated mask is dropped, as NeuS and 2DGS do.
+//! by the scene's masks plays their part ([`super::mask_culling`]).
 
 use glam::DVec3;
 use rand::seq::SliceRandom;
 use rand::SeedableRng;
 
+use super::mask_culling::MaskCulling;
 use super::nearest::PointIndex;
-use crate::data::{Mask, Scene};
+use crate::mesh::measure::{bounding_sphere, surface_area};
 use crate::mesh::TriMesh;
 
-/// Settings of the protocol; the defaults are DTU's (millimetre units).
+/// The default density d / r and cut-off max_dist / r for a reference of bounding radius r
+/// (DTU: 0.2 mm and 20 mm on objects of radius ≈ 200 mm).
+pub const DENSITY_PER_RADIUS: f64 = 1e-3;
+pub const MAX_DIST_PER_RADIUS: f64 = 0.1;
+/// The most points a default density samples a reference with (sampling and thinning take
+/// about 2 µs a point here: 10⁶ points ≈ 2–4 s; DTU's 0.1% of r on a closed object of radius r,
+/// ≈ 4π · 10⁶ points, took over 5 minutes).
+pub const MAX_DEFAULT_POINTS: f64 = 1e6;
+
+/// Settings of the protocol; `Default` is DTU's absolute millimetre values, the commands take
+/// [`ChamferOptions::for_reference`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ChamferOptions {
     /// Sampling density d (and thinning radius), world units.
@@ -39,6 +55,64 @@ pub struct ChamferOptions {
 }
 
 impl ChamferOptions {
+    /// The settings for `reference` (mesh or point cloud): `density` and `max_dist` where given,
+    /// else [`DENSITY_PER_RADIUS`] and [`MAX_DIST_PER_RADIUS`] times its bounding radius r —
+    /// the density no finer than √(A / [`MAX_DEFAULT_POINTS`]) for a reference of area A, so
+    /// that a default never samples more than about that many points; validated (`what` names
+    /// the two flags). A reference of radius 0 (one point, or none) has no defaults.
+    pub fn for_reference(
+        reference: &TriMesh,
+        density: Option<f64>,
+        max_dist: Option<f64>,
+        what: [&str; 2],
+    ) -> std::result::Result<ReferenceOptions, String> {
+        let radius = bounding_sphere(&reference.positions).radius;
+        if (density.is_none() || max_dist.is_none()) && !(radius > 0.0 && radius.is_finite()) {
+            return Err(format!(
+                "the reference's bounding radius is {radius}: give {} and {} explicitly",
+                what[0], what[1]
+            ));
+        }
+        // About area / d² points sample a surface of that area at density d.
+        let cap = (surface_area(reference) / MAX_DEFAULT_POINTS).sqrt();
+        let (density, density_source) = match density {
+            Some(d) => (d, "given".to_string()),
+            None if cap > DENSITY_PER_RADIUS * radius => (
+                cap,
+                format!(
+                    "√(area / {MAX_DEFAULT_POINTS:.0e}): {}% of r would sample ~{:.0e} points",
+                    100.0 * DENSITY_PER_RADIUS,
+                    MAX_DEFAULT_POINTS * (cap / (DENSITY_PER_RADIUS * radius)).powi(2)
+                ),
+            ),
+            None => (
+                DENSITY_PER_RADIUS * radius,
+                format!("{}% of r", 100.0 * DENSITY_PER_RADIUS),
+            ),
+        };
+        let (max_dist, max_dist_source) = match max_dist {
+            Some(m) => (m, "given".to_string()),
+            None => (
+                MAX_DIST_PER_RADIUS * radius,
+                format!("{}% of r", 100.0 * MAX_DIST_PER_RADIUS),
+            ),
+        };
+        let options = ChamferOptions {
+            density,
+            max_dist,
+            seed: 0,
+        };
+        options.validate(what)?;
+        let summary = format!(
+            "Chamfer: density {density:.4e} ({density_source}), cut-off {max_dist:.4e} ({max_dist_source}); reference bounding radius r = {radius:.4e}"
+        );
+        Ok(ReferenceOptions {
+            options,
+            radius,
+            summary,
+        })
+    }
+
     /// The density and the cut-off must be finite and positive (a density of 0 or NaN would
     /// sample a mesh without end); `what` names them as the user gave them.
     pub fn validate(&self, what: [&str; 2]) -> std::result::Result<(), String> {
@@ -59,6 +133,15 @@ impl Default for ChamferOptions {
             seed: 0,
         }
     }
+}
+
+/// The settings of [`ChamferOptions::for_reference`], the reference's bounding radius r (the
+/// unit of the percentages reported) and the line that says what was used.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReferenceOptions {
+    pub options: ChamferOptions,
+    pub radius: f64,
+    pub summary: String,
 }
 
 /// The result, in world units.
@@ -223,29 +306,32 @@ pub fn chamfer(predicted: &[DVec3], reference: &[DVec3], max_dist: f64) -> Chamf
     }
 }
 
-pub use crate::data::image::dilate;
+/// The Chamfer distance of a predicted mesh against reference points, and how many points the
+/// prediction gave before culling.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MeshChamfer {
+    pub result: ChamferResult,
+    /// Points after sampling and thinning, before culling.
+    pub sampled: usize,
+}
 
-/// Drops the world points that some view sees (in front of the camera, inside the image)
-/// outside its mask dilated by `dilation` pixels; views without masks cull nothing.
-pub fn cull_by_masks(points: &[DVec3], scene: &Scene, dilation: u32) -> Vec<DVec3> {
-    use rayon::prelude::*;
-    let to_normalised = scene.scale_mat.inverse();
-    let masks: Vec<Option<Mask>> = scene
-        .views
-        .iter()
-        .map(|v| v.mask.as_ref().map(|m| dilate(m, dilation)))
-        .collect();
-    points
-        .par_iter()
-        .copied()
-        .filter(|&p| {
-            let x = to_normalised.transform_point3(p);
-            scene.views.iter().zip(&masks).all(|(v, m)| {
-                let Some(m) = m else { return true };
-                v.camera
-                    .pixel_of(x, m.width, m.height)
-                    .is_none_or(|(c, r)| m.get(c, r))
-            })
-        })
-        .collect()
+/// Steps 1–3 for a predicted mesh against `reference` points (already sampled): the mesh's
+/// evaluation points, culled by `culling` when given, against the reference. The one path of
+/// `idr eval` and of the Chamfer column of RUN/eval.csv.
+pub fn mesh_chamfer(
+    predicted: &TriMesh,
+    reference: &[DVec3],
+    options: &ChamferOptions,
+    culling: Option<&MaskCulling>,
+) -> MeshChamfer {
+    let points = evaluation_points(predicted, options);
+    let sampled = points.len();
+    let points = match culling {
+        Some(c) => c.cull(&points),
+        None => points,
+    };
+    MeshChamfer {
+        result: chamfer(&points, reference, options.max_dist),
+        sampled,
+    }
 }
