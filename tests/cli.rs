@@ -4,19 +4,7 @@
 
 mod common;
 
-use std::process::Command;
-
-fn idr(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_idr"))
-        .args(args)
-        .output()
-        .expect("idr runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
+use common::idr;
 
 #[test]
 fn help_shows_examples() {

@@ -78,6 +78,16 @@ fn rms_distance(mesh: &TriMesh, truth: &TriMesh) -> f64 {
         / bounding_sphere(&truth.positions).radius
 }
 
+/// A mesh's positions in the normalised space `idr::synth` gives its scene.
+fn normalised(world: &TriMesh) -> Vec<DVec3> {
+    let sphere = bounding_sphere(&world.positions);
+    world
+        .positions
+        .iter()
+        .map(|&p| (p - sphere.centre) / (sphere.radius * idr::synth::SPHERE_MARGIN))
+        .collect()
+}
+
 fn settings(levels: (usize, usize)) -> FitSettings {
     FitSettings {
         levels,
@@ -298,13 +308,7 @@ fn light_direction_started_ten_degrees_off_is_recovered() {
     let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
     let (obs, _) = asteroid_scene(2, 6, (40, 30));
     // The scene's normalised positions of the same surface.
-    let world = srm.mesh(&truth);
-    let sphere = bounding_sphere(&world.positions);
-    let positions: Vec<DVec3> = world
-        .positions
-        .iter()
-        .map(|&p| (p - sphere.centre) / (sphere.radius * idr::synth::SPHERE_MARGIN))
-        .collect();
+    let positions = normalised(&srm.mesh(&truth));
     let true_light = light();
     let axis = true_light.direction.any_orthonormal_vector();
     let off = glam::DQuat::from_axis_angle(axis, 10f64.to_radians()) * true_light.direction;
@@ -335,18 +339,7 @@ fn light_direction_started_ten_degrees_off_is_recovered() {
 fn fit_command_writes_its_outputs_and_refuses_bad_input() {
     let dir = common::tempdir().expect("temporary folder");
     let scene = dir.path().join("scene");
-    let exe = env!("CARGO_BIN_EXE_idr");
-    let run = |args: &[&str]| {
-        let out = std::process::Command::new(exe)
-            .args(args)
-            .output()
-            .expect("idr runs");
-        (
-            out.status.success(),
-            String::from_utf8_lossy(&out.stdout).into_owned(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        )
-    };
+    let run = common::idr;
     let s = scene.to_str().unwrap();
     let (ok, _, err) = run(&[
         "synth", "--shape", "asteroid", "--levels", "2", "--views", "3", "--layout", "full",
@@ -507,13 +500,7 @@ fn posterior_sigma_is_honest_and_larger_where_fewer_views_see() {
 fn camera_rotations_perturbed_by_one_degree_are_recovered() {
     let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
     let (mut obs, _) = asteroid_scene(2, 6, (40, 30));
-    let world = srm.mesh(&truth);
-    let sphere = bounding_sphere(&world.positions);
-    let positions: Vec<DVec3> = world
-        .positions
-        .iter()
-        .map(|&p| (p - sphere.centre) / (sphere.radius * idr::synth::SPHERE_MARGIN))
-        .collect();
+    let positions = normalised(&srm.mesh(&truth));
     let true_cameras: Vec<_> = obs.iter().map(|o| o.camera).collect();
     let mut rng = common::Rng::new(4);
     for o in &mut obs {

@@ -26,7 +26,7 @@ use idr::mesh::prior::FractalPrior;
 use idr::mesh::subdivision::{icosahedron, SemiRegularMesh};
 use idr::mesh::{read_mesh, TriMesh};
 use idr::plot::plot_panels;
-use idr::raster::{render, Light, RenderOptions};
+use idr::raster::{render_albedo, Light};
 
 /// The light file `idr synth` writes beside a scene.
 pub const LIGHT_FILE: &str = "light.json";
@@ -181,6 +181,20 @@ pub fn write_light_file(dir: &Path, light: &Light) -> Result<()> {
         .map_err(|e| Error::io(&path, e))
 }
 
+/// A mesh file in world coordinates, mapped into the scene's normalised space.
+fn read_normalised_mesh(path: &Path, scene: &Scene) -> Result<TriMesh> {
+    let world = read_mesh(path, true)?;
+    let inverse = scene.scale_mat.inverse();
+    Ok(TriMesh {
+        positions: world
+            .positions
+            .iter()
+            .map(|&p| inverse.transform_point3(p))
+            .collect(),
+        ..world
+    })
+}
+
 /// The ground truth in normalised coordinates, for per-iteration errors.
 struct Truth {
     bvh: Bvh,
@@ -191,16 +205,7 @@ struct Truth {
 
 impl Truth {
     fn new(path: &Path, scene: &Scene) -> Result<Truth> {
-        let world = read_mesh(path, true)?;
-        let inverse = scene.scale_mat.inverse();
-        let mesh = TriMesh {
-            positions: world
-                .positions
-                .iter()
-                .map(|&p| inverse.transform_point3(p))
-                .collect(),
-            ..world
-        };
+        let mesh = read_normalised_mesh(path, scene)?;
         if mesh.faces.is_empty() {
             return Err(Error::data(
                 path,
@@ -267,16 +272,7 @@ fn start_state(
         )));
     } else {
         let path = PathBuf::from(&args.init);
-        let world = read_mesh(&path, true)?;
-        let inverse = scene.scale_mat.inverse();
-        let normalised = TriMesh {
-            positions: world
-                .positions
-                .iter()
-                .map(|&p| inverse.transform_point3(p))
-                .collect(),
-            ..world
-        };
+        let normalised = read_normalised_mesh(&path, scene)?;
         let p = mesh_positions(&normalised, first, &path.display().to_string())?;
         println!("init: {} remeshed at level {first}", path.display());
         p
@@ -327,24 +323,12 @@ fn write_uncertainty_png(
         .fold(0.0, f64::max)
         .max(f64::MIN_POSITIVE);
     let albedo: Vec<[f64; 3]> = sigma.iter().map(|&s| [s / top; 3]).collect();
-    let light = Light {
-        direction: DVec3::Z,
-        ambient: 1.0,
-        direct: 0.0,
-    };
-    let options = RenderOptions {
-        shadows: false,
-        background: [0.0, 0.0, 0.3],
-        ..RenderOptions::default()
-    };
-    let r = render(
+    let r = render_albedo(
         mesh,
         &albedo,
         &obs.camera,
-        obs.width,
-        obs.height,
-        &light,
-        &options,
+        (obs.width, obs.height),
+        [0.0, 0.0, 0.3],
     );
     let image = Grid {
         width: r.width,

@@ -10,7 +10,7 @@ use crate::error::{Error, Result};
 use crate::mesh::remesh::{icosphere_directions, remesh, Projection};
 use crate::mesh::subdivision::SemiRegularMesh;
 use crate::mesh::TriMesh;
-use crate::raster::{render, Light, RenderOptions};
+use crate::raster::render_albedo;
 
 /// Bisection steps for the sphere radius (relative precision 2⁻²⁰ of the unit sphere).
 const RADIUS_STEPS: usize = 20;
@@ -32,25 +32,13 @@ fn covered_area(observations: &[Observation], r: f64) -> f64 {
         srm.faces[AREA_LEVEL].clone(),
     );
     let albedo = vec![[1.0; 3]; sphere.positions.len()];
-    let light = Light {
-        direction: DVec3::Z,
-        ambient: 1.0,
-        direct: 0.0,
-    };
-    let options = RenderOptions {
-        shadows: false,
-        background: [0.0; 3],
-        ..RenderOptions::default()
-    };
     observations
         .iter()
         .map(|o| {
-            render(
-                &sphere, &albedo, &o.camera, o.width, o.height, &light, &options,
-            )
-            .coverage
-            .iter()
-            .sum::<f64>()
+            render_albedo(&sphere, &albedo, &o.camera, (o.width, o.height), [0.0; 3])
+                .coverage
+                .iter()
+                .sum::<f64>()
         })
         .sum()
 }

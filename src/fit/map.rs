@@ -123,18 +123,15 @@ pub fn fit_surface(
         }
         let mut energy = problem.energy(&state)?;
         let mut damping = settings.solver.damping;
-        on_step(
-            &LogRow {
-                iteration,
-                seconds: clock.elapsed().as_secs_f64(),
-                level,
-                energy,
-                noise,
-                cg_iterations: 0,
-            },
-            &state,
-            level_mesh,
-        );
+        let row = |iteration, energy, cg_iterations| LogRow {
+            iteration,
+            seconds: clock.elapsed().as_secs_f64(),
+            level,
+            energy,
+            noise,
+            cg_iterations,
+        };
+        on_step(&row(iteration, energy, 0), &state, level_mesh);
         for _ in 0..settings.solver.max_iterations {
             if let Some(limit) = settings.time_limit {
                 if clock.elapsed().as_secs_f64() > limit {
@@ -156,14 +153,7 @@ pub fn fit_surface(
             state = step.state;
             energy = step.energy;
             on_step(
-                &LogRow {
-                    iteration,
-                    seconds: clock.elapsed().as_secs_f64(),
-                    level,
-                    energy,
-                    noise,
-                    cg_iterations: step.cg_iterations,
-                },
+                &row(iteration, energy, step.cg_iterations),
                 &state,
                 level_mesh,
             );

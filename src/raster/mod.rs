@@ -14,5 +14,7 @@ mod shading;
 mod shadows;
 mod visibility;
 
-pub use render::{render, render_with_derivatives, Derivatives, Light, ParamLayout, RenderOptions};
+pub use render::{
+    render, render_albedo, render_with_derivatives, Derivatives, Light, ParamLayout, RenderOptions,
+};
 pub use shading::Rendered;

@@ -308,6 +308,28 @@ pub fn render(
     accumulate(fragments, width, height, options.background).2
 }
 
+/// `mesh` with its albedo as the colour — ambient 1, no direct light, no shadows — over
+/// `background`: coverage maps and false-colour images (e.g. a fit's σ per vertex).
+pub fn render_albedo(
+    mesh: &TriMesh,
+    albedo: &[[f64; 3]],
+    camera: &Camera,
+    (width, height): (u32, u32),
+    background: [f64; 3],
+) -> Rendered {
+    let light = Light {
+        direction: DVec3::Z,
+        ambient: 1.0,
+        direct: 0.0,
+    };
+    let options = RenderOptions {
+        shadows: false,
+        background,
+        ..RenderOptions::default()
+    };
+    render(mesh, albedo, camera, width, height, &light, &options)
+}
+
 /// Exact derivatives of a render: per pixel, the RGB values as [`Dual`] numbers whose sparse
 /// gradients index the parameters of [`ParamLayout`].
 #[derive(Clone, Debug)]

@@ -12,6 +12,19 @@ use std::path::PathBuf;
 
 use glam::{DMat3, DQuat, DVec3};
 
+/// Runs the `idr` binary: (success, stdout, stderr).
+pub fn idr(args: &[&str]) -> (bool, String, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_idr"))
+        .args(args)
+        .output()
+        .expect("idr runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// `../shared/data` seen from the repository root.
 pub fn shared_data() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
