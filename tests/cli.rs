@@ -392,4 +392,18 @@ fn training_chamfer_is_culled_like_eval_data() {
     // The multiscale comparison is reported, in eval.json and in eval.csv.
     assert_eq!(value["multiscale"]["available"], true, "{value}");
     assert!(last.resolved_scale.is_some());
+    // --exact: the extracted, network-coloured mesh through the exact renderer sees the same
+    // silhouette as the network's own render of the view.
+    let (out, exact) = eval(&["--exact"], "exact.json");
+    assert!(out.contains("exact render of the mesh"), "{out}");
+    let exact_iou = exact["exact"]["mask_iou"].as_f64().expect("an IoU");
+    let network_iou = exact["mask_iou"].as_f64().expect("an IoU");
+    assert!(
+        exact_iou > 0.0 && (exact_iou - network_iou).abs() < 0.1,
+        "exact render IoU {exact_iou} against the network's {network_iou}"
+    );
+    assert!(
+        exact["exact"]["psnr"].as_f64().is_some_and(f64::is_finite),
+        "{exact}"
+    );
 }

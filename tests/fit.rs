@@ -383,6 +383,25 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
     assert!(header.contains("property float sigma"), "{header}");
     let mesh = idr::mesh::ply::read_ply(&fit.join("mesh.ply")).unwrap();
     assert_eq!(mesh.positions.len(), 42);
+    // The fitted mesh (albedo as colour) through `idr eval --exact`, which needs the photographs.
+    let mesh_path = fit.join("mesh.ply");
+    let m = mesh_path.to_str().unwrap();
+    let (ok, _, err) = run(&["eval", m, "--exact"]);
+    assert!(!ok && err.contains("--data"), "{err}");
+    let json = dir.path().join("exact.json");
+    let (ok, stdout, err) = run(&[
+        "eval",
+        m,
+        "--exact",
+        "--data",
+        s,
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && stdout.contains("exact render of the mesh"),
+        "{stdout}\n{err}"
+    );
     // An existing result is not overwritten unasked.
     let (ok, _, err) = run(&["fit", "--data", s, "--levels", "1..1", "--out", f]);
     assert!(!ok && err.contains("--overwrite"), "{err}");

@@ -7,18 +7,18 @@ use std::time::Instant;
 
 use clap::Args;
 use idr::camera::alignment::{pose_errors, PoseErrors};
-use idr::data::{matching_poses, Scene};
+use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
 use idr::eval::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions};
 use idr::eval::curves::plot_eval_curves;
 use idr::eval::eval_csv::read_eval_csv;
 use idr::eval::mask_culling::DEFAULT_DILATION;
 use idr::eval::resolved_scale::{multiscale, reference_spectrum, Multiscale};
-use idr::eval::view_metrics::{mean_of, view_metrics};
+use idr::eval::view_metrics::{exact_view_metrics, mean_of, view_metrics};
 use idr::mesh::mesh_spectrum::MeshSpectrum;
 use idr::mesh::spectrum::LevelSpectrum;
 use idr::mesh::spectrum_report::{describe_comparison, format_table};
 use idr::mesh::{read_mesh, TriMesh};
-use idr::render::surface::extract_surface;
+use idr::render::surface::{extract_surface, mesh_colours};
 use idr::run::loaded::{load_run, LoadedRun};
 use idr::Error;
 use serde_json::Value;
@@ -71,6 +71,12 @@ pub struct EvalArgs {
     /// and of a GT without subdivision connectivity of its own).
     #[arg(long, default_value_t = 6)]
     pub levels: usize,
+    /// Also render the surface with the exact renderer (`idr::raster`), its vertex colours as
+    /// radiance — for a run the extracted mesh coloured by its appearance network, for a mesh
+    /// file its own colours (with --data) — and report masked PSNR and mask IoU against the
+    /// photographs: an evaluation that does not go through the neural renderer.
+    #[arg(long)]
+    pub exact: bool,
     /// Where to write the JSON result (or the PNG with --curve).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -110,7 +116,11 @@ pub fn run(args: EvalArgs) -> idr::Result<()> {
     let mesh = if is_run {
         run_metrics(input, &args, &mut json)?
     } else {
-        Some(read_mesh(input, true)?)
+        let mesh = read_mesh(input, true)?;
+        if args.exact {
+            mesh_exact_metrics(input, &mesh, &args, &mut json)?;
+        }
+        Some(mesh)
     };
     match (&reference, mesh) {
         (Some(reference), Some(mesh)) => {
@@ -120,7 +130,7 @@ pub fn run(args: EvalArgs) -> idr::Result<()> {
                 }
             }
         }
-        (None, _) if !is_run => {
+        (None, _) if !is_run && !args.exact => {
             return Err(Error::Invalid("a mesh is evaluated against --gt GT".into()))
         }
         _ => {}
@@ -211,15 +221,85 @@ fn run_metrics(input: &Path, args: &EvalArgs, json: &mut Value) -> idr::Result<O
     }
     json["psnr"] = psnr.into();
     json["mask_iou"] = iou.into();
-    Ok(args.gt.as_ref().map(|_| {
-        extract_surface(
-            &run.model,
-            &run.config,
-            &scene.scale_mat,
-            args.resolution,
-            true,
-        )
-    }))
+    if !(args.exact || args.gt.is_some()) {
+        return Ok(None);
+    }
+    let mut mesh = extract_surface(
+        &run.model,
+        &run.config,
+        &scene.scale_mat,
+        args.resolution,
+        true,
+    );
+    if args.exact {
+        mesh.colors = Some(mesh_colours(&run.model, &mesh, &scene.scale_mat));
+        json["exact"] = exact_report(&mesh, &scene, &views)?;
+    }
+    Ok(args.gt.is_some().then_some(mesh))
+}
+
+/// `--exact` for a mesh file: its colours rendered in the views of `--data`.
+fn mesh_exact_metrics(
+    input: &Path,
+    mesh: &TriMesh,
+    args: &EvalArgs,
+    json: &mut Value,
+) -> idr::Result<()> {
+    let Some(data) = &args.data else {
+        return Err(Error::Invalid(
+            "--exact on a mesh needs --data DIR: the photographs to compare with".into(),
+        ));
+    };
+    if mesh.colors.is_none() {
+        return Err(Error::data(
+            input,
+            "--exact needs vertex colours, and this mesh has none",
+        ));
+    }
+    let options = LoadOptions {
+        cameras: args.cameras.clone(),
+        ..LoadOptions::default()
+    };
+    let scene = load_scene(data, &options)?;
+    let views: Vec<usize> = match args.views.as_deref() {
+        None => (0..scene.views.len()).step_by(8).collect(),
+        Some(spec) => view_indices(spec, scene.views.len())?,
+    };
+    json["exact"] = exact_report(mesh, &scene, &views)?;
+    Ok(())
+}
+
+/// The exact renders of a coloured world-space `mesh` in `views` of `scene`: printed, and as JSON.
+fn exact_report(mesh: &TriMesh, scene: &Scene, views: &[usize]) -> idr::Result<Value> {
+    let to_normalised = scene.scale_mat.inverse();
+    let normalised = TriMesh {
+        positions: mesh
+            .positions
+            .iter()
+            .map(|&p| to_normalised.transform_point3(p))
+            .collect(),
+        ..mesh.clone()
+    };
+    let colours: Vec<[f64; 3]> = mesh
+        .colors
+        .as_ref()
+        .expect("coloured mesh")
+        .iter()
+        .map(|c| c.map(|v| f64::from(v) / 255.0))
+        .collect();
+    let metrics = exact_view_metrics(&normalised, &colours, scene, views);
+    let (psnr, iou) = (
+        mean_of(metrics.iter().map(|m| m.psnr)),
+        mean_of(metrics.iter().map(|m| m.mask_iou)),
+    );
+    println!(
+        "exact render of the mesh ({} faces, vertex colours): mean PSNR {:.3} dB, mean mask IoU {:.4} over {} views",
+        mesh.faces.len(),
+        psnr.unwrap_or(f64::NAN),
+        iou.unwrap_or(f64::NAN),
+        metrics.len()
+    );
+    Ok(serde_json::json!({ "views": metrics, "psnr": psnr, "mask_iou": iou }))
 }
 
 /// The ground truth of `--gt`: its evaluation points and the Chamfer settings (the flags, or
