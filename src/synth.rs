@@ -163,15 +163,7 @@ pub fn synthesize(mesh: &TriMesh, settings: &SynthSettings) -> Result<SynthScene
         DMat4::from_translation(sphere.centre) * DMat4::from_scale(DVec3::splat(radius));
     // Render in normalised space: the same image, since the similarity is applied to
     // both the mesh and the cameras.
-    let to_normalised = scale_mat.inverse();
-    let normalised = TriMesh {
-        positions: mesh
-            .positions
-            .iter()
-            .map(|&p| to_normalised.transform_point3(p))
-            .collect(),
-        ..mesh.clone()
-    };
+    let normalised = mesh.transformed(&scale_mat.inverse());
     let albedo: Vec<[f64; 3]> = normalised
         .positions
         .iter()

@@ -271,15 +271,7 @@ fn mesh_exact_metrics(
 
 /// The exact renders of a coloured world-space `mesh` in `views` of `scene`: printed, and as JSON.
 fn exact_report(mesh: &TriMesh, scene: &Scene, views: &[usize]) -> idr::Result<Value> {
-    let to_normalised = scene.scale_mat.inverse();
-    let normalised = TriMesh {
-        positions: mesh
-            .positions
-            .iter()
-            .map(|&p| to_normalised.transform_point3(p))
-            .collect(),
-        ..mesh.clone()
-    };
+    let normalised = mesh.transformed(&scene.scale_mat.inverse());
     let colours: Vec<[f64; 3]> = mesh
         .colors
         .as_ref()

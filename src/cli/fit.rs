@@ -183,16 +183,7 @@ pub fn write_light_file(dir: &Path, light: &Light) -> Result<()> {
 
 /// A mesh file in world coordinates, mapped into the scene's normalised space.
 fn read_normalised_mesh(path: &Path, scene: &Scene) -> Result<TriMesh> {
-    let world = read_mesh(path, true)?;
-    let inverse = scene.scale_mat.inverse();
-    Ok(TriMesh {
-        positions: world
-            .positions
-            .iter()
-            .map(|&p| inverse.transform_point3(p))
-            .collect(),
-        ..world
-    })
+    Ok(read_mesh(path, true)?.transformed(&scene.scale_mat.inverse()))
 }
 
 /// The ground truth in normalised coordinates, for per-iteration errors.

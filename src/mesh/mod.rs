@@ -59,6 +59,20 @@ pub struct TriMesh {
 }
 
 impl TriMesh {
+    /// The mesh with every position mapped by the affine `transform` (e.g. a scene's
+    /// `scale_mat` or its inverse); normals and colours are kept as they are, which is right for
+    /// the scale-and-shift similarities of `scale_mat`.
+    pub fn transformed(&self, transform: &glam::DMat4) -> TriMesh {
+        TriMesh {
+            positions: self
+                .positions
+                .iter()
+                .map(|&p| transform.transform_point3(p))
+                .collect(),
+            ..self.clone()
+        }
+    }
+
     /// A mesh without normals or colours.
     pub fn new(positions: Vec<DVec3>, faces: Vec<[u32; 3]>) -> Self {
         TriMesh {
