@@ -402,6 +402,26 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         ok && stdout.contains("exact render of the mesh"),
         "{stdout}\n{err}"
     );
+    // The visual hull as the start.
+    let hull = dir.path().join("fit_hull");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--init",
+        "hull",
+        "--levels",
+        "1..1",
+        "--iterations",
+        "1",
+        "--no-uncertainty",
+        "--out",
+        hull.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && stdout.contains("init: visual hull"),
+        "{stdout}\n{err}"
+    );
     // An existing result is not overwritten unasked.
     let (ok, _, err) = run(&["fit", "--data", s, "--levels", "1..1", "--out", f]);
     assert!(!ok && err.contains("--overwrite"), "{err}");

@@ -14,6 +14,7 @@ use idr::error::{Error, Result};
 use idr::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use idr::eval::metrics::psnr_from_mse;
 use idr::fit::gauss_newton::GaussNewtonSettings;
+use idr::fit::hull::visual_hull;
 use idr::fit::init::{mesh_positions, sphere_positions, sphere_radius_from_masks};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow};
@@ -42,10 +43,13 @@ pub struct FitArgs {
     /// Integer downscaling of images, masks and intrinsics.
     #[arg(long, default_value_t = 1)]
     pub downscale: u32,
-    /// Starting surface: `sphere` (sized to the masks) or a closed genus-0 mesh in world
-    /// coordinates (e.g. a visual hull, or FIT/mesh.ply of an earlier fit).
+    /// Starting surface: `sphere` (sized to the masks), `hull` (the masks' visual hull) or a
+    /// closed genus-0 mesh in world coordinates (e.g. FIT/mesh.ply of an earlier fit).
     #[arg(long, default_value = "sphere")]
     pub init: String,
+    /// Grid points per axis of the visual hull of `--init hull`.
+    #[arg(long, default_value_t = 64)]
+    pub hull_resolution: usize,
     /// Subdivision levels of the icosahedron, coarse to fine: FIRST..LAST.
     #[arg(long, default_value = "2..4", value_parser = parse_levels)]
     pub levels: (usize, usize),
@@ -256,11 +260,14 @@ fn start_state(
         let r = sphere_radius_from_masks(obs)?;
         println!("init: sphere of radius {r:.3} (normalised units; its silhouettes cover the masks' area)");
         sphere_positions(&meshes[first], r)
-    } else if matches!(args.init.as_str(), "hull" | "fit") {
-        return Err(Error::Invalid(format!(
-            "--init {}: not available in `idr fit`; give `sphere` or a mesh file",
-            args.init
-        )));
+    } else if args.init == "hull" {
+        let hull = visual_hull(scene, 1.0, args.hull_resolution)?;
+        let p = mesh_positions(&hull.mesh, first, "the visual hull")?;
+        println!(
+            "init: visual hull ({} of {}³ grid points kept), remeshed at level {first}",
+            hull.kept, hull.resolution
+        );
+        p
     } else {
         let path = PathBuf::from(&args.init);
         let normalised = read_normalised_mesh(&path, scene)?;
@@ -354,6 +361,11 @@ pub fn run(args: FitArgs) -> Result<()> {
     if !(args.hurst > 0.0 && args.hurst < 1.0 && args.sigma > 0.0 && args.tau > 0.0) {
         return Err(Error::Invalid(
             "--hurst must be in (0, 1), --sigma and --tau > 0".into(),
+        ));
+    }
+    if args.hull_resolution < 8 {
+        return Err(Error::Invalid(
+            "--hull-resolution must be at least 8".into(),
         ));
     }
     if args.noise.is_some_and(|n| !(n > 0.0 && n.is_finite()))
