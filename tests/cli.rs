@@ -276,7 +276,7 @@ fn train_init_from_the_dtu_hull_and_refusals_that_leave_no_run() {
     );
     assert!(!run.exists());
     let (ok, _, err) = train("fit", &run);
-    assert!(!ok && err.contains("FIT_DIR/mesh.ply"), "{err}");
+    assert!(!ok && err.contains("--init FIT_DIR"), "{err}");
     // DTU's masks touch the image border; the hull keeps what the other views do not carve.
     let run = dir.path().join("hull");
     let (ok, out, err) = train("hull", &run);

@@ -402,6 +402,11 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         ok && stdout.contains("exact render of the mesh"),
         "{stdout}\n{err}"
     );
+    // The fit's folder is a starting surface for `idr train --init`; another folder is refused.
+    use idr::train::init::SurfaceInit;
+    assert!(matches!(SurfaceInit::parse(f), Ok(SurfaceInit::Mesh(p)) if p == fit.join("mesh.ply")));
+    let refused = SurfaceInit::parse(s).err().unwrap_or_default();
+    assert!(refused.contains("without mesh.ply"), "{refused}");
     // The visual hull as the start.
     let hull = dir.path().join("fit_hull");
     let (ok, stdout, err) = run(&[

@@ -35,20 +35,36 @@ pub enum SurfaceInit {
 }
 
 impl SurfaceInit {
-    /// `sphere`, `hull`, or a mesh file (`./hull` for a file of that name).
+    /// `sphere`, `hull`, a mesh file (`./hull` for a file of that name), or the folder of an
+    /// `idr fit` (its `mesh.ply`).
     pub fn parse(text: &str) -> std::result::Result<Self, String> {
         match text {
             "sphere" => Ok(SurfaceInit::Sphere),
             "hull" => Ok(SurfaceInit::Hull),
             "fit" => Err(
-                "--init fit is not available in this build: pass the fitted mesh, --init FIT_DIR/mesh.ply"
+                "--init fit does not run the fit itself: run `idr fit --data DIR --out FIT_DIR` \
+                 first and pass --init FIT_DIR (or FIT_DIR/mesh.ply)"
                     .into(),
             ),
             "" => Err("expected sphere, hull or a mesh file".into()),
+            path if Path::new(path).is_dir() => {
+                let mesh = Path::new(path).join(FIT_MESH);
+                if mesh.is_file() {
+                    Ok(SurfaceInit::Mesh(mesh))
+                } else {
+                    Err(format!(
+                        "{path} is a folder without {FIT_MESH}: give a mesh file or the output \
+                         folder of `idr fit`"
+                    ))
+                }
+            }
             path => Ok(SurfaceInit::Mesh(PathBuf::from(path))),
         }
     }
 }
+
+/// The mesh an `idr fit` folder holds.
+pub const FIT_MESH: &str = "mesh.ply";
 
 /// A surface to pre-fit to, in normalised space.
 pub struct InitSurface {
