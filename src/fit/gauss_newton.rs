@@ -66,6 +66,19 @@ pub struct Energy {
     pub fit: DataFit,
 }
 
+impl Energy {
+    /// The same state's energy at noise σ `noise`: only the data term changes (½ Σ (I − y)²/σ²),
+    /// so no view is rendered again.
+    pub fn at_noise(&self, noise: f64) -> Energy {
+        let data = self.fit.energy(noise);
+        Energy {
+            total: data + self.prior + self.normaliser,
+            data,
+            ..*self
+        }
+    }
+}
+
 /// One level's MAP problem.
 pub struct Problem<'a> {
     /// This level's connectivity (depth = the level).

@@ -114,14 +114,12 @@ pub fn fit_surface(
         }
         fitted_level = level;
         let mut problem = problem(level_mesh, observations, settings, noise);
-        if settings.noise.is_none() {
-            let fit = problem
-                .image
-                .data_fit(problem.faces(), &state, observations);
-            noise = fit.object_rms().max(MIN_NOISE);
-            problem.image.noise = noise;
-        }
         let mut energy = problem.energy(&state)?;
+        if settings.noise.is_none() {
+            noise = energy.fit.object_rms().max(MIN_NOISE);
+            problem.image.noise = noise;
+            energy = energy.at_noise(noise);
+        }
         let mut damping = settings.solver.damping;
         let row = |iteration, energy, cg_iterations| LogRow {
             iteration,
