@@ -644,42 +644,6 @@ fn pose_derivatives_match_finite_differences() {
 }
 
 #[test]
-fn jacobian_products_match_dense_products() {
-    let (mesh, cam, light) = sphere_scene(0);
-    let albedo = vec![[0.7, 0.5, 0.3]; mesh.positions.len()];
-    let options = RenderOptions {
-        pose_derivatives: true,
-        ..RenderOptions::default()
-    };
-    let (_, der) = render_with_derivatives(&mesh, &albedo, &cam, W, H, &light, &options);
-    let (rows, params) = (3 * der.rgb.len(), der.layout.count());
-    let dense: Vec<f64> = (0..rows)
-        .flat_map(|row| (0..params).map(move |i| (row, i)))
-        .map(|(row, i)| der.rgb[row / 3][row % 3].derivative(i as u32))
-        .collect();
-    let v: Vec<f64> = (0..params).map(|i| ((i * 37) % 11) as f64 - 5.0).collect();
-    let r: Vec<[f64; 3]> = (0..der.rgb.len())
-        .map(|p| [0, 1, 2].map(|c| (((3 * p + c) * 13) % 7) as f64 - 3.0))
-        .collect();
-    let jv = der.jacobian_times(&v);
-    let jtr = der.jacobian_transpose_times(&r);
-    let mut worst: f64 = 0.0;
-    for row in 0..rows {
-        let exact: f64 = (0..params).map(|i| dense[row * params + i] * v[i]).sum();
-        worst = worst.max((jv[row / 3][row % 3] - exact).abs() / (1.0 + exact.abs()));
-    }
-    for i in 0..params {
-        let exact: f64 = (0..rows)
-            .map(|row| dense[row * params + i] * r[row / 3][row % 3])
-            .sum();
-        worst = worst.max((jtr[i] - exact).abs() / (1.0 + exact.abs()));
-    }
-    assert!(worst < 1e-12, "relative difference {worst}");
-    assert!(jtr.iter().filter(|g| g.abs() > 1e-6).count() > params / 2);
-    assert!(jv.iter().flatten().any(|x| x.abs() > 1e-3));
-}
-
-#[test]
 fn degenerate_input_gives_a_finite_image() {
     let cam = top_camera(5.0, 40.0);
     let mesh = TriMesh::new(

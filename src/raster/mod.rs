@@ -4,7 +4,6 @@
 
 mod bins;
 pub mod formation;
-mod jacobian;
 mod plane;
 pub mod polygon;
 mod projection;
