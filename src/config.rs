@@ -261,6 +261,12 @@ impl Default for TrainConfig {
 /// Training after a pre-fit warms its learning rate up over `lr_warmup_steps`: a fresh Adam's
 /// first step moves every weight by about the learning rate (m̂/√v̂ = ±1), which at 1e-3 undid a
 /// pre-fit in one step (a torus: Chamfer 0.007 → 0.106, mask IoU 0.98 → 0.49).
+/// `--init fit` first fits a mesh by MAP ([`crate::fit::map`]) from the visual hull: levels
+/// `fit_levels` of the subdivided icosahedron, on the views downscaled by the smallest integer
+/// factor that brings their width to at most `fit_width` pixels, at most `fit_iterations`
+/// Gauss-Newton iterations per level and `fit_seconds` in all, a per-vertex albedo when
+/// `fit_vertex_albedo` (else one constant), the light direction estimated when
+/// `fit_calibrate_light`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct InitConfig {
@@ -279,6 +285,12 @@ pub struct InitConfig {
     pub validation_points: usize,
     pub check_every: usize,
     pub lr_warmup_steps: usize,
+    pub fit_levels: [usize; 2],
+    pub fit_width: u32,
+    pub fit_iterations: usize,
+    pub fit_seconds: f64,
+    pub fit_vertex_albedo: bool,
+    pub fit_calibrate_light: bool,
 }
 
 impl InitConfig {
@@ -309,9 +321,18 @@ impl Default for InitConfig {
             validation_points: 8192,
             check_every: 50,
             lr_warmup_steps: 100,
+            fit_levels: [2, 4],
+            fit_width: 96,
+            fit_iterations: 6,
+            fit_seconds: 60.0,
+            fit_vertex_albedo: true,
+            fit_calibrate_light: true,
         }
     }
 }
+
+/// The finest subdivision level `init.fit_levels` may name (level 6: 40 962 vertices).
+pub const MAX_FIT_LEVEL: usize = 6;
 
 /// A whole run configuration; `Default` is IDR's released settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -507,6 +528,16 @@ impl RunConfig {
         for &sigma in &i.surface_sigmas {
             positive("init.surface_sigmas", sigma)?;
         }
+        if !(i.fit_levels[0] <= i.fit_levels[1] && i.fit_levels[1] <= MAX_FIT_LEVEL) {
+            return Err(format!(
+                "init.fit_levels must be [FIRST, LAST] with FIRST <= LAST <= {MAX_FIT_LEVEL}, got {:?}",
+                i.fit_levels
+            ));
+        }
+        if i.fit_width < 16 || i.fit_iterations == 0 {
+            return Err("init.fit_width must be >= 16 and init.fit_iterations >= 1".into());
+        }
+        positive("init.fit_seconds", i.fit_seconds)?;
         Ok(())
     }
 

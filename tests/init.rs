@@ -2,7 +2,8 @@
 //! to a closed mesh against closed forms, the visual hull of ray-cast scenes against the true
 //! surface, the pre-fit of a torus mesh, a short training run from a mesh against one from the
 //! sphere, resume, and the errors (no masks, an empty mask, an empty hull, an open mesh, a mesh
-//! outside the bounding sphere).
+//! outside the bounding sphere); a scene made by the exact renderer (shadows on) trained from
+//! the sphere to a Chamfer bound and from a MAP fit (`--init fit`).
 
 mod common;
 
@@ -16,7 +17,10 @@ use idr::data::{LoadOptions, Scene};
 use idr::field::inference::SdfInference;
 use idr::field::model::IdrModel;
 use idr::fit::hull::visual_hull;
+use idr::fit::light_file::DEFAULT_LIGHT;
+use idr::mesh::fractal::{fractal_surface, FractalShape};
 use idr::mesh::ply::{write_ply, PlyEncoding};
+use idr::mesh::prior::FractalPrior;
 use idr::mesh::sampling::sample_surface;
 use idr::mesh::shapes;
 use idr::mesh::signed_distance::SignedDistance;
@@ -25,8 +29,9 @@ use idr::mesh::TriMesh;
 use idr::run::checkpoint::{latest_checkpoint, load_returned};
 use idr::run::folder::{RunInfo, RunStart};
 use idr::stability::harness::{score, sphere_scene, torus_scene};
+use idr::synth::{synthesize, AlbedoPattern, CameraLayout, SynthSettings};
 use idr::synth_sdf::{raycast_views, AnalyticShape, RaycastSettings};
-use idr::train::init::{initial_surface, SurfaceInit};
+use idr::train::init::{fitted_surface, initial_surface, SurfaceInit};
 use idr::train::prefit::prefit;
 use idr::train::trainer::{train, TrainOptions};
 
@@ -288,7 +293,7 @@ fn a_mesh_that_is_open_or_outside_the_bounding_sphere_is_refused_by_name() {
     // Spellings of --init.
     assert_eq!(SurfaceInit::parse("sphere"), Ok(SurfaceInit::Sphere));
     assert_eq!(SurfaceInit::parse("hull"), Ok(SurfaceInit::Hull));
-    assert!(SurfaceInit::parse("fit").unwrap_err().contains("mesh.ply"));
+    assert_eq!(SurfaceInit::parse("fit"), Ok(SurfaceInit::Fit));
     assert!(matches!(
         SurfaceInit::parse("./hull"),
         Ok(SurfaceInit::Mesh(_))
@@ -435,4 +440,133 @@ fn the_warmup_factor_rises_linearly_to_one() {
     assert_eq!(factors, [0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
     init.lr_warmup_steps = 0;
     assert_eq!(init.warmup_factor(0), 1.0);
+}
+
+/// A fractal asteroid (level 3 of the wavelet prior) rendered by the exact renderer with cast
+/// shadows and colour waves — `idr synth --shape asteroid`'s scene, in memory (no light.json:
+/// the default light, which `--init fit` assumes too) — and the truth in normalised space.
+fn exact_render_scene() -> (Scene, TriMesh) {
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &FractalPrior::default(), 3, 11);
+    let mesh = srm.mesh(&positions);
+    let settings = SynthSettings {
+        views: 16,
+        layout: CameraLayout::Full,
+        width: 48,
+        height: 36,
+        albedo: AlbedoPattern::Waves,
+        light: DEFAULT_LIGHT,
+        shadows: true,
+        psf: 0.0,
+        noise: 0.0,
+        seed: 0,
+    };
+    let synth = synthesize(&mesh, &settings).unwrap();
+    let truth = mesh.transformed(&synth.scale_mat.inverse());
+    let scene = Scene {
+        format: idr::data::Format::Idr,
+        root: "<exact-render scene>".into(),
+        camera_file: "<exact-render scene>".into(),
+        views: synth.views,
+        scale_mat: synth.scale_mat,
+        warnings: Vec::new(),
+    };
+    (scene, truth)
+}
+
+/// Chamfer (normalised units) of `mesh` to `truth`, sampled as [`score`] does.
+fn mesh_chamfer(mesh: &TriMesh, truth: &TriMesh) -> f64 {
+    use idr::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
+    let options = ChamferOptions {
+        density: 0.01,
+        max_dist: 0.5,
+        seed: 0,
+    };
+    chamfer(
+        &evaluation_points(mesh, &options),
+        &evaluation_points(truth, &options),
+        options.max_dist,
+    )
+    .overall
+    .unwrap()
+}
+
+#[test]
+fn training_on_an_exact_render_scene_with_shadows_reaches_a_chamfer_bound() {
+    let (scene, truth) = exact_render_scene();
+    let mut config = small_config(300);
+    config.train.eval_seconds = 0.0;
+    let dir = common::tempdir().unwrap();
+    let summary = train_from(
+        &scene,
+        &config,
+        dir.path(),
+        RunStart::Fresh,
+        SurfaceInit::Sphere,
+    );
+    assert_eq!((summary.end_step, summary.bad_steps), (300, 0));
+    let model = load_returned(&summary.final_checkpoint, &config, &device()).unwrap();
+    let scores = score(&model, &config, &scene, &truth, 48);
+    let start = mesh_chamfer(&shapes::sphere(config.sdf.init_radius, 4), &truth);
+    let (chamfer, iou) = (scores.chamfer.unwrap(), scores.mask_iou.unwrap());
+    eprintln!(
+        "exact-render asteroid, 300 steps: Chamfer {chamfer:.4} (IDR's starting sphere {start:.4}), mask IoU {iou:.3}, PSNR {:.2} dB",
+        scores.psnr.unwrap()
+    );
+    assert!(chamfer < 0.03, "Chamfer {chamfer}");
+    assert!(
+        chamfer < 0.3 * start,
+        "{chamfer} against the sphere's {start}"
+    );
+    assert!(iou > 0.9, "mask IoU {iou}");
+}
+
+#[test]
+fn a_run_from_a_map_fit_starts_closer_than_from_the_sphere() {
+    let (scene, truth) = exact_render_scene();
+    let mut config = init_config(20);
+    config.train.eval_seconds = 0.0;
+    config.init.hull_resolution = 48;
+    config.init.fit_levels = [1, 2];
+    config.init.fit_width = 48;
+    config.init.fit_iterations = 3;
+    config.init.fit_seconds = 60.0;
+    // The fit alone: far closer to the truth than the sphere it may start from.
+    let (fitted, name) = fitted_surface(&scene, &config).unwrap();
+    assert!(name.starts_with("MAP fit (levels 1..2"), "{name}");
+    assert_eq!(fitted.faces.len(), 20 * 4usize.pow(2));
+    let fit_error = mesh_chamfer(&fitted, &truth);
+    let sphere_error = mesh_chamfer(&shapes::sphere(config.sdf.init_radius, 4), &truth);
+    eprintln!("{name}: Chamfer {fit_error:.4} (IDR's sphere {sphere_error:.4})");
+    assert!(
+        fit_error < 0.25 * sphere_error,
+        "{fit_error} against {sphere_error}"
+    );
+
+    let dir = common::tempdir().unwrap();
+    let from_sphere = from_the_sphere(dir.path(), &scene, &truth, &config);
+    let run = dir.path().join("fit");
+    let summary = train_from(&scene, &config, &run, RunStart::Fresh, SurfaceInit::Fit);
+    let record = summary.init.expect("a pre-fit");
+    assert!(record.surface.starts_with("MAP fit"), "{}", record.surface);
+    // The fit is part of the run's time.
+    assert!(summary.seconds > record.surface_seconds + record.prefit_seconds);
+    let from_fit = chamfer_of(&run, &config, &scene, &truth);
+    eprintln!("Chamfer after 20 steps: sphere {from_sphere:.4}, fit {from_fit:.4}; {record:?}");
+    assert!(
+        from_fit < 0.5 * from_sphere,
+        "{from_fit} against {from_sphere}"
+    );
+}
+
+#[test]
+fn init_fit_without_masks_is_refused_by_name() {
+    let (mut scene, _) = exact_render_scene();
+    scene.views.iter_mut().for_each(|v| v.mask = None);
+    let e = fitted_surface(&scene, &init_config(1))
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("<exact-render scene>") && e.contains("no masks"),
+        "{e}"
+    );
 }

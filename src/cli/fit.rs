@@ -14,23 +14,20 @@ use idr::error::{Error, Result};
 use idr::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use idr::eval::metrics::psnr_from_mse;
 use idr::fit::gauss_newton::GaussNewtonSettings;
-use idr::fit::hull::visual_hull;
-use idr::fit::init::{mesh_positions, sphere_positions, sphere_radius_from_masks};
+use idr::fit::init::{start_positions, FitStart};
+use idr::fit::light_file::{read_light_file, DEFAULT_LIGHT};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow};
-use idr::fit::state::{level_meshes, AlbedoModel, FitState};
+use idr::fit::state::{AlbedoModel, FitState};
 use idr::fit::uncertainty::ProbingSettings;
 use idr::mesh::bvh::Bvh;
 use idr::mesh::measure::bounding_sphere;
 use idr::mesh::ply::{write_ply_with_scalars, PlyEncoding};
 use idr::mesh::prior::FractalPrior;
-use idr::mesh::subdivision::{icosahedron, SemiRegularMesh};
+use idr::mesh::subdivision::SemiRegularMesh;
 use idr::mesh::{read_mesh, TriMesh};
 use idr::plot::plot_panels;
 use idr::raster::{render_albedo, Light};
-
-/// The light file `idr synth` writes beside a scene.
-pub const LIGHT_FILE: &str = "light.json";
 
 #[derive(Args)]
 pub struct FitArgs {
@@ -128,38 +125,9 @@ fn parse_levels(s: &str) -> std::result::Result<(usize, usize), String> {
     Ok((a, b))
 }
 
-/// The light: flags, else DIR/light.json, else `idr synth`'s defaults (said so).
+/// The light: flags, else DIR/light.json, else `idr synth`'s defaults.
 fn scene_light(args: &FitArgs) -> Result<Light> {
-    let path = args.data.join(LIGHT_FILE);
-    let mut light = if path.is_file() {
-        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-        let v: serde_json::Value =
-            serde_json::from_str(&text).map_err(|e| Error::data(&path, e.to_string()))?;
-        let num = |key: &str| {
-            v[key]
-                .as_f64()
-                .ok_or_else(|| Error::data(&path, format!("`{key}` is missing or not a number")))
-        };
-        let d = v["direction"]
-            .as_array()
-            .filter(|a| a.len() == 3)
-            .ok_or_else(|| Error::data(&path, "`direction` must be an array of 3 numbers"))?;
-        let c = |k: usize| {
-            d[k].as_f64()
-                .ok_or_else(|| Error::data(&path, "`direction` must be an array of 3 numbers"))
-        };
-        Light {
-            direction: DVec3::new(c(0)?, c(1)?, c(2)?),
-            ambient: num("ambient")?,
-            direct: num("direct")?,
-        }
-    } else {
-        Light {
-            direction: DVec3::new(0.3, -0.5, 0.8),
-            ambient: 0.3,
-            direct: 0.7,
-        }
-    };
+    let mut light = read_light_file(&args.data)?.unwrap_or(DEFAULT_LIGHT);
     if let Some(d) = args.light {
         light.direction = d;
     }
@@ -171,18 +139,6 @@ fn scene_light(args: &FitArgs) -> Result<Light> {
         ));
     }
     Ok(light)
-}
-
-/// Writes the light of a synthetic scene for `idr fit` to read.
-pub fn write_light_file(dir: &Path, light: &Light) -> Result<()> {
-    let path = dir.join(LIGHT_FILE);
-    let json = serde_json::json!({
-        "direction": light.direction.to_array(),
-        "ambient": light.ambient,
-        "direct": light.direct,
-    });
-    std::fs::write(&path, serde_json::to_string_pretty(&json).expect("json"))
-        .map_err(|e| Error::io(&path, e))
 }
 
 /// A mesh file in world coordinates, mapped into the scene's normalised space.
@@ -254,27 +210,18 @@ fn start_state(
     obs: &[Observation],
     light: Light,
 ) -> Result<FitState> {
-    let first = args.levels.0;
-    let meshes: Vec<SemiRegularMesh> = level_meshes(12, &icosahedron().faces, first);
-    let positions = if args.init == "sphere" {
-        let r = sphere_radius_from_masks(obs)?;
-        println!("init: sphere of radius {r:.3} (normalised units; its silhouettes cover the masks' area)");
-        sphere_positions(&meshes[first], r)
-    } else if args.init == "hull" {
-        let hull = visual_hull(scene, 1.0, args.hull_resolution)?;
-        let p = mesh_positions(&hull.mesh, first, "the visual hull")?;
-        println!(
-            "init: visual hull ({} of {}³ grid points kept), remeshed at level {first}",
-            hull.kept, hull.resolution
-        );
-        p
-    } else {
-        let path = PathBuf::from(&args.init);
-        let normalised = read_normalised_mesh(&path, scene)?;
-        let p = mesh_positions(&normalised, first, &path.display().to_string())?;
-        println!("init: {} remeshed at level {first}", path.display());
-        p
+    let start = match args.init.as_str() {
+        "sphere" => FitStart::Sphere,
+        "hull" => FitStart::Hull {
+            resolution: args.hull_resolution,
+        },
+        path => FitStart::Mesh {
+            mesh: read_normalised_mesh(Path::new(path), scene)?,
+            name: path.to_string(),
+        },
     };
+    let (positions, what) = start_positions(&start, scene, obs, args.levels.0)?;
+    println!("init: {what}");
     Ok(initial_state(positions, [0.5; 3], light, obs))
 }
 

@@ -203,7 +203,7 @@ pub fn run(args: SynthArgs) -> idr::Result<()> {
     };
     let scene = synthesize(&mesh, &settings)?;
     write_synth_scene(&args.out, &mesh, &scene, args.seed, true)?;
-    super::fit::write_light_file(&args.out, &settings.light)?;
+    idr::fit::light_file::write_light_file(&args.out, &settings.light)?;
     let seconds = start.elapsed().as_secs_f64();
     println!(
         "{} views of {}x{} of a {}-triangle mesh -> {} ({:.2} s, {:.3} s per view)",

@@ -1,7 +1,7 @@
 //! `idr train`: reads the scene and the run configuration, sets up camera refinement (initial
 //! poses from another camera file or perturbed, the reference the pose errors are measured
 //! against), says what the run leaves out, and trains with periodic evaluation into RUN,
-//! starting the SDF network from IDR's sphere or, with `--init hull|MESH`, from a surface.
+//! starting the SDF network from IDR's sphere or, with `--init hull|fit|MESH`, from a surface.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -100,9 +100,10 @@ pub struct TrainArgs {
     #[arg(long)]
     pub gt_max_dist: Option<f64>,
     /// What the SDF network starts from: `sphere` (IDR's geometric initialisation), `hull`
-    /// (the masks' visual hull) or a closed mesh file in world coordinates (e.g. a fit's
-    /// FIT_DIR/mesh.ply), which the network is pre-fitted to first ([init] of the config).
-    #[arg(long, value_name = "sphere|hull|MESH", default_value = "sphere", value_parser = SurfaceInit::parse)]
+    /// (the masks' visual hull), `fit` (a MAP fit from the hull, run first: [init] fit_* of the
+    /// config) or a closed mesh file in world coordinates (e.g. FIT_DIR or FIT_DIR/mesh.ply of
+    /// an `idr fit`), which the network is pre-fitted to first ([init] of the config).
+    #[arg(long, value_name = "sphere|hull|fit|MESH", default_value = "sphere", value_parser = SurfaceInit::parse)]
     pub init: SurfaceInit,
 }
 

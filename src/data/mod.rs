@@ -179,7 +179,7 @@ pub fn load_scene(dir: &Path, options: &LoadOptions) -> Result<Scene> {
 }
 
 /// Downscales every view's image, mask and camera by `factor` (no-op for 1).
-pub(crate) fn downscale_views(views: &mut [View], factor: u32) {
+pub fn downscale_views(views: &mut [View], factor: u32) {
     if factor == 1 {
         return;
     }

@@ -1,14 +1,16 @@
 //! Starting surfaces of a fit, as positions of the icosahedron subdivided to the first level:
 //! a sphere whose silhouettes have the masks' total area (radius by bisection: the covered area
 //! grows with the radius), or a given closed genus-0 mesh remeshed semi-regularly
-//! ([`crate::mesh::remesh`]) — e.g. the masks' visual hull or an earlier fit.
+//! ([`crate::mesh::remesh`]) — e.g. the masks' visual hull ([`super::hull`]) or an earlier fit.
 
 use glam::DVec3;
 
+use super::hull::visual_hull;
 use super::likelihood::Observation;
+use crate::data::Scene;
 use crate::error::{Error, Result};
 use crate::mesh::remesh::{icosphere_directions, remesh, Projection};
-use crate::mesh::subdivision::SemiRegularMesh;
+use crate::mesh::subdivision::{icosahedron, SemiRegularMesh};
 use crate::mesh::TriMesh;
 use crate::raster::render_albedo;
 
@@ -19,11 +21,7 @@ const AREA_LEVEL: usize = 3;
 
 /// Σ over views of the rendered coverage of the centred sphere of radius `r`.
 fn covered_area(observations: &[Observation], r: f64) -> f64 {
-    let srm = SemiRegularMesh::new(
-        12,
-        &crate::mesh::subdivision::icosahedron().faces,
-        AREA_LEVEL,
-    );
+    let srm = SemiRegularMesh::new(12, &icosahedron().faces, AREA_LEVEL);
     let sphere = TriMesh::new(
         icosphere_directions(&srm)
             .into_iter()
@@ -86,4 +84,49 @@ pub fn mesh_positions(target: &TriMesh, level: usize, name: &str) -> Result<Vec<
         ))
     })?;
     Ok(remeshed.positions)
+}
+
+/// What a fit starts from.
+#[derive(Clone, Debug)]
+pub enum FitStart {
+    /// A centred sphere sized to the masks.
+    Sphere,
+    /// The masks' visual hull on a grid of this many points per axis over the unit cube.
+    Hull { resolution: usize },
+    /// A closed genus-0 mesh in normalised coordinates, and its name for messages.
+    Mesh { mesh: TriMesh, name: String },
+}
+
+/// The positions of `start` on the icosahedron subdivided to `level`, and a line saying what
+/// they are (e.g. `visual hull (38k of 64³ grid points kept), remeshed at level 2`).
+pub fn start_positions(
+    start: &FitStart,
+    scene: &Scene,
+    observations: &[Observation],
+    level: usize,
+) -> Result<(Vec<DVec3>, String)> {
+    Ok(match start {
+        FitStart::Sphere => {
+            let r = sphere_radius_from_masks(observations)?;
+            let mesh = SemiRegularMesh::new(12, &icosahedron().faces, level);
+            (
+                sphere_positions(&mesh, r),
+                format!("sphere of radius {r:.3} (normalised units; its silhouettes cover the masks' area)"),
+            )
+        }
+        FitStart::Hull { resolution } => {
+            let hull = visual_hull(scene, 1.0, *resolution)?;
+            (
+                mesh_positions(&hull.mesh, level, "the visual hull")?,
+                format!(
+                    "visual hull ({} of {}³ grid points kept), remeshed at level {level}",
+                    hull.kept, hull.resolution
+                ),
+            )
+        }
+        FitStart::Mesh { mesh, name } => (
+            mesh_positions(mesh, level, name)?,
+            format!("{name} remeshed at level {level}"),
+        ),
+    })
 }

@@ -39,6 +39,17 @@ pub struct FractalPrior {
     pub tau: f64,
 }
 
+impl Default for FractalPrior {
+    /// `idr fit`'s defaults: H = 0.8, σ = 0.05, τ = 0.05 (normalised units).
+    fn default() -> Self {
+        FractalPrior {
+            hurst: 0.8,
+            sigma: 0.05,
+            tau: 0.05,
+        }
+    }
+}
+
 impl FractalPrior {
     /// E(p) and ∂E/∂p for all vertices (see the module doc); an error for positions that do not
     /// fit the mesh or are not finite, a vertex whose term is undefined, or an energy or gradient

@@ -1,7 +1,9 @@
 //! Where the SDF network starts (`idr train --init`): IDR's geometric initialisation to a
 //! sphere (the default, nothing to do), or a closed surface that the network is pre-fitted to
-//! ([`super::prefit`]) — the masks' visual hull ([`crate::fit::hull`]) or a mesh file in world
-//! coordinates (any closed mesh, e.g. the `mesh.ply` of a MAP fit). A mesh is mapped into the
+//! ([`super::prefit`]) — the masks' visual hull ([`crate::fit::hull`]), a MAP fit run first
+//! from that hull ([`crate::fit::map`], on downscaled views, bounded in time: `[init] fit_*`), or
+//! a mesh file in world coordinates (any closed mesh, e.g. the `mesh.ply` of an `idr fit`). A
+//! mesh is mapped into the
 //! normalised space the network lives in by the inverse of the scene's `scale_mat`
 //! (x_normalised = scale_mat⁻¹ · x_world) and must be closed and inside the bounding sphere;
 //! otherwise the error names the file and what is wrong.
@@ -14,10 +16,17 @@ use burn::tensor::Device;
 
 use super::prefit::prefit;
 use crate::config::RunConfig;
-use crate::data::Scene;
+use crate::data::{downscale_views, Scene};
 use crate::error::{Error, Result};
 use crate::field::sdf::SdfNetwork;
+use crate::fit::gauss_newton::GaussNewtonSettings;
 use crate::fit::hull::visual_hull;
+use crate::fit::init::{start_positions, FitStart};
+use crate::fit::light_file::{read_light_file, DEFAULT_LIGHT};
+use crate::fit::likelihood::observations;
+use crate::fit::map::{fit_surface, initial_state, FitSettings};
+use crate::fit::state::AlbedoModel;
+use crate::mesh::prior::FractalPrior;
 use crate::mesh::topology::{edge_defects, is_closed};
 use crate::mesh::{read_mesh, TriMesh};
 use crate::run::folder::InitRecord;
@@ -30,23 +39,21 @@ pub enum SurfaceInit {
     Sphere,
     /// The visual hull of the masks.
     Hull,
+    /// A MAP fit ([`crate::fit::map`]) from the visual hull, run first.
+    Fit,
     /// A closed mesh (PLY or OBJ) in world coordinates.
     Mesh(PathBuf),
 }
 
 impl SurfaceInit {
-    /// `sphere`, `hull`, a mesh file (`./hull` for a file of that name), or the folder of an
-    /// `idr fit` (its `mesh.ply`).
+    /// `sphere`, `hull`, `fit`, a mesh file (`./hull` for a file of that name), or the folder
+    /// of an `idr fit` (its `mesh.ply`).
     pub fn parse(text: &str) -> std::result::Result<Self, String> {
         match text {
             "sphere" => Ok(SurfaceInit::Sphere),
             "hull" => Ok(SurfaceInit::Hull),
-            "fit" => Err(
-                "--init fit does not run the fit itself: run `idr fit --data DIR --out FIT_DIR` \
-                 first and pass --init FIT_DIR (or FIT_DIR/mesh.ply)"
-                    .into(),
-            ),
-            "" => Err("expected sphere, hull or a mesh file".into()),
+            "fit" => Ok(SurfaceInit::Fit),
+            "" => Err("expected sphere, hull, fit or a mesh file".into()),
             path if Path::new(path).is_dir() => {
                 let mesh = Path::new(path).join(FIT_MESH);
                 if mesh.is_file() {
@@ -92,6 +99,11 @@ pub fn initial_surface(
             let cells = Some((hull.kept, hull.resolution));
             (hull.mesh, "visual hull".to_string(), cells)
         }
+        SurfaceInit::Fit => {
+            let (mesh, name) = fitted_surface(scene, config)?;
+            check_inside(&mesh, radius, &scene.root.join("(fit)"))?;
+            (mesh, name, None)
+        }
         SurfaceInit::Mesh(path) => {
             let world = read_mesh(path, true)?;
             let mesh = normalised_mesh(&world, scene, radius, path)?;
@@ -124,11 +136,14 @@ pub fn normalised_mesh(
             ),
         ));
     }
-    let to_normalised = scene.scale_mat.inverse();
-    let mut mesh = world.clone();
-    mesh.positions
-        .iter_mut()
-        .for_each(|p| *p = to_normalised.transform_point3(*p));
+    let mesh = world.transformed(&scene.scale_mat.inverse());
+    check_inside(&mesh, radius, path)?;
+    Ok(mesh)
+}
+
+/// An error naming `path` when vertices of `mesh` (normalised space) lie outside the bounding
+/// sphere of radius `radius` or are not finite.
+fn check_inside(mesh: &TriMesh, radius: f64, path: &Path) -> Result<()> {
     let outside: Vec<f64> = mesh
         .positions
         .iter()
@@ -147,7 +162,102 @@ pub fn normalised_mesh(
             ),
         ));
     }
-    Ok(mesh)
+    Ok(())
+}
+
+/// The MAP fit of `--init fit` (settings `config.init.fit_*`), from the masks' visual hull, on
+/// the views downscaled to at most `fit_width` pixels across: its mesh (normalised space) and a
+/// name saying what was fitted, e.g. `MAP fit (levels 2..4 from the visual hull, 16 views of
+/// 100×75, 12 iterations, 21.4 s)`.
+pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, String)> {
+    let init = &config.init;
+    if !scene.has_masks() {
+        return Err(Error::data(
+            &scene.root,
+            "--init fit starts from the masks' visual hull, and the scene has no masks",
+        ));
+    }
+    let width = scene.views.iter().map(|v| v.image.width).max().unwrap_or(1);
+    let factor = width.div_ceil(init.fit_width).max(1);
+    let mut views = scene.views.clone();
+    downscale_views(&mut views, factor);
+    let obs = observations(&views);
+    let [first, last] = init.fit_levels;
+    // The hull's errors (an empty hull names the view) stop the run; a hull that cannot be
+    // remeshed on the icosahedron (not genus 0: carving leaves tunnels) gives way to the sphere.
+    let hull = visual_hull(
+        scene,
+        config.ray_tracer.bounding_sphere,
+        init.hull_resolution,
+    )?;
+    let from_hull = FitStart::Mesh {
+        mesh: hull.mesh,
+        name: format!("visual hull ({}³)", hull.resolution),
+    };
+    let (positions, what) = match start_positions(&from_hull, scene, &obs, first) {
+        Ok(start) => start,
+        Err(e) => {
+            println!("init: {e}; the fit starts from a sphere instead");
+            start_positions(&FitStart::Sphere, scene, &obs, first)?
+        }
+    };
+    let light = read_light_file(&scene.root)?.unwrap_or(DEFAULT_LIGHT);
+    let settings = FitSettings {
+        levels: (first, last),
+        albedo: if init.fit_vertex_albedo {
+            AlbedoModel::Vertex
+        } else {
+            AlbedoModel::Constant
+        },
+        calibrate_light: init.fit_calibrate_light,
+        calibrate_cameras: false,
+        prior: FractalPrior::default(),
+        normaliser: true,
+        noise: None,
+        psf: 0.0,
+        shadows: true,
+        solver: GaussNewtonSettings {
+            max_iterations: init.fit_iterations,
+            ..GaussNewtonSettings::default()
+        },
+        time_limit: Some(init.fit_seconds),
+        probing: None,
+    };
+    println!(
+        "init: MAP fit of {} views of {}×{}, levels {first}..{last}, from the {what}",
+        obs.len(),
+        obs[0].width,
+        obs[0].height
+    );
+    let mut iterations = 0;
+    let outcome = fit_surface(
+        &obs,
+        initial_state(positions, [0.5; 3], light, &obs),
+        &settings,
+        |row, _, _| {
+            iterations += 1;
+            println!(
+                "  fit level {} iteration {} {:.1} s, rms residual {:.4}",
+                row.level,
+                row.iteration,
+                row.seconds,
+                row.energy.fit.object_rms()
+            );
+        },
+    )?;
+    for note in &outcome.notes {
+        println!("  fit: {note}");
+    }
+    let name = format!(
+        "MAP fit (levels {first}..{} from the {}, {} views of {}×{}, {iterations} iterations, {:.1} s)",
+        outcome.mesh.depth(),
+        what.split(" (").next().unwrap_or(&what),
+        obs.len(),
+        obs[0].width,
+        obs[0].height,
+        outcome.seconds
+    );
+    Ok((outcome.mesh.mesh(&outcome.state.positions), name))
 }
 
 /// Pre-fits `sdf` to `surface` and says so ("init: …; pre-fit …"); the record for run.json.

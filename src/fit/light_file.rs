@@ -1,0 +1,67 @@
+//! The light of a scene, as `idr synth` writes it beside the images (`light.json`: the
+//! direction towards the light in normalised coordinates, ambient and direct intensities) and
+//! `idr fit` and `idr train --init fit` read it; without the file, `idr synth`'s defaults.
+
+use std::path::Path;
+
+use glam::DVec3;
+
+use crate::error::{Error, Result};
+use crate::raster::Light;
+
+/// The light file `idr synth` writes beside a scene.
+pub const LIGHT_FILE: &str = "light.json";
+
+/// `idr synth`'s default light (what a scene without `light.json` is fitted with).
+pub const DEFAULT_LIGHT: Light = Light {
+    direction: DVec3::new(0.3, -0.5, 0.8),
+    ambient: 0.3,
+    direct: 0.7,
+};
+
+/// The light of the scene in `dir`: its `light.json` when there is one (`None` otherwise);
+/// a malformed file is an error naming it.
+pub fn read_light_file(dir: &Path) -> Result<Option<Light>> {
+    let path = dir.join(LIGHT_FILE);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let v: serde_json::Value =
+        serde_json::from_str(&text).map_err(|e| Error::data(&path, e.to_string()))?;
+    let num = |key: &str| {
+        v[key]
+            .as_f64()
+            .ok_or_else(|| Error::data(&path, format!("`{key}` is missing or not a number")))
+    };
+    let bad_direction = || Error::data(&path, "`direction` must be an array of 3 numbers");
+    let d = v["direction"]
+        .as_array()
+        .filter(|a| a.len() == 3)
+        .ok_or_else(bad_direction)?;
+    let c = |k: usize| d[k].as_f64().ok_or_else(bad_direction);
+    let light = Light {
+        direction: DVec3::new(c(0)?, c(1)?, c(2)?),
+        ambient: num("ambient")?,
+        direct: num("direct")?,
+    };
+    if !(light.direction.length() > 0.0 && light.direction.is_finite()) {
+        return Err(Error::data(
+            &path,
+            "the light direction must be finite and non-zero",
+        ));
+    }
+    Ok(Some(light))
+}
+
+/// Writes `light` as `dir/light.json`.
+pub fn write_light_file(dir: &Path, light: &Light) -> Result<()> {
+    let path = dir.join(LIGHT_FILE);
+    let json = serde_json::json!({
+        "direction": light.direction.to_array(),
+        "ambient": light.ambient,
+        "direct": light.direct,
+    });
+    std::fs::write(&path, serde_json::to_string_pretty(&json).expect("json"))
+        .map_err(|e| Error::io(&path, e))
+}
