@@ -12,17 +12,20 @@ pub(super) fn affine_plane<R: Real>(p: &[V2<R>; 3], f: [R; 3]) -> Option<[R; 3]>
     if det.value().abs() < 1e-300 {
         return None;
     }
-    let (d1, d2) = (f[1].clone() - f[0].clone(), f[2].clone() - f[0].clone());
+    let (d1, d2) = (f[1].minus(&f[0]), f[2].minus(&f[0]));
     // a·e1 + b·e1y... : [e1x e1y; e2x e2y] (a, b) = (d1, d2).
-    let a = (d1.clone() * e2.y.clone() - d2.clone() * e1.y.clone()) / det.clone();
-    let b = (d2 * e1.x.clone() - d1 * e2.x.clone()) / det;
-    let c = f[0].clone() - a.clone() * p[0].x.clone() - b.clone() * p[0].y.clone();
+    let a = d1.times(&e2.y).minus(&d2.times(&e1.y)).over(&det);
+    let b = d2.times(&e1.x).minus(&d1.times(&e2.x)).over(&det);
+    let c = f[0].minus(&a.times(&p[0].x)).minus(&b.times(&p[0].y));
     Some([a, b, c])
 }
 
 /// a·x + b·y + c at p.
 pub(super) fn eval_affine<R: Real>(plane: &[R; 3], p: &V2<R>) -> R {
-    plane[0].clone() * p.x.clone() + plane[1].clone() * p.y.clone() + plane[2].clone()
+    plane[0]
+        .times(&p.x)
+        .plus(&plane[1].times(&p.y))
+        .plus(&plane[2])
 }
 
 /// Barycentric coordinates of p in the triangle q (affine in p).
@@ -54,9 +57,9 @@ impl<R: Real> BarycentricFrame<R> {
     /// b₁ = (p − q₀) × e₂ / s, b₂ = e₁ × (p − q₀) / s, b₀ = 1 − b₁ − b₂.
     pub(super) fn at(&self, p: &V2<R>) -> [R; 3] {
         let rel = p.sub(&self.q0);
-        let b1 = rel.cross(&self.e2) / self.s.clone();
-        let b2 = self.e1.cross(&rel) / self.s.clone();
-        let b0 = R::constant(1.0) - b1.clone() - b2.clone();
+        let b1 = rel.cross(&self.e2).over(&self.s);
+        let b2 = self.e1.cross(&rel).over(&self.s);
+        let b0 = R::constant(1.0).minus(&b1).minus(&b2);
         [b0, b1, b2]
     }
 }

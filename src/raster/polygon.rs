@@ -187,7 +187,7 @@ pub(super) fn cut_by_line<R: Real>(
     let coefficients = OnceCell::new();
     let at = |_: usize, p: &V2<R>| {
         let [a, b, c] = coefficients.get_or_init(&exact);
-        a.clone() * p.x.clone() + b.clone() * p.y.clone() + c.clone()
+        a.times(&p.x).plus(&b.times(&p.y)).plus(c)
     };
     cut_by_values(poly, &values, at, keep_outside)
 }
@@ -233,7 +233,7 @@ impl<'p, R: Real> EdgeLine<'p, R> {
     /// (a, b, c) in R.
     fn coefficients(&self) -> [R; 3] {
         let d = self.q.sub(self.p);
-        let c = d.y.clone() * self.p.x.clone() - d.x.clone() * self.p.y.clone();
+        let c = d.y.times(&self.p.x).minus(&d.x.times(&self.p.y));
         [-d.y, d.x, c]
     }
 

@@ -113,8 +113,8 @@ impl<R: Real> View<R> {
     /// The pixel of a camera-space point: (K x_c)_{x,y} / z.
     fn pixel(&self, xc: &V3<R>) -> V2<R> {
         let h = xc.transformed(&self.k);
-        let inv = R::constant(1.0) / h.z.clone();
-        V2::new(h.x * inv.clone(), h.y * inv)
+        let inv = R::constant(1.0).over(&h.z);
+        V2::new(h.x.times(&inv), h.y.times(&inv))
     }
 
     /// Pinhole projection of a world point: pixel and camera depth.
@@ -156,7 +156,7 @@ struct ClipVertex<R> {
 
 impl<R: Real> Lerp<R> for ClipVertex<R> {
     fn lerp(&self, other: &Self, t: &R) -> Self {
-        let mix = |a: &R, b: &R| a.clone() + (b.clone() - a.clone()) * t.clone();
+        let mix = |a: &R, b: &R| a.plus(&b.minus(a).times(t));
         ClipVertex {
             xc: self.xc.add(&other.xc.sub(&self.xc).mul(t)),
             weights: [0, 1, 2].map(|i| mix(&self.weights[i], &other.weights[i])),
@@ -296,7 +296,7 @@ fn image_triangle<R: Real>(
     })?;
     let inv_depth = affine_plane(
         &widest.map(|i| poly[i].clone()),
-        widest.map(|i| R::constant(1.0) / clipped[i].xc.z.clone()),
+        widest.map(|i| R::constant(1.0).over(&clipped[i].xc.z)),
     )?;
     let shading = fan
         .iter()

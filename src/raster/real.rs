@@ -21,6 +21,15 @@ pub trait Real:
     fn sqrt(&self) -> Self;
     /// self · k.
     fn scaled(&self, k: f64) -> Self;
+    /// self + o, by reference (the operators take their operands by value: a [`Dual`]'s
+    /// gradient would be cloned, i.e. allocated, for every use of a shared operand).
+    fn plus(&self, o: &Self) -> Self;
+    /// self − o, by reference.
+    fn minus(&self, o: &Self) -> Self;
+    /// self · o, by reference.
+    fn times(&self, o: &Self) -> Self;
+    /// self / o, by reference.
+    fn over(&self, o: &Self) -> Self;
 }
 
 impl Real for f64 {
@@ -35,6 +44,18 @@ impl Real for f64 {
     }
     fn scaled(&self, k: f64) -> Self {
         self * k
+    }
+    fn plus(&self, o: &Self) -> Self {
+        self + o
+    }
+    fn minus(&self, o: &Self) -> Self {
+        self - o
+    }
+    fn times(&self, o: &Self) -> Self {
+        self * o
+    }
+    fn over(&self, o: &Self) -> Self {
+        self / o
     }
 }
 
@@ -62,27 +83,48 @@ impl Dual {
     }
 }
 
-/// a·x + b·y over sparse gradients.
+/// a·x + b·y over sparse gradients (zero entries dropped).
 fn combine(x: &[(u32, f64)], a: f64, y: &[(u32, f64)], b: f64) -> Vec<(u32, f64)> {
+    let scaled = |g: &[(u32, f64)], k: f64| -> Vec<(u32, f64)> {
+        if k == 0.0 {
+            return Vec::new();
+        }
+        g.iter()
+            .map(|&(i, v)| (i, k * v))
+            .filter(|e| e.1 != 0.0)
+            .collect()
+    };
+    if y.is_empty() || b == 0.0 {
+        return scaled(x, a);
+    }
+    if x.is_empty() || a == 0.0 {
+        return scaled(y, b);
+    }
     let mut out = Vec::with_capacity(x.len() + y.len());
     let (mut i, mut j) = (0, 0);
-    while i < x.len() || j < y.len() {
-        let take_x = j == y.len() || (i < x.len() && x[i].0 < y[j].0);
-        let take_y = i == x.len() || (j < y.len() && y[j].0 < x[i].0);
-        let (k, v) = if take_x {
-            i += 1;
-            (x[i - 1].0, a * x[i - 1].1)
-        } else if take_y {
-            j += 1;
-            (y[j - 1].0, b * y[j - 1].1)
-        } else {
-            i += 1;
-            j += 1;
-            (x[i - 1].0, a * x[i - 1].1 + b * y[j - 1].1)
+    while i < x.len() && j < y.len() {
+        let ((kx, vx), (ky, vy)) = (x[i], y[j]);
+        let (k, v) = match kx.cmp(&ky) {
+            std::cmp::Ordering::Less => {
+                i += 1;
+                (kx, a * vx)
+            }
+            std::cmp::Ordering::Greater => {
+                j += 1;
+                (ky, b * vy)
+            }
+            std::cmp::Ordering::Equal => {
+                i += 1;
+                j += 1;
+                (kx, a * vx + b * vy)
+            }
         };
         if v != 0.0 {
             out.push((k, v));
         }
+    }
+    for (tail, k) in [(&x[i..], a), (&y[j..], b)] {
+        out.extend(tail.iter().map(|&(i, v)| (i, k * v)).filter(|e| e.1 != 0.0));
     }
     out
 }
@@ -90,42 +132,28 @@ fn combine(x: &[(u32, f64)], a: f64, y: &[(u32, f64)], b: f64) -> Vec<(u32, f64)
 impl Add for Dual {
     type Output = Dual;
     fn add(self, o: Dual) -> Dual {
-        Dual {
-            re: self.re + o.re,
-            eps: combine(&self.eps, 1.0, &o.eps, 1.0),
-        }
+        self.plus(&o)
     }
 }
 
 impl Sub for Dual {
     type Output = Dual;
     fn sub(self, o: Dual) -> Dual {
-        Dual {
-            re: self.re - o.re,
-            eps: combine(&self.eps, 1.0, &o.eps, -1.0),
-        }
+        self.minus(&o)
     }
 }
 
 impl Mul for Dual {
     type Output = Dual;
     fn mul(self, o: Dual) -> Dual {
-        Dual {
-            re: self.re * o.re,
-            eps: combine(&self.eps, o.re, &o.eps, self.re),
-        }
+        self.times(&o)
     }
 }
 
 impl Div for Dual {
     type Output = Dual;
-    /// (a/b)' = (a' − (a/b) b') / b.
     fn div(self, o: Dual) -> Dual {
-        let q = self.re / o.re;
-        Dual {
-            re: q,
-            eps: combine(&self.eps, 1.0 / o.re, &o.eps, -q / o.re),
-        }
+        self.over(&o)
     }
 }
 
@@ -155,6 +183,32 @@ impl Real for Dual {
         Dual {
             re: s,
             eps: self.eps.iter().map(|&(i, v)| (i, v * k)).collect(),
+        }
+    }
+    fn plus(&self, o: &Self) -> Self {
+        Dual {
+            re: self.re + o.re,
+            eps: combine(&self.eps, 1.0, &o.eps, 1.0),
+        }
+    }
+    fn minus(&self, o: &Self) -> Self {
+        Dual {
+            re: self.re - o.re,
+            eps: combine(&self.eps, 1.0, &o.eps, -1.0),
+        }
+    }
+    fn times(&self, o: &Self) -> Self {
+        Dual {
+            re: self.re * o.re,
+            eps: combine(&self.eps, o.re, &o.eps, self.re),
+        }
+    }
+    /// (a/b)' = (a' − (a/b) b') / b.
+    fn over(&self, o: &Self) -> Self {
+        let q = self.re / o.re;
+        Dual {
+            re: q,
+            eps: combine(&self.eps, 1.0 / o.re, &o.eps, -q / o.re),
         }
     }
     fn scaled(&self, k: f64) -> Self {
@@ -190,17 +244,17 @@ impl<R: Real> V2<R> {
         V2 { x, y }
     }
     pub fn sub(&self, o: &V2<R>) -> V2<R> {
-        V2::new(self.x.clone() - o.x.clone(), self.y.clone() - o.y.clone())
+        V2::new(self.x.minus(&o.x), self.y.minus(&o.y))
     }
     pub fn add(&self, o: &V2<R>) -> V2<R> {
-        V2::new(self.x.clone() + o.x.clone(), self.y.clone() + o.y.clone())
+        V2::new(self.x.plus(&o.x), self.y.plus(&o.y))
     }
     pub fn mul(&self, k: &R) -> V2<R> {
-        V2::new(self.x.clone() * k.clone(), self.y.clone() * k.clone())
+        V2::new(self.x.times(k), self.y.times(k))
     }
     /// The z component of the cross product.
     pub fn cross(&self, o: &V2<R>) -> R {
-        self.x.clone() * o.y.clone() - self.y.clone() * o.x.clone()
+        self.x.times(&o.y).minus(&self.y.times(&o.x))
     }
     pub fn value(&self) -> glam::DVec2 {
         glam::DVec2::new(self.x.value(), self.y.value())
@@ -215,34 +269,25 @@ impl<R: Real> V3<R> {
         V3::new(R::constant(v.x), R::constant(v.y), R::constant(v.z))
     }
     pub fn sub(&self, o: &V3<R>) -> V3<R> {
-        V3::new(
-            self.x.clone() - o.x.clone(),
-            self.y.clone() - o.y.clone(),
-            self.z.clone() - o.z.clone(),
-        )
+        V3::new(self.x.minus(&o.x), self.y.minus(&o.y), self.z.minus(&o.z))
     }
     pub fn add(&self, o: &V3<R>) -> V3<R> {
-        V3::new(
-            self.x.clone() + o.x.clone(),
-            self.y.clone() + o.y.clone(),
-            self.z.clone() + o.z.clone(),
-        )
+        V3::new(self.x.plus(&o.x), self.y.plus(&o.y), self.z.plus(&o.z))
     }
     pub fn mul(&self, k: &R) -> V3<R> {
-        V3::new(
-            self.x.clone() * k.clone(),
-            self.y.clone() * k.clone(),
-            self.z.clone() * k.clone(),
-        )
+        V3::new(self.x.times(k), self.y.times(k), self.z.times(k))
     }
     pub fn dot(&self, o: &V3<R>) -> R {
-        self.x.clone() * o.x.clone() + self.y.clone() * o.y.clone() + self.z.clone() * o.z.clone()
+        self.x
+            .times(&o.x)
+            .plus(&self.y.times(&o.y))
+            .plus(&self.z.times(&o.z))
     }
     pub fn cross(&self, o: &V3<R>) -> V3<R> {
         V3::new(
-            self.y.clone() * o.z.clone() - self.z.clone() * o.y.clone(),
-            self.z.clone() * o.x.clone() - self.x.clone() * o.z.clone(),
-            self.x.clone() * o.y.clone() - self.y.clone() * o.x.clone(),
+            self.y.times(&o.z).minus(&self.z.times(&o.y)),
+            self.z.times(&o.x).minus(&self.x.times(&o.z)),
+            self.x.times(&o.y).minus(&self.y.times(&o.x)),
         )
     }
     /// Unit vector (a zero vector stays zero).
@@ -251,15 +296,16 @@ impl<R: Real> V3<R> {
         if n.value() == 0.0 {
             return self.clone();
         }
-        V3::new(
-            self.x.clone() / n.clone(),
-            self.y.clone() / n.clone(),
-            self.z.clone() / n,
-        )
+        V3::new(self.x.over(&n), self.y.over(&n), self.z.over(&n))
     }
     /// M · self for a constant matrix.
     pub fn transformed(&self, m: &glam::DMat3) -> V3<R> {
-        let row = |r: glam::DVec3| self.x.scaled(r.x) + self.y.scaled(r.y) + self.z.scaled(r.z);
+        let row = |r: glam::DVec3| {
+            self.x
+                .scaled(r.x)
+                .plus(&self.y.scaled(r.y))
+                .plus(&self.z.scaled(r.z))
+        };
         let t = m.transpose();
         V3::new(row(t.x_axis), row(t.y_axis), row(t.z_axis))
     }

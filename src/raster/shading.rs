@@ -57,9 +57,9 @@ impl<'t, R: Real> Surface<'t, R> {
     pub(super) fn new(tri: &'t Tri<R>, albedo: [&'t [R; 3]; 3]) -> Self {
         let at = |w: &[R; 3]| {
             [0, 1, 2].map(|ch| {
-                w[0].clone() * albedo[0][ch].clone()
-                    + w[1].clone() * albedo[1][ch].clone()
-                    + w[2].clone() * albedo[2][ch].clone()
+                w[0].times(&albedo[0][ch])
+                    .plus(&w[1].times(&albedo[1][ch]))
+                    .plus(&w[2].times(&albedo[2][ch]))
             })
         };
         Surface {
@@ -83,9 +83,9 @@ impl<'t, R: Real> Surface<'t, R> {
         let [b0, b1, b2] = self.frames[k].at(c);
         let albedo = &self.albedo[k];
         [0, 1, 2].map(|ch| {
-            b0.clone() * albedo[0][ch].clone()
-                + b1.clone() * albedo[1][ch].clone()
-                + b2.clone() * albedo[2][ch].clone()
+            b0.times(&albedo[0][ch])
+                .plus(&b1.times(&albedo[1][ch]))
+                .plus(&b2.times(&albedo[2][ch]))
         })
     }
 
@@ -144,12 +144,12 @@ impl<'t, R: Real> Surface<'t, R> {
             return None;
         }
         let (a, c) = area_and_centroid(cell);
-        let rad = self.albedo_at(k, &c).map(|a| a * weight.clone());
+        let rad = self.albedo_at(k, &c).map(|a| a.times(&weight));
         let av = a.value();
         Some(Fragment {
             pixel,
             coverage: with_coverage.then(|| a.clone()),
-            rgb: rad.map(|r| r * a.clone()),
+            rgb: rad.map(|r| r.times(&a)),
             depth_area: if with_coverage {
                 av * self.depth_at(c.value())
             } else {
@@ -184,7 +184,7 @@ fn clip_band<R: Real>(poly: Polygon<R>, axis: Axis, centre: i64) -> Polygon<R> {
     let side = |p: Polygon<R>, (a, b): (f64, f64), c: R| {
         clip_halfplane_owned(p, &R::constant(a), &R::constant(b), &c)
     };
-    let band = side(poly, lower, half.clone() - t.clone());
+    let band = side(poly, lower, half.minus(&t));
     side(band, upper, t + half)
 }
 
@@ -236,7 +236,7 @@ pub(super) fn accumulate<R: Real>(
         let p = f.pixel as usize;
         let [r, g, b] = f.rgb;
         let old = std::mem::replace(&mut rgb[p], [zero(), zero(), zero()]);
-        rgb[p] = [old[0].clone() + r, old[1].clone() + g, old[2].clone() + b];
+        rgb[p] = [old[0].plus(&r), old[1].plus(&g), old[2].plus(&b)];
         if let Some(c) = f.coverage {
             let old = std::mem::replace(&mut coverage[p], zero());
             coverage[p] = old + c;
@@ -246,9 +246,9 @@ pub(super) fn accumulate<R: Real>(
     }
     // Uncovered area shows the background.
     for p in 0..n {
-        let uncovered = R::constant(1.0) - coverage[p].clone();
+        let uncovered = R::constant(1.0).minus(&coverage[p]);
         let old = std::mem::replace(&mut rgb[p], [zero(), zero(), zero()]);
-        rgb[p] = [0, 1, 2].map(|c| old[c].clone() + uncovered.scaled(background[c]));
+        rgb[p] = [0, 1, 2].map(|c| old[c].plus(&uncovered.scaled(background[c])));
     }
     let cov: Vec<f64> = coverage.iter().map(|c| c.value()).collect();
     for p in 0..n {
