@@ -144,7 +144,7 @@ impl<'t, R: Real> Surface<'t, R> {
             return None;
         }
         let (a, c) = area_and_centroid(cell);
-        let rad = self.albedo_at(k, &c).map(|a| a.times(&weight));
+        let rad = self.albedo_at(k, &c).map(|a| a.times(weight));
         let av = a.value();
         Some(Fragment {
             pixel,
