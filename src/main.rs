@@ -12,6 +12,7 @@ use cli::demo::DemoArgs;
 use cli::eval::EvalArgs;
 use cli::extract::ExtractArgs;
 use cli::fit::FitArgs;
+use cli::import::ImportCommand;
 use cli::render::{RenderArgs, SwapArgs};
 use cli::spectrum::SpectrumArgs;
 use cli::synth::SynthArgs;
@@ -98,6 +99,13 @@ enum Command {
         after_help = "Example:\n  idr swap --geometry runs/a --appearance runs/b --path orbit --frames 60 --out swap"
     )]
     Swap(SwapArgs),
+    /// Writes another tool's cameras and photographs as an IDR scene (image/, mask/,
+    /// cameras.npz) that every command reads.
+    #[command(
+        subcommand,
+        after_help = "Example:\n  idr import colmap colmap/sparse/0 --images colmap/images --masks colmap/masks --out scene"
+    )]
+    Import(ImportCommand),
     /// Times the hot paths and prints what it measured.
     #[command(
         subcommand,
@@ -118,6 +126,7 @@ fn run(cli: Cli) -> idr::Result<()> {
         Command::Demo(args) => cli::demo::run(args),
         Command::Render(args) => cli::render::render(args),
         Command::Swap(args) => cli::render::swap(args),
+        Command::Import(command) => cli::import::run(command),
         Command::Bench(command) => cli::bench::run(command),
     }
 }

@@ -7,6 +7,7 @@ pub mod demo;
 pub mod eval;
 pub mod extract;
 pub mod fit;
+pub mod import;
 pub mod inspect;
 pub mod render;
 pub mod spectrum;

@@ -7,29 +7,25 @@
 //! pixel centres at +½, so the principal point is shifted by −½ into `idr`'s integer-centre
 //! convention (see [`crate::camera`]).
 //!
-//! Normalisation (these files carry none): the centre is the point nearest to all optical axes
-//! in the least-squares sense, argmin_x Σᵢ ‖(I − dᵢdᵢᵀ)(x − Cᵢ)‖²; the radius is that of the
-//! masks' visual hull around it — a 48³ grid over the cube of half-size = distance to the nearest
-//! camera, keeping points that at least half of the views see and that fall inside the mask of every
-//! view that sees them — plus one cell
-//! and a 10% margin, kept below the nearest camera's distance. Without masks the radius is the
-//! largest that every camera sees whole. `Scene::scale_mat` records the result.
+//! Normalisation (these files carry none, [`super::normalise`]): the centre is the point nearest
+//! to all optical axes in the least-squares sense; the radius is that of the masks' visual hull
+//! around it with a 10% margin, or without masks the largest ball that every camera sees whole.
+//! `Scene::scale_mat` records the result.
 
 use std::path::{Path, PathBuf};
 
-use glam::{DMat3, DMat4, DVec3};
+use glam::{DMat3, DMat4};
 use rayon::prelude::*;
 use serde_json::Value;
 
 use super::image::{composite, read_mask_png, read_png, Grid, Mask};
+use super::normalise::{
+    largest_visible_radius, masked_hull_radius, nearest_camera_distance, nearest_point_to_axes,
+    scale_mat, to_normalised,
+};
 use super::{downscale_views, Format, LoadOptions, Scene, View};
 use crate::camera::{nearest_rotation, Camera, Pose};
 use crate::error::{Error, Result};
-
-/// Cells per side of the visual-hull grid used for the normalisation radius.
-const HULL_GRID: usize = 48;
-/// Margin applied to the visual-hull radius.
-const HULL_MARGIN: f64 = 1.1;
 
 /// `transforms_train.json`, else `transforms.json`, else the first `transforms_*.json`.
 pub fn default_transforms(dir: &Path) -> Option<PathBuf> {
@@ -202,79 +198,6 @@ fn pose_from_opengl(c2w: &DMat4) -> Option<Pose> {
     centre.is_finite().then_some(Pose { rotation, centre })
 }
 
-/// argmin_x Σᵢ ‖(I − dᵢdᵢᵀ)(x − Cᵢ)‖²: the point nearest to all optical axes; `None` when the
-/// axes are (nearly) parallel.
-pub fn nearest_point_to_axes(cameras: &[Camera]) -> Option<DVec3> {
-    let mut a = DMat3::ZERO;
-    let mut b = DVec3::ZERO;
-    for cam in cameras {
-        let d = cam.pose.forward();
-        let p = DMat3::IDENTITY - DMat3::from_cols(d * d.x, d * d.y, d * d.z);
-        a += p;
-        b += p * cam.pose.centre;
-    }
-    let scale = (a.x_axis.x + a.y_axis.y + a.z_axis.z) / 3.0;
-    if a.determinant().abs() <= 1e-6 * scale.powi(3) {
-        return None;
-    }
-    Some(a.inverse() * b)
-}
-
-/// Radius around `centre` of the visual hull of the masks (see the module doc), or `None` if no
-/// grid point survives. Two passes: over the cube of half-size `half_size`, then over the cube
-/// bounding the first pass's result, so the cell is 1/48 of the object's size.
-pub fn visual_hull_radius(views: &[(Camera, &Mask)], centre: DVec3, half_size: f64) -> Option<f64> {
-    let coarse = hull_radius_on_grid(views, centre, half_size)?;
-    hull_radius_on_grid(views, centre, coarse.min(half_size)).or(Some(coarse))
-}
-
-/// One pass of [`visual_hull_radius`]: the farthest surviving cell centre of a HULL_GRID³
-/// grid over the cube, plus a cell diagonal.
-fn hull_radius_on_grid(views: &[(Camera, &Mask)], centre: DVec3, half_size: f64) -> Option<f64> {
-    let n = HULL_GRID;
-    let cell = 2.0 * half_size / n as f64;
-    let inside = |x: DVec3| {
-        let mut seen = 0;
-        for (cam, mask) in views {
-            if let Some((col, row)) = cam.pixel_of(x, mask.width, mask.height) {
-                if !mask.get(col, row) {
-                    return false;
-                }
-                seen += 1;
-            }
-        }
-        2 * seen >= views.len()
-    };
-    (0..n * n * n)
-        .into_par_iter()
-        .filter_map(|idx| {
-            let (i, j, k) = (idx % n, (idx / n) % n, idx / (n * n));
-            let offset = DVec3::new(i as f64, j as f64, k as f64) * cell
-                + DVec3::splat(0.5 * cell - half_size);
-            inside(centre + offset).then(|| offset.length())
-        })
-        .reduce_with(f64::max)
-        .map(|r| r + cell * 3f64.sqrt())
-}
-
-/// The radius of the largest ball around `centre` that every camera sees whole, by bisection
-/// on [`Camera::sees_ball`].
-fn largest_visible_radius(cameras: &[(Camera, (u32, u32))], centre: DVec3, upper: f64) -> f64 {
-    let (mut lo, mut hi) = (0.0, upper);
-    for _ in 0..50 {
-        let mid = 0.5 * (lo + hi);
-        if cameras
-            .iter()
-            .all(|(c, (w, h))| c.sees_ball(centre, mid, *w, *h))
-        {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    lo
-}
-
 /// Reads a NeRF-synthetic / nerfstudio scene; `cameras` names the json (default:
 /// [`default_transforms`]).
 pub fn load(dir: &Path, cameras: Option<PathBuf>, options: &LoadOptions) -> Result<Scene> {
@@ -343,22 +266,18 @@ pub fn load(dir: &Path, cameras: Option<PathBuf>, options: &LoadOptions) -> Resu
             "the optical axes are (nearly) parallel: no common region the cameras look at, so no normalisation (IDR needs inward-facing views)",
         )
     })?;
-    let nearest = world_cameras
-        .iter()
-        .map(|c| (c.pose.centre - centre).length())
-        .fold(f64::INFINITY, f64::min);
-    if !(nearest > 0.0 && nearest.is_finite()) {
-        return Err(Error::data(
+    let nearest = nearest_camera_distance(&world_cameras, centre).ok_or_else(|| {
+        Error::data(
             &json_path,
             "a camera sits at the normalisation centre: cannot normalise",
-        ));
-    }
+        )
+    })?;
     let masked: Option<Vec<(Camera, &Mask)>> = views
         .iter()
         .map(|v| v.mask.as_ref().map(|m| (v.camera, m)))
         .collect();
-    let radius = match masked.and_then(|m| visual_hull_radius(&m, centre, nearest)) {
-        Some(r) => (r * HULL_MARGIN).min(0.99 * nearest),
+    let radius = match masked.and_then(|m| masked_hull_radius(&m, centre, nearest)) {
+        Some(r) => r,
         None => {
             warnings.push(
                 "no usable masks: the unit sphere is the largest ball every camera sees".into(),
@@ -376,9 +295,8 @@ pub fn load(dir: &Path, cameras: Option<PathBuf>, options: &LoadOptions) -> Resu
             "the cameras leave no region that all of them see",
         ));
     }
-    let scale_mat = DMat4::from_translation(centre) * DMat4::from_scale(DVec3::splat(radius));
     for v in &mut views {
-        v.camera.pose.centre = (v.camera.pose.centre - centre) / radius;
+        v.camera = to_normalised(&v.camera, centre, radius);
     }
     downscale_views(&mut views, options.downscale);
     Ok(Scene {
@@ -386,7 +304,7 @@ pub fn load(dir: &Path, cameras: Option<PathBuf>, options: &LoadOptions) -> Resu
         root: dir.to_path_buf(),
         camera_file: json_path,
         views,
-        scale_mat,
+        scale_mat: scale_mat(centre, radius),
         warnings,
     })
 }

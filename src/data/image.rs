@@ -1,5 +1,5 @@
 //! Raster images of a scene: RGB in [0, 1] as f32 and binary masks, PNG decoding (8/16-bit,
-//! grey, RGB, RGBA) and encoding, and integer downscaling (area average for colour, majority for
+//! grey, RGB, RGBA; JPEG too) and encoding, and integer downscaling (area average for colour, majority for
 //! masks).
 
 use std::path::Path;
@@ -107,7 +107,7 @@ pub struct DecodedPng {
     pub alpha: Option<Grid<f32>>,
 }
 
-/// Decodes a PNG (any bit depth; grey is expanded to RGB).
+/// Decodes a PNG (any bit depth; grey is expanded to RGB), or a JPEG.
 pub fn read_png(path: &Path) -> Result<DecodedPng> {
     let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
     let img = reader
@@ -133,6 +133,19 @@ pub fn read_png(path: &Path) -> Result<DecodedPng> {
         data: pixels.map(|p| p.0[3]).collect(),
     });
     Ok(DecodedPng { rgb, alpha })
+}
+
+/// The width and height of an image file, from its header alone.
+pub fn image_size(path: &Path) -> Result<(u32, u32)> {
+    image::ImageReader::open(path)
+        .map_err(|e| Error::io(path, e))?
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?
+        .into_dimensions()
+        .map_err(|source| Error::Image {
+            path: path.to_path_buf(),
+            source,
+        })
 }
 
 /// Reads a mask PNG as IDR does: the first channel above half of its range is object.

@@ -9,14 +9,19 @@
 //! - NeuS: the same with `cameras_sphere.npz`;
 //! - NeRF-synthetic / nerfstudio ([`blender`]): `transforms_*.json`.
 //!
+//! COLMAP sparse models are not read as scenes but imported into the IDR layout ([`colmap`]).
+//!
 //! Two scenes of the same photographs read with different camera files are matched view by
 //! view by name ([`matching_poses`]).
 
 pub mod blender;
+pub mod colmap;
 pub mod idr;
 pub mod image;
 pub mod inspect;
+pub mod normalise;
 pub mod npz;
+pub mod undistort;
 pub mod writer;
 
 use std::fmt;
