@@ -390,6 +390,94 @@ fn json_with_missing_keys_is_named() {
     );
 }
 
+/// Intrinsics given as nerfstudio's `fl_x`, `fl_y`, `cx`, `cy` at the top level of the json.
+fn nerfstudio_intrinsics(j: &mut serde_json::Value) {
+    for (key, value) in [("fl_x", 20.0), ("fl_y", 22.0), ("cx", 8.5), ("cy", 6.0)] {
+        j[key] = serde_json::json!(value);
+    }
+}
+
+#[test]
+fn nerfstudio_intrinsics_sizes_and_lenses() {
+    // Per-frame values override the file's; `w`, `h` may be floats.
+    let dir = blender_scene(|j| {
+        nerfstudio_intrinsics(j);
+        j["w"] = serde_json::json!(16);
+        j["h"] = serde_json::json!(12.0);
+        j["frames"][1]["fl_x"] = serde_json::json!(30.0);
+        j["frames"][1]["cx"] = serde_json::json!(7.0);
+        j["frames"][1]["cy"] = serde_json::json!(5.0);
+    });
+    let pinhole = load(dir.path()).unwrap();
+    let (a, b) = (&pinhole.views[0].camera, &pinhole.views[1].camera);
+    assert_eq!((a.fx(), a.fy()), (20.0, 22.0));
+    assert_eq!(a.principal_point(), glam::DVec2::new(8.0, 5.5));
+    assert_eq!((b.fx(), b.fy()), (30.0, 22.0));
+    assert_eq!(b.principal_point(), glam::DVec2::new(6.5, 4.5));
+
+    let dir = blender_scene(|j| {
+        nerfstudio_intrinsics(j);
+        j["frames"][0]["w"] = serde_json::json!(32);
+        j["frames"][0]["h"] = serde_json::json!(12);
+    });
+    let err = load_error(dir.path());
+    assert!(
+        err.contains("r_0.png") && err.contains("16x12") && err.contains("32x12"),
+        "{err}"
+    );
+
+    // OPENCV with zero coefficients is a pinhole; with k1, k2, p1, p2 the image and its alpha
+    // mask are undistorted with the view's K (the map itself is checked in tests/colmap.rs).
+    let lens = |k1: f64| {
+        move |j: &mut serde_json::Value| {
+            nerfstudio_intrinsics(j);
+            j["camera_model"] = serde_json::json!("OPENCV");
+            for (key, value) in [("k1", k1), ("k2", 0.2), ("p1", 0.01), ("p2", -0.02)] {
+                j[key] = serde_json::json!(if k1 == 0.0 { 0.0 } else { value });
+            }
+        }
+    };
+    let plain = load(blender_scene(nerfstudio_intrinsics).path()).unwrap();
+    let zero = load(blender_scene(lens(0.0)).path()).unwrap();
+    assert_eq!(zero.views[0].image, plain.views[0].image);
+    let distorted = load(blender_scene(lens(1.0)).path()).unwrap();
+    let distortion = idr::data::undistort::Distortion {
+        k1: 1.0,
+        k2: 0.2,
+        p1: 0.01,
+        p2: -0.02,
+    };
+    for (d, p) in distorted.views.iter().zip(&plain.views) {
+        assert_eq!(d.camera.k, p.camera.k);
+        let u = idr::data::undistort::Undistortion::new(&p.camera.k, &distortion, 16, 12);
+        assert_eq!(d.image, u.image(&p.image));
+        assert_eq!(d.mask, p.mask.as_ref().map(|m| u.mask(m)));
+        assert_ne!(d.image, p.image);
+    }
+
+    type JsonEdit = Box<dyn FnOnce(&mut serde_json::Value)>;
+    let refused: [(&str, JsonEdit); 2] = [
+        (
+            "camera_model `OPENCV_FISHEYE` is not supported",
+            Box::new(|j| j["camera_model"] = serde_json::json!("OPENCV_FISHEYE")),
+        ),
+        (
+            "`k3` is not zero",
+            Box::new(|j| {
+                j["camera_model"] = serde_json::json!("OPENCV");
+                j["frames"][1]["k3"] = serde_json::json!(0.1);
+            }),
+        ),
+    ];
+    for (expected, edit) in refused {
+        let err = load_error(blender_scene(edit).path());
+        assert!(
+            err.contains("transforms_train.json") && err.contains(expected),
+            "{err}"
+        );
+    }
+}
+
 #[test]
 fn png_variants_decode_to_the_same_values() {
     let dir = common::tempdir().unwrap();

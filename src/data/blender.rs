@@ -5,7 +5,10 @@
 //! f = ½ W / tan(½ angle) with the principal point at the image centre; nerfstudio's `fl_x`,
 //! `fl_y`, `cx`, `cy` are used when present (top level or per frame). Both conventions put
 //! pixel centres at +½, so the principal point is shifted by −½ into `idr`'s integer-centre
-//! convention (see [`crate::camera`]).
+//! convention (see [`crate::camera`]). `w`, `h` (top level or per frame), when given, must be
+//! the image's size. nerfstudio's `camera_model`: PINHOLE or SIMPLE_PINHOLE, or OPENCV whose
+//! `k1`, `k2`, `p1`, `p2` are undistorted at load ([`super::undistort`]: same K and size);
+//! fisheye and the other models, and non-zero `k3`, `k4`, are refused.
 //!
 //! Normalisation (these files carry none, [`super::normalise`]): the centre is the point nearest
 //! to all optical axes in the least-squares sense; the radius is that of the masks' visual hull
@@ -23,6 +26,7 @@ use super::normalise::{
     largest_visible_radius, masked_hull_radius, nearest_camera_distance, nearest_point_to_axes,
     scale_mat, to_normalised,
 };
+use super::undistort::{Distortion, Undistortion};
 use super::{downscale_views, Format, LoadOptions, Scene, View};
 use crate::camera::{nearest_rotation, Camera, Pose};
 use crate::error::{Error, Result};
@@ -53,6 +57,9 @@ struct Frame {
     mask: Option<PathBuf>,
     pose: Pose,
     intrinsics: Intrinsics,
+    /// The image size the intrinsics are for (`w`, `h`), when given.
+    size: Option<(u32, u32)>,
+    distortion: Distortion,
 }
 
 #[derive(Clone, Copy)]
@@ -103,6 +110,49 @@ fn read_intrinsics(obj: &Value, top: &Value) -> Option<Intrinsics> {
         x,
         y: get("camera_angle_y"),
     })
+}
+
+/// The lens of `obj` (a frame), falling back to `top`: `camera_model` (nerfstudio's; absent
+/// means pinhole) and OPENCV's k1, k2, p1, p2. Fisheye and other models, and non-zero k3, k4
+/// (FULL_OPENCV), are refused.
+fn read_lens(obj: &Value, top: &Value) -> std::result::Result<Distortion, String> {
+    let get = |key: &str| number(obj, key).or_else(|| number(top, key)).unwrap_or(0.0);
+    let model = obj
+        .get("camera_model")
+        .or_else(|| top.get("camera_model"))
+        .and_then(Value::as_str)
+        .unwrap_or("PINHOLE");
+    match model {
+        "PINHOLE" | "SIMPLE_PINHOLE" | "OPENCV" => {}
+        other => {
+            return Err(format!(
+                "camera_model `{other}` is not supported (PINHOLE, SIMPLE_PINHOLE or OPENCV)"
+            ))
+        }
+    }
+    if let Some(key) = ["k3", "k4"].into_iter().find(|&k| get(k) != 0.0) {
+        return Err(format!(
+            "`{key}` is not zero: only OPENCV's k1, k2, p1, p2 are undistorted"
+        ));
+    }
+    Ok(Distortion {
+        k1: get("k1"),
+        k2: get("k2"),
+        p1: get("p1"),
+        p2: get("p2"),
+    })
+}
+
+/// The image size of `obj` (a frame), falling back to `top`: `w` and `h`, when both are given.
+fn read_size(obj: &Value, top: &Value) -> Option<(u32, u32)> {
+    // Some writers store them as floats (800.0).
+    let get = |key: &str| {
+        number(obj, key)
+            .or_else(|| number(top, key))
+            .filter(|v| v.fract() == 0.0 && *v >= 0.0 && *v <= u32::MAX as f64)
+            .map(|v| v as u32)
+    };
+    get("w").zip(get("h"))
 }
 
 fn read_matrix4(v: &Value) -> Option<DMat4> {
@@ -174,6 +224,8 @@ fn read_frames(json_path: &Path) -> Result<Vec<Frame>> {
                     format!("frames[{i}]: missing key `camera_angle_x` (or `fl_x`)"),
                 )
             })?;
+            let distortion = read_lens(f, &top)
+                .map_err(|m| Error::data(json_path, format!("frames[{i}]: {m}")))?;
             let mask = f
                 .get("mask_path")
                 .and_then(Value::as_str)
@@ -183,6 +235,8 @@ fn read_frames(json_path: &Path) -> Result<Vec<Frame>> {
                 mask,
                 pose,
                 intrinsics,
+                size: read_size(f, &top),
+                distortion,
             })
         })
         .collect()
@@ -243,7 +297,22 @@ pub fn load(dir: &Path, cameras: Option<PathBuf>, options: &LoadOptions) -> Resu
                     ));
                 }
             }
+            if let Some((w, h)) = f.size.filter(|&s| s != (image.width, image.height)) {
+                return Err(Error::data(
+                    &f.image,
+                    format!(
+                        "image is {}x{} but its frame's `w`, `h` say {w}x{h} (a downscaled copy?)",
+                        image.width, image.height
+                    ),
+                ));
+            }
             let camera = f.intrinsics.camera(image.width, image.height, f.pose);
+            let (image, mask) = if f.distortion.is_zero() {
+                (image, mask)
+            } else {
+                let u = Undistortion::new(&camera.k, &f.distortion, image.width, image.height);
+                (u.image(&image), mask.map(|m| u.mask(&m)))
+            };
             let name = f
                 .image
                 .file_stem()
