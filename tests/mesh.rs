@@ -12,7 +12,7 @@ use idr::mesh::topology::{
     euler_characteristic, face_components, is_closed, largest_component, merge_coincident_vertices,
     remove_unreferenced_vertices,
 };
-use idr::mesh::TriMesh;
+use idr::mesh::{write_mesh, TriMesh};
 
 /// The axis-aligned box [0, a] × [0, b] × [0, c], 12 outward triangles.
 fn cuboid(a: f64, b: f64, c: f64) -> TriMesh {
@@ -71,6 +71,90 @@ fn ply_round_trips_ascii_and_binary() {
             assert!((*a - *b).length() < 1e-7, "normals are float");
         }
     }
+}
+
+/// `values[order[i]]` for each i.
+fn reordered<T: Copy>(values: &Option<Vec<T>>, order: &[usize]) -> Option<Vec<T>> {
+    values
+        .as_ref()
+        .map(|v| order.iter().map(|&i| v[i]).collect())
+}
+
+/// `mesh` with its vertices renumbered to those of `reference` at the same position (every
+/// position must be found exactly).
+fn in_order_of(mesh: &TriMesh, reference: &TriMesh) -> TriMesh {
+    let to_ref: Vec<usize> = mesh
+        .positions
+        .iter()
+        .map(|p| {
+            reference
+                .positions
+                .iter()
+                .position(|q| q == p)
+                .expect("position written exactly")
+        })
+        .collect();
+    let mut from_ref = vec![usize::MAX; reference.positions.len()];
+    for (i, &r) in to_ref.iter().enumerate() {
+        from_ref[r] = i;
+    }
+    TriMesh {
+        positions: from_ref.iter().map(|&i| mesh.positions[i]).collect(),
+        faces: mesh
+            .faces
+            .iter()
+            .map(|f| f.map(|i| to_ref[i as usize] as u32))
+            .collect(),
+        normals: reordered(&mesh.normals, &from_ref),
+        colors: reordered(&mesh.colors, &from_ref),
+    }
+}
+
+#[test]
+fn obj_with_mtl_round_trips_colours_and_normals() {
+    let dir = common::tempdir().unwrap();
+    let mesh = coloured_mesh();
+    let path = dir.path().join("surface.obj");
+    write_mesh(&path, &mesh).unwrap();
+    // The reader numbers vertices in order of first use by a face: back in file order by
+    // their (distinct, exactly written) positions.
+    let back = in_order_of(&read_obj(&path, false).unwrap(), &mesh);
+    assert_eq!(back.faces, mesh.faces);
+    assert_eq!(back.colors, mesh.colors, "v x y z r g b");
+    assert_eq!(back.normals, mesh.normals, "vn, referenced by f a//a");
+    // The material file beside it, named by mtllib and used by the faces.
+    let obj = std::fs::read_to_string(&path).unwrap();
+    assert!(obj.contains("mtllib surface.mtl\n") && obj.contains("usemtl idr_surface\n"));
+    let mtl = std::fs::read_to_string(dir.path().join("surface.mtl")).unwrap();
+    assert!(mtl.contains("newmtl idr_surface\n"), "{mtl}");
+    let kd: Vec<f64> = mtl
+        .lines()
+        .find_map(|l| l.strip_prefix("Kd "))
+        .unwrap()
+        .split(' ')
+        .map(|v| v.parse().unwrap())
+        .collect();
+    // Mean of the colours [30 i, 255 − 30 i, 7], i = 0..8.
+    let expected = [105.0 / 255.0, 150.0 / 255.0, 7.0 / 255.0];
+    for (a, b) in kd.iter().zip(expected) {
+        assert!((a - b).abs() < 1e-6, "Kd {kd:?}");
+    }
+    // Without colours or normals: plain `v` and `f`, a grey material.
+    let plain = cuboid(1.0, 1.0, 1.0);
+    let path = dir.path().join("plain.OBJ");
+    write_mesh(&path, &plain).unwrap();
+    let back = in_order_of(&read_obj(&path, false).unwrap(), &plain);
+    assert_eq!((back.normals, back.colors), (None, None));
+    assert_eq!(back.faces, plain.faces);
+    let mtl = std::fs::read_to_string(dir.path().join("plain.mtl")).unwrap();
+    assert!(mtl.contains("Kd 0.800000 0.800000 0.800000"), "{mtl}");
+    // PLY by extension keeps both; anything else is refused by name.
+    let ply = dir.path().join("surface.ply");
+    write_mesh(&ply, &mesh).unwrap();
+    let back = read_ply(&ply).unwrap();
+    assert_eq!((&back.colors, back.normals.is_some()), (&mesh.colors, true));
+    let err = write_mesh(&dir.path().join("surface.stl"), &mesh).unwrap_err();
+    assert!(err.to_string().contains("surface.stl") && err.to_string().contains(".ply or .obj"));
 }
 
 #[test]

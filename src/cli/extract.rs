@@ -1,12 +1,13 @@
 //! `idr extract RUN`: a trained run's surface as a mesh in world coordinates, optionally with
-//! vertex colours from its appearance network.
+//! vertex colours from its appearance network; PLY or OBJ (+ MTL), with vertex normals.
 
 use std::path::PathBuf;
 use std::time::Instant;
 
 use clap::Args;
 use glam::DMat4;
-use idr::mesh::ply::{write_ply, PlyEncoding};
+use idr::mesh::measure::vertex_normals;
+use idr::mesh::{mesh_format, write_mesh};
 use idr::render::surface::{extract_surface, mesh_colours};
 use idr::run::loaded::load_run;
 use idr::Error;
@@ -27,7 +28,7 @@ pub struct ExtractArgs {
     /// Keep every component (default: the largest only).
     #[arg(long)]
     pub all_components: bool,
-    /// Output mesh (.ply).
+    /// Output mesh: .ply (binary, with normals and colours) or .obj (+ .mtl).
     #[arg(long)]
     pub out: PathBuf,
     #[arg(long)]
@@ -36,6 +37,7 @@ pub struct ExtractArgs {
 
 pub fn run(args: ExtractArgs) -> idr::Result<()> {
     refuse_existing_file(&args.out, args.overwrite)?;
+    mesh_format(&args.out)?;
     let device = training_device()?;
     let run = load_run(&args.run, &device)?;
     let start = Instant::now();
@@ -57,7 +59,10 @@ pub fn run(args: ExtractArgs) -> idr::Result<()> {
     if args.color {
         mesh.colors = Some(mesh_colours(&run.model, &mesh, &scale_mat));
     }
-    write_ply(&args.out, &mesh, PlyEncoding::BinaryLittleEndian)?;
+    if mesh.normals.is_none() {
+        mesh.normals = Some(vertex_normals(&mesh));
+    }
+    write_mesh(&args.out, &mesh)?;
     println!(
         "{}: step {}, {}^3 grid: {} vertices, {} faces in {extracted:.2} s; written {}",
         run.checkpoint.display(),

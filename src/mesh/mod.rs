@@ -28,21 +28,44 @@ use glam::DVec3;
 
 use crate::error::{Error, Result};
 
-/// Reads a `.ply` or `.obj` mesh (by extension); `merge_seams` applies to OBJ (see
-/// [`obj::read_obj`]).
-pub fn read_mesh(path: &Path, merge_seams: bool) -> Result<TriMesh> {
+/// The mesh file formats, told by extension.
+pub enum MeshFormat {
+    Ply,
+    Obj,
+}
+
+/// The format of `path` by its extension (`.ply`, `.obj`, any case), or an error naming it.
+pub fn mesh_format(path: &Path) -> Result<MeshFormat> {
     match path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .as_deref()
     {
-        Some("ply") => ply::read_ply(path),
-        Some("obj") => obj::read_obj(path, merge_seams),
+        Some("ply") => Ok(MeshFormat::Ply),
+        Some("obj") => Ok(MeshFormat::Obj),
         _ => Err(Error::data(
             path,
             "unknown mesh format: expected a .ply or .obj file",
         )),
+    }
+}
+
+/// Reads a `.ply` or `.obj` mesh (by extension); `merge_seams` applies to OBJ (see
+/// [`obj::read_obj`]).
+pub fn read_mesh(path: &Path, merge_seams: bool) -> Result<TriMesh> {
+    match mesh_format(path)? {
+        MeshFormat::Ply => ply::read_ply(path),
+        MeshFormat::Obj => obj::read_obj(path, merge_seams),
+    }
+}
+
+/// Writes a mesh by extension: `.ply` as binary little-endian PLY (double positions, float
+/// normals, uchar colours), `.obj` as OBJ with its `.mtl` ([`obj::write_obj`]).
+pub fn write_mesh(path: &Path, mesh: &TriMesh) -> Result<()> {
+    match mesh_format(path)? {
+        MeshFormat::Ply => ply::write_ply(path, mesh, ply::PlyEncoding::BinaryLittleEndian),
+        MeshFormat::Obj => obj::write_obj(path, mesh),
     }
 }
 
