@@ -159,6 +159,20 @@ fn normalised_radii(imported: &Scene, points: &[DVec3]) -> (f64, f64) {
         })
 }
 
+/// The imported scene in `dir`, checked: its cameras project `points` (world) as `original`
+/// do within 1e-3 px, and the points lie in the unit sphere, at radii above `min_radius`.
+fn checked_import(dir: &Path, original: &[Camera], points: &[DVec3], min_radius: f64) -> Scene {
+    let scene = load_scene(dir, &LoadOptions::default()).unwrap();
+    let error = projection_error(original, &scene, points);
+    assert!(error < 1e-3, "projection error {error} px");
+    let (lo, hi) = normalised_radii(&scene, points);
+    assert!(
+        hi < 1.0 && lo > min_radius,
+        "sphere radii {lo}..{hi} in normalised space"
+    );
+    scene
+}
+
 #[test]
 fn text_and_binary_models_import_to_the_same_projections() {
     let dir = common::tempdir().unwrap();
@@ -187,17 +201,10 @@ fn text_and_binary_models_import_to_the_same_projections() {
     ]);
     assert!(ok, "{stderr}");
     assert!(stdout.contains("visual hull"), "{stdout}");
-    let with_masks = load_scene(&out_txt, &LoadOptions::default()).unwrap();
+    // The masks' hull: the sphere fills the unit sphere but stays inside it.
+    let with_masks = checked_import(&out_txt, &original, &points, 0.6);
     assert_eq!(with_masks.views.len(), 10);
     assert!(with_masks.has_masks());
-    let error = projection_error(&original, &with_masks, &points);
-    assert!(error < 1e-3, "projection error {error} px");
-    // The masks' hull: the sphere fills the unit sphere but stays inside it.
-    let (lo, hi) = normalised_radii(&with_masks, &points);
-    assert!(
-        hi < 1.0 && lo > 0.6,
-        "sphere radii {lo}..{hi} in normalised space"
-    );
     // Images and masks are the originals, in name order.
     for (a, b) in scene.views.iter().zip(&with_masks.views) {
         assert_eq!(a.mask, b.mask);
@@ -221,15 +228,8 @@ fn text_and_binary_models_import_to_the_same_projections() {
     .unwrap();
     assert_eq!((report.points, report.undistorted), (204, 0));
     assert!(report.method.contains("sparse points"));
-    let from_points = load_scene(&out_bin, &LoadOptions::default()).unwrap();
+    let from_points = checked_import(&out_bin, &original, &points, 0.7);
     assert!(!from_points.has_masks());
-    let error = projection_error(&original, &from_points, &points);
-    assert!(error < 1e-3, "projection error {error} px");
-    let (lo, hi) = normalised_radii(&from_points, &points);
-    assert!(
-        hi < 1.0 && lo > 0.7,
-        "sphere radii {lo}..{hi} in normalised space"
-    );
 
     // An existing scene is not replaced unasked.
     let again = import_colmap(

@@ -109,15 +109,10 @@ pub struct DecodedPng {
 
 /// Decodes a PNG (any bit depth; grey is expanded to RGB), or a JPEG.
 pub fn read_png(path: &Path) -> Result<DecodedPng> {
-    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
-    let img = reader
-        .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?
-        .decode()
-        .map_err(|source| Error::Image {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    let img = open_image(path)?.decode().map_err(|source| Error::Image {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let has_alpha = img.color().has_alpha();
     let rgba = img.into_rgba32f();
     let (width, height) = rgba.dimensions();
@@ -135,12 +130,17 @@ pub fn read_png(path: &Path) -> Result<DecodedPng> {
     Ok(DecodedPng { rgb, alpha })
 }
 
-/// The width and height of an image file, from its header alone.
-pub fn image_size(path: &Path) -> Result<(u32, u32)> {
+/// A reader of the image file at `path`, its format guessed from its first bytes.
+fn open_image(path: &Path) -> Result<image::ImageReader<std::io::BufReader<std::fs::File>>> {
     image::ImageReader::open(path)
         .map_err(|e| Error::io(path, e))?
         .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?
+        .map_err(|e| Error::io(path, e))
+}
+
+/// The width and height of an image file, from its header alone.
+pub fn image_size(path: &Path) -> Result<(u32, u32)> {
+    open_image(path)?
         .into_dimensions()
         .map_err(|source| Error::Image {
             path: path.to_path_buf(),

@@ -114,15 +114,8 @@ fn read_cameras(path: &Path) -> Result<Vec<ColmapCamera>> {
                 CameraModel::from_id(model_id).map_err(|m| r.error(format!("camera {id}: {m}")))?;
             let width = r.u64(&format!("camera {id}'s width"))?;
             let height = r.u64(&format!("camera {id}'s height"))?;
-            let params = (0..model.param_count())
-                .map(|_| r.f64(&format!("camera {id}'s parameters")))
-                .collect::<Result<_>>()?;
-            Ok(ColmapCamera {
-                id,
-                model,
-                width,
-                height,
-                params,
+            ColmapCamera::with_params(id, model, [width, height], |_| {
+                r.f64(&format!("camera {id}'s parameters"))
             })
         })
         .collect()

@@ -113,6 +113,23 @@ pub struct ColmapCamera {
 }
 
 impl ColmapCamera {
+    /// A camera of `model` and size [width, height] whose parameters `param(i)` reads in
+    /// order.
+    fn with_params(
+        id: u32,
+        model: CameraModel,
+        [width, height]: [u64; 2],
+        param: impl FnMut(usize) -> Result<f64>,
+    ) -> Result<Self> {
+        Ok(ColmapCamera {
+            id,
+            model,
+            width,
+            height,
+            params: (0..model.param_count()).map(param).collect::<Result<_>>()?,
+        })
+    }
+
     /// Fails unless the size is positive, the parameter count is the model's, every parameter
     /// is finite and the focal lengths are positive.
     fn validate(&self) -> std::result::Result<(), String> {

@@ -79,18 +79,8 @@ fn read_cameras(path: &Path) -> Result<Vec<ColmapCamera>> {
             let mut f = Fields::new(path, n, line);
             let id = f.next("CAMERA_ID")?;
             let model = CameraModel::from_name(f.word("MODEL")?).map_err(|m| f.error(m))?;
-            let width = f.next("WIDTH")?;
-            let height = f.next("HEIGHT")?;
-            let params = (0..model.param_count())
-                .map(|i| f.next(&format!("parameter {}", i + 1)))
-                .collect::<Result<_>>()?;
-            Ok(ColmapCamera {
-                id,
-                model,
-                width,
-                height,
-                params,
-            })
+            let size = [f.next("WIDTH")?, f.next("HEIGHT")?];
+            ColmapCamera::with_params(id, model, size, |i| f.next(&format!("parameter {}", i + 1)))
         })
         .collect()
 }
