@@ -19,7 +19,7 @@ fn help_shows_examples() {
 /// Every command of `src/cli/`, as `idr --help` must list it.
 const COMMANDS: &[&str] = &[
     "inspect", "spectrum", "synth", "eval", "fit", "train", "extract", "demo", "render", "swap",
-    "bench",
+    "import", "bench",
 ];
 
 #[test]
