@@ -200,6 +200,10 @@ pub struct TrainConfig {
     pub render_every: usize,
     pub render_view: usize,
     pub render_downscale: u32,
+    /// A live snapshot of the surface every this many steps (0 = none): RUN/meshes/step_N.ply,
+    /// world coordinates, extracted on a coarse `mesh_resolution`³ grid.
+    pub mesh_every: usize,
+    pub mesh_resolution: usize,
     /// Training stops after this many steps in a row with a NaN/Inf loss or gradient.
     pub max_bad_steps: usize,
     /// Error against run time (RUN/eval.csv, by `eval::periodic::PeriodicEval::for_training`,
@@ -241,6 +245,8 @@ impl Default for TrainConfig {
             render_every: 5000,
             render_view: 0,
             render_downscale: 4,
+            mesh_every: 0,
+            mesh_resolution: 64,
             max_bad_steps: 20,
             eval_seconds: 60.0,
             eval_views: 4,
@@ -490,6 +496,12 @@ impl RunConfig {
                 "train.log_every, train.checkpoint_every and train.checkpoints_kept must be >= 1"
                     .into(),
             );
+        }
+        if t.mesh_resolution < 8 {
+            return Err(format!(
+                "train.mesh_resolution must be >= 8, got {}",
+                t.mesh_resolution
+            ));
         }
         if t.render_downscale == 0 || t.max_bad_steps == 0 {
             return Err("train.render_downscale and train.max_bad_steps must be >= 1".into());

@@ -17,6 +17,7 @@ use cli::render::{RenderArgs, SwapArgs};
 use cli::spectrum::SpectrumArgs;
 use cli::synth::SynthArgs;
 use cli::train::TrainArgs;
+use cli::watch::WatchArgs;
 use cli::SceneArgs;
 
 #[derive(Parser)]
@@ -106,6 +107,10 @@ enum Command {
         after_help = "Example:\n  idr import colmap colmap/sparse/0 --images colmap/images --masks colmap/masks --out scene"
     )]
     Import(ImportCommand),
+    /// Follows a training run: prints RUN/eval.csv's rows as they arrive and redraws
+    /// RUN/eval.png, until the run has evaluated its last step.
+    #[command(after_help = "Example:\n  idr watch runs/scan65 --interval 30")]
+    Watch(WatchArgs),
     /// Times the hot paths and prints what it measured.
     #[command(
         subcommand,
@@ -127,6 +132,7 @@ fn run(cli: Cli) -> idr::Result<()> {
         Command::Render(args) => cli::render::render(args),
         Command::Swap(args) => cli::render::swap(args),
         Command::Import(command) => cli::import::run(command),
+        Command::Watch(args) => cli::watch::run(args),
         Command::Bench(command) => cli::bench::run(command),
     }
 }

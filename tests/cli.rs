@@ -19,7 +19,7 @@ fn help_shows_examples() {
 /// Every command of `src/cli/`, as `idr --help` must list it.
 const COMMANDS: &[&str] = &[
     "inspect", "spectrum", "synth", "eval", "fit", "train", "extract", "demo", "render", "swap",
-    "import", "bench",
+    "import", "watch", "bench",
 ];
 
 #[test]
@@ -316,7 +316,7 @@ fn training_chamfer_is_culled_like_eval_data() {
         &config,
         TINY_CONFIG.replace(
             "eval_seconds = 0.0",
-            "eval_seconds = 1000.0\neval_resolution = 32",
+            "eval_seconds = 1000.0\neval_resolution = 32\nmesh_every = 1\nmesh_resolution = 16",
         ),
     )
     .unwrap();
@@ -406,4 +406,21 @@ fn training_chamfer_is_culled_like_eval_data() {
         exact["exact"]["psnr"].as_f64().is_some_and(f64::is_finite),
         "{exact}"
     );
+    // Live snapshots (train.mesh_every = 1): one coarse mesh per step, in world coordinates.
+    for step in [1, 2] {
+        let mesh = idr::mesh::read_mesh(&run.join(format!("meshes/step_{step:07}.ply")), false)
+            .unwrap();
+        assert!(!mesh.faces.is_empty(), "step {step}");
+    }
+    // `idr watch --once`: the rows so far and eval.png redrawn; the run is complete.
+    std::fs::remove_file(run.join("eval.png")).unwrap();
+    let (ok, out, err) = idr(&["watch", run.to_str().unwrap(), "--once"]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("Chamfer") && out.contains("at step 2") && out.contains("its last step (2)"),
+        "{out}"
+    );
+    assert!(run.join("eval.png").is_file());
+    let (ok, _, err) = idr(&["watch", scene.to_str().unwrap(), "--once"]);
+    assert!(!ok && err.contains("scene") && err.contains("not a run folder"), "{err}");
 }

@@ -13,6 +13,7 @@ pub mod render;
 pub mod spectrum;
 pub mod synth;
 pub mod train;
+pub mod watch;
 
 use std::path::{Path, PathBuf};
 

@@ -21,6 +21,25 @@ use crate::render::surface::extract_surface;
 use crate::run::csv_log::CsvLog;
 use crate::train::evaluation::Evaluation;
 
+/// A row in a few words: `PSNR 24.1 dB, IoU 0.981, Chamfer 2.13e-3 at step 1500` (the columns
+/// the row has).
+pub fn summary_of(row: &EvalRow) -> String {
+    let mut parts = Vec::new();
+    if let Some(p) = row.psnr {
+        parts.push(format!("PSNR {p:.2} dB"));
+    }
+    if let Some(iou) = row.mask_iou {
+        parts.push(format!("IoU {iou:.3}"));
+    }
+    if let Some(c) = row.chamfer {
+        parts.push(format!("Chamfer {c:.3e}"));
+    }
+    if let Some(r) = row.rotation_mean_deg {
+        parts.push(format!("rotation error {r:.3}°"));
+    }
+    format!("{} at step {}", parts.join(", "), row.step)
+}
+
 /// Evenly spread view indices: `count` of `total` (all when count ≥ total).
 fn spread_views(total: usize, count: usize) -> Vec<usize> {
     if count >= total {
@@ -49,6 +68,8 @@ pub struct PeriodicEval {
     log: Option<CsvLog>,
     next_at: f64,
     last_step: Option<usize>,
+    /// The latest row written.
+    latest: Option<EvalRow>,
 }
 
 impl PeriodicEval {
@@ -82,6 +103,7 @@ impl PeriodicEval {
             log: None,
             next_at: 0.0,
             last_step: None,
+            latest: None,
         }))
     }
 
@@ -173,7 +195,12 @@ impl Evaluation for PeriodicEval {
         // The next one waits until this one is at most a tenth of the time since it started.
         self.next_at = seconds + row.eval_seconds + self.every_seconds.max(9.0 * row.eval_seconds);
         self.last_step = Some(step);
+        self.latest = Some(row);
         Ok(())
+    }
+
+    fn summary(&self) -> Option<String> {
+        self.latest.as_ref().map(summary_of)
     }
 
     /// Draws RUN/eval.csv into RUN/eval.png.

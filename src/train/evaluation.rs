@@ -31,6 +31,12 @@ pub trait Evaluation {
         seconds: f64,
     ) -> Result<()>;
 
+    /// The latest figures in a few words, for the progress bar (e.g. `PSNR 24.1 dB, IoU 0.98,
+    /// Chamfer 2.1e-3 at step 1500`); `None` before the first evaluation.
+    fn summary(&self) -> Option<String> {
+        None
+    }
+
     /// After the run's last evaluation.
     fn finish(&mut self) -> Result<()>;
 }

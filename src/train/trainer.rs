@@ -1,6 +1,7 @@
 //! The training loop of IDR: steps of [`super::update`] with IDR's schedule (learning rate and
 //! mask-loss α by fraction of training), RUN/log.csv, checkpoints, renders of a chosen view and
-//! periodic evaluation through the [`Evaluation`] the caller hands in; with `train.train_cameras`
+//! periodic evaluation through the [`Evaluation`] the caller hands in (its latest figures on the
+//! progress bar), live surface snapshots (RUN/meshes/, `train.mesh_every`); with `train.train_cameras`
 //! the poses of [`super::cameras`] are a second module with their own Adam (constant learning
 //! rate, as IDR), and with reference poses their errors are reported at the start and the end.
 //! With `train.weight_average` the moving average of the weights ([`crate::field::average`]) is
@@ -36,7 +37,9 @@ use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
+use crate::mesh::ply::{write_ply, PlyEncoding};
 use crate::render::render_view;
+use crate::render::surface::extract_surface;
 use crate::run::checkpoint::{
     checkpoints_dir, latest_checkpoint, load_average, load_model, load_optimizer, load_state,
     save_checkpoint, CameraCheckpoint, TrainState,
@@ -339,6 +342,7 @@ impl Session<'_> {
         let bar = progress_bar(self.progress_bar, t.steps, step);
         let mut last_checkpoint = Instant::now();
         let (mut bad_steps, mut bad_in_a_row) = (0, 0);
+        let mut latest_eval = None;
         let reason = loop {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
@@ -367,7 +371,6 @@ impl Session<'_> {
             bad_in_a_row = 0;
             step += 1;
             bar.set_position(step as u64);
-            bar.set_message(progress_message(&values, schedule.alpha));
             if step.is_multiple_of(t.log_every) || step == t.steps {
                 log.row(&log_row(step, self.seconds(), &values, schedule))?;
             }
@@ -383,9 +386,17 @@ impl Session<'_> {
             }
             if let Some(evaluation) = evaluation.as_mut() {
                 self.evaluate(evaluation.as_mut(), learned, &state, false)?;
+                latest_eval = evaluation.summary();
             }
+            bar.set_message(match &latest_eval {
+                Some(figures) => format!("{} | {figures}", progress_message(&values, schedule.alpha)),
+                None => progress_message(&values, schedule.alpha),
+            });
             if t.render_every > 0 && step.is_multiple_of(t.render_every) && step < t.steps {
                 write_renders(self.run, self.scene, learned, self.config, step)?;
+            }
+            if t.mesh_every > 0 && step.is_multiple_of(t.mesh_every) {
+                write_snapshot_mesh(self.run, self.scene, learned, self.config, step)?;
             }
         };
         bar.finish_and_clear();
@@ -503,6 +514,31 @@ fn write_pose_errors(run: &Path, step: usize, start: &PoseErrors, end: &PoseErro
         serde_json::to_string_pretty(&json).expect("plain data"),
     )
     .map_err(|e| Error::io(&path, e))
+}
+
+/// RUN/meshes/step_N.ply: the surface at `step` (world coordinates) on a coarse
+/// `train.mesh_resolution`³ grid, written through a temporary file so a reader never sees half
+/// a mesh.
+fn write_snapshot_mesh(
+    run: &Path,
+    scene: &Scene,
+    learned: &Learned,
+    config: &RunConfig,
+    step: usize,
+) -> Result<()> {
+    let dir = run.join("meshes");
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let mesh = extract_surface(
+        learned.returned(),
+        config,
+        &scene.scale_mat,
+        config.train.mesh_resolution,
+        true,
+    );
+    let path = dir.join(format!("step_{step:07}.ply"));
+    let tmp = dir.join(format!(".step_{step:07}.ply.tmp"));
+    write_ply(&tmp, &mesh, PlyEncoding::BinaryLittleEndian)?;
+    std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e))
 }
 
 /// RUN/renders/step_NNNNNNN_{rgb,normal,mask}.png of the config's render view (at its refined
