@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::training::{device, run_training, small_config};
+use common::training::{all_weights, device, run_training, small_config};
 use idr::field::params::edit_params;
 
 use burn::tensor::{Device, Tensor, TensorData};
@@ -156,16 +156,6 @@ fn training_on_a_ray_cast_torus_converges() {
         eval_time < 0.25 * rows.last().unwrap().seconds,
         "{eval_time} s of evaluation"
     );
-}
-
-fn all_weights(model: &idr::field::model::IdrModel) -> Vec<f64> {
-    let layers = model.sdf.layers().iter().chain(model.appearance.layers());
-    layers
-        .flat_map(|layer| {
-            let (w, b) = layer.effective_values();
-            w.into_iter().chain(b)
-        })
-        .collect()
 }
 
 #[test]
@@ -548,4 +538,47 @@ fn a_damaged_checkpoint_is_passed_over_for_the_one_before() {
         err.to_string().contains("every checkpoint is damaged"),
         "{err}"
     );
+}
+
+#[test]
+fn an_unwritable_run_folder_fails_at_once_naming_it() {
+    use std::os::unix::fs::PermissionsExt;
+    let scene = small_scene(2);
+    let config = small_config(2);
+    let dir = common::tempdir().unwrap();
+    // A run folder below a regular file: no one can create it, root included.
+    let file = dir.path().join("a_file");
+    std::fs::write(&file, "x").unwrap();
+    let below_file = file.join("run");
+    let err = run_training(&scene, &config, &below_file, RunStart::Fresh)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.starts_with(&format!(
+            "{}: cannot write the run folder",
+            below_file.display()
+        )),
+        "{err}"
+    );
+    // An existing run folder without write permission (a read-only disk reads the same). Root
+    // writes there anyway: then only the case above applies.
+    let read_only = dir.path().join("read_only");
+    std::fs::create_dir(&read_only).unwrap();
+    std::fs::set_permissions(&read_only, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let permissions_bite = std::fs::write(read_only.join("probe"), "x").is_err();
+    let result = permissions_bite
+        .then(|| run_training(&scene, &config, &read_only, RunStart::Fresh).map(|_| ()));
+    std::fs::set_permissions(&read_only, std::fs::Permissions::from_mode(0o755)).unwrap();
+    if let Some(result) = result {
+        let err = result.unwrap_err().to_string();
+        assert!(
+            err.starts_with(&format!(
+                "{}: cannot write the run folder",
+                read_only.display()
+            )) && err.contains("ermission denied"),
+            "{err}"
+        );
+        assert_eq!(std::fs::read_dir(&read_only).unwrap().count(), 0);
+    }
 }

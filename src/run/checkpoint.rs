@@ -4,10 +4,11 @@
 //! (`cameras.bpk`), their Adam state (`camera_optimizer.bpk`) and the poses in plain JSON
 //! (`poses.json`: initial and refined, normalised space); with `train.weight_average` the
 //! moving average of the networks' weights (`average.bpk`, what later jobs load). A checkpoint
-//! is written into a temporary folder, its files' sizes and CRC-32s listed last in
-//! `manifest.json`, and the folder renamed into place: an interrupted save never leaves a half
-//! checkpoint, and one damaged later (a truncated copy, a bad disk) is found on load and the
-//! previous one used. The oldest are removed beyond the number kept.
+//! is written into a temporary folder, its files flushed to disk (fsync), their sizes and
+//! CRC-32s listed last in `manifest.json`, and the folder renamed into place: an interrupted
+//! save (a kill, a power cut) never leaves a half checkpoint marked newest (its temporary folder is
+//! removed by the next save), and one damaged later (a truncated copy, a bad disk) is found on
+//! load and the previous one used. The oldest are removed beyond the number kept.
 
 use std::path::{Path, PathBuf};
 
@@ -17,6 +18,7 @@ use burn::store::ModuleRecord;
 use burn::tensor::Device;
 use serde::{Deserialize, Serialize};
 
+use super::atomic::{sync_path, write_atomic};
 use crate::camera::Pose;
 use crate::config::RunConfig;
 use crate::error::{Error, Result};
@@ -32,6 +34,8 @@ pub struct TrainState {
 }
 
 const PREFIX: &str = "step_";
+/// The name of a checkpoint folder being written starts with this.
+const TMP_PREFIX: &str = ".tmp_";
 const MODEL: &str = "model.bpk";
 const AVERAGE: &str = "average.bpk";
 const OPTIMIZER: &str = "optimizer.bpk";
@@ -66,7 +70,8 @@ fn file_record(dir: &Path, name: &str) -> Result<FileRecord> {
     })
 }
 
-/// Writes `dir`/manifest.json listing every file in `dir`.
+/// Flushes every file in `dir` to disk and writes `dir`/manifest.json listing them (itself
+/// flushed), so that the manifest is only ever on disk after what it describes.
 fn write_manifest(dir: &Path) -> Result<()> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .map_err(|e| Error::io(dir, e))?
@@ -76,11 +81,13 @@ fn write_manifest(dir: &Path) -> Result<()> {
     names.sort();
     let files = names
         .iter()
-        .map(|n| file_record(dir, n))
+        .map(|n| {
+            sync_path(&dir.join(n))?;
+            file_record(dir, n)
+        })
         .collect::<Result<Vec<_>>>()?;
-    let path = dir.join(MANIFEST);
     let json = serde_json::to_string_pretty(&Manifest { files }).expect("plain data");
-    std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+    write_atomic(&dir.join(MANIFEST), json.as_bytes())
 }
 
 /// Checks a checkpoint folder against its manifest.json: every file present with its size and
@@ -173,6 +180,21 @@ fn record_error(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::data(path, format!("checkpoint: {e}"))
 }
 
+/// Removes the temporary folders of saves that were interrupted.
+fn remove_unfinished(root: &Path) -> Result<()> {
+    for entry in std::fs::read_dir(root).map_err(|e| Error::io(root, e))? {
+        let path = entry.map_err(|e| Error::io(root, e))?.path();
+        let unfinished = path
+            .file_name()
+            .and_then(|n| n.to_str())
+            .is_some_and(|n| n.starts_with(TMP_PREFIX));
+        if unfinished && path.is_dir() {
+            std::fs::remove_dir_all(&path).map_err(|e| Error::io(&path, e))?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes a checkpoint and prunes old ones; returns its folder.
 pub fn save_checkpoint<M: Module>(
     run: &Path,
@@ -186,10 +208,8 @@ pub fn save_checkpoint<M: Module>(
     let root = checkpoints_dir(run);
     std::fs::create_dir_all(&root).map_err(|e| Error::io(&root, e))?;
     let dir = root.join(format!("{PREFIX}{:07}", state.step));
-    let tmp = root.join(format!(".tmp_{PREFIX}{:07}", state.step));
-    if tmp.exists() {
-        std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-    }
+    remove_unfinished(&root)?;
+    let tmp = root.join(format!("{TMP_PREFIX}{PREFIX}{:07}", state.step));
     std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
     let model_path = tmp.join(MODEL);
     model
@@ -232,14 +252,24 @@ pub fn save_checkpoint<M: Module>(
     std::fs::write(&state_path, json).map_err(|e| Error::io(&state_path, e))?;
     write_manifest(&tmp)?;
     if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        discard(&dir)?;
     }
     std::fs::rename(&tmp, &dir).map_err(|e| Error::io(&dir, e))?;
+    sync_path(&root)?;
     let all = list_checkpoints(run)?;
     for old in all.iter().take(all.len().saturating_sub(keep)) {
-        std::fs::remove_dir_all(old).map_err(|e| Error::io(old, e))?;
+        discard(old)?;
     }
     Ok(dir)
+}
+
+/// Removes the checkpoint folder `dir`: renamed out of the list first, so that a removal cut
+/// short never leaves a partial checkpoint under a checkpoint's name.
+fn discard(dir: &Path) -> Result<()> {
+    let name = dir.file_name().unwrap_or_default().to_string_lossy();
+    let doomed = dir.with_file_name(format!("{TMP_PREFIX}old_{name}"));
+    std::fs::rename(dir, &doomed).map_err(|e| Error::io(dir, e))?;
+    std::fs::remove_dir_all(&doomed).map_err(|e| Error::io(&doomed, e))
 }
 
 /// The checkpoint folders of a run, oldest first.

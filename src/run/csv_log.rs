@@ -6,6 +6,7 @@
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
+use super::atomic::write_atomic;
 use crate::error::{Error, Result};
 
 /// A CSV file written row by row (header first when the file is new), flushed on every row so
@@ -45,9 +46,7 @@ impl CsvLog {
             let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
             let kept = rows_up_to_step(&text, step_column, step);
             if kept.len() != text.len() {
-                let tmp = path.with_extension("csv.tmp");
-                std::fs::write(&tmp, &kept).map_err(|e| Error::io(&tmp, e))?;
-                std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))?;
+                write_atomic(path, kept.as_bytes())?;
             }
         }
         Self::open(path, header)

@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::atomic::write_atomic;
 use crate::config::RunConfig;
 use crate::data::{load_scene, Background, Format, LoadOptions, Scene};
 use crate::error::{Error, Result};
@@ -154,7 +155,7 @@ impl RunInfo {
     pub fn write(&self, run: &Path) -> Result<()> {
         let path = run.join("run.json");
         let json = serde_json::to_string_pretty(self).expect("run info serialises");
-        std::fs::write(&path, json).map_err(|e| Error::io(&path, e))
+        write_atomic(&path, json.as_bytes())
     }
 }
 
@@ -199,6 +200,21 @@ pub fn prepare_run_dir(run: &Path, start: RunStart) -> Result<()> {
             run,
             "nothing to resume: no config.toml (start the run without --resume)",
         )),
-        _ => std::fs::create_dir_all(run).map_err(|e| Error::io(run, e)),
+        _ => create_writable_dir(run),
     }
+}
+
+/// Creates `dir` (and its parents) and checks that files can be written in it, so that a run
+/// folder on a read-only disk or in a folder of someone else's fails at once, naming it.
+pub fn create_writable_dir(dir: &Path) -> Result<()> {
+    let refused = |e: std::io::Error| Error::data(dir, format!("cannot write the run folder: {e}"));
+    std::fs::create_dir_all(dir).map_err(refused)?;
+    let probe = dir.join(".idr_write_check");
+    std::fs::write(&probe, b"").map_err(refused)?;
+    std::fs::remove_file(&probe).map_err(refused)
+}
+
+/// Writes the run's resolved config, RUN/config.toml, atomically.
+pub fn write_run_config(run: &Path, config: &RunConfig) -> Result<()> {
+    write_atomic(&run.join("config.toml"), config.to_toml().as_bytes())
 }

@@ -3,6 +3,7 @@
 //! overwrite, resume), its CSV logs, its checkpoints, and loading a run's newest checkpoint for
 //! extraction, evaluation and rendering.
 
+pub mod atomic;
 pub mod checkpoint;
 pub mod csv_log;
 pub mod folder;

@@ -42,7 +42,9 @@ use crate::run::checkpoint::{
     save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
-use crate::run::folder::{prepare_run_dir, CameraReference, InitRecord, RunInfo, RunStart};
+use crate::run::folder::{
+    prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart,
+};
 
 /// How a training session runs.
 #[derive(Default)]
@@ -144,8 +146,7 @@ pub fn train(
         println!("camera poses at the start: {}", e.summary());
     }
     // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
-    let path = run.join("config.toml");
-    std::fs::write(&path, config.to_toml()).map_err(|e| Error::io(&path, e))?;
+    write_run_config(run, config)?;
     // A resumed run warms up as it started (a run folder of an older version may lack run.json:
     // it started from the sphere).
     let warm_up = match start {
@@ -236,6 +237,9 @@ fn start_state(
             (model, adam.init(), TrainState::default(), None, None, init)
         }
     };
+    if let Some(dir) = &checkpoint {
+        println!("resuming at step {} from {}", state.step, dir.display());
+    }
     // The average starts from the weights (or continues a checkpoint's).
     let average = (config.train.weight_average > 0.0)
         .then(|| loaded_average.unwrap_or_else(|| model.clone()));

@@ -49,3 +49,14 @@ pub fn run_training(
 ) -> idr::Result<TrainSummary> {
     run_training_with(scene, &LoadOptions::default(), config, run, start)
 }
+
+/// Every effective weight and bias of both networks, in order.
+pub fn all_weights(model: &idr::field::model::IdrModel) -> Vec<f64> {
+    let layers = model.sdf.layers().iter().chain(model.appearance.layers());
+    layers
+        .flat_map(|layer| {
+            let (w, b) = layer.effective_values();
+            w.into_iter().chain(b)
+        })
+        .collect()
+}
