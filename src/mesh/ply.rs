@@ -214,6 +214,10 @@ fn read_rows(
     mut on_row: impl FnMut(usize, &[f64], &[Vec<f64>]) -> Result<()>,
 ) -> Result<()> {
     let n = element.properties.len();
+    if n == 0 {
+        // Rows of nothing (a header's count is not believed for them: nothing bounds it).
+        return Ok(());
+    }
     let mut values = vec![0.0; n];
     let mut lists = vec![Vec::new(); n];
     for row in 0..element.count {
@@ -297,7 +301,7 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                 });
                 let mut normals = Vec::new();
                 let mut colors = Vec::new();
-                mesh.positions.reserve(element.count);
+                mesh.positions.reserve(element.count.min(body_bytes.len()));
                 read_rows(path, &mut body, element, |_, v, _| {
                     mesh.positions.push(DVec3::new(v[ix], v[iy], v[iz]));
                     if let Some(n) = normal {
@@ -320,7 +324,7 @@ pub fn read_ply(path: &Path) -> Result<TriMesh> {
                         "element `face` has no `vertex_indices` list",
                     ));
                 };
-                mesh.faces.reserve(element.count);
+                mesh.faces.reserve(element.count.min(body_bytes.len()));
                 read_rows(path, &mut body, element, |row, _, lists| {
                     let polygon = &lists[list];
                     if polygon.len() < 3 {

@@ -180,6 +180,33 @@ fn record_error(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::data(path, format!("checkpoint: {e}"))
 }
 
+/// Runs one of burn's record readers on the file `path`, its error (or a panic: burn asserts
+/// on some malformed records, e.g. an optimiser tensor without a parameter id) as an error
+/// naming the file.
+fn burn_read<T, E: std::fmt::Display>(
+    path: &Path,
+    read: impl FnOnce() -> std::result::Result<T, E>,
+) -> Result<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)) {
+        Ok(result) => result.map_err(|e| record_error(path, e)),
+        Err(_) => Err(record_error(
+            path,
+            "malformed record (burn's reader gave up)",
+        )),
+    }
+}
+
+/// The burn module `module` with the record in the file `path` loaded into it; `hint` follows
+/// the error of a record that does not fit the module.
+fn load_module<M: Module>(path: &Path, module: M, hint: &str) -> Result<M> {
+    let record = burn_read(path, || ModuleRecord::load(path))?;
+    burn_read(path, || {
+        module
+            .try_load_record(record)
+            .map_err(|e| format!("{e}{hint}"))
+    })
+}
+
 /// Removes the temporary folders of saves that were interrupted.
 fn remove_unfinished(root: &Path) -> Result<()> {
     for entry in std::fs::read_dir(root).map_err(|e| Error::io(root, e))? {
@@ -344,15 +371,11 @@ pub fn load_returned(dir: &Path, config: &RunConfig, device: &Device) -> Result<
 
 /// The networks of the record file `path`, checked as [`load_model`] says.
 fn load_networks(path: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
-    let record = ModuleRecord::load(path).map_err(|e| record_error(path, e))?;
-    let model = IdrModel::new(config, device)
-        .try_load_record(record)
-        .map_err(|e| {
-            record_error(
-                path,
-                format!("{e} (does RUN/config.toml still describe these networks?)"),
-            )
-        })?;
+    let model = load_module(
+        path,
+        IdrModel::new(config, device),
+        " (does RUN/config.toml still describe these networks?)",
+    )?;
     match model.non_finite_weight() {
         Some(layer) => Err(record_error(
             path,
@@ -375,7 +398,7 @@ pub fn load_optimizer(dir: &Path, optimizer: ModuleOptimizer) -> Result<ModuleOp
 }
 
 fn load_optimizer_file(path: &Path, optimizer: ModuleOptimizer) -> Result<ModuleOptimizer> {
-    optimizer.load(path).map_err(|e| record_error(path, e))
+    burn_read(path, || optimizer.load(path))
 }
 
 fn read_poses(dir: &Path) -> Result<Option<PosesFile>> {
@@ -412,10 +435,7 @@ pub fn load_cameras<M: Module>(
     };
     let initial = poses.initial.iter().map(Into::into).collect();
     let path = dir.join(CAMERAS);
-    let record = ModuleRecord::load(&path).map_err(|e| record_error(&path, e))?;
-    let module = corrections(initial)
-        .try_load_record(record)
-        .map_err(|e| record_error(&path, e))?;
+    let module = load_module(&path, corrections(initial), "")?;
     let optimizer = load_optimizer_file(&dir.join(CAMERA_OPTIMIZER), optimizer)?;
     Ok(Some((module, optimizer)))
 }
