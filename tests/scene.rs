@@ -461,3 +461,17 @@ fn dtu_images_downscale_by_area_average() {
     let (ma, mb) = (a.mask.as_ref().unwrap(), b.mask.as_ref().unwrap());
     assert!((ma.coverage() - mb.coverage()).abs() < 0.01);
 }
+
+#[test]
+fn the_test_data_folder_comes_from_idr_data_and_a_missing_one_says_so() {
+    let missing = common::data_folder(Some("/nonexistent/idr-data".into())).unwrap_err();
+    assert!(
+        missing.contains("/nonexistent/idr-data")
+            && missing.contains("set IDR_DATA")
+            && !missing.contains('\n'),
+        "{missing}"
+    );
+    let here = common::tempdir().unwrap();
+    let found = common::data_folder(Some(here.path().as_os_str().to_owned())).unwrap();
+    assert_eq!(found, here.path());
+}

@@ -25,9 +25,31 @@ pub fn idr(args: &[&str]) -> (bool, String, String) {
     )
 }
 
-/// `../shared/data` seen from the repository root.
+/// The tests' data folder: `$IDR_DATA`, or `../shared/data` seen from the repository root. A
+/// missing folder fails the test in one line naming the variable.
 pub fn shared_data() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data")
+    data_folder(std::env::var_os("IDR_DATA")).unwrap_or_else(|msg| panic!("{msg}"))
+}
+
+/// The data folder `idr_data` (the value of IDR_DATA) names, or the default; an error when it
+/// is not a folder.
+pub fn data_folder(idr_data: Option<std::ffi::OsString>) -> Result<PathBuf, String> {
+    let (dir, from) = match idr_data {
+        Some(dir) => (PathBuf::from(dir), "IDR_DATA"),
+        None => (
+            PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data"),
+            "the default (IDR_DATA unset)",
+        ),
+    };
+    if dir.is_dir() {
+        Ok(dir)
+    } else {
+        Err(format!(
+            "test data folder {} ({from}) not found: set IDR_DATA to the folder holding \
+             dtu_scan65, nerf_synthetic_lego and meshes/",
+            dir.display()
+        ))
+    }
 }
 
 pub fn dtu() -> PathBuf {
