@@ -235,6 +235,28 @@ fn panic_message(panic: &Box<dyn std::any::Any + Send>) -> String {
         .unwrap_or_default()
 }
 
+/// Fuzzes `read`, a reader of one file named `file_name` (in a new folder), with `count`
+/// inputs from the valid files `seeds` makes (given the file's path, free to use), seeded by
+/// `rng_seed`; asserts that some were read and some refused.
+fn fuzz_file<T>(
+    file_name: &str,
+    seeds: impl FnOnce(&Path) -> Vec<Vec<u8>>,
+    count: usize,
+    rng_seed: u64,
+    read: impl Fn(&Path) -> idr::Result<T>,
+) {
+    let dir = common::tempdir().unwrap();
+    let file = dir.path().join(file_name);
+    let fuzz = Fuzz {
+        name: file_name,
+        seeds: seeds(&file),
+        file: &file,
+        names: &file,
+        count,
+    };
+    fuzz.run(rng_seed, || {}, |p| read(p).map(|_| ())).mixed();
+}
+
 /// A small coloured mesh with normals.
 fn small_mesh() -> idr::mesh::TriMesh {
     let mut mesh = idr::mesh::shapes::sphere(1.0, 0);
@@ -247,23 +269,16 @@ fn small_mesh() -> idr::mesh::TriMesh {
 #[test]
 fn ply_readers_survive_mutations() {
     use idr::mesh::ply::{read_ply, write_ply, PlyEncoding};
-    let dir = common::tempdir().unwrap();
-    let file = dir.path().join("mesh.ply");
-    let mesh = small_mesh();
-    let seeds = [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian]
-        .map(|encoding| {
-            write_ply(&file, &mesh, encoding).unwrap();
-            std::fs::read(&file).unwrap()
-        })
-        .to_vec();
-    let fuzz = Fuzz {
-        name: "ply",
-        file: &file,
-        names: &file,
-        seeds,
-        count: 5000,
+    let seeds = |file: &Path| {
+        let mesh = small_mesh();
+        [PlyEncoding::Ascii, PlyEncoding::BinaryLittleEndian]
+            .map(|encoding| {
+                write_ply(file, &mesh, encoding).unwrap();
+                std::fs::read(file).unwrap()
+            })
+            .to_vec()
     };
-    fuzz.run(1, || {}, |p| read_ply(p).map(|_| ())).mixed();
+    fuzz_file("mesh.ply", seeds, 5000, 1, read_ply);
 }
 
 #[test]
@@ -318,54 +333,38 @@ fn an_npz_array_claiming_a_trillion_rows_is_refused_without_allocating_them() {
 
 #[test]
 fn obj_reader_survives_mutations() {
-    let dir = common::tempdir().unwrap();
-    let file = dir.path().join("mesh.obj");
     let seed = "# a quad and a triangle\nv 0 0 0 1 0 0\nv 1 0 0 0 1 0\nv 1 1 0 0 0 1\n\
                 v 0 1 0 1 1 1\nv 0.5 0.5 1 0.5 0.5 0.5\nvt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 1\n\
                 f 1/1/1 2/2/1 3/3/1 4/1/1\nf -1//1 -2//1 -3//1\nf 1 2 5\n";
-    let fuzz = Fuzz {
-        name: "obj",
-        file: &file,
-        names: &file,
-        seeds: vec![seed.as_bytes().to_vec()],
-        count: 4000,
+    // Read both ways: split along texture seams and merged.
+    let read = |p: &Path| {
+        let split = idr::mesh::obj::read_obj(p, false);
+        split.and(idr::mesh::obj::read_obj(p, true))
     };
-    let merge = Cell::new(false);
-    fuzz.run(
-        2,
-        || merge.set(!merge.get()),
-        |p| idr::mesh::obj::read_obj(p, merge.get()).map(|_| ()),
-    )
-    .mixed();
+    fuzz_file("mesh.obj", |_| vec![seed.into()], 4000, 2, read);
 }
 
 #[test]
 fn camera_npz_reader_survives_mutations() {
     use glam::{DMat4, DVec3};
     use idr::data::npz::{read_camera_matrices, write_camera_matrices};
-    let dir = common::tempdir().unwrap();
-    let file = dir.path().join("cameras.npz");
-    let world = [DMat4::from_translation(DVec3::X), DMat4::IDENTITY];
-    let scale = [DMat4::from_scale(DVec3::splat(2.0)); 2];
-    write_camera_matrices(&file, &world, &scale).unwrap();
-    let plain = std::fs::read(&file).unwrap();
-    // savez_compressed's layout (deflated members), f32 and 3x4 as some tools write them.
-    let mut npz = ndarray_npy::NpzWriter::new_compressed(std::fs::File::create(&file).unwrap());
-    for i in 0..2 {
-        let m = ndarray::Array2::<f32>::from_shape_fn((3, 4), |(r, c)| (r * 4 + c) as f32);
-        npz.add_array(format!("world_mat_{i}"), &m).unwrap();
-    }
-    npz.finish().unwrap();
-    let compressed = std::fs::read(&file).unwrap();
-    let fuzz = Fuzz {
-        name: "npz",
-        file: &file,
-        names: &file,
-        seeds: vec![plain, compressed],
-        count: 4000,
+    let seeds = |file: &Path| {
+        let world = [DMat4::from_translation(DVec3::X), DMat4::IDENTITY];
+        let scale = [DMat4::from_scale(DVec3::splat(2.0)); 2];
+        write_camera_matrices(file, &world, &scale).unwrap();
+        let plain = std::fs::read(file).unwrap();
+        // savez_compressed's layout (deflated members), f32 and 3x4 as some tools write them.
+        let mut npz = ndarray_npy::NpzWriter::new_compressed(std::fs::File::create(file).unwrap());
+        for i in 0..2 {
+            let m = ndarray::Array2::<f32>::from_shape_fn((3, 4), |(r, c)| (r * 4 + c) as f32);
+            npz.add_array(format!("world_mat_{i}"), &m).unwrap();
+        }
+        npz.finish().unwrap();
+        vec![plain, std::fs::read(file).unwrap()]
     };
-    fuzz.run(3, || {}, |p| read_camera_matrices(p, 2).map(|_| ()))
-        .mixed();
+    fuzz_file("cameras.npz", seeds, 4000, 3, |p| {
+        read_camera_matrices(p, 2)
+    });
 }
 
 /// An 8-bit RGB, an 8-bit grey (mask) and a 16-bit RGBA PNG of 5×4 pixels.
@@ -404,17 +403,8 @@ fn png_seeds(dir: &Path) -> Vec<Vec<u8>> {
 
 #[test]
 fn png_reader_survives_mutations() {
-    let dir = common::tempdir().unwrap();
-    let file = dir.path().join("image.png");
-    let fuzz = Fuzz {
-        name: "png",
-        file: &file,
-        names: &file,
-        seeds: png_seeds(dir.path()),
-        count: 4000,
-    };
-    fuzz.run(4, || {}, |p| idr::data::image::read_png(p).map(|_| ()))
-        .mixed();
+    let seeds = |file: &Path| png_seeds(file.parent().unwrap());
+    fuzz_file("image.png", seeds, 4000, 4, idr::data::image::read_png);
 }
 
 #[test]
@@ -453,21 +443,13 @@ fn transforms_json_reader_survives_mutations() {
 
 #[test]
 fn run_config_reader_survives_mutations() {
-    let dir = common::tempdir().unwrap();
-    let file = dir.path().join("config.toml");
     let configs = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs");
-    let seeds = ["demo.toml", "cpu.toml", "idr_dtu_fixed_cameras.toml"]
-        .map(|name| std::fs::read(configs.join(name)).unwrap())
-        .to_vec();
-    let fuzz = Fuzz {
-        name: "config",
-        file: &file,
-        names: &file,
-        seeds,
-        count: 4000,
+    let seeds = |_: &Path| {
+        ["demo.toml", "cpu.toml", "idr_dtu_fixed_cameras.toml"]
+            .map(|name| std::fs::read(configs.join(name)).unwrap())
+            .to_vec()
     };
-    fuzz.run(6, || {}, |p| idr::config::RunConfig::load(p).map(|_| ()))
-        .mixed();
+    fuzz_file("config.toml", seeds, 4000, 6, idr::config::RunConfig::load);
 }
 
 #[test]
