@@ -1,6 +1,6 @@
 //! `idr train` killed with SIGKILL at seeded random moments (mid-step, mid-checkpoint) and
 //! resumed with `--resume`, over and over: every resume starts from the newest intact
-//! checkpoint (a damaged one is passed over, said in one line), the final log.csv holds each
+//! checkpoint (a damaged one — truncated, or a byte flipped — is passed over, said in one line), the final log.csv holds each
 //! step once and in order, and the final weights, weight average and per-step losses are those
 //! of an uninterrupted run, bit for bit (the step's draws are seeded by the step number, and
 //! the checkpoint holds the networks, the average and the Adam state).
@@ -142,14 +142,19 @@ fn a_run_killed_twenty_times_ends_as_an_uninterrupted_one() {
         child.kill().unwrap();
         let (_, out, err) = output(child);
         check_start(from, passed_over, &out, &err);
-        passed_over = kill == KILLS / 2;
+        passed_over = kill == KILLS / 3 || kill == 2 * KILLS / 3;
         if passed_over {
-            // The newest checkpoint damaged (one byte flipped): the next resume passes it over.
+            // The newest checkpoint damaged (model.bpk cut short, or one byte of it flipped):
+            // the next resume passes it over.
             let newest = latest_checkpoint(&run).unwrap().unwrap();
             let model = newest.join("model.bpk");
             let mut bytes = std::fs::read(&model).unwrap();
             let k = bytes.len() / 2;
-            bytes[k] ^= 1;
+            if kill == KILLS / 3 {
+                bytes.truncate(k);
+            } else {
+                bytes[k] ^= 1;
+            }
             std::fs::write(&model, bytes).unwrap();
             from = resume_step(&run);
             assert!(from < load_state(&newest).unwrap().step);

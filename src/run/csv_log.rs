@@ -17,8 +17,10 @@ pub struct CsvLog {
 }
 
 impl CsvLog {
+    /// Opens `path` to append rows, writing `header` first when the file is absent or empty
+    /// (as a run killed between creating it and writing the header leaves it).
     pub fn open(path: &Path, header: &str) -> Result<Self> {
-        let new = !path.exists();
+        let new = std::fs::metadata(path).map_or(true, |m| m.len() == 0);
         let mut file = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
@@ -83,7 +85,23 @@ fn rows_up_to_step(text: &str, step_column: usize, step: usize) -> String {
 
 #[cfg(test)]
 mod tests {
-    use super::rows_up_to_step;
+    use super::{rows_up_to_step, CsvLog};
+
+    #[test]
+    fn an_empty_log_gets_its_header() {
+        let path = std::env::temp_dir().join(format!("idr-csv-log-{}.csv", std::process::id()));
+        std::fs::write(&path, "").unwrap();
+        let mut log = CsvLog::open_after_step(&path, "step,x", 0, 3).unwrap();
+        log.row(&["1".into(), "a".into()]).unwrap();
+        let first = std::fs::read_to_string(&path).unwrap();
+        // A torn header (no newline) is dropped and written again.
+        std::fs::write(&path, "ste").unwrap();
+        CsvLog::open_after_step(&path, "step,x", 0, 3).unwrap();
+        let second = std::fs::read_to_string(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        assert_eq!(first, "step,x\n1,a\n");
+        assert_eq!(second, "step,x\n");
+    }
 
     #[test]
     fn later_steps_and_a_torn_line_are_dropped() {
