@@ -17,10 +17,10 @@ use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 
 /// Tiny networks, a step logged and a checkpoint every 4 steps, nothing else written.
 const CONFIG: &str = "feature_size = 8\n[sdf]\nhidden = [16, 16]\nskip_in = []\nmultires = 2\n\
-[appearance]\nhidden = [16]\n[train]\nsteps = 200\npixels_per_step = 64\nlog_every = 1\n\
+[appearance]\nhidden = [16]\n[train]\nsteps = 400\npixels_per_step = 64\nlog_every = 1\n\
 checkpoint_every = 4\ncheckpoints_kept = 3\nweight_average = 0.9\nrender_every = 0\n\
 eval_seconds = 0.0\n";
-const STEPS: usize = 200;
+const STEPS: usize = 400;
 const KILLS: usize = 20;
 
 /// Starts `idr train` into `run` (resuming it when `resume`), its output captured.

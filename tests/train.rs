@@ -284,8 +284,11 @@ fn run_folder_rules_fresh_resume_overwrite() {
     // and RUN/config.toml records the new length.
     let mut longer = config.clone();
     longer.train.steps = 30;
+    // Without run.json (a run killed between writing config.toml and run.json): written again.
+    std::fs::remove_file(run.path().join("run.json")).unwrap();
     let resumed = go(RunStart::Resume, &longer).unwrap();
     assert_eq!((resumed.start_step, resumed.end_step), (20, 30));
+    assert!(idr::run::folder::RunInfo::read(run.path()).is_ok());
     let recorded = idr::run::folder::read_run_config(run.path()).unwrap();
     assert_eq!(recorded.train.steps, 30);
     let log = std::fs::read_to_string(run.path().join("log.csv")).unwrap();

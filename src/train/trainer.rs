@@ -153,7 +153,9 @@ pub fn train(
         RunStart::Resume => RunInfo::read(run).ok().and_then(|i| i.init).is_some(),
         _ => init.is_some(),
     };
-    if start != RunStart::Resume {
+    // On resume too when run.json is missing (a run killed between the two writes, or an
+    // older version's folder): this session's scene is the run's.
+    if start != RunStart::Resume || !run.join("run.json").is_file() {
         let mut info = RunInfo::new(scene, load);
         info.camera_reference = options.camera_reference.clone();
         info.init = init.clone();
