@@ -28,7 +28,7 @@ pub fn sync_path(path: &Path) -> Result<()> {
 }
 
 /// Flushes the folder holding `path` (so that a rename into it is on disk).
-pub fn sync_parent(path: &Path) -> Result<()> {
+fn sync_parent(path: &Path) -> Result<()> {
     match path.parent().filter(|p| !p.as_os_str().is_empty()) {
         Some(parent) => sync_path(parent),
         None => sync_path(Path::new(".")),

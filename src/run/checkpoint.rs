@@ -6,9 +6,9 @@
 //! moving average of the networks' weights (`average.bpk`, what later jobs load). A checkpoint
 //! is written into a temporary folder, its files flushed to disk (fsync), their sizes and
 //! CRC-32s listed last in `manifest.json`, and the folder renamed into place: an interrupted
-//! save (a kill, a power cut) never leaves a half checkpoint marked newest (its temporary folder is
-//! removed by the next save), and one damaged later (a truncated copy, a bad disk) is found on
-//! load and the previous one used. The oldest are removed beyond the number kept.
+//! save (a kill, a power cut) never leaves a half checkpoint marked newest (its temporary
+//! folder is removed by the next save), and one damaged later (a truncated copy, a bad disk)
+//! is found on load and the previous one used. The oldest are removed beyond the number kept.
 
 use std::path::{Path, PathBuf};
 

@@ -206,7 +206,7 @@ pub fn prepare_run_dir(run: &Path, start: RunStart) -> Result<()> {
 
 /// Creates `dir` (and its parents) and checks that files can be written in it, so that a run
 /// folder on a read-only disk or in a folder of someone else's fails at once, naming it.
-pub fn create_writable_dir(dir: &Path) -> Result<()> {
+fn create_writable_dir(dir: &Path) -> Result<()> {
     let refused = |e: std::io::Error| Error::data(dir, format!("cannot write the run folder: {e}"));
     std::fs::create_dir_all(dir).map_err(refused)?;
     let probe = dir.join(".idr_write_check");
