@@ -266,7 +266,11 @@ impl Default for TrainConfig {
 /// `check_every` steps, is below `tolerance` (normalised units, bounding sphere radius 1).
 /// Training after a pre-fit warms its learning rate up over `lr_warmup_steps`: a fresh Adam's
 /// first step moves every weight by about the learning rate (m̂/√v̂ = ±1), which at 1e-3 undid a
-/// pre-fit in one step (a torus: Chamfer 0.007 → 0.106, mask IoU 0.98 → 0.49).
+/// pre-fit in one step (a torus: Chamfer 0.007 → 0.106, mask IoU 0.98 → 0.49). Before it,
+/// the first `appearance_steps` steps after a pre-fit keep the geometry as it is (the SDF
+/// network's weights are restored after each update) while the appearance network, which
+/// starts from random weights, learns the colours: until then its rgb-loss gradients move the
+/// pre-fitted surface at random.
 /// `--init fit` first fits a mesh by MAP ([`crate::fit::map`]) from the visual hull: levels
 /// `fit_levels` of the subdivided icosahedron, on the views downscaled by the smallest integer
 /// factor that brings their width to at most `fit_width` pixels, at most `fit_iterations`
@@ -291,6 +295,7 @@ pub struct InitConfig {
     pub validation_points: usize,
     pub check_every: usize,
     pub lr_warmup_steps: usize,
+    pub appearance_steps: usize,
     pub fit_levels: [usize; 2],
     pub fit_width: u32,
     pub fit_iterations: usize,
@@ -300,14 +305,19 @@ pub struct InitConfig {
 }
 
 impl InitConfig {
-    /// The factor on training's learning rate at `step` after a pre-fit: (step + 1)/W for the
-    /// first W = `lr_warmup_steps` steps, then 1.
+    /// The factor on training's learning rate at `step` after a pre-fit: 1 for the first
+    /// A = `appearance_steps` steps (the geometry frozen, [`Self::geometry_frozen`]), then
+    /// (step − A + 1)/W for W = `lr_warmup_steps` steps, then 1.
     pub fn warmup_factor(&self, step: usize) -> f64 {
-        if step < self.lr_warmup_steps {
-            (step + 1) as f64 / self.lr_warmup_steps as f64
-        } else {
-            1.0
+        match step.checked_sub(self.appearance_steps) {
+            Some(k) if k < self.lr_warmup_steps => (k + 1) as f64 / self.lr_warmup_steps as f64,
+            _ => 1.0,
         }
+    }
+
+    /// Whether the SDF network is kept fixed at `step` after a pre-fit.
+    pub fn geometry_frozen(&self, step: usize) -> bool {
+        step < self.appearance_steps
     }
 }
 
@@ -327,6 +337,7 @@ impl Default for InitConfig {
             validation_points: 8192,
             check_every: 50,
             lr_warmup_steps: 100,
+            appearance_steps: 0,
             fit_levels: [2, 4],
             fit_width: 96,
             fit_iterations: 6,

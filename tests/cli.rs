@@ -408,8 +408,8 @@ fn training_chamfer_is_culled_like_eval_data() {
     );
     // Live snapshots (train.mesh_every = 1): one coarse mesh per step, in world coordinates.
     for step in [1, 2] {
-        let mesh = idr::mesh::read_mesh(&run.join(format!("meshes/step_{step:07}.ply")), false)
-            .unwrap();
+        let mesh =
+            idr::mesh::read_mesh(&run.join(format!("meshes/step_{step:07}.ply")), false).unwrap();
         assert!(!mesh.faces.is_empty(), "step {step}");
     }
     // `idr watch --once`: the rows so far and eval.png redrawn; the run is complete.
@@ -422,5 +422,8 @@ fn training_chamfer_is_culled_like_eval_data() {
     );
     assert!(run.join("eval.png").is_file());
     let (ok, _, err) = idr(&["watch", scene.to_str().unwrap(), "--once"]);
-    assert!(!ok && err.contains("scene") && err.contains("not a run folder"), "{err}");
+    assert!(
+        !ok && err.contains("scene") && err.contains("not a run folder"),
+        "{err}"
+    );
 }

@@ -26,7 +26,7 @@ use idr::mesh::shapes;
 use idr::mesh::signed_distance::SignedDistance;
 use idr::mesh::topology::is_closed;
 use idr::mesh::TriMesh;
-use idr::run::checkpoint::{latest_checkpoint, load_returned};
+use idr::run::checkpoint::{latest_checkpoint, load_model, load_returned};
 use idr::run::folder::{RunInfo, RunStart};
 use idr::stability::harness::{score, sphere_scene, torus_scene};
 use idr::synth::{synthesize, AlbedoPattern, CameraLayout, SynthSettings};
@@ -438,8 +438,57 @@ fn the_warmup_factor_rises_linearly_to_one() {
     init.lr_warmup_steps = 4;
     let factors: Vec<f64> = (0..6).map(|s| init.warmup_factor(s)).collect();
     assert_eq!(factors, [0.25, 0.5, 0.75, 1.0, 1.0, 1.0]);
+    // After A = 2 appearance-only steps (at the full rate: only the appearance moves).
+    init.appearance_steps = 2;
+    let factors: Vec<f64> = (0..7).map(|s| init.warmup_factor(s)).collect();
+    assert_eq!(factors, [1.0, 1.0, 0.25, 0.5, 0.75, 1.0, 1.0]);
+    let frozen: Vec<bool> = (0..3).map(|s| init.geometry_frozen(s)).collect();
+    assert_eq!(frozen, [true, true, false]);
     init.lr_warmup_steps = 0;
     assert_eq!(init.warmup_factor(0), 1.0);
+}
+
+#[test]
+fn appearance_steps_keep_the_prefitted_geometry_bit_for_bit() {
+    let (scene, truth, mut config) = run_setup();
+    config.init.prefit_steps = 30;
+    config.init.appearance_steps = 4;
+    config.train.checkpoint_every = 1;
+    let dir = common::tempdir().unwrap();
+    let mesh_path = dir.path().join("torus.ply");
+    write_ply(&mesh_path, &truth, PlyEncoding::BinaryLittleEndian).unwrap();
+    let run = dir.path().join("run");
+    // No step within the time limit: the step-0 checkpoint holds the pre-fitted weights.
+    train(
+        &scene,
+        &LoadOptions::default(),
+        &config,
+        &run,
+        RunStart::Fresh,
+        &mut TrainOptions {
+            init: SurfaceInit::Mesh(mesh_path),
+            time_limit: Some(0.0),
+            ..TrainOptions::default()
+        },
+        &device(),
+    )
+    .unwrap();
+    let points = sample_surface(&truth, 500, 3);
+    let sdf_at = |steps: usize| -> Vec<f64> {
+        let mut config = config.clone();
+        config.train.steps = steps;
+        let summary = train_from(&scene, &config, &run, RunStart::Resume, SurfaceInit::Sphere);
+        assert_eq!(summary.end_step, steps);
+        let model = load_model(&summary.final_checkpoint, &config, &device()).unwrap();
+        SdfInference::from_network(&model.sdf).sdf(&points)
+    };
+    let prefitted = {
+        let checkpoint = latest_checkpoint(&run).unwrap().unwrap();
+        let model = load_model(&checkpoint, &config, &device()).unwrap();
+        SdfInference::from_network(&model.sdf).sdf(&points)
+    };
+    assert_eq!(sdf_at(4), prefitted, "4 appearance-only steps");
+    assert_ne!(sdf_at(5), prefitted, "the fifth step moves the geometry");
 }
 
 /// A fractal asteroid (level 3 of the wavelet prior) rendered by the exact renderer with cast
@@ -504,7 +553,7 @@ fn training_on_an_exact_render_scene_with_shadows_reaches_a_chamfer_bound() {
         SurfaceInit::Sphere,
     );
     assert_eq!((summary.end_step, summary.bad_steps), (300, 0));
-    let model = load_returned(&summary.final_checkpoint, &config, &device()).unwrap();
+    let model = load_model(&summary.final_checkpoint, &config, &device()).unwrap();
     let scores = score(&model, &config, &scene, &truth, 48);
     let start = mesh_chamfer(&shapes::sphere(config.sdf.init_radius, 4), &truth);
     let (chamfer, iou) = (scores.chamfer.unwrap(), scores.mask_iou.unwrap());

@@ -395,7 +395,9 @@ impl Session<'_> {
                 latest_eval = evaluation.summary();
             }
             bar.set_message(match &latest_eval {
-                Some(figures) => format!("{} | {figures}", progress_message(&values, schedule.alpha)),
+                Some(figures) => {
+                    format!("{} | {figures}", progress_message(&values, schedule.alpha))
+                }
                 None => progress_message(&values, schedule.alpha),
             });
             if t.render_every > 0 && step.is_multiple_of(t.render_every) && step < t.steps {

@@ -73,11 +73,14 @@ pub struct Schedule {
     /// Mask-loss α and learning rate at this step.
     pub alpha: f64,
     pub learning_rate: f64,
+    /// The SDF network stays as it is (the first `init.appearance_steps` after a pre-fit).
+    pub geometry_frozen: bool,
 }
 
 impl Schedule {
     /// IDR's schedule at `step` of `config.train.steps`, attempt `attempt` of it; `warm_up`
-    /// (a run started from a pre-fit) scales the learning rate by `init.warmup_factor`.
+    /// (a run started from a pre-fit) scales the learning rate by `init.warmup_factor` and
+    /// freezes the geometry for `init.appearance_steps`.
     pub fn at(config: &RunConfig, step: usize, attempt: usize, warm_up: bool) -> Self {
         let progress = step as f64 / config.train.steps as f64;
         let warmup = if warm_up {
@@ -90,6 +93,7 @@ impl Schedule {
             attempt,
             alpha: config.alpha_at(progress),
             learning_rate: config.learning_rate_at(progress) * warmup,
+            geometry_frozen: warm_up && config.init.geometry_frozen(step),
         }
     }
 }
@@ -219,6 +223,9 @@ fn apply_update(
     learned.model = learned
         .optimizer
         .step(schedule.learning_rate, learned.model.clone(), grads);
+    if schedule.geometry_frozen {
+        learned.model.sdf = previous.model.sdf.clone();
+    }
     if let (Some((refinement, camera_optimizer)), Some(g)) =
         (learned.cameras.as_mut(), camera_grads)
     {
