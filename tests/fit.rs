@@ -585,3 +585,31 @@ fn camera_rotations_perturbed_by_one_degree_are_recovered() {
         );
     }
 }
+
+#[test]
+fn a_fit_out_of_time_stops_before_its_first_iteration_and_says_so() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let start = initial_state(sphere_positions(&meshes[1], 0.8), [0.6; 3], light(), &obs);
+    let mut rows = Vec::new();
+    let outcome = fit_surface(
+        &obs,
+        start.clone(),
+        &FitSettings {
+            time_limit: Some(0.0),
+            ..settings((1, 2))
+        },
+        |row, _, _| rows.push(row.iteration),
+    )
+    .unwrap();
+    assert_eq!(rows, [0], "only the starting energy is logged");
+    assert_eq!(outcome.state.positions, start.positions);
+    assert!(
+        outcome
+            .notes
+            .iter()
+            .any(|n| n.contains("time limit 0 s: stopped at level 1")),
+        "{:?}",
+        outcome.notes
+    );
+}

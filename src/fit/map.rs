@@ -22,6 +22,10 @@ use crate::mesh::prior::FractalPrior;
 use crate::mesh::subdivision::SemiRegularMesh;
 use crate::mesh::TriMesh;
 
+/// How much longer a Gauss-Newton iteration of the next level is expected to take (4× the
+/// faces; the derivative render's cost grows about as fast).
+const LEVEL_COST: f64 = 4.0;
+
 /// Smallest noise σ an estimate may give (a perfect fit would make the data weight infinite).
 pub const MIN_NOISE: f64 = 1e-4;
 
@@ -43,7 +47,8 @@ pub struct FitSettings {
     pub psf: f64,
     pub shadows: bool,
     pub solver: GaussNewtonSettings,
-    /// Seconds after which the fit stops (keeping its last state).
+    /// Seconds the fit may take: it keeps its last state rather than start an iteration
+    /// expected to end past them.
     pub time_limit: Option<f64>,
     /// `None`: no uncertainty.
     pub probing: Option<ProbingSettings>,
@@ -108,6 +113,7 @@ pub fn fit_surface(
     let mut iteration = 0;
     let mut noise = settings.noise.unwrap_or(1.0);
     let mut fitted_level = first;
+    let mut last_iteration: Option<f64> = None;
     'levels: for (level, level_mesh) in meshes.iter().enumerate().skip(first) {
         if level > first {
             state = state.subdivided(&level_mesh.levels[level - 1]);
@@ -130,14 +136,23 @@ pub fn fit_surface(
             cg_iterations,
         };
         on_step(&row(iteration, energy, 0), &state, level_mesh);
-        for _ in 0..settings.solver.max_iterations {
+        for k in 0..settings.solver.max_iterations {
             if let Some(limit) = settings.time_limit {
-                if clock.elapsed().as_secs_f64() > limit {
-                    notes.push(format!("time limit {limit} s reached at level {level}"));
+                // The next iteration is expected to take as long as the last one, or, first of
+                // a level, LEVEL_COST times the last of the level before (4× the faces).
+                let expected =
+                    last_iteration.map_or(0.0, |s| if k == 0 { LEVEL_COST * s } else { s });
+                let now = clock.elapsed().as_secs_f64();
+                if now + expected > limit {
+                    notes.push(format!(
+                        "time limit {limit} s: stopped at level {level} after {now:.1} s (the next iteration would take ~{expected:.1} s)"
+                    ));
                     break 'levels;
                 }
             }
+            let began = clock.elapsed().as_secs_f64();
             let step = problem.iterate(&state, &energy, &mut damping, &settings.solver)?;
+            last_iteration = Some(clock.elapsed().as_secs_f64() - began);
             if !step.accepted {
                 notes.push(format!(
                     "level {level}: no damping lowered the energy after iteration {iteration}; \
