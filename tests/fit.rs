@@ -357,12 +357,27 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         "1..1",
         "--iterations",
         "2",
+        "--calibrate",
+        "cameras",
         "--gt",
         gt.to_str().unwrap(),
         "--out",
         f,
     ]);
     assert!(ok, "{stdout}\n{err}");
+    // The cameras' rotation corrections, one per view: small on a scene of exact cameras.
+    let calibration: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fit.join("calibration.json")).unwrap())
+            .unwrap();
+    let corrections = calibration["camera_corrections"]
+        .as_array()
+        .expect("corrections");
+    assert_eq!(corrections.len(), 3);
+    for c in corrections {
+        let angle = c["rotation_deg"].as_f64().unwrap();
+        assert!(angle.is_finite() && angle < 2.0, "{c}");
+        assert_eq!(c["camera_to_world"].as_array().unwrap().len(), 3);
+    }
     assert!(stdout.contains("init: sphere of radius"), "{stdout}");
     assert!(stdout.contains("uncertainty: posterior σ"), "{stdout}");
     for file in [

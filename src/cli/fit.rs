@@ -304,6 +304,29 @@ fn fitted_psnr(settings: &FitSettings, outcome: &FitOutcome, obs: &[Observation]
     (count > 0).then(|| psnr_from_mse(sum / count as f64))
 }
 
+/// Every view's estimated rotation correction ΔR = R_fit R_givenᵀ (camera-to-world rotations,
+/// world frame; the centres are not estimated) as an angle in degrees about a world axis, and
+/// the corrected camera-to-world rotation.
+fn camera_corrections(scene: &Scene, state: &FitState) -> serde_json::Value {
+    let views = scene
+        .views
+        .iter()
+        .zip(&state.cameras)
+        .map(|(view, fitted)| {
+            let given = view.camera.pose.rotation;
+            let delta = fitted.pose.rotation * given.transpose();
+            let (axis, angle) = glam::DQuat::from_mat3(&delta).to_axis_angle();
+            let r = fitted.pose.rotation.transpose();
+            serde_json::json!({
+                "view": view.name,
+                "rotation_deg": angle.to_degrees(),
+                "axis": axis.to_array(),
+                "camera_to_world": [r.x_axis.to_array(), r.y_axis.to_array(), r.z_axis.to_array()],
+            })
+        });
+    serde_json::Value::Array(views.collect())
+}
+
 pub fn run(args: FitArgs) -> Result<()> {
     if !(args.hurst > 0.0 && args.hurst < 1.0 && args.sigma > 0.0 && args.tau > 0.0) {
         return Err(Error::Invalid(
@@ -451,7 +474,9 @@ pub fn run(args: FitArgs) -> Result<()> {
         "albedo": if args.albedo == AlbedoModel::Constant { Some(outcome.state.albedo[0]) } else { None },
         "noise": outcome.noise,
         "noise_estimated": args.noise.is_none(),
-        "camera_corrections": serde_json::Value::Null,
+        "camera_corrections": settings
+            .calibrate_cameras
+            .then(|| camera_corrections(&scene, &outcome.state)),
         "levels": [args.levels.0, args.levels.1],
         "seconds": outcome.seconds,
         "masked_psnr": psnr,
