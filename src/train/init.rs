@@ -13,6 +13,7 @@ use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use burn::tensor::Device;
+use glam::DVec3;
 
 use super::prefit::prefit;
 use crate::config::RunConfig;
@@ -23,7 +24,7 @@ use crate::fit::gauss_newton::GaussNewtonSettings;
 use crate::fit::hull::visual_hull;
 use crate::fit::init::{start_positions, FitStart};
 use crate::fit::light_file::{read_light_file, DEFAULT_LIGHT};
-use crate::fit::likelihood::observations;
+use crate::fit::likelihood::{observations, Observation};
 use crate::fit::map::{fit_surface, initial_state, FitSettings};
 use crate::fit::state::AlbedoModel;
 use crate::mesh::prior::FractalPrior;
@@ -165,8 +166,41 @@ fn check_inside(mesh: &TriMesh, radius: f64, path: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Coarsest visual hull `--init fit` tries before it starts from a sphere.
+const MIN_FIT_HULL: usize = 16;
+
+/// Where the fit of `--init fit` starts, at level `level`: the visual hull, at
+/// `init.hull_resolution` and, when that hull is not genus 0 (carving leaves tunnels), at half
+/// the resolution and so on down to [`MIN_FIT_HULL`] (coarser grids close the tunnels), else
+/// a sphere sized to the masks; each fallback said in one line. The hull's own errors (an
+/// empty hull names the view) stop the run.
+fn fit_start(
+    scene: &Scene,
+    config: &RunConfig,
+    obs: &[Observation],
+    level: usize,
+) -> Result<(Vec<DVec3>, String)> {
+    let mut resolution = config.init.hull_resolution;
+    while resolution >= MIN_FIT_HULL {
+        let hull = visual_hull(scene, config.ray_tracer.bounding_sphere, resolution)?;
+        let start = FitStart::Mesh {
+            mesh: hull.mesh,
+            name: format!("visual hull ({resolution}³)"),
+        };
+        match start_positions(&start, scene, obs, level) {
+            Ok(start) => return Ok(start),
+            Err(e) => println!("init: {e}"),
+        }
+        resolution /= 2;
+    }
+    println!(
+        "init: no visual hull down to {MIN_FIT_HULL}³ is genus 0; the fit starts from a sphere"
+    );
+    start_positions(&FitStart::Sphere, scene, obs, level)
+}
+
 /// The MAP fit of `--init fit` (settings `config.init.fit_*`), from the masks' visual hull, on
-/// the views downscaled to at most `fit_width` pixels across: its mesh (normalised space) and a
+/// the views downscaled to at most `fit_width` pixels across ([`fit_start`]): its mesh (normalised space) and a
 /// name saying what was fitted, e.g. `MAP fit (levels 2..4 from the visual hull, 16 views of
 /// 100×75, 12 iterations, 21.4 s)`.
 pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, String)> {
@@ -183,24 +217,7 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
     downscale_views(&mut views, factor);
     let obs = observations(&views);
     let [first, last] = init.fit_levels;
-    // The hull's errors (an empty hull names the view) stop the run; a hull that cannot be
-    // remeshed on the icosahedron (not genus 0: carving leaves tunnels) gives way to the sphere.
-    let hull = visual_hull(
-        scene,
-        config.ray_tracer.bounding_sphere,
-        init.hull_resolution,
-    )?;
-    let from_hull = FitStart::Mesh {
-        mesh: hull.mesh,
-        name: format!("visual hull ({}³)", hull.resolution),
-    };
-    let (positions, what) = match start_positions(&from_hull, scene, &obs, first) {
-        Ok(start) => start,
-        Err(e) => {
-            println!("init: {e}; the fit starts from a sphere instead");
-            start_positions(&FitStart::Sphere, scene, &obs, first)?
-        }
-    };
+    let (positions, what) = fit_start(scene, config, &obs, first)?;
     let light = read_light_file(&scene.root)?.unwrap_or(DEFAULT_LIGHT);
     let settings = FitSettings {
         levels: (first, last),
