@@ -244,7 +244,10 @@ fn train_init_from_the_dtu_hull_and_refusals_that_leave_no_run() {
     let config = dir.path().join("tiny.toml");
     std::fs::write(
         &config,
-        format!("{TINY_CONFIG}[init]\nhull_resolution = 48\nprefit_steps = 5\n"),
+        format!(
+            "{TINY_CONFIG}[init]\nhull_resolution = 48\nprefit_steps = 5\n\
+             fit_levels = [1, 1]\nfit_iterations = 1\nfit_width = 32\n"
+        ),
     )
     .unwrap();
     let dtu = common::dtu();
@@ -275,8 +278,21 @@ fn train_init_from_the_dtu_hull_and_refusals_that_leave_no_run() {
         "{err}"
     );
     assert!(!run.exists());
-    let (ok, _, err) = train("fit", &run);
-    assert!(!ok && err.contains("--init FIT_DIR"), "{err}");
+    // --init fit: the MAP fit (here one iteration at level 1, views of at most 32 px) from
+    // the hull, then the pre-fit.
+    let run = dir.path().join("fit");
+    let (ok, out, err) = train("fit", &run);
+    assert!(ok, "{err}");
+    assert!(
+        out.lines()
+            .any(|l| l.starts_with("init: MAP fit (levels 1..1 from the")),
+        "{out}"
+    );
+    let info = std::fs::read_to_string(run.join("run.json")).unwrap();
+    assert!(
+        info.contains("\"surface\": \"MAP fit (levels 1..1"),
+        "{info}"
+    );
     // DTU's masks touch the image border; the hull keeps what the other views do not carve.
     let run = dir.path().join("hull");
     let (ok, out, err) = train("hull", &run);
