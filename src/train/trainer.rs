@@ -524,6 +524,13 @@ fn write_pose_errors(run: &Path, step: usize, start: &PoseErrors, end: &PoseErro
     .map_err(|e| Error::io(&path, e))
 }
 
+/// RUN/`name`/, made if needed.
+fn output_dir(run: &Path, name: &str) -> Result<PathBuf> {
+    let dir = run.join(name);
+    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    Ok(dir)
+}
+
 /// RUN/meshes/step_N.ply: the surface at `step` (world coordinates) on a coarse
 /// `train.mesh_resolution`³ grid, written through a temporary file so a reader never sees half
 /// a mesh.
@@ -534,8 +541,7 @@ fn write_snapshot_mesh(
     config: &RunConfig,
     step: usize,
 ) -> Result<()> {
-    let dir = run.join("meshes");
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let dir = output_dir(run, "meshes")?;
     let mesh = extract_surface(
         learned.returned(),
         config,
@@ -558,8 +564,7 @@ fn write_renders(
     config: &RunConfig,
     step: usize,
 ) -> Result<()> {
-    let dir = run.join("renders");
-    std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+    let dir = output_dir(run, "renders")?;
     let index = config.train.render_view.min(scene.views.len() - 1);
     let view = &scene.views[index];
     let factor = config.train.render_downscale;
