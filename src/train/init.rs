@@ -199,9 +199,9 @@ fn fit_start(
     start_positions(&FitStart::Sphere, scene, obs, level)
 }
 
-/// The MAP fit of `--init fit` (settings `config.init.fit_*`), from the masks' visual hull, on
-/// the views downscaled to at most `fit_width` pixels across ([`fit_start`]): its mesh (normalised space) and a
-/// name saying what was fitted, e.g. `MAP fit (levels 2..4 from the visual hull, 16 views of
+/// The MAP fit of `--init fit` (settings `config.init.fit_*`), from the masks' visual hull
+/// ([`fit_start`]), on the views downscaled to at most `fit_width` pixels across: its mesh
+/// (normalised space) and a name saying what was fitted, e.g. `MAP fit (levels 2..4 from the visual hull, 16 views of
 /// 100×75, 12 iterations, 21.4 s)`.
 pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, String)> {
     let init = &config.init;
@@ -252,7 +252,7 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
         initial_state(positions, [0.5; 3], light, &obs),
         &settings,
         |row, _, _| {
-            iterations += 1;
+            iterations = row.iteration;
             println!(
                 "  fit level {} iteration {} {:.1} s, rms residual {:.4}",
                 row.level,
