@@ -177,6 +177,12 @@ pub struct TrainConfig {
     /// cosine, lr · ½(1 + cos(π (p − (1 − a)) / a)) for progress p > 1 − a (0 = none, IDR's
     /// step schedule only): the weights settle instead of wandering to the last step.
     pub lr_anneal: f64,
+    /// With a time limit (`idr train --time-limit T`), the schedules (learning rate, its
+    /// anneal, α) follow p = max(step / steps, t / T), t the run's training seconds and T those
+    /// before this session plus its limit ([`crate::config::schedule_progress`]): a run stopped
+    /// by time still ends annealed instead of at full learning rate (false = by steps only, as
+    /// IDR, which has no time limit).
+    pub time_schedule: bool,
     /// ε of Adam's update m̂/(√v̂ + ε), for the networks and the poses (IDR, i.e. PyTorch: 1e-8;
     /// burn's default is 1e-5).
     pub adam_epsilon: f64,
@@ -233,6 +239,7 @@ impl Default for TrainConfig {
             lr_milestones: vec![0.5, 0.75],
             lr_factor: 0.5,
             lr_anneal: 0.0,
+            time_schedule: true,
             adam_epsilon: 1e-8,
             weight_average: 0.0,
             train_cameras: false,
@@ -575,6 +582,13 @@ impl RunConfig {
         self.loss.alpha * self.loss.alpha_factor.powi(passed as i32)
     }
 
+    /// The schedules' progress p after `step` of `train.steps`, at `seconds` of training out of
+    /// a time budget (see [`TrainConfig::time_schedule`]).
+    pub fn progress_at(&self, step: usize, seconds: f64, time_budget: Option<f64>) -> f64 {
+        let by_time = time_budget.filter(|_| self.train.time_schedule);
+        schedule_progress(step, self.train.steps, seconds, by_time)
+    }
+
     /// Learning rate after `progress`: lr₀ · factor^(milestones passed), times the end's half
     /// cosine ½(1 + cos(π (p − (1 − a)) / a)) past 1 − a (a = `lr_anneal` > 0).
     pub fn learning_rate_at(&self, progress: f64) -> f64 {
@@ -588,4 +602,21 @@ impl RunConfig {
         };
         t.learning_rate * t.lr_factor.powi(passed as i32) * anneal
     }
+}
+
+/// Training progress p ∈ [0, 1] for the schedules: step / steps, or with a time budget T the
+/// further along of that and t / T. A budget T ≤ 0 (a run with nothing left to do) counts as
+/// finished, so the division is guarded; `steps` = 0 likewise.
+pub fn schedule_progress(step: usize, steps: usize, seconds: f64, time_budget: Option<f64>) -> f64 {
+    let by_steps = if steps == 0 {
+        1.0
+    } else {
+        step as f64 / steps as f64
+    };
+    let by_time = match time_budget {
+        Some(budget) if budget > 0.0 => seconds / budget,
+        Some(_) => 1.0,
+        None => 0.0,
+    };
+    by_steps.max(by_time).clamp(0.0, 1.0)
 }

@@ -120,3 +120,25 @@ fn alpha_and_learning_rate_schedules() {
     );
     assert!(c.learning_rate_at(1.0).abs() < 1e-20);
 }
+
+#[test]
+fn schedule_progress_by_steps_or_time_with_guards() {
+    use idr::config::schedule_progress;
+    assert_eq!(schedule_progress(250, 1000, 5.0, None), 0.25);
+    // A time budget: whichever is further along.
+    assert_eq!(schedule_progress(250, 1000, 60.0, Some(100.0)), 0.6);
+    assert_eq!(schedule_progress(900, 1000, 60.0, Some(100.0)), 0.9);
+    // Past the budget or the steps: 1, not beyond.
+    assert_eq!(schedule_progress(10, 1000, 150.0, Some(100.0)), 1.0);
+    assert_eq!(schedule_progress(2000, 1000, 0.0, None), 1.0);
+    // The vanishing divisors: no budget left or no steps counts as finished, never NaN/∞.
+    assert_eq!(schedule_progress(0, 1000, 0.0, Some(0.0)), 1.0);
+    assert_eq!(schedule_progress(0, 1000, 3.0, Some(-1.0)), 1.0);
+    assert_eq!(schedule_progress(0, 0, 0.0, None), 1.0);
+    // The config's switch: off, time is ignored.
+    let mut c = RunConfig::default();
+    c.train.steps = 1000;
+    assert_eq!(c.progress_at(100, 50.0, Some(100.0)), 0.5);
+    c.train.time_schedule = false;
+    assert_eq!(c.progress_at(100, 50.0, Some(100.0)), 0.1);
+}

@@ -585,3 +585,76 @@ fn an_unwritable_run_folder_fails_at_once_naming_it() {
         assert_eq!(std::fs::read_dir(&read_only).unwrap().count(), 0);
     }
 }
+
+/// Reads RUN/log.csv's (step, seconds, learning rate) rows.
+fn logged_learning_rates(run: &std::path::Path) -> Vec<(usize, f64, f64)> {
+    std::fs::read_to_string(run.join("log.csv"))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[7].parse().unwrap(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_time_limited_run_follows_its_schedule_by_time() {
+    // Far more steps than the time allows: by steps the learning rate would stay at lr₀; by time
+    // (train.time_schedule) step k's rate is lr(t_k / T) for a t_k between the seconds logged
+    // after steps k − 1 and k, so each row lies between the rates of those two times.
+    let scene = small_scene(2);
+    let mut config = small_config(1_000_000);
+    config.train.log_every = 1;
+    config.train.lr_anneal = 0.3;
+    config.train.checkpoint_every = 1_000_000;
+    config.train.checkpoint_seconds = 1e9;
+    let limit = 3.0;
+    let train_for = |config: &RunConfig, run: &std::path::Path| {
+        idr::train::trainer::train(
+            &scene,
+            &idr::data::LoadOptions::default(),
+            config,
+            run,
+            RunStart::Fresh,
+            &mut idr::train::trainer::TrainOptions {
+                time_limit: Some(limit),
+                ..Default::default()
+            },
+            &device(),
+        )
+        .unwrap();
+        logged_learning_rates(run)
+    };
+    let run = common::tempdir().unwrap();
+    let rows = train_for(&config, run.path());
+    assert!(rows.len() >= 3, "{rows:?}");
+    let lr0 = config.train.learning_rate;
+    let rate_at = |seconds: f64| config.learning_rate_at(seconds / limit);
+    let mut previous_seconds = 0.0f64;
+    for &(step, seconds, lr) in &rows {
+        // The log's seconds are rounded to 1 ms.
+        let (high, low) = (
+            rate_at((previous_seconds - 1e-3).max(0.0)),
+            rate_at(seconds + 1e-3),
+        );
+        let tolerance = 1e-9 * lr0;
+        assert!(
+            lr <= high + tolerance && lr >= low - tolerance,
+            "step {step} at {seconds} s: lr {lr} outside [{low}, {high}]"
+        );
+        previous_seconds = seconds;
+    }
+    let last = rows.last().unwrap();
+    assert!(last.2 < lr0, "the run went past half its time: {last:?}");
+    // By steps only: lr₀ throughout.
+    config.train.time_schedule = false;
+    let run = common::tempdir().unwrap();
+    let rows = train_for(&config, run.path());
+    assert!(rows.iter().all(|r| r.2 == lr0), "{rows:?}");
+}

@@ -315,6 +315,13 @@ impl Session<'_> {
         self.seconds_before + self.start.elapsed().as_secs_f64()
     }
 
+    /// The schedules' progress at `step`: by steps, or with a time limit by whichever of steps
+    /// and time (the run's earlier sessions' seconds plus this one's limit) is further along.
+    fn progress(&self, step: usize) -> f64 {
+        let budget = self.time_limit.map(|limit| self.seconds_before + limit);
+        self.config.progress_at(step, self.seconds(), budget)
+    }
+
     /// Why the session should stop before `step`, if it should.
     fn stop_reason(&self, step: usize) -> Option<StopReason> {
         if step >= self.config.train.steps {
@@ -353,7 +360,13 @@ impl Session<'_> {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
             }
-            let schedule = Schedule::at(self.config, step, bad_in_a_row, self.warm_up);
+            let schedule = Schedule::at(
+                self.config,
+                self.progress(step),
+                step,
+                bad_in_a_row,
+                self.warm_up,
+            );
             let values = match train_step(
                 learned,
                 self.scene,

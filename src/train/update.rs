@@ -78,11 +78,16 @@ pub struct Schedule {
 }
 
 impl Schedule {
-    /// IDR's schedule at `step` of `config.train.steps`, attempt `attempt` of it; `warm_up`
-    /// (a run started from a pre-fit) scales the learning rate by `init.warmup_factor` and
-    /// freezes the geometry for `init.appearance_steps`.
-    pub fn at(config: &RunConfig, step: usize, attempt: usize, warm_up: bool) -> Self {
-        let progress = step as f64 / config.train.steps as f64;
+    /// IDR's schedule at `progress` ([`RunConfig::progress_at`]), for attempt `attempt` of step
+    /// `step`; `warm_up` (a run started from a pre-fit) scales the learning rate by
+    /// `init.warmup_factor` and freezes the geometry for `init.appearance_steps`.
+    pub fn at(
+        config: &RunConfig,
+        progress: f64,
+        step: usize,
+        attempt: usize,
+        warm_up: bool,
+    ) -> Self {
         let warmup = if warm_up {
             config.init.warmup_factor(step)
         } else {
