@@ -355,6 +355,84 @@ impl Default for InitConfig {
     }
 }
 
+/// Settings a run takes from its data at the start ([`crate::train::decisions`]), each
+/// printed with its reason and recorded in RUN/run.json; a switch off keeps the config's value.
+/// - `cameras`: the masks' visual hull reprojected onto each view's mask (without a grid: the
+///   object pixels whose ray holds a point inside every other view's mask dilated by
+///   `camera_tolerance_px`); the cameras count as consistent when every view keeps at least
+///   `camera_coverage` of its object pixels; inconsistent cameras get refinement suggested, or
+///   turned on with `auto_cameras` (`idr train --auto-cameras`).
+/// - `appearance`: with the views agreeing on the colour of the points of the visual hull
+///   (`hull_resolution`³) — median RMS spread ≤ `colour_spread`: a Lambertian scene — IDR's
+///   `idr` mode becomes `no_view_dir`.
+/// - `sampling`: at least `min_object_rays` object pixels per step on average (pixels per step
+///   raised, up to `max_pixels_per_step`, for objects that fill little of the images).
+/// - `extraction`: the grid of `idr extract` (without `--resolution`) made fine enough that a
+///   cell is no larger than a pixel at the object, within [`min_extraction`, `max_extraction`].
+/// - `background`: black, white or another colour, from the pixels outside the masks (without
+///   masks, the image border), recorded for the renderers.
+///
+/// At most `check_pixels` object pixels per view (strided) go into the camera check and
+/// `colour_points` hull points into the colour comparison.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AdaptConfig {
+    pub cameras: bool,
+    pub auto_cameras: bool,
+    pub camera_coverage: f64,
+    pub camera_tolerance_px: u32,
+    pub appearance: bool,
+    pub colour_spread: f64,
+    pub sampling: bool,
+    pub min_object_rays: usize,
+    pub max_pixels_per_step: usize,
+    pub extraction: bool,
+    pub min_extraction: usize,
+    pub max_extraction: usize,
+    pub background: bool,
+    pub hull_resolution: usize,
+    pub check_pixels: usize,
+    pub colour_points: usize,
+}
+
+impl AdaptConfig {
+    /// Every decision off: the config's values as they are (`idr train --no-adapt`).
+    pub fn none() -> Self {
+        AdaptConfig {
+            cameras: false,
+            auto_cameras: false,
+            appearance: false,
+            sampling: false,
+            extraction: false,
+            background: false,
+            ..AdaptConfig::default()
+        }
+    }
+}
+
+impl Default for AdaptConfig {
+    fn default() -> Self {
+        AdaptConfig {
+            cameras: true,
+            auto_cameras: false,
+            camera_coverage: 0.95,
+            camera_tolerance_px: 2,
+            appearance: true,
+            colour_spread: 0.08,
+            sampling: true,
+            min_object_rays: 128,
+            max_pixels_per_step: 8192,
+            extraction: true,
+            min_extraction: 256,
+            max_extraction: 1024,
+            background: true,
+            hull_resolution: 64,
+            check_pixels: 500,
+            colour_points: 8000,
+        }
+    }
+}
+
 /// The finest subdivision level `init.fit_levels` may name (level 6: 40 962 vertices).
 pub const MAX_FIT_LEVEL: usize = 6;
 
@@ -370,6 +448,7 @@ pub struct RunConfig {
     pub loss: LossConfig,
     pub train: TrainConfig,
     pub init: InitConfig,
+    pub adapt: AdaptConfig,
 }
 
 impl Default for RunConfig {
@@ -382,6 +461,7 @@ impl Default for RunConfig {
             loss: LossConfig::default(),
             train: TrainConfig::default(),
             init: InitConfig::default(),
+            adapt: AdaptConfig::default(),
         }
     }
 }
@@ -535,6 +615,25 @@ impl RunConfig {
         non_negative("loss.eikonal_uniform_fraction", l.eikonal_uniform_fraction)?;
         fractions("train.lr_milestones", &t.lr_milestones)?;
         let i = &self.init;
+        let a = &self.adapt;
+        if !(0.0..=1.0).contains(&a.camera_coverage)
+            || a.colour_spread.is_nan()
+            || a.colour_spread < 0.0
+        {
+            return Err(format!(
+                "adapt.camera_coverage must be in [0, 1] and adapt.colour_spread >= 0 (got {} and {})",
+                a.camera_coverage, a.colour_spread
+            ));
+        }
+        if a.hull_resolution < 8
+            || a.check_pixels == 0
+            || a.colour_points == 0
+            || a.min_extraction < 8
+            || a.min_extraction > a.max_extraction
+            || a.max_pixels_per_step == 0
+        {
+            return Err("adapt.hull_resolution and adapt.min_extraction must be >= 8, adapt.min_extraction <= adapt.max_extraction, adapt.check_pixels, adapt.colour_points and adapt.max_pixels_per_step >= 1".into());
+        }
         if i.hull_resolution < 8
             || [i.prefit_steps, i.prefit_points, i.sample_pool].contains(&0)
             || i.validation_points == 0

@@ -443,3 +443,77 @@ fn training_chamfer_is_culled_like_eval_data() {
         "{err}"
     );
 }
+
+#[test]
+fn train_takes_its_settings_from_the_data_and_says_why() {
+    let dir = common::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(&config, TINY_CONFIG).unwrap();
+    let dtu = common::dtu();
+    let train = |run: &std::path::Path, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            dtu.to_str().unwrap(),
+            "--downscale",
+            "8",
+            "--config",
+            config.to_str().unwrap(),
+            "--steps",
+            "1",
+            "--quiet",
+            "--out",
+            run.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let (ok, out, err) = idr(&args);
+        assert!(ok, "{err}");
+        out
+    };
+    // DTU's own cameras agree with its masks; its colours depend on the view (specular).
+    let run = dir.path().join("run");
+    let out = train(&run, &[]);
+    for line in [
+        "adapt: mask loss: on",
+        "adapt: cameras: fixed (the other views' masks",
+        "adapt: appearance: idr (the views' colours of the hull's points differ",
+        "adapt: background: varied",
+    ] {
+        assert!(out.contains(line), "{line}\n{out}");
+    }
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
+    assert_eq!(info["decisions"].as_array().unwrap().len(), 6, "{info}");
+    let n = info["extraction_resolution"].as_u64().unwrap();
+    let mesh = dir.path().join("mesh.ply");
+    let (ok, out, err) = idr(&[
+        "extract",
+        run.to_str().unwrap(),
+        "--out",
+        mesh.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains(&format!("{n}^3 grid")), "{out}");
+    // IDR's noisy linear-init cameras (1.8° off on average) disagree with the masks:
+    // --auto-cameras refines them; --no-adapt takes nothing from the data.
+    let run = dir.path().join("noisy");
+    let out = train(
+        &run,
+        &["--cameras", "cameras_linear_init.npz", "--auto-cameras"],
+    );
+    assert!(
+        out.contains("adapt: cameras: refined (inconsistent"),
+        "{out}"
+    );
+    assert!(out.contains("camera refinement: initial poses"), "{out}");
+    let run = dir.path().join("plain");
+    let out = train(
+        &run,
+        &["--cameras", "cameras_linear_init.npz", "--no-adapt"],
+    );
+    assert!(
+        out.contains("adapt: cameras: fixed (adapt.cameras = false)"),
+        "{out}"
+    );
+    assert!(!out.contains("camera refinement"), "{out}");
+}

@@ -19,9 +19,10 @@ use super::{refuse_existing_file, training_device};
 pub struct ExtractArgs {
     /// Run folder of `idr train`.
     pub run: PathBuf,
-    /// Grid points per axis over the bounding cube.
-    #[arg(long, default_value_t = 512)]
-    pub resolution: usize,
+    /// Grid points per axis over the bounding cube (default: the one the run chose from its
+    /// images' pixel size, RUN/run.json's `extraction_resolution`, else 512).
+    #[arg(long)]
+    pub resolution: Option<usize>,
     /// Vertex colours from the appearance network (view direction = −normal).
     #[arg(long)]
     pub color: bool,
@@ -35,18 +36,25 @@ pub struct ExtractArgs {
     pub overwrite: bool,
 }
 
+/// The grid of a run that recorded none.
+const DEFAULT_RESOLUTION: usize = 512;
+
 pub fn run(args: ExtractArgs) -> idr::Result<()> {
     refuse_existing_file(&args.out, args.overwrite)?;
     mesh_format(&args.out)?;
     let device = training_device()?;
     let run = load_run(&args.run, &device)?;
+    let resolution = args
+        .resolution
+        .or(run.info.extraction_resolution)
+        .unwrap_or(DEFAULT_RESOLUTION);
     let start = Instant::now();
     let scale_mat = DMat4::from_cols_array(&run.info.scale_mat);
     let mut mesh = extract_surface(
         &run.model,
         &run.config,
         &scale_mat,
-        args.resolution,
+        resolution,
         !args.all_components,
     );
     let extracted = start.elapsed().as_secs_f64();
@@ -67,7 +75,7 @@ pub fn run(args: ExtractArgs) -> idr::Result<()> {
         "{}: step {}, {}^3 grid: {} vertices, {} faces in {extracted:.2} s; written {}",
         run.checkpoint.display(),
         run.state.step,
-        args.resolution,
+        resolution,
         mesh.positions.len(),
         mesh.faces.len(),
         args.out.display()

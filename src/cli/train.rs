@@ -9,13 +9,14 @@ use std::sync::Arc;
 
 use clap::Args;
 use idr::camera::Pose;
-use idr::config::RunConfig;
+use idr::config::{AdaptConfig, RunConfig};
 use idr::data::{load_scene, Background, LoadOptions, Scene};
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::DEFAULT_DILATION;
 use idr::eval::periodic::PeriodicEval;
 use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
+use idr::train::decisions::decide;
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
 use idr::train::trainer::{loss_switches, train, TrainOptions};
@@ -105,6 +106,12 @@ pub struct TrainArgs {
     /// an `idr fit`), which the network is pre-fitted to first ([init] of the config).
     #[arg(long, value_name = "sphere|hull|fit|MESH", default_value = "sphere", value_parser = SurfaceInit::parse)]
     pub init: SurfaceInit,
+    /// Refine the cameras when the masks say they are inconsistent (adapt.auto_cameras).
+    #[arg(long)]
+    pub auto_cameras: bool,
+    /// Take no setting from the data: the config's values as they are (every adapt.* off).
+    #[arg(long, conflicts_with = "auto_cameras")]
+    pub no_adapt: bool,
 }
 
 pub fn run(args: TrainArgs) -> idr::Result<()> {
@@ -121,11 +128,27 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     } else {
         RunStart::Fresh
     };
-    let config = run_config(&args)?;
+    let mut config = run_config(&args)?;
     let mut scene = load_scene(&args.data, &load)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
     }
+    // A resumed run keeps the settings it took at its start (RUN/config.toml, run.json).
+    let decisions = if args.resume {
+        None
+    } else {
+        let began = std::time::Instant::now();
+        let decisions = decide(&scene, &mut config)?;
+        for line in decisions.lines() {
+            println!("adapt: {line}");
+        }
+        println!(
+            "adapt: {} settings from the data in {:.1} s",
+            decisions.records.len(),
+            began.elapsed().as_secs_f64()
+        );
+        Some(decisions)
+    };
     let (reference, camera_reference) = if config.train.train_cameras {
         let (poses, reference) = camera_refinement(&args, &mut scene, &load, &config)?;
         (Some(poses), Some(reference))
@@ -150,6 +173,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         reference_poses: reference,
         camera_reference,
         init: args.init.clone(),
+        decisions,
     };
     let device = training_device()?;
     let summary = train(
@@ -206,6 +230,12 @@ fn run_config(args: &TrainArgs) -> idr::Result<RunConfig> {
     if let Some(lr) = args.camera_lr {
         config.train.camera_learning_rate = lr;
     }
+    if args.no_adapt {
+        config.adapt = AdaptConfig::none();
+    }
+    if args.auto_cameras {
+        config.adapt.auto_cameras = true;
+    }
     config.validate().map_err(Error::Invalid)?;
     if (args.init_cameras.is_some() || args.camera_noise.is_some()) && !config.train.train_cameras {
         println!("note: --init-cameras/--camera-noise: camera refinement on (train.train_cameras = true)");
@@ -254,9 +284,6 @@ fn camera_refinement(
 /// What the run trains on and which loss terms it uses (saying when the scene leaves one out).
 fn describe(args: &TrainArgs, config: &RunConfig, scene: &Scene) {
     let switches = loss_switches(config, scene);
-    if config.loss.mask && !switches.mask {
-        eprintln!("note: the scene has no masks: the mask loss is off (rgb loss on the network's own hits)");
-    }
     let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);
     println!(
         "training {} views of {w}x{h} from {}: sdf {:?}, appearance {:?} ({:?}), {} px/step, {} steps; losses: {}",

@@ -39,6 +39,26 @@ pub struct RunInfo {
     /// How the SDF network started when not from IDR's sphere (`idr train --init`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init: Option<InitRecord>,
+    /// The settings the run took from its data at the start (`[adapt]` of the config).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub decisions: Vec<DecisionRecord>,
+    /// The grid of `idr extract` without `--resolution` (None: its default).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub extraction_resolution: Option<usize>,
+    /// The colour outside the object, in [0, 1] (None: not measured).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub background_colour: Option<[f64; 3]>,
+}
+
+/// One setting taken from the data at the start of a run, as printed.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DecisionRecord {
+    /// What was decided, e.g. `appearance`.
+    pub setting: String,
+    /// What was chosen, e.g. `no_view_dir`.
+    pub choice: String,
+    /// Why: the measurement and the rule, or the config key that fixed it.
+    pub reason: String,
 }
 
 /// The start of a run from a surface (`idr train --init hull|MESH`): the surface and the
@@ -97,6 +117,9 @@ impl RunInfo {
             scale_mat: scene.scale_mat.to_cols_array(),
             camera_reference: None,
             init: None,
+            decisions: Vec::new(),
+            extraction_resolution: None,
+            background_colour: None,
         }
     }
 

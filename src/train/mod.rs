@@ -1,13 +1,15 @@
 //! Training IDR: pixel sampling, the step's forward pass and losses, one step with its NaN
-//! guard, the loop with IDR's schedules, camera refinement, and the interface through which
-//! the loop hands its model to periodic evaluation.
+//! guard, the loop with IDR's schedules, camera refinement, the settings a run takes from its
+//! data, and the interface through which the loop hands its model to periodic evaluation.
 
 pub mod cameras;
+pub mod decisions;
 pub mod evaluation;
 pub mod init;
 pub mod loss;
 pub mod prefit;
 pub mod sampling;
+pub mod scene_measures;
 pub mod step;
 pub mod trainer;
 pub mod update;

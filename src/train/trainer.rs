@@ -24,6 +24,7 @@ use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::cameras::{load_cameras, CameraRefinement};
+use super::decisions::Decisions;
 use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
@@ -66,6 +67,8 @@ pub struct TrainOptions {
     pub evaluation: Option<Box<dyn Evaluation>>,
     /// What a new run's SDF network starts from (ignored on resume).
     pub init: SurfaceInit,
+    /// The settings a new run took from its data ([`super::decisions::decide`]), for run.json.
+    pub decisions: Option<Decisions>,
 }
 
 /// Why training ended.
@@ -162,6 +165,11 @@ pub fn train(
         let mut info = RunInfo::new(scene, load);
         info.camera_reference = options.camera_reference.clone();
         info.init = init.clone();
+        if let Some(d) = &options.decisions {
+            info.decisions = d.records.clone();
+            info.extraction_resolution = d.extraction_resolution;
+            info.background_colour = d.background_colour;
+        }
         info.write(run)?;
     }
     let session = Session {

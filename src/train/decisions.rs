@@ -1,0 +1,301 @@
+//! Leave out what a scene does not need: the settings a new run takes from its data
+//! ([`crate::config::AdaptConfig`], measured by [`super::scene_measures`]), each with the
+//! reason it is printed with and recorded under in RUN/run.json. A switch off, or a config
+//! value that already differs from IDR's, keeps the config's choice and says so.
+
+use crate::config::{AppearanceMode, RunConfig};
+use crate::data::Scene;
+use crate::error::Result;
+use crate::fit::hull::{visual_hull, VisualHull};
+use crate::run::folder::DecisionRecord;
+
+use super::scene_measures::{
+    background_colour, colour_spread, mask_agreement, object_coverage, pixel_footprint,
+};
+
+/// A background whose RMS colour spread is at most this counts as one colour.
+const UNIFORM_BACKGROUND: f64 = 0.05;
+
+/// What [`decide`] chose.
+#[derive(Clone, Debug, Default)]
+pub struct Decisions {
+    pub records: Vec<DecisionRecord>,
+    /// The grid of `idr extract` without `--resolution`.
+    pub extraction_resolution: Option<usize>,
+    /// The mean colour outside the object.
+    pub background_colour: Option<[f64; 3]>,
+}
+
+impl Decisions {
+    fn record(&mut self, setting: &str, choice: impl Into<String>, reason: impl Into<String>) {
+        self.records.push(DecisionRecord {
+            setting: setting.into(),
+            choice: choice.into(),
+            reason: reason.into(),
+        });
+    }
+
+    /// One line per decision, as `idr train` prints them.
+    pub fn lines(&self) -> Vec<String> {
+        self.records
+            .iter()
+            .map(|d| format!("{}: {} ({})", d.setting, d.choice, d.reason))
+            .collect()
+    }
+}
+
+/// Takes the settings of `config.adapt` from `scene` (a new run's), changing `config` where a
+/// decision says so.
+pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
+    let mut decisions = Decisions::default();
+    let masks = scene.views.iter().all(|v| v.mask.is_some());
+    decisions.record(
+        "mask loss",
+        if masks && config.loss.mask {
+            "on"
+        } else {
+            "off"
+        },
+        match (masks, config.loss.mask) {
+            (true, true) => "every view has a mask",
+            (false, _) => "the scene has no masks",
+            (true, false) => "loss.mask = false",
+        },
+    );
+    decide_cameras(scene, config, masks, &mut decisions);
+    // The hull's surface carries the points whose colours the views are compared on.
+    let hull = (masks && config.adapt.appearance && config.appearance.mode == AppearanceMode::Idr)
+        .then(|| {
+            visual_hull(
+                scene,
+                config.ray_tracer.bounding_sphere,
+                config.adapt.hull_resolution,
+            )
+        });
+    decide_appearance(scene, config, hull.as_ref(), &mut decisions);
+    decide_sampling(scene, config, &mut decisions);
+    decide_extraction(scene, config, &mut decisions);
+    decide_background(scene, config, &mut decisions);
+    Ok(decisions)
+}
+
+fn decide_cameras(scene: &Scene, config: &mut RunConfig, masks: bool, decisions: &mut Decisions) {
+    let a = &config.adapt;
+    if config.train.train_cameras {
+        decisions.record("cameras", "refined", "train.train_cameras = true");
+        return;
+    }
+    if !a.cameras {
+        decisions.record("cameras", "fixed", "adapt.cameras = false");
+        return;
+    }
+    if !masks {
+        decisions.record("cameras", "fixed", "no masks to check them against");
+        return;
+    }
+    let agreement = mask_agreement(
+        scene,
+        config.ray_tracer.bounding_sphere,
+        a.check_pixels,
+        a.camera_tolerance_px,
+    );
+    let (worst, value) = agreement
+        .iter()
+        .enumerate()
+        .min_by(|x, y| x.1.total_cmp(y.1))
+        .map(|(i, &c)| (i, c))
+        .unwrap_or((0, 1.0));
+    let consistent = value >= a.camera_coverage;
+    let evidence = format!(
+        "the other views' masks (± {} px) confirm ≥ {value:.3} of each view's object pixels (least: view `{}`; consistent at ≥ {})",
+        a.camera_tolerance_px, scene.views[worst].name, a.camera_coverage
+    );
+    if consistent {
+        decisions.record("cameras", "fixed", evidence);
+    } else if a.auto_cameras {
+        config.train.train_cameras = true;
+        decisions.record(
+            "cameras",
+            "refined",
+            format!("inconsistent: {evidence}; --auto-cameras"),
+        );
+    } else {
+        decisions.record(
+            "cameras",
+            "fixed, refinement suggested",
+            format!("inconsistent: {evidence}; --auto-cameras or --init-cameras would refine them"),
+        );
+    }
+}
+
+fn decide_appearance(
+    scene: &Scene,
+    config: &mut RunConfig,
+    hull: Option<&Result<VisualHull>>,
+    decisions: &mut Decisions,
+) {
+    let a = &config.adapt;
+    let mode = config.appearance.mode;
+    let name = |m: AppearanceMode| match m {
+        AppearanceMode::Idr => "idr",
+        AppearanceMode::NoViewDir => "no_view_dir",
+        AppearanceMode::NoNormal => "no_normal",
+    };
+    if !a.appearance || mode != AppearanceMode::Idr {
+        let why = if a.appearance {
+            "appearance.mode"
+        } else {
+            "adapt.appearance = false"
+        };
+        decisions.record("appearance", name(mode), why);
+        return;
+    }
+    let hull = match hull {
+        Some(Ok(h)) => &h.mesh,
+        Some(Err(e)) => {
+            decisions.record("appearance", "idr", format!("no visual hull: {e}"));
+            return;
+        }
+        None => {
+            decisions.record("appearance", "idr", "no masks to find the surface with");
+            return;
+        }
+    };
+    // Two grid cells: how far the hull's first crossing may lie from the one another view saw.
+    let cell = 2.0 * config.ray_tracer.bounding_sphere / (a.hull_resolution - 1) as f64;
+    match colour_spread(scene, hull, a.colour_points, 2.0 * cell) {
+        Some((spread, points)) if spread <= a.colour_spread => {
+            config.appearance.mode = AppearanceMode::NoViewDir;
+            decisions.record(
+                "appearance",
+                "no_view_dir",
+                format!("the views agree on the colour of the hull's points (Lambertian): median RMS spread {spread:.3} ≤ {} over {points} points", a.colour_spread),
+            );
+        }
+        Some((spread, points)) => decisions.record(
+            "appearance",
+            "idr",
+            format!(
+                "the views' colours of the hull's points differ: median RMS spread {spread:.3} > {} over {points} points",
+                a.colour_spread
+            ),
+        ),
+        None => decisions.record(
+            "appearance",
+            "idr",
+            "no hull point is seen by three views",
+        ),
+    }
+}
+
+fn decide_sampling(scene: &Scene, config: &mut RunConfig, decisions: &mut Decisions) {
+    let a = &config.adapt;
+    let pixels = config.train.pixels_per_step;
+    let coverage = object_coverage(scene);
+    let Some(c) = coverage.filter(|_| a.sampling) else {
+        let why = if a.sampling {
+            "no masks to measure the object's size"
+        } else {
+            "adapt.sampling = false"
+        };
+        decisions.record("pixels per step", pixels.to_string(), why);
+        return;
+    };
+    let expected = pixels as f64 * c;
+    if expected >= a.min_object_rays as f64 {
+        decisions.record(
+            "pixels per step",
+            pixels.to_string(),
+            format!(
+                "the object fills {:.1}% of the images: ~{expected:.0} object rays per step ≥ {}",
+                100.0 * c,
+                a.min_object_rays
+            ),
+        );
+        return;
+    }
+    // c > 0: a view with no object pixel fails the scene check earlier; guarded anyway.
+    let wanted = (a.min_object_rays as f64 / c.max(1e-6)).ceil() as usize;
+    let raised = wanted
+        .div_ceil(64)
+        .saturating_mul(64)
+        .min(a.max_pixels_per_step);
+    config.train.pixels_per_step = raised.max(pixels);
+    decisions.record(
+        "pixels per step",
+        config.train.pixels_per_step.to_string(),
+        format!(
+            "the object fills {:.1}% of the images: {pixels} pixels would give ~{expected:.0} object rays per step < {} (at most adapt.max_pixels_per_step = {})",
+            100.0 * c,
+            a.min_object_rays,
+            a.max_pixels_per_step
+        ),
+    );
+}
+
+fn decide_extraction(scene: &Scene, config: &RunConfig, decisions: &mut Decisions) {
+    let a = &config.adapt;
+    if !a.extraction {
+        decisions.record(
+            "extraction grid",
+            "idr extract's",
+            "adapt.extraction = false",
+        );
+        return;
+    }
+    let footprint = pixel_footprint(scene);
+    let span = 2.0 * config.ray_tracer.bounding_sphere;
+    // footprint > 0 for any camera off the origin; a camera at the origin gets the finest grid.
+    let cells = if footprint > 0.0 && footprint.is_finite() {
+        (span / footprint).ceil() as usize
+    } else {
+        a.max_extraction
+    };
+    let n = cells
+        .div_ceil(64)
+        .saturating_mul(64)
+        .clamp(a.min_extraction, a.max_extraction);
+    decisions.extraction_resolution = Some(n);
+    decisions.record(
+        "extraction grid",
+        format!("{n}³"),
+        format!(
+            "a pixel spans {footprint:.4} at the object's centre: {cells} cells across the bounding cube, within [{}, {}]",
+            a.min_extraction, a.max_extraction
+        ),
+    );
+}
+
+fn decide_background(scene: &Scene, config: &RunConfig, decisions: &mut Decisions) {
+    if !config.adapt.background {
+        decisions.record("background", "not measured", "adapt.background = false");
+        return;
+    }
+    let source = if scene.views.iter().all(|v| v.mask.is_some()) {
+        "outside the masks"
+    } else {
+        "on the image border"
+    };
+    let Some((mean, spread)) = background_colour(scene) else {
+        decisions.record("background", "unknown", format!("no pixel {source}"));
+        return;
+    };
+    decisions.background_colour = Some(mean.to_array());
+    let kind = if spread > UNIFORM_BACKGROUND {
+        "varied"
+    } else if mean.max_element() <= 0.05 {
+        "black"
+    } else if mean.min_element() >= 0.95 {
+        "white"
+    } else {
+        "uniform"
+    };
+    decisions.record(
+        "background",
+        kind,
+        format!(
+            "{source}: mean colour ({:.2}, {:.2}, {:.2}), RMS spread {spread:.3} (one colour at ≤ {UNIFORM_BACKGROUND})",
+            mean.x, mean.y, mean.z
+        ),
+    );
+}
