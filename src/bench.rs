@@ -267,7 +267,7 @@ pub fn bench_step(
     device: &burn::tensor::Device,
 ) -> String {
     use crate::field::model::IdrModel;
-    use crate::train::sampling::{sample_batch, sample_view};
+    use crate::train::sampling::{sample_view, PixelSampler};
     use crate::train::step::{step_loss, RayTensors};
     use crate::train::trainer::loss_switches;
     use burn::optim::{GradientsParams, ModuleOptimizer};
@@ -276,6 +276,11 @@ pub fn bench_step(
     let mut model = IdrModel::new(config, device);
     let mut optimizer: ModuleOptimizer = config.train.adam().init();
     let switches = loss_switches(config, scene);
+    let sampler = PixelSampler::new(
+        &scene.views,
+        config.train.boundary_fraction,
+        config.train.boundary_band_px,
+    );
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let mut cpu_start = None;
     for s in 0..=steps {
@@ -283,8 +288,15 @@ pub fn bench_step(
             cpu_start = cpu_seconds();
         }
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
-        let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
-        let batch = sample_batch(view, &view.camera, config.train.pixels_per_step, &mut rng);
+        let index = sample_view(scene.views.len(), &mut rng);
+        let view = &scene.views[index];
+        let batch = sampler.sample(
+            &scene.views,
+            index,
+            &view.camera,
+            config.train.pixels_per_step,
+            &mut rng,
+        );
         let t1 = Instant::now();
         let loss = step_loss(
             &model,

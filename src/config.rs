@@ -169,6 +169,11 @@ impl Default for LossConfig {
 pub struct TrainConfig {
     pub steps: usize,
     pub pixels_per_step: usize,
+    /// Share b of each step's pixels drawn from the band within `boundary_band_px` of the
+    /// mask's boundary, the loss importance-weighted to stay unbiased
+    /// ([`crate::train::sampling`]); 0 = IDR's uniform sampler.
+    pub boundary_fraction: f64,
+    pub boundary_band_px: u32,
     pub learning_rate: f64,
     /// Fractions of training at which the learning rate is multiplied by `lr_factor`.
     pub lr_milestones: Vec<f64>,
@@ -240,6 +245,8 @@ impl Default for TrainConfig {
             lr_factor: 0.5,
             lr_anneal: 0.0,
             time_schedule: true,
+            boundary_fraction: 0.0,
+            boundary_band_px: 4,
             adam_epsilon: 1e-8,
             weight_average: 0.0,
             train_cameras: false,
@@ -576,6 +583,12 @@ impl RunConfig {
         positive("train.camera_learning_rate", t.camera_learning_rate)?;
         positive("train.lr_factor", t.lr_factor)?;
         positive("train.adam_epsilon", t.adam_epsilon)?;
+        if !(0.0..1.0).contains(&t.boundary_fraction) || t.boundary_band_px == 0 {
+            return Err(format!(
+                "train.boundary_fraction must be in [0, 1) (a uniform share keeps the loss unbiased) and train.boundary_band_px >= 1, got {} and {}",
+                t.boundary_fraction, t.boundary_band_px
+            ));
+        }
         if !(0.0..1.0).contains(&t.lr_anneal) {
             return Err(format!(
                 "train.lr_anneal must be in [0, 1), got {}",

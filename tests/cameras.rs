@@ -199,6 +199,7 @@ impl PoseLoss<'_> {
             dirs,
             rgb: self.rgb.clone(),
             mask: self.mask.clone(),
+            weights: vec![1.0; self.pixels.len()],
         };
         (refinement, batch)
     }

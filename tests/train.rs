@@ -35,9 +35,18 @@ fn loss_terms_on_hand_computed_inputs() {
     let rgb = rgb_loss(
         t2(vec![0.5, 0.5, 1.0, 0.2, 0.2, 0.2], 3, &d),
         t2(vec![0.25, 0.5, 0.0, 0.2, 0.2, 0.2], 3, &d),
+        None,
         4,
     );
     assert!((scalar(rgb) - 2.0 * 1.25 / 4.0).abs() < 1e-6);
+    // Importance weights (0.5, 3) scale each pixel's term: 0.5 · 1.25 + 3 · 0.
+    let weighted = rgb_loss(
+        t2(vec![0.5, 0.5, 1.0, 0.2, 0.2, 0.2], 3, &d),
+        t2(vec![0.25, 0.5, 0.0, 0.2, 0.2, 0.3], 3, &d),
+        Some(t2(vec![0.5, 3.0], 1, &d)),
+        4,
+    );
+    assert!((scalar(weighted) - 2.0 * (0.5 * 1.25 + 3.0 * 0.1) / 4.0).abs() < 1e-6);
     // mask: f = (0.01, −0.02), gt = (1, 0), α = 50: logits z = (−0.5, 1);
     // BCE(z, y) = ln(1 + e^{−z}) for y = 1, ln(1 + e^{z}) for y = 0; total/(α N), N = 2.
     let alpha = 50.0;
@@ -45,12 +54,22 @@ fn loss_terms_on_hand_computed_inputs() {
     let mask = mask_loss(
         t2(vec![0.01, -0.02], 1, &d),
         t2(vec![1.0, 0.0], 1, &d),
+        None,
         alpha,
         2,
     );
     assert!((scalar(mask) - expected).abs() < 1e-6, "{expected}");
+    let weighted = mask_loss(
+        t2(vec![0.01, -0.02], 1, &d),
+        t2(vec![1.0, 0.0], 1, &d),
+        Some(t2(vec![2.0, 0.0], 1, &d)),
+        alpha,
+        2,
+    );
+    let first = (1.0 + 0.5f64.exp()).ln() / (alpha * 2.0);
+    assert!((scalar(weighted) - 2.0 * first).abs() < 1e-6);
     // Large logits stay finite (the stable form): f = −1, α = 1600, gt = 0 → z = 1600.
-    let big = mask_loss(t2(vec![-1.0], 1, &d), t2(vec![0.0], 1, &d), 1600.0, 1);
+    let big = mask_loss(t2(vec![-1.0], 1, &d), t2(vec![0.0], 1, &d), None, 1600.0, 1);
     assert!((scalar(big) - 1600.0 / 1600.0).abs() < 1e-4);
     // eikonal: ‖(3,4,0)‖ = 5 → 16; ‖(0,0,1)‖ = 1 → 0; ‖0‖ → 1 (floored norm); mean = 17/3.
     let g = t2(vec![3.0, 4.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 3, &d);

@@ -569,7 +569,13 @@ fn mask_loss_extremes(_: Budget) -> Result<Observed> {
         let f: Vec<f64> = pairs.iter().map(|p| p.0).collect();
         let m: Vec<f64> = pairs.iter().map(|p| p.1).collect();
         let sdf = tensor_from(f, 1, &device).require_grad();
-        let loss = mask_loss(sdf.clone(), tensor_from(m, 1, &device), ALPHA, pairs.len());
+        let loss = mask_loss(
+            sdf.clone(),
+            tensor_from(m, 1, &device),
+            None,
+            ALPHA,
+            pairs.len(),
+        );
         let grads = loss.backward();
         let gradient = values(sdf.grad(&grads).expect("sdf requires grad"));
         (values(loss)[0], gradient)
@@ -666,8 +672,14 @@ fn small_loss(sdf: &SdfNetwork, appearance: &AppearanceNetwork, device: &Device)
         out.feature,
         tensor_from(v, 3, device),
     );
-    rgb_loss(rgb, tensor_from(rgb_gt, 3, device).add_scalar(0.5), n)
-        .add(mask_loss(out.sdf, tensor_from(mask, 1, device), 50.0, n))
+    rgb_loss(rgb, tensor_from(rgb_gt, 3, device).add_scalar(0.5), None, n)
+        .add(mask_loss(
+            out.sdf,
+            tensor_from(mask, 1, device),
+            None,
+            50.0,
+            n,
+        ))
         .add(eikonal_loss(gradient))
 }
 

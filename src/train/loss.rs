@@ -53,16 +53,37 @@ impl std::fmt::Display for LossTerm {
 /// Floor under ‖∇f‖² before the square root: d√s/ds is unbounded at s = 0.
 const NORM_FLOOR: f64 = 1e-12;
 
-/// L_rgb for rgb (M × 3) against the GT (M × 3), both in [0, 1], over `n_pixels` sampled pixels.
-pub fn rgb_loss(rgb: Tensor<2>, rgb_gt: Tensor<2>, n_pixels: usize) -> Tensor<1> {
-    rgb.sub(rgb_gt)
-        .abs()
+/// Each row of `rows` (M × C) times its pixel's importance weight (M × 1; None: all 1,
+/// IDR's uniform sampler — see [`super::sampling`]).
+fn weighted(rows: Tensor<2>, weights: Option<Tensor<2>>) -> Tensor<2> {
+    match weights {
+        Some(w) => rows.mul(w),
+        None => rows,
+    }
+}
+
+/// L_rgb for rgb (M × 3) against the GT (M × 3), both in [0, 1], over `n_pixels` sampled
+/// pixels: (2/N) Σ_i w_i ‖rgb_i − gt_i‖₁ (IDR's [−1, 1] scale; w = the pixels' weights).
+pub fn rgb_loss(
+    rgb: Tensor<2>,
+    rgb_gt: Tensor<2>,
+    weights: Option<Tensor<2>>,
+    n_pixels: usize,
+) -> Tensor<1> {
+    weighted(rgb.sub(rgb_gt).abs(), weights)
         .sum()
         .mul_scalar(2.0 / n_pixels as f64)
 }
 
-/// L_mask for SDF values (K × 1) and GT mask values (K × 1, 0 or 1).
-pub fn mask_loss(sdf: Tensor<2>, mask_gt: Tensor<2>, alpha: f64, n_pixels: usize) -> Tensor<1> {
+/// L_mask for SDF values (K × 1) and GT mask values (K × 1, 0 or 1): (1/(αN)) Σ_i w_i
+/// BCE(σ(−α f_i), m_i), w the pixels' weights (None: all 1).
+pub fn mask_loss(
+    sdf: Tensor<2>,
+    mask_gt: Tensor<2>,
+    weights: Option<Tensor<2>>,
+    alpha: f64,
+    n_pixels: usize,
+) -> Tensor<1> {
     // BCE with logits z: max(z, 0) − z·y + ln(1 + e^{−|z|}), summed in that order: for y ∈ {0, 1}
     // the first difference is exact (max(z, 0) or max(−z, 0)), so a correctly classified pixel
     // keeps its e^{−|z|}, by log1p (ln(1 + ·) rounds it to 0 in f32 for |z| > 17, and is 6% off
@@ -76,7 +97,9 @@ pub fn mask_loss(sdf: Tensor<2>, mask_gt: Tensor<2>, alpha: f64, n_pixels: usize
         .mul_scalar(0.5)
         .sub(z.mul(mask_gt))
         .add(magnitude.neg().exp().log1p());
-    bce.sum().mul_scalar(1.0 / (alpha * n_pixels as f64))
+    weighted(bce, weights)
+        .sum()
+        .mul_scalar(1.0 / (alpha * n_pixels as f64))
 }
 
 /// L_eik for ∇ₓf (P × 3).

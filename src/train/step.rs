@@ -238,9 +238,10 @@ pub fn loss_at_points(
             .iter()
             .map(|&i| f32::from(u8::from(batch.mask[i])))
             .collect();
+        let weights = batch_weights(batch, &split.rest, device);
         terms.push((
             LossTerm::Mask,
-            mask_loss(f_rest, tensor_from(gt, 1, device), alpha, n),
+            mask_loss(f_rest, tensor_from(gt, 1, device), weights, alpha, n),
         ));
     }
     if let Some(out) = out {
@@ -258,7 +259,8 @@ pub fn loss_at_points(
             let rgb = model.appearance.forward(x_hat, normals, feature, view);
             let gt: Vec<f32> = split.surface.iter().flat_map(|&i| batch.rgb[i]).collect();
             let gt = tensor_from(gt, 3, device);
-            terms.push((LossTerm::Rgb, rgb_loss(rgb, gt, n)));
+            let weights = batch_weights(batch, &split.surface, device);
+            terms.push((LossTerm::Rgb, rgb_loss(rgb, gt, weights, n)));
         }
     }
     StepLoss {
@@ -268,6 +270,14 @@ pub fn loss_at_points(
         trace_seconds: 0.0,
         trace_points: 0,
     }
+}
+
+/// The importance weights of the batch's pixels `rows` (K × 1), None when they are all 1.
+fn batch_weights(batch: &PixelBatch, rows: &[usize], device: &Device) -> Option<Tensor<2>> {
+    let w: Vec<f32> = rows.iter().map(|&i| batch.weights[i]).collect();
+    w.iter()
+        .any(|&v| v != 1.0)
+        .then(|| tensor_from(w, 1, device))
 }
 
 /// The differentiable surface points x̂ on S (step 3) of the rays `surface_rays`, from f(x₀; θ)

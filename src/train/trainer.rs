@@ -28,6 +28,7 @@ use super::decisions::Decisions;
 use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
+use super::sampling::PixelSampler;
 use super::step::LossSwitches;
 use super::update::{train_step, Learned, Schedule, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
@@ -177,6 +178,11 @@ pub fn train(
         config,
         run,
         switches: loss_switches(config, scene),
+        sampler: PixelSampler::new(
+            &scene.views,
+            config.train.boundary_fraction,
+            config.train.boundary_band_px,
+        ),
         warm_up,
         start: began,
         seconds_before: state.seconds,
@@ -305,6 +311,7 @@ struct Session<'a> {
     config: &'a RunConfig,
     run: &'a Path,
     switches: LossSwitches,
+    sampler: PixelSampler,
     /// Whether the run started from a pre-fit (its learning rate warms up).
     warm_up: bool,
     start: Instant,
@@ -378,6 +385,7 @@ impl Session<'_> {
             let values = match train_step(
                 learned,
                 self.scene,
+                &self.sampler,
                 self.config,
                 self.switches,
                 schedule,

@@ -14,7 +14,7 @@ use rand::SeedableRng;
 
 use super::cameras::CameraRefinement;
 use super::loss::LossTerm;
-use super::sampling::{sample_batch, sample_view};
+use super::sampling::{sample_view, PixelSampler};
 use super::step::{step_loss, LossSwitches, RayTensors};
 use crate::camera::{Camera, Pose};
 use crate::config::RunConfig;
@@ -140,6 +140,7 @@ fn step_seed(seed: u64, step: usize, attempt: usize) -> u64 {
 pub fn train_step(
     learned: &mut Learned,
     scene: &Scene,
+    sampler: &PixelSampler,
     config: &RunConfig,
     switches: LossSwitches,
     schedule: Schedule,
@@ -149,8 +150,9 @@ pub fn train_step(
     let mut rng = StdRng::seed_from_u64(step_seed(t.seed, schedule.step, schedule.attempt));
     let view_index = sample_view(scene.views.len(), &mut rng);
     let camera = learned.camera(scene, view_index);
-    let batch = sample_batch(
-        &scene.views[view_index],
+    let batch = sampler.sample(
+        &scene.views,
+        view_index,
         &camera,
         t.pixels_per_step,
         &mut rng,
