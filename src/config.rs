@@ -38,10 +38,125 @@ pub enum ColorOutput {
     Sigmoid,
 }
 
+/// What the SDF network's first layer sees of x.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SdfEncoding {
+    /// IDR's Fourier features γ(x) (`multires` octaves).
+    Fourier,
+    /// [x, multiresolution hash-grid features] (Instant-NGP; `[sdf.hashgrid]`).
+    Hashgrid,
+}
+
+/// The multiresolution hash grid (Müller et al. 2022): L levels of resolution
+/// N_l = ⌊N_min · b^l⌋, b = exp((ln N_max − ln N_min)/(L − 1)), each a table of
+/// min(T, (N_l + 1)³) entries × F features over [−r, r]³,
+/// with the levels switched on coarse to fine during training (Neuralangelo).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HashGridConfig {
+    /// L.
+    pub levels: usize,
+    /// F, features per entry.
+    pub features: usize,
+    /// log₂ T: entries per level table at most (coarse levels that fit are indexed densely).
+    pub log2_table_size: u32,
+    /// N_min, cells per axis of the coarsest level.
+    pub base_resolution: usize,
+    /// N_max, cells per axis of the finest level (lowered, with one line saying so, to what
+    /// the images resolve: a finest cell no smaller than a pixel's footprint).
+    pub max_resolution: usize,
+    /// Levels active at step 0; one more every `level_steps` steps (0: all from the start).
+    pub start_levels: usize,
+    pub level_steps: usize,
+    /// The table's learning rate as a multiple of `train.learning_rate` (instant-ngp trains
+    /// the table with 1e-2, 10–100× an MLP's usual rate).
+    pub learning_rate_factor: f64,
+    /// Adam's ε for the table (instant-ngp: 1e-15; most entries see a gradient rarely, and a
+    /// large ε would shrink their steps).
+    pub adam_epsilon: f64,
+    /// Initial entries ~ U(−a, a) (instant-ngp: 1e-4).
+    pub init_range: f64,
+    /// The tables with Adam's two moments (3 · Σ_l T_l · F · 4 bytes) must fit in this.
+    pub memory_limit_mb: f64,
+    /// r: the grid spans [−r, r]³ (at least `ray_tracer.bounding_sphere`, so that every
+    /// traced point is inside).
+    pub radius: f64,
+}
+
+impl Default for HashGridConfig {
+    fn default() -> Self {
+        HashGridConfig {
+            levels: 12,
+            features: 2,
+            log2_table_size: 15,
+            base_resolution: 16,
+            max_resolution: 256,
+            start_levels: 4,
+            level_steps: 100,
+            learning_rate_factor: 10.0,
+            adam_epsilon: 1e-15,
+            init_range: 1e-4,
+            memory_limit_mb: 1024.0,
+            radius: 1.0,
+        }
+    }
+}
+
+impl HashGridConfig {
+    /// b = exp((ln N_max − ln N_min)/(L − 1)), 1 for a single level.
+    pub fn growth(&self) -> f64 {
+        if self.levels < 2 {
+            return 1.0;
+        }
+        (((self.max_resolution as f64).ln() - (self.base_resolution as f64).ln())
+            / (self.levels - 1) as f64)
+            .exp()
+    }
+
+    /// N_l = ⌊N_min · b^l⌋ of each level (floored after adding 1e-9, so that a product that is
+    /// an integer up to rounding, such as the finest level's N_max, is not floored below it).
+    pub fn resolutions(&self) -> Vec<usize> {
+        let b = self.growth();
+        (0..self.levels)
+            .map(|l| {
+                let n = self.base_resolution as f64 * b.powi(l as i32);
+                (n + 1e-9).floor() as usize
+            })
+            .collect()
+    }
+
+    /// T_l = min(T, (N_l + 1)³): entries of each level's table.
+    pub fn table_sizes(&self) -> Vec<usize> {
+        let t = 1usize << self.log2_table_size;
+        self.resolutions()
+            .iter()
+            .map(|&n| (n + 1).checked_pow(3).map_or(t, |dense| dense.min(t)))
+            .collect()
+    }
+
+    /// Bytes of the tables with Adam's two moments, in f32: 3 · Σ_l T_l · F · 4.
+    pub fn memory_bytes(&self) -> f64 {
+        3.0 * 4.0 * (self.features * self.table_sizes().iter().sum::<usize>()) as f64
+    }
+
+    /// Levels active after `step` steps: min(L, start + ⌊step / k⌋), all with k = 0.
+    pub fn active_levels(&self, step: usize) -> usize {
+        match self.level_steps {
+            0 => self.levels,
+            k => (self.start_levels + step / k).min(self.levels),
+        }
+    }
+}
+
 /// The SDF network f(x; θ) → (sdf, feature).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SdfNetworkConfig {
+    /// What the first layer sees of x (IDR: Fourier).
+    pub encoding: SdfEncoding,
+    /// The hash grid of `encoding = "hashgrid"`.
+    pub hashgrid: HashGridConfig,
     /// Hidden layer widths.
     pub hidden: Vec<usize>,
     /// Hidden layers whose input is concatenated with the encoded point (scaled by 1/√2).
@@ -60,6 +175,8 @@ pub struct SdfNetworkConfig {
 impl Default for SdfNetworkConfig {
     fn default() -> Self {
         SdfNetworkConfig {
+            encoding: SdfEncoding::Fourier,
+            hashgrid: HashGridConfig::default(),
             hidden: vec![512; 8],
             skip_in: vec![4],
             multires: 6,
@@ -67,6 +184,17 @@ impl Default for SdfNetworkConfig {
             geometric_init: true,
             init_radius: 0.6,
             weight_norm: true,
+        }
+    }
+}
+
+impl SdfNetworkConfig {
+    /// Width of the first layer's input: 3 + 6 · `multires` (γ(x)), or 3 + L · F ([x, grid
+    /// features]).
+    pub fn encoding_width(&self) -> usize {
+        match self.encoding {
+            SdfEncoding::Fourier => 3 + 6 * self.multires,
+            SdfEncoding::Hashgrid => 3 + self.hashgrid.levels * self.hashgrid.features,
         }
     }
 }
@@ -446,16 +574,19 @@ impl RunConfig {
                 self.sdf.hidden.len() - 1
             ));
         }
-        let encoding = 3 + 6 * self.sdf.multires;
+        let encoding = self.sdf.encoding_width();
         for &k in &self.sdf.skip_in {
             if self.sdf.hidden[k - 1] <= encoding {
                 return Err(format!(
-                    "sdf.hidden[{}] = {} must exceed the encoding width {encoding} (3 + 6 · sdf.multires): layer {} concatenates the encoded input",
+                    "sdf.hidden[{}] = {} must exceed the encoding width {encoding} (3 + 6 · sdf.multires, or 3 + L · F of the hash grid): layer {} concatenates the encoded input",
                     k - 1,
                     self.sdf.hidden[k - 1],
                     k
                 ));
             }
+        }
+        if self.sdf.encoding == SdfEncoding::Hashgrid {
+            self.validate_hashgrid()?;
         }
         positive("sdf.beta", self.sdf.beta)?;
         positive("sdf.init_radius", self.sdf.init_radius)?;
@@ -562,6 +693,83 @@ impl RunConfig {
         }
         positive("init.fit_seconds", i.fit_seconds)?;
         Ok(())
+    }
+
+    /// The hash grid's settings: sizes ≥ 1, N_min ≤ N_max, T ≤ 2³⁰, and tables that fit in
+    /// `memory_limit_mb`.
+    fn validate_hashgrid(&self) -> std::result::Result<(), String> {
+        let h = &self.sdf.hashgrid;
+        if h.levels == 0 || h.features == 0 || h.base_resolution == 0 {
+            return Err(
+                "sdf.hashgrid.levels, sdf.hashgrid.features and sdf.hashgrid.base_resolution must be >= 1"
+                    .into(),
+            );
+        }
+        if h.max_resolution < h.base_resolution {
+            return Err(format!(
+                "sdf.hashgrid.max_resolution ({}) must be >= sdf.hashgrid.base_resolution ({})",
+                h.max_resolution, h.base_resolution
+            ));
+        }
+        if !(1..=30).contains(&h.log2_table_size) {
+            return Err(format!(
+                "sdf.hashgrid.log2_table_size must be in 1..=30, got {}",
+                h.log2_table_size
+            ));
+        }
+        if !(1..=h.levels).contains(&h.start_levels) {
+            return Err(format!(
+                "sdf.hashgrid.start_levels must be in 1..={} (the levels), got {}",
+                h.levels, h.start_levels
+            ));
+        }
+        let positive = |name: &str, v: f64| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be > 0 (got {v})"))
+            }
+        };
+        positive("sdf.hashgrid.learning_rate_factor", h.learning_rate_factor)?;
+        positive("sdf.hashgrid.adam_epsilon", h.adam_epsilon)?;
+        positive("sdf.hashgrid.init_range", h.init_range)?;
+        positive("sdf.hashgrid.memory_limit_mb", h.memory_limit_mb)?;
+        if !(h.radius >= self.ray_tracer.bounding_sphere && h.radius.is_finite()) {
+            return Err(format!(
+                "sdf.hashgrid.radius ({}) must be >= ray_tracer.bounding_sphere ({}): the grid must hold every traced point",
+                h.radius, self.ray_tracer.bounding_sphere
+            ));
+        }
+        let mib = h.memory_bytes() / (1024.0 * 1024.0);
+        if mib > h.memory_limit_mb {
+            return Err(format!(
+                "sdf.hashgrid: the tables need {mib:.0} MiB ({} levels × up to 2^{} entries × {} features × 4 bytes, with Adam's two moments), over sdf.hashgrid.memory_limit_mb = {}; lower log2_table_size, levels or features",
+                h.levels, h.log2_table_size, h.features, h.memory_limit_mb
+            ));
+        }
+        Ok(())
+    }
+
+    /// Lowers `sdf.hashgrid.max_resolution` so that the finest cell, 2r / N_max over
+    /// [−r, r]³, is no smaller than `footprint`, the smallest size of a pixel at the object's
+    /// distance over the views: finer levels than that see no image detail, only noise to fit.
+    /// Returns the line saying what was changed (`None` when nothing was, or for Fourier).
+    pub fn limit_hashgrid_resolution(&mut self, footprint: f64) -> Option<String> {
+        if self.sdf.encoding != SdfEncoding::Hashgrid || footprint.is_nan() || footprint <= 0.0 {
+            return None;
+        }
+        let h = &mut self.sdf.hashgrid;
+        let extent = 2.0 * h.radius;
+        let resolvable = ((extent / footprint).floor() as usize).max(h.base_resolution);
+        (h.max_resolution > resolvable).then(|| {
+            let line = format!(
+                "sdf.hashgrid.max_resolution lowered from {} to {resolvable}: a pixel covers {footprint:.4} at the object's distance, a cell of the finest level would be {:.4}",
+                h.max_resolution,
+                extent / h.max_resolution as f64
+            );
+            h.max_resolution = resolvable;
+            line
+        })
     }
 
     /// α of the mask loss after `progress` (fraction of training done): α₀ · factor^(milestones passed).

@@ -4,13 +4,15 @@
 //! parallel chunks with the `gemm` crate's f32 product, and gives ∇ₓf by one reverse pass:
 //!   g_L = W_L[:, 0]ᵀ,  g_u = g ⊙ σ(β u) (softplus′),  g_in = g_u W_lᵀ,
 //! split at skip layers ([h, γ(x)]/√2) and pulled back through the encoding
-//! (∂ sin(2ᵏxᵢ)/∂xᵢ = 2ᵏ cos(2ᵏxᵢ), ∂ cos(2ᵏxᵢ)/∂xᵢ = −2ᵏ sin(2ᵏxᵢ)).
-//! A test checks it against the burn forward of [`super::sdf::SdfNetwork`].
+//! (∂ sin(2ᵏxᵢ)/∂xᵢ = 2ᵏ cos(2ᵏxᵢ), ∂ cos(2ᵏxᵢ)/∂xᵢ = −2ᵏ sin(2ᵏxᵢ)), or through the hash grid's
+//! trilinear weights ([`super::hashgrid::PlainGrid`]).
+//! Tests check it against the burn forward of [`super::sdf::SdfNetwork`], for both encodings.
 
 use glam::DVec3;
 use rayon::prelude::*;
 
 use super::encoding::encoding_width;
+use super::hashgrid::PlainGrid;
 use super::sdf::SdfNetwork;
 
 /// Most points per parallel work item (larger ones gain nothing in the matrix product).
@@ -43,6 +45,8 @@ pub struct SdfInference {
     layers: Vec<PlainLayer>,
     skip_in: Vec<usize>,
     octaves: usize,
+    /// The hash grid, which replaces γ(x) by [x, φ(x)].
+    grid: Option<PlainGrid>,
     beta: f32,
 }
 
@@ -203,7 +207,16 @@ impl SdfInference {
             layers,
             skip_in: net.skip_in().to_vec(),
             octaves: net.octaves(),
+            grid: net.hashgrid().map(PlainGrid::from_grid),
             beta: net.beta() as f32,
+        }
+    }
+
+    /// Width of the first layer's input: γ(x)'s, or [x, φ(x)]'s.
+    fn encoding_width(&self) -> usize {
+        match &self.grid {
+            None => encoding_width(self.octaves),
+            Some(grid) => 3 + grid.width(),
         }
     }
 
@@ -243,11 +256,15 @@ impl SdfInference {
         want_gradient: bool,
     ) -> SdfEvaluation {
         let n = points.len();
-        let d_enc = encoding_width(self.octaves);
+        let d_enc = self.encoding_width();
         let mut enc = vec![0f32; n * d_enc];
         for (p, row) in points.iter().zip(enc.chunks_mut(d_enc)) {
             let x = [p.x as f32, p.y as f32, p.z as f32];
             row[..3].copy_from_slice(&x);
+            if let Some(grid) = &self.grid {
+                grid.encode(p.to_array(), &mut row[3..]);
+                continue;
+            }
             for k in 0..self.octaves {
                 let f = (1u32 << k) as f32;
                 for i in 0..3 {
@@ -385,6 +402,10 @@ impl SdfInference {
             .map(|(p, row)| {
                 let x = [p.x as f32, p.y as f32, p.z as f32];
                 let mut grad = [row[0], row[1], row[2]];
+                if let Some(grid) = &self.grid {
+                    let along = grid.pull_back(p.to_array(), &row[3..]);
+                    return std::array::from_fn(|i| grad[i] + along[i]);
+                }
                 for k in 0..self.octaves {
                     let f = (1u32 << k) as f32;
                     for i in 0..3 {

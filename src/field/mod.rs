@@ -1,4 +1,5 @@
-//! The neural fields of IDR on burn: positional encoding, the SDF network f(x; θ) → (sdf,
+//! The neural fields of IDR on burn: positional encoding (Fourier, or the multiresolution hash
+//! grid), the SDF network f(x; θ) → (sdf,
 //! feature) with its spatial gradient written out as a differentiable reverse sweep, and the
 //! appearance network (surface light field).
 
@@ -7,6 +8,7 @@ pub mod average;
 pub mod dense;
 pub mod device;
 pub mod encoding;
+pub mod hashgrid;
 pub mod inference;
 pub mod model;
 pub mod params;

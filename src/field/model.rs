@@ -34,9 +34,14 @@ impl IdrModel {
 
 impl IdrModel {
     /// The first layer whose effective weight (weight normalisation applied) or bias holds a
-    /// NaN or Inf, named like `sdf layer 3`.
+    /// NaN or Inf, named like `sdf layer 3` (or the hash-grid table).
     pub fn non_finite_weight(&self) -> Option<String> {
         let finite = |t: Tensor<2>| t.abs().sum().into_scalar::<f64>().is_finite();
+        if let Some(grid) = self.sdf.hashgrid() {
+            if !finite(grid.table().val()) {
+                return Some("sdf hash-grid table".into());
+            }
+        }
         let networks = [
             ("sdf", self.sdf.layers()),
             ("appearance", self.appearance.layers()),

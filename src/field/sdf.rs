@@ -12,7 +12,9 @@
 //! Geometric initialisation (Atzmon & Lipman 2020, IDR's code): the last layer's weights
 //! ~ N(√π/√d, 1e-4) with bias −r, hidden layers ~ N(0, 2/d_out) with zero bias, and the encoding
 //! columns zeroed in the first layer and in the skip layers' encoded inputs, so that
-//! f(x) ≈ ‖x‖ − r at the start.
+//! f(x) ≈ ‖x‖ − r at the start. With the hash-grid encoding (`encoding = "hashgrid"`,
+//! [`super::hashgrid`]) the input is [x, φ(x)] instead of γ(x) and the same rows (φ's) are
+//! zeroed, the table entries starting at ~U(−1e-4, 1e-4).
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
@@ -21,10 +23,10 @@ use rand_distr::{Distribution, Normal, Uniform};
 
 use super::dense::Dense;
 use super::encoding::{
-    encoding_width, positional_encoding, positional_encoding_with_derivative,
-    pull_back_through_encoding,
+    positional_encoding, positional_encoding_with_derivative, pull_back_through_encoding,
 };
-use crate::config::SdfNetworkConfig;
+use super::hashgrid::HashGrid;
+use crate::config::{SdfEncoding, SdfNetworkConfig};
 
 /// softplus_β(u) = (1/β) log(1 + e^{βu}), computed stably as max(u, 0) + (1/β) log(1 + e^{−β|u|})
 /// with max(u, 0) = (u + |u|)/2: autodiff takes d|u|/du = sign(0) = 0 at the kink, so the two
@@ -54,12 +56,41 @@ pub fn softplus_derivative_from_value(h: Tensor<2>, beta: f64) -> Tensor<2> {
 #[derive(Module, Debug)]
 pub struct SdfNetwork {
     layers: Vec<Dense>,
+    /// The hash grid of `encoding = "hashgrid"` (the input is then [x, φ(x)], not γ(x)).
+    hashgrid: Option<HashGrid>,
     #[module(skip)]
     skip_in: Vec<usize>,
     #[module(skip)]
     octaves: usize,
     #[module(skip)]
     beta: f64,
+}
+
+/// ∂(input of the first layer)/∂x, in the form each encoding has.
+enum EncodingDerivative {
+    /// γ(x): column j depends on x_{j mod 3} only (N × D).
+    Fourier(Tensor<2>),
+    /// [x, φ(x)]: ∂φ/∂x_j for j = 0, 1, 2 (each N × L·F).
+    Grid([Tensor<2>; 3]),
+}
+
+impl EncodingDerivative {
+    /// ∇ₓ of a scalar from its gradient g by the encoded input (N × D): for the grid,
+    /// ∂/∂x_j = g_j + Σ_k g_{3+k} ∂φ_k/∂x_j.
+    fn pull_back(self, g: Tensor<2>) -> Tensor<2> {
+        match self {
+            EncodingDerivative::Fourier(derivative) => pull_back_through_encoding(g, derivative),
+            EncodingDerivative::Grid(jacobian) => {
+                let width = g.dims()[1] - 3;
+                let g_grid = g.clone().narrow(1, 3, width);
+                let along = jacobian
+                    .into_iter()
+                    .map(|j| g_grid.clone().mul(j).sum_dim(1))
+                    .collect();
+                g.narrow(1, 0, 3).add(Tensor::cat(along, 1))
+            }
+        }
+    }
 }
 
 /// sdf (N × 1), feature (N × |z|) and, when asked, ∇ₓf (N × 3).
@@ -72,7 +103,7 @@ pub struct SdfOutput {
 impl SdfNetwork {
     /// Builds the network for `feature_size` features with seeded initial weights.
     pub fn new(config: &SdfNetworkConfig, feature_size: usize, seed: u64, device: &Device) -> Self {
-        let d_in = encoding_width(config.multires);
+        let d_in = config.encoding_width();
         let mut dims = vec![d_in];
         dims.extend(&config.hidden);
         dims.push(1 + feature_size);
@@ -104,9 +135,9 @@ impl SdfNetwork {
                         fill(&mut w, 0.0, 2f64.sqrt() / (output as f64).sqrt());
                         // Zero the encoded (non-raw-x) inputs: rows 3.. of the first layer, the last
                         // d_in − 3 rows (the concatenated encoding) of a skip layer.
-                        let zero_rows: Vec<usize> = if l == 0 && config.multires > 0 {
+                        let zero_rows: Vec<usize> = if l == 0 && d_in > 3 {
                             (3..input).collect()
-                        } else if config.skip_in.contains(&l) && config.multires > 0 {
+                        } else if config.skip_in.contains(&l) && d_in > 3 {
                             (input - (d_in - 3)..input).collect()
                         } else {
                             Vec::new()
@@ -127,8 +158,17 @@ impl SdfNetwork {
                 Dense::from_values(w, b, input, output, config.weight_norm, device)
             })
             .collect();
+        let hashgrid = (config.encoding == SdfEncoding::Hashgrid).then(|| {
+            HashGrid::new(
+                &config.hashgrid,
+                config.hashgrid.radius,
+                seed.wrapping_add(0x4A5B),
+                device,
+            )
+        });
         SdfNetwork {
             layers,
+            hashgrid,
             skip_in: config.skip_in.clone(),
             octaves: config.multires,
             beta: config.beta,
@@ -143,6 +183,47 @@ impl SdfNetwork {
     /// Hidden layers whose input is concatenated with γ(x).
     pub fn skip_in(&self) -> &[usize] {
         &self.skip_in
+    }
+
+    /// The hash grid (`None` for the Fourier encoding).
+    pub fn hashgrid(&self) -> Option<&HashGrid> {
+        self.hashgrid.as_ref()
+    }
+
+    /// The network with the first `levels` levels of its hash grid active (unchanged without
+    /// one).
+    pub fn with_active_levels(mut self, levels: usize) -> Self {
+        self.hashgrid = self.hashgrid.map(|g| g.with_active_levels(levels));
+        self
+    }
+
+    /// The first layer's input: γ(x), or [x, φ(x)].
+    fn encode(&self, x: Tensor<2>) -> Tensor<2> {
+        match &self.hashgrid {
+            None => positional_encoding(x, self.octaves),
+            Some(grid) => {
+                let features = grid.encode(x.clone(), false).features;
+                Tensor::cat(vec![x, features], 1)
+            }
+        }
+    }
+
+    /// The first layer's input and its derivative by x.
+    fn encode_with_derivative(&self, x: Tensor<2>) -> (Tensor<2>, EncodingDerivative) {
+        match &self.hashgrid {
+            None => {
+                let (value, derivative) = positional_encoding_with_derivative(x, self.octaves);
+                (value, EncodingDerivative::Fourier(derivative))
+            }
+            Some(grid) => {
+                let encoded = grid.encode(x.clone(), true);
+                let jacobian = encoded.jacobian.expect("asked for");
+                (
+                    Tensor::cat(vec![x, encoded.features], 1),
+                    EncodingDerivative::Grid(jacobian),
+                )
+            }
+        }
     }
 
     /// Octaves of the positional encoding.
@@ -171,7 +252,7 @@ impl SdfNetwork {
 
     /// f and z at N × 3 points.
     pub fn forward(&self, x: Tensor<2>) -> SdfOutput {
-        let input = positional_encoding(x, self.octaves);
+        let input = self.encode(x);
         let mut h = input.clone();
         let last = self.layers.len() - 1;
         for (l, layer) in self.layers.iter().enumerate() {
@@ -188,7 +269,7 @@ impl SdfNetwork {
 
     /// f, z and ∇ₓf, all differentiable with respect to the parameters and x.
     pub fn forward_with_gradient(&self, x: Tensor<2>) -> SdfOutput {
-        let (input, input_derivative) = positional_encoding_with_derivative(x, self.octaves);
+        let (input, input_derivative) = self.encode_with_derivative(x);
         let skip_scale = 2f64.sqrt();
         let weights: Vec<Tensor<2>> = self.layers.iter().map(Dense::weight).collect();
         let last = self.layers.len() - 1;
@@ -232,8 +313,8 @@ impl SdfNetwork {
                 .matmul(weights[l - 1].clone().transpose());
         }
         add_to_encoding(g);
-        let g_encoding = g_encoding.expect("the first layer's input is γ(x)");
-        let gradient = pull_back_through_encoding(g_encoding, input_derivative);
+        let g_encoding = g_encoding.expect("the first layer's input is the encoding");
+        let gradient = input_derivative.pull_back(g_encoding);
         self.split(h, Some(gradient))
     }
 }

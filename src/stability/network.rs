@@ -163,6 +163,7 @@ fn unit_softplus_network(device: &Device) -> SdfNetwork {
         geometric_init: false,
         init_radius: 0.0,
         weight_norm: false,
+        ..SdfNetworkConfig::default()
     };
     edit_params(SdfNetwork::new(&config, 0, 0, device), None, |v, dims| {
         v.fill(0.0);

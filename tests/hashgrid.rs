@@ -1,0 +1,460 @@
+//! The hash-grid SDF (`[sdf] encoding = "hashgrid"`) in f64: the layout (resolutions, dense and
+//! hashed rows), ∇ₓf against central finite differences of f, d(Eikonal)/d(table entry)
+//! against finite differences, the f32 inference copy against the burn forward, progressive
+//! activation (masked levels give nothing and learn nothing), the geometric initialisation
+//! (f ≈ ‖x‖ − r, the sphere tracer hits it at step 0), the config checks, and checkpoints
+//! (a hash-grid one loads back with its active level count).
+
+mod common;
+
+use burn::module::Module;
+use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use common::Rng;
+use glam::DVec3;
+use idr::config::{HashGridConfig, RayTracerConfig, RunConfig, SdfEncoding, SdfNetworkConfig};
+use idr::field::device::cpu_device;
+use idr::field::hashgrid::{trilinear, GridLayout};
+use idr::field::inference::SdfInference;
+use idr::field::params::edit_params;
+use idr::field::sdf::SdfNetwork;
+use idr::trace::sphere_tracing::{trace_rays, Trace};
+
+fn device() -> Device {
+    cpu_device(FloatDType::F64).expect("f64 CPU device")
+}
+
+fn flat(t: Tensor<2>) -> Vec<f64> {
+    t.into_data().convert::<f64>().try_to_vec().unwrap()
+}
+
+/// A small grid with hashed fine levels (T = 2⁸ < (N_l + 1)³ from N_l = 7 on) and large
+/// random entries, so that the grid, not the MLP's x input, shapes f.
+fn grid_config(geometric_init: bool) -> SdfNetworkConfig {
+    SdfNetworkConfig {
+        encoding: SdfEncoding::Hashgrid,
+        hashgrid: HashGridConfig {
+            levels: 4,
+            features: 2,
+            log2_table_size: 8,
+            base_resolution: 4,
+            max_resolution: 32,
+            start_levels: 4,
+            init_range: if geometric_init { 1e-4 } else { 0.5 },
+            ..HashGridConfig::default()
+        },
+        hidden: vec![32, 32],
+        skip_in: vec![],
+        beta: 10.0,
+        geometric_init,
+        weight_norm: true,
+        ..SdfNetworkConfig::default()
+    }
+}
+
+/// n random points in [−0.9, 0.9]³, as values and as an N × 3 tensor.
+fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<DVec3>, Tensor<2>) {
+    let p: Vec<DVec3> = (0..n).map(|_| rng.vec3(-0.9, 0.9)).collect();
+    let v: Vec<f64> = p.iter().flat_map(|q| q.to_array()).collect();
+    (p, Tensor::<2>::from_data(TensorData::new(v, [n, 3]), device))
+}
+
+fn tensor_of(p: &[DVec3], device: &Device) -> Tensor<2> {
+    let v: Vec<f64> = p.iter().flat_map(|q| q.to_array()).collect();
+    Tensor::<2>::from_data(TensorData::new(v, [p.len(), 3]), device)
+}
+
+#[test]
+fn resolutions_grow_geometrically_from_n_min_to_n_max() {
+    let config = HashGridConfig {
+        levels: 5,
+        base_resolution: 16,
+        max_resolution: 256,
+        log2_table_size: 12,
+        ..HashGridConfig::default()
+    };
+    // b = (256/16)^(1/4) = 2 exactly: 16, 32, 64, 128, 256.
+    assert!((config.growth() - 2.0).abs() < 1e-12);
+    assert_eq!(config.resolutions(), vec![16, 32, 64, 128, 256]);
+    // T = 4096: 17³ = 4913 > 4096 already, so every level is hashed to 4096 rows.
+    assert_eq!(config.table_sizes(), vec![4096; 5]);
+    let single = HashGridConfig {
+        levels: 1,
+        ..config
+    };
+    assert_eq!(single.growth(), 1.0);
+    assert_eq!(single.resolutions(), vec![16]);
+}
+
+#[test]
+fn dense_levels_give_each_corner_its_own_row_and_hashed_rows_stay_in_their_table() {
+    let config = grid_config(false).hashgrid;
+    let layout = GridLayout::new(&config, 1.0);
+    // N = 4, 8, 16, 32 (b = 2): (N+1)³ = 125 ≤ 256 is dense, 729 > 256 hashed.
+    assert_eq!(layout.resolutions, vec![4, 8, 16, 32]);
+    assert_eq!(layout.table_sizes, vec![125, 256, 256, 256]);
+    assert_eq!(layout.offsets, vec![0, 125, 381, 637]);
+    let mut seen = std::collections::HashSet::new();
+    let n = 4;
+    for i in 0..n {
+        for j in 0..n {
+            for k in 0..n {
+                // The centre of cell (i, j, k): its 8 corners are distinct dense rows.
+                let x = [i, j, k].map(|c| -1.0 + 2.0 * (c as f64 + 0.5) / n as f64);
+                let cell = layout.cell(0, x);
+                assert_eq!(cell.fraction, [0.5; 3]);
+                seen.extend(cell.rows);
+                let unique: std::collections::HashSet<_> = cell.rows.iter().collect();
+                assert_eq!(unique.len(), 8);
+            }
+        }
+    }
+    // Every one of the (N+1)³ corners is reached, each at its own row.
+    assert_eq!(seen.len(), 125);
+    assert!(seen.iter().all(|&r| r < 125));
+    let mut rng = Rng::new(3);
+    for _ in 0..200 {
+        let x = rng.vec3(-1.5, 1.5).to_array();
+        for l in 1..4 {
+            let cell = layout.cell(l, x);
+            let range = layout.offsets[l]..layout.offsets[l] + 256;
+            assert!(cell.rows.iter().all(|r| range.contains(r)));
+            assert!(cell.fraction.iter().all(|d| (0.0..=1.0).contains(d)));
+            // Clamped coordinates (outside the cube) have no slope.
+            for i in 0..3 {
+                assert_eq!(cell.slope[i] == 0.0, x[i].abs() > 1.0, "x = {x:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn trilinear_weights_sum_to_one_and_their_derivatives_match_finite_differences() {
+    let mut rng = Rng::new(5);
+    for _ in 0..20 {
+        let d = rng.vec3(0.0, 1.0).to_array();
+        let (w, dw) = trilinear(d);
+        assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-14);
+        // The interpolation of the corners' own positions is d itself.
+        for (i, &di) in d.iter().enumerate() {
+            let bit = 2 - i;
+            let p: f64 = (0..8).map(|c| w[c] * ((c >> bit) & 1) as f64).sum();
+            assert!((p - di).abs() < 1e-14);
+        }
+        let h = 1e-6;
+        for j in 0..3 {
+            let (mut up, mut down) = (d, d);
+            up[j] += h;
+            down[j] -= h;
+            let (wu, wd) = (trilinear(up).0, trilinear(down).0);
+            for c in 0..8 {
+                let fd = (wu[c] - wd[c]) / (2.0 * h);
+                assert!((fd - dw[j][c]).abs() < 1e-8, "∂w_{c}/∂d_{j}");
+            }
+        }
+    }
+}
+
+#[test]
+fn spatial_gradient_matches_central_finite_differences() {
+    let device = device();
+    let net = SdfNetwork::new(&grid_config(false), 3, 7, &device);
+    let mut rng = Rng::new(11);
+    let (p, x) = points(&mut rng, 40, &device);
+    let out = net.forward_with_gradient(x.clone());
+    let g = flat(out.gradient.unwrap());
+    // forward and forward_with_gradient agree on f.
+    let (f0, f1) = (flat(out.sdf), flat(net.forward(x).sdf));
+    assert!(f0.iter().zip(&f1).all(|(a, b)| (a - b).abs() < 1e-12));
+    let scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.1, "the grid shapes f: |∇f| up to {scale}");
+    let h = 1e-6;
+    for j in 0..3 {
+        let shifted = |s: f64| {
+            let q: Vec<DVec3> = p
+                .iter()
+                .map(|q| {
+                    let mut a = q.to_array();
+                    a[j] += s;
+                    DVec3::from_array(a)
+                })
+                .collect();
+            flat(net.forward(tensor_of(&q, &device)).sdf)
+        };
+        let (up, down) = (shifted(h), shifted(-h));
+        for i in 0..p.len() {
+            let fd = (up[i] - down[i]) / (2.0 * h);
+            assert!(
+                (fd - g[3 * i + j]).abs() < 1e-6 * scale,
+                "point {i}, ∂f/∂x_{j}: analytic {} vs finite differences {fd}",
+                g[3 * i + j]
+            );
+        }
+    }
+}
+
+/// The Eikonal loss mean (‖∇f‖ − 1)² of `net` at `x`.
+fn eikonal(net: &SdfNetwork, x: Tensor<2>) -> Tensor<1> {
+    let g = net.forward_with_gradient(x).gradient.unwrap();
+    g.powi_scalar(2)
+        .sum_dim(1)
+        .sqrt()
+        .sub_scalar(1.0)
+        .powi_scalar(2)
+        .mean()
+}
+
+#[test]
+fn eikonal_gradient_by_the_table_matches_finite_differences() {
+    let device = device();
+    let net = SdfNetwork::new(&grid_config(false), 3, 9, &device);
+    let mut rng = Rng::new(13);
+    let (p, x) = points(&mut rng, 30, &device);
+    let grads = eikonal(&net, x.clone()).backward();
+    let table = net.hashgrid().unwrap().table();
+    let exact = flat(table.val().grad(&grads).expect("the table has a gradient"));
+    let layout = net.hashgrid().unwrap().layout().clone();
+    let f = layout.features;
+    // Entries the points use, on every level: corners of the first points' cells.
+    let entries: Vec<usize> = (0..layout.levels())
+        .flat_map(|l| {
+            let cell = layout.cell(l, p[l].to_array());
+            [cell.rows[0] * f, cell.rows[5] * f + 1, cell.rows[7] * f]
+        })
+        .collect();
+    let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0);
+    let h = 1e-6;
+    for &e in &entries {
+        let moved = |s: f64| {
+            let edited = edit_params(net.clone(), Some(table.id), |v, _| v[e] += s);
+            eikonal(&edited, x.clone()).into_scalar::<f64>()
+        };
+        let fd = (moved(h) - moved(-h)) / (2.0 * h);
+        assert!(
+            (fd - exact[e]).abs() < 1e-6 * scale.max(fd.abs()),
+            "entry {e}: autodiff {} vs finite differences {fd}",
+            exact[e]
+        );
+        assert!(fd.abs() > 1e-9, "entry {e} is used: its derivative is not 0");
+    }
+}
+
+#[test]
+fn inactive_levels_give_no_features_and_get_no_gradient() {
+    let device = device();
+    let net = SdfNetwork::new(&grid_config(false), 3, 5, &device).with_active_levels(2);
+    let grid = net.hashgrid().unwrap();
+    assert_eq!(grid.active_levels(), 2);
+    let mut rng = Rng::new(17);
+    let (_, x) = points(&mut rng, 50, &device);
+    let encoded = grid.encode(x.clone(), true);
+    let features = flat(encoded.features);
+    let width = 8;
+    for row in features.chunks(width) {
+        // Levels 0, 1 carry values, levels 2, 3 (columns 4..8) are masked.
+        assert!(row[..4].iter().any(|v| v.abs() > 1e-3));
+        assert!(row[4..].iter().all(|&v| v == 0.0));
+    }
+    for j in encoded.jacobian.unwrap() {
+        assert!(flat(j).chunks(width).all(|r| r[4..].iter().all(|&v| v == 0.0)));
+    }
+    let grads = eikonal(&net, x).backward();
+    let g = flat(grid.table().val().grad(&grads).unwrap());
+    let layout = grid.layout();
+    let start = layout.offsets[2] * layout.features;
+    assert!(g[..start].iter().any(|v| v.abs() > 0.0));
+    assert!(g[start..].iter().all(|&v| v == 0.0));
+    // The f32 copy masks the same levels.
+    let all = SdfNetwork::new(&grid_config(false), 3, 5, &device);
+    let pts = [DVec3::new(0.1, -0.2, 0.3)];
+    let masked = SdfInference::from_network(&net).sdf(&pts)[0];
+    let unmasked = SdfInference::from_network(&all).sdf(&pts)[0];
+    let burn_masked = flat(net.forward(tensor_of(&pts, &device)).sdf)[0];
+    assert!((masked - burn_masked).abs() < 1e-5);
+    assert!((masked - unmasked).abs() > 1e-5);
+}
+
+#[test]
+fn f32_inference_matches_the_burn_forward_and_its_gradient() {
+    let device = device();
+    let mut rng = Rng::new(19);
+    for geometric_init in [true, false] {
+        let net = SdfNetwork::new(&grid_config(geometric_init), 4, 21, &device);
+        let inference = SdfInference::from_network(&net);
+        // Points outside the cube too (clamped, no slope there).
+        let p: Vec<DVec3> = (0..700).map(|_| rng.vec3(-1.1, 1.1)).collect();
+        let out = net.forward_with_gradient(tensor_of(&p, &device));
+        let (f, z, g) = (
+            flat(out.sdf),
+            flat(out.feature),
+            flat(out.gradient.unwrap()),
+        );
+        let e = inference.evaluate(&p, true, true);
+        let g_scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        for i in 0..p.len() {
+            assert!(
+                (f64::from(e.sdf[i]) - f[i]).abs() < 2e-5 * (1.0 + f[i].abs()),
+                "f at {i}: {} vs {}",
+                e.sdf[i],
+                f[i]
+            );
+            for j in 0..3 {
+                let exact = g[3 * i + j];
+                assert!(
+                    (f64::from(e.gradient[i][j]) - exact).abs() < 1e-4 * g_scale,
+                    "∇f at {i}: {:?} vs {exact}",
+                    e.gradient[i]
+                );
+            }
+            for k in 0..4 {
+                assert!((f64::from(e.feature[4 * i + k]) - z[4 * i + k]).abs() < 2e-5);
+            }
+        }
+    }
+}
+
+#[test]
+fn geometric_initialisation_is_a_sphere_the_tracer_hits_at_step_0() {
+    let device = device();
+    let config = SdfNetworkConfig {
+        hidden: vec![64, 64],
+        beta: 100.0,
+        ..grid_config(true)
+    };
+    let net = SdfNetwork::new(&config, 8, 0, &device);
+    let mut rng = Rng::new(23);
+    let (p, x) = points(&mut rng, 400, &device);
+    let f = flat(net.forward(x).sdf);
+    let mean = p
+        .iter()
+        .zip(&f)
+        .map(|(q, f)| (f - (q.length() - 0.6)).abs())
+        .sum::<f64>()
+        / p.len() as f64;
+    let bias = p
+        .iter()
+        .zip(&f)
+        .map(|(q, f)| f - (q.length() - 0.6))
+        .sum::<f64>()
+        / p.len() as f64;
+    eprintln!("hash-grid geometric init: mean |f − (‖x‖ − 0.6)| = {mean:.4}, mean f − (‖x‖ − 0.6) = {bias:.4}");
+    // A sphere in expectation over the hidden weights only: each random 64-unit layer keeps
+    // ‖h‖ to ≈ 1/√64 = 12%, so two of them deviate by ≈ 0.12 · ‖x‖ (‖x‖ ≤ 1.56 in the cube;
+    // measured: mean 0.12, bias −0.016) — a smooth, sphere-like start, not a sign error.
+    assert!(mean < 0.2 && bias.abs() < 0.05, "mean |f − (‖x‖ − 0.6)| = {mean}, bias {bias}");
+    // Rays from a camera at distance 3 towards the central region all hit the initial
+    // surface, on its zero level and between r/2 and the bounding sphere (measured from +z:
+    // radius 0.69–0.95; the same width fluctuation makes that side of the blob larger).
+    let inference = SdfInference::from_network(&net);
+    let sdf = |q: &[DVec3]| inference.sdf(q);
+    let origin = DVec3::new(0.0, 0.0, 3.0);
+    let dirs: Vec<DVec3> = (0..50)
+        .map(|_| (rng.vec3(-0.2, 0.2) - origin).normalize())
+        .collect();
+    let tracer = RayTracerConfig::default();
+    let traces = trace_rays(&sdf, &vec![origin; dirs.len()], &dirs, &tracer);
+    for (d, t) in dirs.iter().zip(&traces) {
+        let Trace::Hit { t } = *t else {
+            panic!("ray {d:?} missed the initial surface: {t:?}")
+        };
+        let hit = origin + t * *d;
+        assert!(
+            (0.3..1.0).contains(&hit.length()),
+            "hit at radius {}",
+            hit.length()
+        );
+        assert!(sdf(&[hit])[0].abs() < 1e-3, "f at the hit: {}", sdf(&[hit])[0]);
+    }
+}
+
+#[test]
+fn a_table_too_large_for_memory_is_refused_and_fine_levels_are_lowered_to_the_pixels() {
+    let mut config = RunConfig::default();
+    config.sdf.encoding = SdfEncoding::Hashgrid;
+    config.sdf.skip_in = vec![];
+    config.sdf.hashgrid.log2_table_size = 24;
+    config.sdf.hashgrid.levels = 16;
+    config.sdf.hashgrid.max_resolution = 2048;
+    let err = config.validate().unwrap_err();
+    assert!(err.contains("sdf.hashgrid") && err.contains("memory_limit_mb"), "{err}");
+    config.sdf.hashgrid.log2_table_size = 15;
+    config.sdf.hashgrid.max_resolution = 256;
+    config.validate().unwrap();
+    // A pixel of 0.02 at the object: 2r / 0.02 = 100 cells at most.
+    let line = config.limit_hashgrid_resolution(0.02).expect("lowered");
+    assert!(line.contains("from 256 to 100"), "{line}");
+    assert_eq!(config.sdf.hashgrid.max_resolution, 100);
+    assert_eq!(config.limit_hashgrid_resolution(0.02), None);
+    // Never below N_min; a vanishing footprint changes nothing.
+    assert!(config.limit_hashgrid_resolution(1.0).is_some());
+    assert_eq!(config.sdf.hashgrid.max_resolution, 16);
+    assert_eq!(config.limit_hashgrid_resolution(0.0), None);
+    // Other bad settings, each named.
+    for (edit, key) in [
+        (
+            (|c: &mut RunConfig| c.sdf.hashgrid.start_levels = 0) as fn(&mut RunConfig),
+            "start_levels",
+        ),
+        (|c| c.sdf.hashgrid.max_resolution = 8, "max_resolution"),
+        (|c| c.sdf.hashgrid.radius = 0.5, "radius"),
+        (|c| c.sdf.hashgrid.log2_table_size = 31, "log2_table_size"),
+        (|c| c.sdf.hashgrid.features = 0, "features"),
+    ] {
+        let mut bad = config.clone();
+        edit(&mut bad);
+        let err = bad.validate().unwrap_err();
+        assert!(err.contains(key), "{key}: {err}");
+    }
+    // The Fourier network ignores the grid's keys.
+    let mut fourier = RunConfig::default();
+    fourier.sdf.hashgrid.features = 0;
+    fourier.validate().unwrap();
+    assert_eq!(fourier.limit_hashgrid_resolution(0.02), None);
+}
+
+#[test]
+fn active_levels_rise_every_level_steps() {
+    let config = HashGridConfig {
+        levels: 6,
+        start_levels: 2,
+        level_steps: 10,
+        ..HashGridConfig::default()
+    };
+    let counts: Vec<usize> = [0, 9, 10, 25, 40, 1000]
+        .iter()
+        .map(|&s| config.active_levels(s))
+        .collect();
+    assert_eq!(counts, vec![2, 2, 3, 4, 6, 6]);
+    let all = HashGridConfig {
+        level_steps: 0,
+        ..config
+    };
+    assert_eq!(all.active_levels(0), 6);
+}
+
+#[test]
+fn a_hash_grid_record_loads_back_with_its_table_and_active_levels() {
+    let device = device();
+    let config = grid_config(false);
+    let net = SdfNetwork::new(&config, 3, 1, &device).with_active_levels(3);
+    let dir = std::env::temp_dir().join(format!("idr-hashgrid-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("sdf.bpk");
+    net.clone().save_file(&path).unwrap();
+    // A fresh network (other seed, start_levels active) takes the record's values.
+    let fresh = SdfNetwork::new(&config, 3, 2, &device).with_active_levels(1);
+    let record = burn::store::ModuleRecord::load(&path).unwrap();
+    let loaded = fresh.try_load_record(record).unwrap();
+    assert_eq!(loaded.hashgrid().unwrap().active_levels(), 3);
+    let (a, b) = (
+        flat(net.hashgrid().unwrap().table().val()),
+        flat(loaded.hashgrid().unwrap().table().val()),
+    );
+    assert_eq!(a, b);
+    let p = [DVec3::new(0.3, 0.1, -0.4)];
+    assert_eq!(
+        SdfInference::from_network(&net).sdf(&p),
+        SdfInference::from_network(&loaded).sdf(&p)
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
