@@ -270,11 +270,16 @@ pub fn bench_step(
     use crate::train::sampling::{sample_batch, sample_view};
     use crate::train::step::{step_loss, RayTensors};
     use crate::train::trainer::loss_switches;
-    use burn::optim::{GradientsParams, ModuleOptimizer};
+    use crate::train::update::{learning_rates, network_optimizer};
+    use burn::optim::GradientsParams;
     use rand::SeedableRng;
 
+    // Every hash-grid level on: the cost of the step at the end of the level schedule.
     let mut model = IdrModel::new(config, device);
-    let mut optimizer: ModuleOptimizer = config.train.adam().init();
+    model.sdf = model
+        .sdf
+        .with_active_levels(config.sdf.hashgrid.levels);
+    let mut optimizer = network_optimizer(config);
     let switches = loss_switches(config, scene);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let mut cpu_start = None;
@@ -297,7 +302,11 @@ pub fn bench_step(
             device,
         );
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        model = optimizer.step(config.train.learning_rate, model, grads);
+        model = optimizer.step(
+            learning_rates(config, config.train.learning_rate),
+            model,
+            grads,
+        );
         let stepped = t1.elapsed().as_secs_f64();
         if s > 0 {
             trace_s += loss.trace_seconds;
@@ -311,10 +320,20 @@ pub fn bench_step(
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
     format!(
-        "step: sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
+        "step: sdf {:?} ({}) + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
          ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray), {:.0} surface rays/step, peak \
          memory {:.0} MiB",
         config.sdf.hidden,
+        match config.sdf.encoding {
+            crate::config::SdfEncoding::Fourier => format!("Fourier, {} octaves", config.sdf.multires),
+            crate::config::SdfEncoding::Hashgrid => {
+                let h = &config.sdf.hashgrid;
+                format!(
+                    "hash grid {} levels × 2^{} × {}, N {}–{}",
+                    h.levels, h.log2_table_size, h.features, h.base_resolution, h.max_resolution
+                )
+            }
+        },
         config.appearance.hidden,
         config.feature_size,
         config.train.pixels_per_step,

@@ -125,6 +125,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
                 config.validate().map_err(Error::Invalid)?;
             }
             let scene = load_scene(&scene.dataset, &scene.options())?;
+            idr::train::trainer::fit_grid_to_images(&mut config, &scene);
             idr::bench::bench_step(&scene, &config, steps, &training_device()?)
         }
         BenchCommand::Stability {

@@ -18,7 +18,7 @@ use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
-use idr::train::trainer::{loss_switches, train, TrainOptions};
+use idr::train::trainer::{fit_grid_to_images, loss_switches, train, TrainOptions};
 use idr::Error;
 
 use super::{mask_culling, read_gt, training_device};
@@ -121,10 +121,13 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     } else {
         RunStart::Fresh
     };
-    let config = run_config(&args)?;
+    let mut config = run_config(&args)?;
     let mut scene = load_scene(&args.data, &load)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
+    }
+    if !args.resume {
+        fit_grid_to_images(&mut config, &scene);
     }
     let (reference, camera_reference) = if config.train.train_cameras {
         let (poses, reference) = camera_refinement(&args, &mut scene, &load, &config)?;

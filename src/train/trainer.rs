@@ -28,7 +28,7 @@ use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
 use super::step::LossSwitches;
-use super::update::{train_step, Learned, Schedule, StepValues};
+use super::update::{network_optimizer, train_step, Learned, Schedule, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
 use crate::camera::Pose;
 use crate::config::RunConfig;
@@ -102,6 +102,34 @@ pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
         rgb: config.loss.rgb,
         mask: config.loss.mask && scene.has_masks(),
         eikonal: config.loss.eikonal,
+    }
+}
+
+/// The size of a pixel at the object, the smallest over the views: ‖c‖ / f for a camera at
+/// centre c (the object is centred on the origin of normalised space) with focal length f
+/// (pixels, the larger of f_x, f_y); infinite without views.
+pub fn pixel_footprint(scene: &Scene) -> f64 {
+    scene
+        .views
+        .iter()
+        .map(|v| {
+            let k = v.camera.k;
+            let focal = k.x_axis.x.max(k.y_axis.y);
+            if focal > 0.0 {
+                v.camera.pose.centre.length() / focal
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Lowers the hash grid's finest resolution to what `scene`'s images resolve
+/// ([`RunConfig::limit_hashgrid_resolution`]), saying so in one line; before a new run is
+/// built (a resumed run's RUN/config.toml already holds the lowered value).
+pub fn fit_grid_to_images(config: &mut RunConfig, scene: &Scene) {
+    if let Some(line) = config.limit_hashgrid_resolution(pixel_footprint(scene)) {
+        println!("note: {line}");
     }
 }
 
@@ -231,7 +259,7 @@ fn start_state(
     let (model, optimizer, state, loaded_cameras, loaded_average, init) = match &checkpoint {
         Some(dir) => (
             load_model(dir, config, device)?,
-            load_optimizer(dir, adam.init())?,
+            load_optimizer(dir, network_optimizer(config))?,
             load_state(dir)?,
             load_cameras(dir, adam.init(), device)?,
             load_average(dir, config, device)?,
@@ -239,7 +267,8 @@ fn start_state(
         ),
         None => {
             let (model, init) = new_model(config, surface, stop, device);
-            (model, adam.init(), TrainState::default(), None, None, init)
+            let optimizer = network_optimizer(config);
+            (model, optimizer, TrainState::default(), None, None, init)
         }
     };
     if let Some(dir) = &checkpoint {

@@ -6,7 +6,8 @@
 //! attempt; an update that makes a weight or a pose non-finite is undone. Either way the step
 //! reports what it found, nothing non-finite is kept, and the caller tries the step again.
 
-use burn::module::{Module, ModuleVisitor, ParamId};
+use burn::module::{Module, ModuleVisitor, ParamGroup, ParamId};
+use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
@@ -17,7 +18,7 @@ use super::loss::LossTerm;
 use super::sampling::{sample_batch, sample_view};
 use super::step::{step_loss, LossSwitches, RayTensors};
 use crate::camera::{Camera, Pose};
-use crate::config::RunConfig;
+use crate::config::{RunConfig, SdfEncoding};
 use crate::data::Scene;
 use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
@@ -64,6 +65,41 @@ impl Learned {
     }
 }
 
+/// What the hash-grid table's parameter path contains (`sdf.hashgrid.table`).
+const TABLE_PATH: &str = "hashgrid";
+
+/// Adam for the networks (`train.adam()`); with the hash grid, the table in its own group
+/// with ε = `sdf.hashgrid.adam_epsilon` (instant-ngp: 1e-15 — an entry that a step's points
+/// do not touch gets a zero gradient, and its second moment decays towards ε).
+pub fn network_optimizer(config: &RunConfig) -> ModuleOptimizer {
+    let adam = config.train.adam().init();
+    match config.sdf.encoding {
+        SdfEncoding::Fourier => adam,
+        SdfEncoding::Hashgrid => adam.with_group(
+            ParamGroup::from_predicate(TABLE_PATH),
+            config
+                .train
+                .adam()
+                .with_epsilon(config.sdf.hashgrid.adam_epsilon as f32)
+                .build(),
+            None,
+        ),
+    }
+}
+
+/// The learning rate of each parameter at base rate `rate`: `rate`, and for the hash-grid
+/// table `rate` · `sdf.hashgrid.learning_rate_factor`.
+pub fn learning_rates(config: &RunConfig, rate: f64) -> ModuleLearningRate {
+    let mut rates = ModuleLrScheduler::new(rate);
+    if config.sdf.encoding == SdfEncoding::Hashgrid {
+        rates = rates.with_group(
+            ParamGroup::from_predicate(TABLE_PATH),
+            rate * config.sdf.hashgrid.learning_rate_factor,
+        );
+    }
+    rates.step()
+}
+
 /// Where a step stands in the schedule.
 #[derive(Clone, Copy, Debug)]
 pub struct Schedule {
@@ -75,6 +111,8 @@ pub struct Schedule {
     pub learning_rate: f64,
     /// The SDF network stays as it is (the first `init.appearance_steps` after a pre-fit).
     pub geometry_frozen: bool,
+    /// Hash-grid levels switched on (`sdf.hashgrid.active_levels`; unused by Fourier).
+    pub active_levels: usize,
 }
 
 impl Schedule {
@@ -94,6 +132,7 @@ impl Schedule {
             alpha: config.alpha_at(progress),
             learning_rate: config.learning_rate_at(progress) * warmup,
             geometry_frozen: warm_up && config.init.geometry_frozen(step),
+            active_levels: config.sdf.hashgrid.active_levels(step),
         }
     }
 }
@@ -141,6 +180,9 @@ pub fn train_step(
     device: &Device,
 ) -> Result<StepValues, BadStep> {
     let t = &config.train;
+    if config.sdf.encoding == SdfEncoding::Hashgrid {
+        activate_levels(learned, schedule.active_levels);
+    }
     let mut rng = StdRng::seed_from_u64(step_seed(t.seed, schedule.step, schedule.attempt));
     let view_index = sample_view(scene.views.len(), &mut rng);
     let camera = learned.camera(scene, view_index);
@@ -199,6 +241,7 @@ pub fn train_step(
         grads,
         camera_grads,
         schedule,
+        learning_rates(config, schedule.learning_rate),
         t.camera_learning_rate,
         view_index,
     )?;
@@ -209,20 +252,35 @@ pub fn train_step(
     Ok(values)
 }
 
-/// Adam on the networks and the cameras. The update itself can overflow (a stiff or exploding
-/// run): the state before it is kept, and restored if any weight is no longer finite.
+/// Switches on the first `levels` hash-grid levels of the networks and of their average (the
+/// count is a parameter of the grid, so checkpoints and a resumed run keep it).
+fn activate_levels(learned: &mut Learned, levels: usize) {
+    let current = learned.model.sdf.hashgrid().map(|g| g.active_levels());
+    if current == Some(levels) {
+        return;
+    }
+    learned.model.sdf = learned.model.sdf.clone().with_active_levels(levels);
+    if let Some(average) = learned.average.as_mut() {
+        average.sdf = average.sdf.clone().with_active_levels(levels);
+    }
+}
+
+/// Adam on the networks (at `rates`) and the cameras. The update itself can overflow (a stiff
+/// or exploding run): the state before it is kept, and restored if any weight is no longer
+/// finite.
 fn apply_update(
     learned: &mut Learned,
     grads: GradientsParams,
     camera_grads: Option<GradientsParams>,
     schedule: Schedule,
+    rates: ModuleLearningRate,
     camera_learning_rate: f64,
     view: usize,
 ) -> Result<(), BadStep> {
     let previous = learned.clone();
     learned.model = learned
         .optimizer
-        .step(schedule.learning_rate, learned.model.clone(), grads);
+        .step(rates, learned.model.clone(), grads);
     if schedule.geometry_frozen {
         learned.model.sdf = previous.model.sdf.clone();
     }
