@@ -276,9 +276,7 @@ pub fn bench_step(
 
     // Every hash-grid level on: the cost of the step at the end of the level schedule.
     let mut model = IdrModel::new(config, device);
-    model.sdf = model
-        .sdf
-        .with_active_levels(config.sdf.hashgrid.levels);
+    model.sdf = model.sdf.with_active_levels(config.sdf.hashgrid.levels);
     let mut optimizer = network_optimizer(config);
     let switches = loss_switches(config, scene);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);

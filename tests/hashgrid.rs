@@ -55,7 +55,10 @@ fn grid_config(geometric_init: bool) -> SdfNetworkConfig {
 fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<DVec3>, Tensor<2>) {
     let p: Vec<DVec3> = (0..n).map(|_| rng.vec3(-0.9, 0.9)).collect();
     let v: Vec<f64> = p.iter().flat_map(|q| q.to_array()).collect();
-    (p, Tensor::<2>::from_data(TensorData::new(v, [n, 3]), device))
+    (
+        p,
+        Tensor::<2>::from_data(TensorData::new(v, [n, 3]), device),
+    )
 }
 
 fn tensor_of(p: &[DVec3], device: &Device) -> Tensor<2> {
@@ -235,7 +238,10 @@ fn eikonal_gradient_by_the_table_matches_finite_differences() {
             "entry {e}: autodiff {} vs finite differences {fd}",
             exact[e]
         );
-        assert!(fd.abs() > 1e-9, "entry {e} is used: its derivative is not 0");
+        assert!(
+            fd.abs() > 1e-9,
+            "entry {e} is used: its derivative is not 0"
+        );
     }
 }
 
@@ -256,7 +262,9 @@ fn inactive_levels_give_no_features_and_get_no_gradient() {
         assert!(row[4..].iter().all(|&v| v == 0.0));
     }
     for j in encoded.jacobian.unwrap() {
-        assert!(flat(j).chunks(width).all(|r| r[4..].iter().all(|&v| v == 0.0)));
+        assert!(flat(j)
+            .chunks(width)
+            .all(|r| r[4..].iter().all(|&v| v == 0.0)));
     }
     let grads = eikonal(&net, x).backward();
     let g = flat(grid.table().val().grad(&grads).unwrap());
@@ -280,36 +288,10 @@ fn f32_inference_matches_the_burn_forward_and_its_gradient() {
     let mut rng = Rng::new(19);
     for geometric_init in [true, false] {
         let net = SdfNetwork::new(&grid_config(geometric_init), 4, 21, &device);
-        let inference = SdfInference::from_network(&net);
-        // Points outside the cube too (clamped, no slope there).
+        // More points than one parallel chunk, and points outside the cube (clamped, no
+        // slope there).
         let p: Vec<DVec3> = (0..700).map(|_| rng.vec3(-1.1, 1.1)).collect();
-        let out = net.forward_with_gradient(tensor_of(&p, &device));
-        let (f, z, g) = (
-            flat(out.sdf),
-            flat(out.feature),
-            flat(out.gradient.unwrap()),
-        );
-        let e = inference.evaluate(&p, true, true);
-        let g_scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for i in 0..p.len() {
-            assert!(
-                (f64::from(e.sdf[i]) - f[i]).abs() < 2e-5 * (1.0 + f[i].abs()),
-                "f at {i}: {} vs {}",
-                e.sdf[i],
-                f[i]
-            );
-            for j in 0..3 {
-                let exact = g[3 * i + j];
-                assert!(
-                    (f64::from(e.gradient[i][j]) - exact).abs() < 1e-4 * g_scale,
-                    "∇f at {i}: {:?} vs {exact}",
-                    e.gradient[i]
-                );
-            }
-            for k in 0..4 {
-                assert!((f64::from(e.feature[4 * i + k]) - z[4 * i + k]).abs() < 2e-5);
-            }
-        }
+        common::assert_inference_matches(&net, &p, &device);
     }
 }
 
@@ -341,7 +323,10 @@ fn geometric_initialisation_is_a_sphere_the_tracer_hits_at_step_0() {
     // A sphere in expectation over the hidden weights only: each random 64-unit layer keeps
     // ‖h‖ to ≈ 1/√64 = 12%, so two of them deviate by ≈ 0.12 · ‖x‖ (‖x‖ ≤ 1.56 in the cube;
     // measured: mean 0.12, bias −0.016) — a smooth, sphere-like start, not a sign error.
-    assert!(mean < 0.2 && bias.abs() < 0.05, "mean |f − (‖x‖ − 0.6)| = {mean}, bias {bias}");
+    assert!(
+        mean < 0.2 && bias.abs() < 0.05,
+        "mean |f − (‖x‖ − 0.6)| = {mean}, bias {bias}"
+    );
     // Rays from a camera at distance 3 towards the central region all hit the initial
     // surface, on its zero level and between r/2 and the bounding sphere (measured from +z:
     // radius 0.69–0.95; the same width fluctuation makes that side of the blob larger).
@@ -363,7 +348,11 @@ fn geometric_initialisation_is_a_sphere_the_tracer_hits_at_step_0() {
             "hit at radius {}",
             hit.length()
         );
-        assert!(sdf(&[hit])[0].abs() < 1e-3, "f at the hit: {}", sdf(&[hit])[0]);
+        assert!(
+            sdf(&[hit])[0].abs() < 1e-3,
+            "f at the hit: {}",
+            sdf(&[hit])[0]
+        );
     }
 }
 
@@ -376,7 +365,10 @@ fn a_table_too_large_for_memory_is_refused_and_fine_levels_are_lowered_to_the_pi
     config.sdf.hashgrid.levels = 16;
     config.sdf.hashgrid.max_resolution = 2048;
     let err = config.validate().unwrap_err();
-    assert!(err.contains("sdf.hashgrid") && err.contains("memory_limit_mb"), "{err}");
+    assert!(
+        err.contains("sdf.hashgrid") && err.contains("memory_limit_mb"),
+        "{err}"
+    );
     config.sdf.hashgrid.log2_table_size = 15;
     config.sdf.hashgrid.max_resolution = 256;
     config.validate().unwrap();
@@ -457,4 +449,51 @@ fn a_hash_grid_record_loads_back_with_its_table_and_active_levels() {
         SdfInference::from_network(&loaded).sdf(&p)
     );
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_table_learns_at_its_own_rate_and_the_mlp_at_the_base_rate() {
+    use burn::optim::GradientsParams;
+    use idr::field::model::IdrModel;
+    use idr::train::update::{learning_rates, network_optimizer};
+    let device = device();
+    let mut config = RunConfig {
+        feature_size: 3,
+        sdf: grid_config(false),
+        ..RunConfig::default()
+    };
+    config.appearance.hidden = vec![16];
+    config.validate().unwrap();
+    let model = IdrModel::new(&config, &device);
+    let mut rng = Rng::new(29);
+    let (_, x) = points(&mut rng, 64, &device);
+    let grads = GradientsParams::from_grads(eikonal(&model.sdf, x).backward(), &model);
+    let lr = 1e-3;
+    let stepped =
+        network_optimizer(&config).step(learning_rates(&config, lr), model.clone(), grads);
+    let largest_change = |a: Tensor<2>, b: Tensor<2>| {
+        flat(a)
+            .iter()
+            .zip(flat(b))
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()))
+    };
+    // Adam's first step moves an entry by lr · g/(|g| + ε): lr · 10 for the table (ε = 1e-15),
+    // at most lr for a weight.
+    let table = largest_change(
+        model.sdf.hashgrid().unwrap().table().val(),
+        stepped.sdf.hashgrid().unwrap().table().val(),
+    );
+    let factor = config.sdf.hashgrid.learning_rate_factor;
+    assert!(
+        (table - lr * factor).abs() < 1e-6 * lr,
+        "table moved {table}"
+    );
+    let weight = largest_change(
+        model.sdf.layers()[1].v().val(),
+        stepped.sdf.layers()[1].v().val(),
+    );
+    assert!(
+        weight <= lr * (1.0 + 1e-9) && weight > 0.9 * lr,
+        "weight moved {weight}"
+    );
 }

@@ -490,7 +490,6 @@ fn grazing_rays_have_a_guarded_finite_derivative() {
 
 #[test]
 fn f32_inference_matches_the_burn_forward_and_its_gradient() {
-    use idr::field::inference::SdfInference;
     let device = device();
     let mut rng = Rng::new(77);
     for geometric_init in [true, false] {
@@ -499,47 +498,13 @@ fn f32_inference_matches_the_burn_forward_and_its_gradient() {
             ..small_config()
         };
         let net = SdfNetwork::new(&config, 5, 13, &device);
-        let inference = SdfInference::from_network(&net);
         // More points than one parallel chunk, so chunk boundaries are exercised.
-        let (flat, x) = points(&mut rng, 1300, &device);
-        let out = net.forward_with_gradient(x);
-        let (f, z, g) = (
-            values(out.sdf),
-            values(out.feature),
-            values(out.gradient.unwrap()),
-        );
+        let (flat, _) = points(&mut rng, 1300, &device);
         let pts: Vec<glam::DVec3> = flat
             .chunks(3)
             .map(|c| glam::DVec3::new(c[0], c[1], c[2]))
             .collect();
-        let e = inference.evaluate(&pts, true, true);
-        let g_scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        for i in 0..pts.len() {
-            assert!(
-                (f64::from(e.sdf[i]) - f[i]).abs() < 2e-5 * (1.0 + f[i].abs()),
-                "f at {i}"
-            );
-            for j in 0..3 {
-                let exact = g[3 * i + j];
-                assert!(
-                    (f64::from(e.gradient[i][j]) - exact).abs() < 1e-4 * g_scale,
-                    "∇f at {i}: {:?} vs {exact}",
-                    e.gradient[i]
-                );
-            }
-            for k in 0..5 {
-                assert!(
-                    (f64::from(e.feature[5 * i + k]) - z[5 * i + k]).abs()
-                        < 2e-5 * (1.0 + z[5 * i + k].abs())
-                );
-            }
-        }
-        // The f-only path (tracing) gives the same f.
-        let only = inference.sdf(&pts);
-        assert!(only
-            .iter()
-            .zip(&e.sdf)
-            .all(|(a, b)| (a - f64::from(*b)).abs() < 1e-6));
+        common::assert_inference_matches(&net, &pts, &device);
     }
 }
 

@@ -160,11 +160,34 @@ fn training_on_a_ray_cast_torus_converges() {
 
 #[test]
 fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
+    let mut config = small_config(20);
+    config.train.weight_average = 0.9;
+    resumed_run_matches_an_uninterrupted_one(&config);
+}
+
+#[test]
+fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupted_one() {
+    use idr::config::SdfEncoding;
+    let mut config = small_config(20);
+    config.train.weight_average = 0.9;
+    config.sdf.encoding = SdfEncoding::Hashgrid;
+    config.sdf.skip_in = vec![];
+    config.sdf.hidden = vec![32, 32];
+    let h = &mut config.sdf.hashgrid;
+    (h.levels, h.log2_table_size, h.max_resolution) = (6, 10, 64);
+    // One level at the start, one more every 3 steps: 4 at the split (step 10), all 6 at 20.
+    (h.start_levels, h.level_steps) = (1, 3);
+    config.validate().unwrap();
+    resumed_run_matches_an_uninterrupted_one(&config);
+}
+
+/// `config` trained 20 steps at once and as 10 + 10 with a resume: the same weights (with the
+/// hash grid: table and active level count) and average.
+fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) {
     use idr::run::checkpoint::load_average;
     let d = device();
     let scene = small_scene(4);
-    let mut config = small_config(20);
-    config.train.weight_average = 0.9;
+    let config = config.clone();
     let whole = common::tempdir().unwrap();
     let uninterrupted = run_training(&scene, &config, whole.path(), RunStart::Fresh).unwrap();
     // The same run stopped after step 10 (as Ctrl-C does: the stop flag, set by a callback at
@@ -222,6 +245,13 @@ fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
     let (weights, average) = load(&uninterrupted);
     let (resumed_weights, resumed_average) = load(&resumed);
     assert!(weights == resumed_weights, "resumed weights differ");
+    if let Some(grid) = load_model(&resumed.final_checkpoint, &config, &d)
+        .unwrap()
+        .sdf
+        .hashgrid()
+    {
+        assert_eq!(grid.active_levels(), config.sdf.hashgrid.active_levels(19));
+    }
     assert!(average == resumed_average, "resumed average differs");
     assert!(
         average != weights,

@@ -38,6 +38,9 @@ pub struct GridLayout {
     pub table_sizes: Vec<usize>,
     /// First row of each level's table in the stacked table.
     pub offsets: Vec<usize>,
+    /// Whether each level is indexed densely ((N_l + 1)³ ≤ T); hashed tables have T = 2^k
+    /// rows, so `mod T` is a mask.
+    pub dense: Vec<bool>,
     /// r: the grid spans [−r, r]³.
     pub radius: f64,
 }
@@ -65,11 +68,18 @@ impl GridLayout {
                 Some(offset)
             })
             .collect();
+        let resolutions = config.resolutions();
+        let dense = resolutions
+            .iter()
+            .zip(&table_sizes)
+            .map(|(&n, &t)| (n + 1).checked_pow(3) == Some(t))
+            .collect();
         GridLayout {
             features: config.features,
-            resolutions: config.resolutions(),
+            resolutions,
             table_sizes,
             offsets,
+            dense,
             radius,
         }
     }
@@ -90,18 +100,20 @@ impl GridLayout {
     }
 
     /// The row of corner p of level l: dense when (N_l + 1)³ entries fit, else hashed.
+    #[inline]
     fn row(&self, l: usize, p: [usize; 3]) -> usize {
-        let (n, t) = (self.resolutions[l] + 1, self.table_sizes[l]);
-        let index = if n.checked_pow(3) == Some(t) {
+        let index = if self.dense[l] {
+            let n = self.resolutions[l] + 1;
             p[0] + n * (p[1] + n * p[2])
         } else {
             let h = (0..3).fold(0u32, |h, i| h ^ (p[i] as u32).wrapping_mul(PRIMES[i]));
-            h as usize % t
+            h as usize & (self.table_sizes[l] - 1)
         };
         self.offsets[l] + index
     }
 
     /// The cell of x at level l.
+    #[inline]
     pub fn cell(&self, l: usize, x: [f64; 3]) -> Cell {
         let n = self.resolutions[l];
         let extent = 2.0 * self.radius;
@@ -135,12 +147,14 @@ impl GridLayout {
 }
 
 /// The trilinear weights w_c(d) of the module doc and their derivatives ∂w_c/∂d_j.
+#[inline]
 pub fn trilinear(d: [f64; 3]) -> ([f64; 8], [[f64; 8]; 3]) {
     let mut w = [0.0; 8];
     let mut dw = [[0.0; 8]; 3];
     for c in 0..8 {
         let bits = [c >> 2 & 1, c >> 1 & 1, c & 1];
-        let factor: [f64; 3] = std::array::from_fn(|i| if bits[i] == 1 { d[i] } else { 1.0 - d[i] });
+        let factor: [f64; 3] =
+            std::array::from_fn(|i| if bits[i] == 1 { d[i] } else { 1.0 - d[i] });
         let sign: [f64; 3] = std::array::from_fn(|i| if bits[i] == 1 { 1.0 } else { -1.0 });
         w[c] = factor[0] * factor[1] * factor[2];
         dw[0][c] = sign[0] * factor[1] * factor[2];
@@ -209,7 +223,8 @@ impl HashGrid {
     pub fn with_active_levels(mut self, levels: usize) -> Self {
         let device = self.table.val().device();
         let id = self.active.id;
-        self.active = Param::initialized(id, Self::count(levels.min(self.layout.levels()), &device));
+        self.active =
+            Param::initialized(id, Self::count(levels.min(self.layout.levels()), &device));
         self
     }
 
@@ -252,9 +267,12 @@ impl HashGrid {
         }
         let extent = 2.0 * layout.radius;
         let resolutions: Vec<f64> = layout.resolutions.iter().map(|&r| r as f64).collect();
-        let resolutions =
-            Tensor::<1>::from_data(TensorData::new(resolutions, [levels]), &device).reshape([1, levels, 1]);
-        let t = x.add_scalar(layout.radius).div_scalar(extent).clamp(0.0, 1.0);
+        let resolutions = Tensor::<1>::from_data(TensorData::new(resolutions, [levels]), &device)
+            .reshape([1, levels, 1]);
+        let t = x
+            .add_scalar(layout.radius)
+            .div_scalar(extent)
+            .clamp(0.0, 1.0);
         let u = t.reshape([n, 1, 3]).mul(resolutions);
         let d = u.sub(Tensor::<3>::from_data(
             TensorData::new(corners, [n, levels, 3]),
@@ -364,7 +382,11 @@ impl PlainGrid {
             let (_, dw) = trilinear(cell.fraction);
             for (c, &row) in cell.rows.iter().enumerate() {
                 let entry = &self.table[row * f..(row + 1) * f];
-                let along: f32 = entry.iter().zip(&g[l * f..(l + 1) * f]).map(|(e, g)| e * g).sum();
+                let along: f32 = entry
+                    .iter()
+                    .zip(&g[l * f..(l + 1) * f])
+                    .map(|(e, g)| e * g)
+                    .sum();
                 for j in 0..3 {
                     grad[j] += (dw[j][c] * cell.slope[j]) as f32 * along;
                 }

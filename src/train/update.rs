@@ -278,9 +278,7 @@ fn apply_update(
     view: usize,
 ) -> Result<(), BadStep> {
     let previous = learned.clone();
-    learned.model = learned
-        .optimizer
-        .step(rates, learned.model.clone(), grads);
+    learned.model = learned.optimizer.step(rates, learned.model.clone(), grads);
     if schedule.geometry_frozen {
         learned.model.sdf = previous.model.sdf.clone();
     }

@@ -147,3 +147,55 @@ pub fn ring_views(n: usize, width: u32, height: u32) -> Vec<View> {
         })
         .collect()
 }
+
+/// The f32 copy of `net` ([`idr::field::inference::SdfInference`]) against its burn forward
+/// at `points`: f and z to 2e-5 of 1 + |value|, ∇ₓf to 1e-4 of its largest component, and the
+/// f-only path of tracing the same f.
+pub fn assert_inference_matches(
+    net: &idr::field::sdf::SdfNetwork,
+    points: &[DVec3],
+    device: &burn::tensor::Device,
+) {
+    use burn::tensor::{Tensor, TensorData};
+    let values =
+        |t: Tensor<2>| -> Vec<f64> { t.into_data().convert::<f64>().try_to_vec().unwrap() };
+    let inference = idr::field::inference::SdfInference::from_network(net);
+    let flat: Vec<f64> = points.iter().flat_map(|p| p.to_array()).collect();
+    let x = Tensor::<2>::from_data(TensorData::new(flat, [points.len(), 3]), device);
+    let out = net.forward_with_gradient(x);
+    let (f, z, g) = (
+        values(out.sdf),
+        values(out.feature),
+        values(out.gradient.unwrap()),
+    );
+    let e = inference.evaluate(points, true, true);
+    let width = inference.feature_size();
+    let g_scale = g.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for i in 0..points.len() {
+        assert!(
+            (f64::from(e.sdf[i]) - f[i]).abs() < 2e-5 * (1.0 + f[i].abs()),
+            "f at {i}: {} vs {}",
+            e.sdf[i],
+            f[i]
+        );
+        for j in 0..3 {
+            let exact = g[3 * i + j];
+            assert!(
+                (f64::from(e.gradient[i][j]) - exact).abs() < 1e-4 * g_scale,
+                "∇f at {i}: {:?} vs {exact}",
+                e.gradient[i]
+            );
+        }
+        for k in 0..width {
+            let exact = z[width * i + k];
+            assert!(
+                (f64::from(e.feature[width * i + k]) - exact).abs() < 2e-5 * (1.0 + exact.abs())
+            );
+        }
+    }
+    let only = inference.sdf(points);
+    assert!(only
+        .iter()
+        .zip(&e.sdf)
+        .all(|(a, b)| (a - f64::from(*b)).abs() < 1e-6));
+}

@@ -50,13 +50,20 @@ pub fn run_training(
     run_training_with(scene, &LoadOptions::default(), config, run, start)
 }
 
-/// Every effective weight and bias of both networks, in order.
+/// Every effective weight and bias of both networks, in order, then the hash-grid table and
+/// its active level count (if the SDF has a grid).
 pub fn all_weights(model: &idr::field::model::IdrModel) -> Vec<f64> {
     let layers = model.sdf.layers().iter().chain(model.appearance.layers());
-    layers
+    let mut all: Vec<f64> = layers
         .flat_map(|layer| {
             let (w, b) = layer.effective_values();
             w.into_iter().chain(b)
         })
-        .collect()
+        .collect();
+    if let Some(grid) = model.sdf.hashgrid() {
+        let table = grid.table().val().into_data().convert::<f64>();
+        all.extend(table.try_to_vec::<f64>().expect("float table"));
+        all.push(grid.active_levels() as f64);
+    }
+    all
 }
