@@ -139,6 +139,7 @@ fn small_config() -> SdfNetworkConfig {
         geometric_init: false,
         init_radius: 0.6,
         weight_norm: true,
+        ..SdfNetworkConfig::default()
     }
 }
 

@@ -66,7 +66,9 @@ pub struct SdfNetwork {
     beta: f64,
 }
 
-/// ∂(input of the first layer)/∂x, in the form each encoding has.
+/// ∂(input of the first layer)/∂x, in the form each encoding has (one value per forward pass,
+/// moved once, so the size difference of the variants costs nothing).
+#[allow(clippy::large_enum_variant)]
 enum EncodingDerivative {
     /// γ(x): column j depends on x_{j mod 3} only (N × D).
     Fourier(Tensor<2>),
