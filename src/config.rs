@@ -137,7 +137,8 @@ impl HashGridConfig {
 
     /// Bytes of the tables with Adam's two moments, in f32: 3 · Σ_l T_l · F · 4.
     pub fn memory_bytes(&self) -> f64 {
-        3.0 * 4.0 * (self.features * self.table_sizes().iter().sum::<usize>()) as f64
+        let rows: f64 = self.table_sizes().iter().map(|&t| t as f64).sum();
+        3.0 * 4.0 * self.features as f64 * rows
     }
 
     /// Levels active after `step` steps: min(L, start + ⌊step / k⌋), all with k = 0.
@@ -476,6 +477,9 @@ impl Default for InitConfig {
     }
 }
 
+/// The most levels `sdf.hashgrid.levels` may have.
+pub const MAX_GRID_LEVELS: usize = 32;
+
 /// The finest subdivision level `init.fit_levels` may name (level 6: 40 962 vertices).
 pub const MAX_FIT_LEVEL: usize = 6;
 
@@ -705,6 +709,12 @@ impl RunConfig {
                     .into(),
             );
         }
+        if h.levels > MAX_GRID_LEVELS {
+            return Err(format!(
+                "sdf.hashgrid.levels must be at most {MAX_GRID_LEVELS} (instant-ngp: 16), got {}",
+                h.levels
+            ));
+        }
         if h.max_resolution < h.base_resolution {
             return Err(format!(
                 "sdf.hashgrid.max_resolution ({}) must be >= sdf.hashgrid.base_resolution ({})",
@@ -753,9 +763,11 @@ impl RunConfig {
     /// Lowers `sdf.hashgrid.max_resolution` so that the finest cell, 2r / N_max over
     /// [−r, r]³, is no smaller than `footprint`, the smallest size of a pixel at the object's
     /// distance over the views: finer levels than that see no image detail, only noise to fit.
-    /// Returns the line saying what was changed (`None` when nothing was, or for Fourier).
+    /// Returns the line saying what was changed (`None` when nothing was, for Fourier, and for
+    /// a footprint that is not a positive finite size, e.g. that of a scene without views).
     pub fn limit_hashgrid_resolution(&mut self, footprint: f64) -> Option<String> {
-        if self.sdf.encoding != SdfEncoding::Hashgrid || footprint.is_nan() || footprint <= 0.0 {
+        if self.sdf.encoding != SdfEncoding::Hashgrid || !footprint.is_finite() || footprint <= 0.0
+        {
             return None;
         }
         let h = &mut self.sdf.hashgrid;

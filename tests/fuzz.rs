@@ -445,9 +445,14 @@ fn transforms_json_reader_survives_mutations() {
 fn run_config_reader_survives_mutations() {
     let configs = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs");
     let seeds = |_: &Path| {
-        ["demo.toml", "cpu.toml", "idr_dtu_fixed_cameras.toml"]
-            .map(|name| std::fs::read(configs.join(name)).unwrap())
-            .to_vec()
+        [
+            "demo.toml",
+            "cpu.toml",
+            "idr_dtu_fixed_cameras.toml",
+            "fast.toml",
+        ]
+        .map(|name| std::fs::read(configs.join(name)).unwrap())
+        .to_vec()
     };
     fuzz_file("config.toml", seeds, 4000, 6, idr::config::RunConfig::load);
 }

@@ -377,10 +377,12 @@ fn a_table_too_large_for_memory_is_refused_and_fine_levels_are_lowered_to_the_pi
     assert!(line.contains("from 256 to 100"), "{line}");
     assert_eq!(config.sdf.hashgrid.max_resolution, 100);
     assert_eq!(config.limit_hashgrid_resolution(0.02), None);
-    // Never below N_min; a vanishing footprint changes nothing.
+    // Never below N_min; a vanishing, infinite or NaN footprint changes nothing.
     assert!(config.limit_hashgrid_resolution(1.0).is_some());
     assert_eq!(config.sdf.hashgrid.max_resolution, 16);
-    assert_eq!(config.limit_hashgrid_resolution(0.0), None);
+    for footprint in [0.0, f64::INFINITY, f64::NAN] {
+        assert_eq!(config.limit_hashgrid_resolution(footprint), None);
+    }
     // Other bad settings, each named.
     for (edit, key) in [
         (
@@ -391,6 +393,7 @@ fn a_table_too_large_for_memory_is_refused_and_fine_levels_are_lowered_to_the_pi
         (|c| c.sdf.hashgrid.radius = 0.5, "radius"),
         (|c| c.sdf.hashgrid.log2_table_size = 31, "log2_table_size"),
         (|c| c.sdf.hashgrid.features = 0, "features"),
+        (|c| c.sdf.hashgrid.levels = 1_000_000, "levels"),
     ] {
         let mut bad = config.clone();
         edit(&mut bad);
