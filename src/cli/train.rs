@@ -19,7 +19,7 @@ use idr::train::cameras::{perturb_views, reference_poses};
 use idr::train::decisions::decide;
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
-use idr::train::trainer::{loss_switches, train, TrainOptions};
+use idr::train::trainer::{fit_grid_to_images, loss_switches, train, TrainOptions};
 use idr::Error;
 
 use super::{mask_culling, read_gt, training_device};
@@ -147,6 +147,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
             decisions.records.len(),
             began.elapsed().as_secs_f64()
         );
+        fit_grid_to_images(&mut config, &scene);
         Some(decisions)
     };
     let (reference, camera_reference) = if config.train.train_cameras {

@@ -29,8 +29,9 @@ use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
 use super::sampling::PixelSampler;
+use super::scene_measures::pixel_footprint;
 use super::step::LossSwitches;
-use super::update::{train_step, Learned, Schedule, StepValues};
+use super::update::{network_optimizer, train_step, Learned, Schedule, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
 use crate::camera::Pose;
 use crate::config::RunConfig;
@@ -106,6 +107,15 @@ pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
         rgb: config.loss.rgb,
         mask: config.loss.mask && scene.has_masks(),
         eikonal: config.loss.eikonal,
+    }
+}
+
+/// Lowers the hash grid's finest resolution to what `scene`'s images resolve
+/// ([`RunConfig::limit_hashgrid_resolution`]), saying so in one line; before a new run is
+/// built (a resumed run's RUN/config.toml already holds the lowered value).
+pub fn fit_grid_to_images(config: &mut RunConfig, scene: &Scene) {
+    if let Some(line) = config.limit_hashgrid_resolution(pixel_footprint(scene)) {
+        println!("note: {line}");
     }
 }
 
@@ -245,7 +255,7 @@ fn start_state(
     let (model, optimizer, state, loaded_cameras, loaded_average, init) = match &checkpoint {
         Some(dir) => (
             load_model(dir, config, device)?,
-            load_optimizer(dir, adam.init())?,
+            load_optimizer(dir, network_optimizer(config))?,
             load_state(dir)?,
             load_cameras(dir, adam.init(), device)?,
             load_average(dir, config, device)?,
@@ -253,7 +263,8 @@ fn start_state(
         ),
         None => {
             let (model, init) = new_model(config, surface, stop, device);
-            (model, adam.init(), TrainState::default(), None, None, init)
+            let optimizer = network_optimizer(config);
+            (model, optimizer, TrainState::default(), None, None, init)
         }
     };
     if let Some(dir) = &checkpoint {
