@@ -259,7 +259,10 @@ pub fn cpu_seconds() -> Option<f64> {
 
 /// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
 /// the mean time of the whole step and of its tracing phase over `steps` steps after one
-/// warm-up step, and the peak memory.
+/// warm-up step, the SDF evaluations per traced ray, and the peak memory. With
+/// `ray_tracer.occupancy` the grid is built before the first step and refreshed as in training
+/// (every `occupancy_refresh_steps`, no visual hull); its evaluations and time are reported
+/// apart and, per step, in the total.
 pub fn bench_step(
     scene: &crate::data::Scene,
     config: &crate::config::RunConfig,
@@ -277,10 +280,25 @@ pub fn bench_step(
     let mut optimizer: ModuleOptimizer = config.train.adam().init();
     let switches = loss_switches(config, scene);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
+    let (mut grid_s, mut grid_points, mut builds) = (0.0, 0usize, 0usize);
+    let mut occupancy = None;
     let mut cpu_start = None;
     for s in 0..=steps {
         if s == 1 {
             cpu_start = cpu_seconds();
+        }
+        if config.ray_tracer.occupancy && s.is_multiple_of(config.ray_tracer.occupancy_refresh_steps) {
+            let t0 = Instant::now();
+            let inference = crate::field::inference::SdfInference::from_network(&model.sdf);
+            let counted = std::cell::Cell::new(0);
+            let sdf = |p: &[glam::DVec3]| {
+                counted.set(counted.get() + p.len());
+                inference.sdf(p)
+            };
+            occupancy = crate::trace::occupancy::occupancy_grid(&sdf, &config.ray_tracer, None);
+            grid_s += t0.elapsed().as_secs_f64();
+            grid_points += counted.get();
+            builds += 1;
         }
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
@@ -290,6 +308,7 @@ pub fn bench_step(
             &model,
             &batch,
             RayTensors::constant(&batch, device),
+            occupancy.as_ref(),
             config,
             switches,
             config.loss.alpha,
@@ -310,9 +329,22 @@ pub fn bench_step(
     let cpu = cpu_seconds()
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
+    let rays = n * config.train.pixels_per_step as f64;
+    let grid = match &occupancy {
+        Some(g) => format!(
+            "; occupancy grid {}³, {:.1}% occupied at the end, {builds} builds: {grid_points} SDF evaluations in {grid_s:.2} s, {:.1} per ray amortised over {} steps",
+            g.resolution(),
+            100.0 * g.occupied_fraction(),
+            grid_points as f64
+                / (builds * config.ray_tracer.occupancy_refresh_steps * config.train.pixels_per_step) as f64,
+            config.ray_tracer.occupancy_refresh_steps,
+        ),
+        None if config.ray_tracer.occupancy => "; occupancy grid degenerate, not used".into(),
+        None => String::new(),
+    };
     format!(
         "step: sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
-         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray), {:.0} surface rays/step, peak \
+         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} surface rays/step, peak \
          memory {:.0} MiB",
         config.sdf.hidden,
         config.appearance.hidden,
@@ -321,7 +353,7 @@ pub fn bench_step(
         rayon::current_num_threads(),
         step_s / n,
         trace_s / n,
-        traced as f64 / (n * config.train.pixels_per_step as f64),
+        traced as f64 / rays,
         surface as f64 / n,
         peak_memory_mib().unwrap_or(f64::NAN)
     )

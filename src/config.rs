@@ -110,6 +110,18 @@ pub struct RayTracerConfig {
     pub n_secant_steps: usize,
     /// Floor on |∇f · v| in the differentiable intersection's denominator (grazing rays).
     pub grazing_guard: f64,
+    /// Empty-space skipping with an occupancy grid (`trace::occupancy`) in training, renders
+    /// and extraction (IDR: none, false).
+    pub occupancy: bool,
+    /// Cells per axis of the grid over [−r, r]³.
+    pub occupancy_resolution: usize,
+    /// Training steps between two refreshes of the grid from the network.
+    pub occupancy_refresh_steps: usize,
+    /// L ≥ 1: the Lipschitz bound in the occupancy test |f(centre)| ≤ (√3/2) h L + margin.
+    pub occupancy_lipschitz: f64,
+    /// The test's margin m (normalised units): room for |∇f| > L and for the surface moving
+    /// between refreshes.
+    pub occupancy_margin: f64,
 }
 
 impl Default for RayTracerConfig {
@@ -121,6 +133,11 @@ impl Default for RayTracerConfig {
             n_steps: 100,
             n_secant_steps: 8,
             grazing_guard: 1e-3,
+            occupancy: false,
+            occupancy_resolution: 64,
+            occupancy_refresh_steps: 200,
+            occupancy_lipschitz: 1.5,
+            occupancy_margin: 0.02,
         }
     }
 }
@@ -467,6 +484,19 @@ impl RunConfig {
                 "ray_tracer.sphere_tracing_iters must be >= 1 and ray_tracer.n_steps >= 2".into(),
             );
         }
+        if !(4..=512).contains(&rt.occupancy_resolution) || rt.occupancy_refresh_steps == 0 {
+            return Err(format!(
+                "ray_tracer.occupancy_resolution must be in [4, 512] (got {}) and ray_tracer.occupancy_refresh_steps >= 1 (got {})",
+                rt.occupancy_resolution, rt.occupancy_refresh_steps
+            ));
+        }
+        if !(rt.occupancy_lipschitz >= 1.0 && rt.occupancy_lipschitz.is_finite()) {
+            return Err(format!(
+                "ray_tracer.occupancy_lipschitz must be >= 1 (an SDF's gradient has norm 1; a smaller bound marks surface cells empty), got {}",
+                rt.occupancy_lipschitz
+            ));
+        }
+        non_negative("ray_tracer.occupancy_margin", rt.occupancy_margin)?;
         let l = &self.loss;
         for (name, w) in [
             ("loss.rgb_weight", l.rgb_weight),

@@ -228,7 +228,7 @@ impl PoseLoss<'_> {
                 .try_to_vec()
                 .unwrap()
         };
-        ray_points(&f, &batch.origins, &batch.dirs, &batch.mask, &tracer)
+        ray_points(&f, &batch.origins, &batch.dirs, &batch.mask, &tracer, None)
     }
 
     /// The loss at correction `p`; `points`: fixed points instead of re-tracing.

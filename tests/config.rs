@@ -67,6 +67,18 @@ fn unknown_keys_and_impossible_values_are_refused() {
             "ray_tracer.grazing_guard",
         ),
         (
+            "[ray_tracer]\noccupancy_lipschitz = 0.5\n",
+            "ray_tracer.occupancy_lipschitz",
+        ),
+        (
+            "[ray_tracer]\noccupancy_margin = -0.01\n",
+            "ray_tracer.occupancy_margin",
+        ),
+        (
+            "[ray_tracer]\noccupancy_resolution = 2\n",
+            "ray_tracer.occupancy_resolution",
+        ),
+        (
             "[loss]\nalpha_milestones = [0.5, 0.25]\n",
             "loss.alpha_milestones",
         ),

@@ -213,7 +213,7 @@ fn minimal_sdf_search_finds_the_minimum_at_fine_resolution() {
     let origins: Vec<DVec3> = stars.iter().map(|&s| DVec3::new(0.0, 0.0, s)).collect();
     let dirs = vec![DVec3::X; stars.len()];
     let f = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| (x.x - x.z).powi(2) + 0.1).collect() };
-    let intervals = vec![(0.0, 2.0); stars.len()];
+    let intervals = vec![vec![(0.0, 2.0)]; stars.len()];
     let found = minimal_sdf_points(&f, &origins, &dirs, &intervals, 100);
     for ((t, v), s) in found.iter().zip(&stars) {
         assert!((t - s).abs() <= 2.0 / 96.0, "t {t} vs t* {s}");

@@ -106,3 +106,85 @@ pub fn visual_hull(scene: &Scene, radius: f64, resolution: usize) -> Result<Visu
         resolution: n,
     })
 }
+
+/// The cells of the `resolution`³ grid of cubes over [−r, r]³ (x fastest, as
+/// [`crate::trace::occupancy`]'s) that may hold a point of `scene`'s visual hull: a cell is
+/// ruled out when some view sees all of it — its 8 corners in front of the camera and inside
+/// the image — and no mask pixel meets the bounding box of the corners' projections. A
+/// perspective projection maps the convex cell into the convex hull of its corners'
+/// projections, so every point of a ruled-out cell projects outside that view's mask (at
+/// pixel resolution: the pixels whose squares meet the box are counted, with a summed-area
+/// table of the mask). Conservative where the point hull is not: every point of the hull lies
+/// in a kept cell. Errors: a view without a mask (naming the scene folder).
+pub fn hull_cells(scene: &Scene, radius: f64, resolution: usize) -> Result<Vec<bool>> {
+    if let Some(view) = scene.views.iter().find(|v| v.mask.is_none()) {
+        return Err(Error::data(
+            &scene.root,
+            format!(
+                "view `{}` has no mask: carving the occupancy grid needs every view's mask",
+                view.name
+            ),
+        ));
+    }
+    let n = resolution;
+    let m = n + 1;
+    let h = 2.0 * radius / n as f64;
+    let corner = |k: usize| {
+        DVec3::splat(-radius)
+            + h * DVec3::new((k % m) as f64, ((k / m) % m) as f64, (k / (m * m)) as f64)
+    };
+    let mut kept = vec![true; n * n * n];
+    for view in &scene.views {
+        let mask = view.mask.as_ref().expect("checked above");
+        let (w, ht) = (mask.width as usize, mask.height as usize);
+        // sat[(row)(w + 1) + col]: mask pixels above and left of (col, row).
+        let mut sat = vec![0u32; (w + 1) * (ht + 1)];
+        for row in 0..ht {
+            for col in 0..w {
+                sat[(row + 1) * (w + 1) + col + 1] = u32::from(mask.data[row * w + col])
+                    + sat[row * (w + 1) + col + 1]
+                    + sat[(row + 1) * (w + 1) + col]
+                    - sat[row * (w + 1) + col];
+            }
+        }
+        // Each grid corner's pixel coordinates, or None when behind the camera or outside the
+        // image's pixel squares [−½, w − ½) × [−½, h − ½).
+        let pixels: Vec<Option<(f64, f64)>> = (0..m * m * m)
+            .into_par_iter()
+            .map(|k| {
+                let (p, depth) = view.camera.project(corner(k));
+                let inside = depth > 0.0
+                    && p.x >= -0.5
+                    && p.y >= -0.5
+                    && p.x < w as f64 - 0.5
+                    && p.y < ht as f64 - 0.5;
+                inside.then_some((p.x, p.y))
+            })
+            .collect();
+        kept.par_iter_mut().enumerate().for_each(|(k, keep)| {
+            if !*keep {
+                return;
+            }
+            let (x, y, z) = (k % n, (k / n) % n, k / (n * n));
+            let mut lo = (f64::INFINITY, f64::INFINITY);
+            let mut hi = (f64::NEG_INFINITY, f64::NEG_INFINITY);
+            for c in 0..8 {
+                let index = (z + (c >> 2)) * m * m + (y + ((c >> 1) & 1)) * m + x + (c & 1);
+                let Some((u, v)) = pixels[index] else {
+                    return;
+                };
+                lo = (lo.0.min(u), lo.1.min(v));
+                hi = (hi.0.max(u), hi.1.max(v));
+            }
+            // Pixel (col, row) covers [col − ½, col + ½]: the columns round(lo) ..= round(hi).
+            let pixel = |t: f64, size: usize| ((t + 0.5).floor().max(0.0) as usize).min(size - 1);
+            let (c0, c1) = (pixel(lo.0, w), pixel(hi.0, w) + 1);
+            let (r0, r1) = (pixel(lo.1, ht), pixel(hi.1, ht) + 1);
+            let count = sat[r1 * (w + 1) + c1] + sat[r0 * (w + 1) + c0]
+                - sat[r0 * (w + 1) + c1]
+                - sat[r1 * (w + 1) + c0];
+            *keep = count > 0;
+        });
+    }
+    Ok(kept)
+}

@@ -23,7 +23,8 @@ use crate::error::Result;
 use crate::field::appearance::AppearanceNetwork;
 use crate::field::inference::{SdfEvaluation, SdfInference};
 use crate::field::tensor::{point_values, tensor_from};
-use crate::trace::sphere_tracing::{trace_surface, Trace};
+use crate::trace::occupancy::occupancy_grid;
+use crate::trace::sphere_tracing::{trace_with, Trace};
 
 /// Rays per chunk.
 const CHUNK: usize = 8192;
@@ -95,7 +96,8 @@ pub fn shade(
         .expect("float tensor")
 }
 
-/// Renders `camera` at width × height with geometry `sdf` and appearance `appearance`.
+/// Renders `camera` at width × height with geometry `sdf` and appearance `appearance` (with
+/// `tracer.occupancy`, through an occupancy grid built from `sdf` first).
 pub fn render_view(
     sdf: &SdfInference,
     appearance: &AppearanceNetwork,
@@ -111,9 +113,17 @@ pub fn render_view(
     let mut depth = Grid::filled(width, height, 0.0f32);
     let mut mask = Grid::filled(width, height, false);
     let pixels: Vec<usize> = (0..count).collect();
+    let occupancy = occupancy_grid(&|p| sdf.sdf(p), tracer, None);
     for chunk in pixels.chunks(CHUNK) {
         let (origins, dirs) = pixel_rays(camera, width, chunk);
-        let traces = trace_surface(&|p| sdf.sdf(p), &origins, &dirs, tracer);
+        let traces = trace_with(
+            &|p| sdf.sdf(p),
+            &origins,
+            &dirs,
+            tracer,
+            occupancy.as_ref(),
+            false,
+        );
         let hits: Vec<(usize, f64)> = traces
             .iter()
             .enumerate()

@@ -843,7 +843,7 @@ fn starts_inside(budget: Budget) -> Result<Observed> {
         let (origins, dirs): (Vec<DVec3>, Vec<DVec3>) = rays.iter().copied().unzip();
         let traces = trace_rays(&sdf, &origins, &dirs, &config);
         // The mask-loss point of a hit outside the GT mask: the least f between it and the exit.
-        let masked = ray_points(&sdf, &origins, &dirs, &vec![false; rays.len()], &config);
+        let masked = ray_points(&sdf, &origins, &dirs, &vec![false; rays.len()], &config, None);
         for ((&(o, d), trace), point) in rays.iter().zip(traces).zip(masked) {
             let Some((entry, exit)) = sphere_chord(o, d, config.bounding_sphere) else {
                 wrong += 1;
@@ -1015,7 +1015,7 @@ fn non_finite_sdf(budget: Budget) -> Result<Observed> {
             };
             let sdf = batch(f);
             let traces = trace_rays(&sdf, &origins, &dirs, &config);
-            let points = ray_points(&sdf, &origins, &dirs, &vec![false; n], &config);
+            let points = ray_points(&sdf, &origins, &dirs, &vec![false; n], &config, None);
             let (mut hits, mut through, mut wrong) = (0, 0, 0);
             for (k, trace) in traces.iter().enumerate() {
                 let (o, d) = rays[k];

@@ -2,5 +2,6 @@
 //! differentiable intersection built on its result.
 
 pub mod intersection;
+pub mod occupancy;
 pub mod ray_points;
 pub mod sphere_tracing;

@@ -37,6 +37,7 @@
 
 use glam::DVec3;
 
+use super::occupancy::{clip_intervals, point_at, total_length, OccupancyGrid};
 use crate::config::RayTracerConfig;
 
 /// What tracing found along one ray (t is the ray parameter: point = origin + t · dir, dir unit).
@@ -91,7 +92,7 @@ pub fn trace_rays(
     dirs: &[DVec3],
     config: &RayTracerConfig,
 ) -> Vec<Trace> {
-    trace(sdf, origins, dirs, config, true)
+    trace_with(sdf, origins, dirs, config, None, true)
 }
 
 /// [`trace_rays`] for rendering: a ray whose two ends crossed is a miss at once (its `t`, `sdf`
@@ -102,20 +103,31 @@ pub fn trace_surface(
     dirs: &[DVec3],
     config: &RayTracerConfig,
 ) -> Vec<Trace> {
-    trace(sdf, origins, dirs, config, false)
+    trace_with(sdf, origins, dirs, config, None, false)
 }
 
 /// The module's steps in IDR's order: sphere tracing (and the tracing after it), the first
 /// crossing in each step that crossed the surface, the minimal-f point of the rays whose ends
-/// met (with `minima`), the ray sampler for the rays left, the secant method on every bracket.
-fn trace(
+/// met (with `minima`, else [`trace_surface`]'s misses), the ray sampler for the rays left, the
+/// secant method on every bracket.
+///
+/// With an `occupancy` grid ([`super::occupancy`]) every phase keeps to the occupied
+/// t-intervals of each chord: the two ends start at the first interval's entry and the last
+/// one's exit, a step that ends in an empty gap goes on from the next interval (from the
+/// previous one for the back end), and the sampler's even samples and the floor are taken over
+/// the occupied length only. A ray whose chord crosses no occupied cell is a miss without any
+/// evaluation of f, at the grid's own estimate of its minimal-f point
+/// ([`OccupancyGrid::minimum_along`]; empty cells have |f| above the grid's margin, where the
+/// mask loss's σ(−αf) is flat for large α).
+pub fn trace_with(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     origins: &[DVec3],
     dirs: &[DVec3],
     config: &RayTracerConfig,
+    occupancy: Option<&OccupancyGrid>,
     minima: bool,
 ) -> Vec<Trace> {
-    let mut tracer = Tracer::new(sdf, origins, dirs, config, minima);
+    let mut tracer = Tracer::new(sdf, origins, dirs, config, occupancy, minima);
     let SphereTraced {
         mut brackets,
         ends_met,
@@ -161,6 +173,9 @@ struct RayState {
     dir: DVec3,
     /// [t₀, t₁]: the ray inside the bounding sphere.
     chord: (f64, f64),
+    /// The parts of the chord that may hold surface, sorted and disjoint: the chord itself, or
+    /// its occupied intervals in an occupancy grid (at least one).
+    occupied: Vec<(f64, f64)>,
     /// IDR's sampling resolution of the chord, the spacing of n_steps even samples:
     /// (t₁ − t₀)/(n_steps − 1).
     spacing: f64,
@@ -197,21 +212,56 @@ enum Step {
 }
 
 impl RayState {
-    /// The ray `index` at its entry into the sphere of `radius`, if it enters it.
-    fn enter(index: usize, origin: DVec3, dir: DVec3, radius: f64, grid: usize) -> Option<Self> {
-        let chord = sphere_chord(origin, dir, radius)?;
-        Some(RayState {
+    /// The ray `index` along its `chord` with its `occupied` parts (at least one), the ends at
+    /// the first part's start and the last one's end.
+    fn enter(
+        index: usize,
+        (origin, dir): (DVec3, DVec3),
+        chord: (f64, f64),
+        occupied: Vec<(f64, f64)>,
+        grid: usize,
+    ) -> Self {
+        let front = occupied[0].0;
+        let back = occupied[occupied.len() - 1].1;
+        RayState {
             index,
             origin,
             dir,
             chord,
+            occupied,
             spacing: (chord.1 - chord.0) / (grid - 1) as f64,
-            front: chord.0,
-            back: chord.1,
-            last_outside: (chord.0, 0.0),
+            front,
+            back,
+            last_outside: (front, 0.0),
             floor: 0.0,
             visited: Vec::new(),
-        })
+        }
+    }
+
+    /// The occupied parts between the two ends (all of them once the ends have met).
+    fn left_to_search(&self) -> Vec<(f64, f64)> {
+        let left = clip_intervals(&self.occupied, (self.front, self.back));
+        if self.front < self.back && !left.is_empty() {
+            left
+        } else {
+            self.occupied.clone()
+        }
+    }
+
+    /// t, or the start of the next occupied part if t lies in an empty gap before it.
+    fn skip_forward(&self, t: f64) -> f64 {
+        match self.occupied.iter().find(|p| p.1 >= t) {
+            Some(&(start, _)) => t.max(start),
+            None => t,
+        }
+    }
+
+    /// t, or the end of the previous occupied part if t lies in an empty gap after it.
+    fn skip_backward(&self, t: f64) -> f64 {
+        match self.occupied.iter().rev().find(|p| p.0 <= t) {
+            Some(&(_, end)) => t.min(end),
+            None => t,
+        }
     }
 
     /// (origin, direction).
@@ -257,15 +307,16 @@ impl RayState {
             return Step::Unresolved;
         }
         if iter == schedule.sphere_tracing_iters {
-            self.floor = (self.back - self.front) / (schedule.grid - 1) as f64;
+            let left = clip_intervals(&self.occupied, (self.front, self.back));
+            self.floor = total_length(&left) / (schedule.grid - 1) as f64;
         }
         let step = front_step(self.last_outside, (self.front, f_front), self.spacing);
         self.last_outside = (self.front, f_front);
         // Not past the chord: otherwise a step ending on a surface outside the sphere would be
         // a hit there (IDR's tracer keeps to the sphere), and one of f = +∞ would end at ∞.
-        self.front = (self.front + step.max(self.floor)).min(self.chord.1);
+        self.front = self.skip_forward((self.front + step.max(self.floor)).min(self.chord.1));
         if f_back > 0.0 {
-            self.back -= f_back.max(self.floor);
+            self.back = self.skip_backward(self.back - f_back.max(self.floor));
         }
         Step::Moved
     }
@@ -299,11 +350,15 @@ struct Tracer<'a> {
 }
 
 impl<'a> Tracer<'a> {
+    /// The rays that enter the bounding sphere and cross an occupied cell of `occupancy` (any
+    /// ray without one); the others' results are set: outside the sphere, or a miss at the
+    /// grid's minimal-f estimate.
     fn new(
         sdf: &'a dyn Fn(&[DVec3]) -> Vec<f64>,
         origins: &[DVec3],
         dirs: &[DVec3],
         config: &'a RayTracerConfig,
+        occupancy: Option<&OccupancyGrid>,
         minima: bool,
     ) -> Self {
         let grid = config.n_steps.max(2);
@@ -313,19 +368,31 @@ impl<'a> Tracer<'a> {
             grid,
             sdf_threshold: config.sdf_threshold,
         };
-        let rays = origins
-            .iter()
-            .zip(dirs)
-            .enumerate()
-            .filter_map(|(i, (&o, &d))| RayState::enter(i, o, d, config.bounding_sphere, grid))
-            .collect();
+        let mut result = vec![Trace::OutsideSphere; origins.len()];
+        let mut rays = Vec::with_capacity(origins.len());
+        for (i, (&o, &d)) in origins.iter().zip(dirs).enumerate() {
+            let Some(chord) = sphere_chord(o, d, config.bounding_sphere) else {
+                continue;
+            };
+            let occupied = match occupancy {
+                None => vec![chord],
+                Some(g) => g.occupied_intervals(o, d, chord),
+            };
+            match occupancy {
+                Some(g) if occupied.is_empty() => {
+                    let (t, sdf) = g.minimum_along(o, d, chord);
+                    result[i] = Trace::Miss { t, sdf };
+                }
+                _ => rays.push(RayState::enter(i, (o, d), chord, occupied, grid)),
+            }
+        }
         Tracer {
             sdf,
             config,
             schedule,
             minima,
             rays,
-            result: vec![Trace::OutsideSphere; origins.len()],
+            result,
         }
     }
 
@@ -427,7 +494,7 @@ impl<'a> Tracer<'a> {
             let ray = &mut self.rays[s];
             if f < 0.0 {
                 // A step jumped over the surface (f steeper than a distance): search the chord.
-                (ray.front, ray.back) = ray.chord;
+                (ray.front, ray.back) = (ray.occupied[0].0, ray.occupied[ray.occupied.len() - 1].1);
                 jumped.push(s);
             } else {
                 self.result[ray.index] = Trace::Miss { t, sdf: f };
@@ -438,23 +505,16 @@ impl<'a> Tracer<'a> {
 
     /// IDR's ray sampler: n_steps even samples of what is left of each unresolved ray between
     /// its traced ends (sphere tracing skips no surface, so the first crossing lies there; the
-    /// whole chord once they met), in one batch. The first sign change (+ → −) is a bracket for
+    /// whole chord once they met), of its occupied parts only, in one batch. The first sign change (+ → −) is a bracket for
     /// the secant method; a ray without one is a miss at its sample of minimal f.
     fn ray_sampler(&mut self, unresolved: &[usize]) -> Vec<Bracket> {
         if unresolved.is_empty() {
             return Vec::new();
         }
         let grid = self.schedule.grid;
-        let intervals: Vec<(f64, f64)> = unresolved
+        let intervals: Vec<Vec<(f64, f64)>> = unresolved
             .iter()
-            .map(|&s| {
-                let ray = &self.rays[s];
-                if ray.front < ray.back {
-                    (ray.front, ray.back)
-                } else {
-                    ray.chord
-                }
-            })
+            .map(|&s| self.rays[s].left_to_search())
             .collect();
         let ray = |r: usize| self.rays[unresolved[r]].ray();
         let (ts, fs) = sample_intervals(self.sdf, ray, &intervals, grid);
@@ -505,17 +565,18 @@ fn front_step(prev: (f64, f64), at: (f64, f64), spacing: f64) -> f64 {
     }
 }
 
-/// `count` even samples of each interval [a, b] along its ray `ray(r)` = (origin, direction):
-/// their t and f, `count` per interval, in one batch.
+/// `count` even samples of each ray r's sorted disjoint intervals `intervals[r]` (at least
+/// one; even in the length of their concatenation, [`point_at`]) along its ray `ray(r)` =
+/// (origin, direction): their t and f, `count` per ray, in one batch.
 fn sample_intervals(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     ray: impl Fn(usize) -> (DVec3, DVec3),
-    intervals: &[(f64, f64)],
+    intervals: &[Vec<(f64, f64)>],
     count: usize,
 ) -> (Vec<f64>, Vec<f64>) {
     let ts: Vec<f64> = intervals
         .iter()
-        .flat_map(|&(a, b)| (0..count).map(move |s| a + (b - a) * s as f64 / (count - 1) as f64))
+        .flat_map(|pieces| (0..count).map(move |s| point_at(pieces, s, count)))
         .collect();
     let points: Vec<DVec3> = ts
         .iter()
@@ -537,15 +598,16 @@ fn minimum_of(ts: &[f64], fs: &[f64], r: usize, count: usize) -> (usize, f64, f6
     (k - r * count, ts[k], fs[k])
 }
 
-/// The point of minimal f on each ray's interval [a, b] as (t, f), searched at the resolution
-/// of `n` even samples (IDR's minimal-SDF sampling) with fewer evaluations: n/4 even samples,
-/// then 9 samples across the two coarse intervals around the best one (spacing (b − a)/(n − 4),
+/// The point of minimal f on each ray's sorted disjoint intervals (at least one; e.g. a single
+/// [a, b], or its occupied parts) as (t, f), searched at the resolution of `n` even samples
+/// (IDR's minimal-SDF sampling) with fewer evaluations: n/4 even samples of their length, then
+/// 9 samples across the two coarse intervals around the best one (spacing (b − a)/(n − 4),
 /// about IDR's); a dip narrower than the coarse spacing can be missed.
 pub fn minimal_sdf_points(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     origins: &[DVec3],
     dirs: &[DVec3],
-    intervals: &[(f64, f64)],
+    intervals: &[Vec<(f64, f64)>],
     n: usize,
 ) -> Vec<(f64, f64)> {
     let coarse = (n / 4).max(2);
@@ -561,7 +623,11 @@ pub fn minimal_sdf_points(
                 .collect()
         })
         .collect();
-    refine_minima(sdf, ray, samples, intervals)
+    let spans: Vec<(f64, f64)> = intervals
+        .iter()
+        .map(|p| (p[0].0, p[p.len() - 1].1))
+        .collect();
+    refine_minima(sdf, ray, samples, &spans)
 }
 
 /// For each ray r: the sample of `samples[r]` ((t, f) pairs; those outside `intervals[r]` are
@@ -576,7 +642,7 @@ pub fn refine_minima(
 ) -> Vec<(f64, f64)> {
     const FINE: usize = 9;
     let mut result: Vec<(f64, f64)> = Vec::with_capacity(samples.len());
-    let mut around: Vec<(f64, f64)> = Vec::with_capacity(samples.len());
+    let mut around: Vec<Vec<(f64, f64)>> = Vec::with_capacity(samples.len());
     for (mut s, &(a, b)) in samples.into_iter().zip(intervals) {
         // A last sphere-tracing step can pass the interval's end.
         s.retain(|x| x.0 >= a && x.0 <= b);
@@ -587,7 +653,7 @@ pub fn refine_minima(
         let lo = if j > 0 { s[j - 1].0 } else { a };
         let hi = s.get(j + 1).map_or(b, |x| x.0);
         result.push(s[j]);
-        around.push((lo, hi.max(lo)));
+        around.push(vec![(lo, hi.max(lo))]);
     }
     let (ts, fs) = sample_intervals(sdf, ray, &around, FINE);
     for (r, best_so_far) in result.iter_mut().enumerate() {

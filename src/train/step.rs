@@ -28,6 +28,7 @@ use crate::field::model::IdrModel;
 use crate::field::sdf::SdfOutput;
 use crate::field::tensor::{point_values, rows_of, tensor_from};
 use crate::trace::intersection::differentiable_points;
+use crate::trace::occupancy::OccupancyGrid;
 use crate::trace::ray_points::{ray_points, RayPoint};
 
 /// Which loss terms this run uses (the config's switches, with the mask loss off for scenes
@@ -107,12 +108,14 @@ impl RayRows {
     }
 }
 
-/// The forward pass and loss of one step on `batch` (its rays as `rays`).
+/// The forward pass and loss of one step on `batch` (its rays as `rays`), tracing with the
+/// `occupancy` grid if there is one.
 #[allow(clippy::too_many_arguments)]
 pub fn step_loss(
     model: &IdrModel,
     batch: &PixelBatch,
     rays: RayTensors,
+    occupancy: Option<&OccupancyGrid>,
     config: &RunConfig,
     switches: LossSwitches,
     alpha: f64,
@@ -132,6 +135,7 @@ pub fn step_loss(
         &batch.dirs,
         &batch.mask,
         &config.ray_tracer,
+        occupancy,
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
     let mut loss = loss_at_points(

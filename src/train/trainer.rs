@@ -14,6 +14,10 @@
 //! checkpoints keep the last good state. `steps`, a time
 //! limit or a stop flag (Ctrl-C) end training cleanly with a final checkpoint, final renders,
 //! a last evaluation and the log flushed.
+//! With `ray_tracer.occupancy` the steps trace with an occupancy grid
+//! ([`crate::trace::occupancy`]) built from the training network at the session's first step
+//! and every `ray_tracer.occupancy_refresh_steps` steps, its cells outside the masks' visual
+//! hull ([`crate::fit::hull::hull_cells`], carved once per session) always empty.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -37,6 +41,7 @@ use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
+use crate::fit::hull::hull_cells;
 use crate::mesh::ply::{write_ply, PlyEncoding};
 use crate::render::render_view;
 use crate::render::surface::extract_surface;
@@ -45,6 +50,7 @@ use crate::run::checkpoint::{
     save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
+use crate::trace::occupancy::{occupancy_grid, OccupancyGrid};
 use crate::run::folder::{
     prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart,
 };
@@ -164,10 +170,26 @@ pub fn train(
         info.init = init.clone();
         info.write(run)?;
     }
+    let rt = &config.ray_tracer;
+    let hull = if rt.occupancy && scene.has_masks() {
+        let cells = hull_cells(scene, rt.bounding_sphere, rt.occupancy_resolution)?;
+        let kept = cells.iter().filter(|&&k| k).count();
+        println!(
+            "occupancy grid: {n}³ cells, refreshed every {} steps ({} SDF evaluations each); {:.1}% of the cells inside the masks' visual hull",
+            rt.occupancy_refresh_steps,
+            cells.len(),
+            100.0 * kept as f64 / cells.len() as f64,
+            n = rt.occupancy_resolution
+        );
+        Some(cells)
+    } else {
+        None
+    };
     let session = Session {
         scene,
         config,
         run,
+        hull,
         switches: loss_switches(config, scene),
         warm_up,
         start: began,
@@ -296,6 +318,8 @@ struct Session<'a> {
     scene: &'a Scene,
     config: &'a RunConfig,
     run: &'a Path,
+    /// The occupancy grid's cells inside the masks' visual hull (with the grid and masks).
+    hull: Option<Vec<bool>>,
     switches: LossSwitches,
     /// Whether the run started from a pre-fit (its learning rate warms up).
     warm_up: bool,
@@ -349,9 +373,25 @@ impl Session<'_> {
         let mut last_checkpoint = Instant::now();
         let (mut bad_steps, mut bad_in_a_row) = (0, 0);
         let mut latest_eval = None;
+        // The grid and the step it was built at.
+        let mut occupancy: Option<(Option<OccupancyGrid>, usize)> = None;
         let reason = loop {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
+            }
+            let refresh = self.config.ray_tracer.occupancy_refresh_steps;
+            if self.config.ray_tracer.occupancy
+                && occupancy
+                    .as_ref()
+                    .is_none_or(|(_, at)| *at != step && step.is_multiple_of(refresh))
+            {
+                let sdf = SdfInference::from_network(&learned.model.sdf);
+                let grid = occupancy_grid(
+                    &|p: &[glam::DVec3]| sdf.sdf(p),
+                    &self.config.ray_tracer,
+                    self.hull.as_deref(),
+                );
+                occupancy = Some((grid, step));
             }
             let schedule = Schedule::at(self.config, step, bad_in_a_row, self.warm_up);
             let values = match train_step(
@@ -360,6 +400,7 @@ impl Session<'_> {
                 self.config,
                 self.switches,
                 schedule,
+                occupancy.as_ref().and_then(|(g, _)| g.as_ref()),
                 self.device,
             ) {
                 Ok(values) => values,

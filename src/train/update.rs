@@ -21,6 +21,7 @@ use crate::config::RunConfig;
 use crate::data::Scene;
 use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
+use crate::trace::occupancy::OccupancyGrid;
 
 /// The refined cameras of a run and their Adam state.
 pub type Cameras = (CameraRefinement, ModuleOptimizer);
@@ -131,13 +132,15 @@ fn step_seed(seed: u64, step: usize, attempt: usize) -> u64 {
         ^ (attempt as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
 }
 
-/// Runs one step on `learned` (updated in place unless the guard rejects the step).
+/// Runs one step on `learned` (updated in place unless the guard rejects the step), tracing with
+/// the `occupancy` grid if there is one.
 pub fn train_step(
     learned: &mut Learned,
     scene: &Scene,
     config: &RunConfig,
     switches: LossSwitches,
     schedule: Schedule,
+    occupancy: Option<&OccupancyGrid>,
     device: &Device,
 ) -> Result<StepValues, BadStep> {
     let t = &config.train;
@@ -158,6 +161,7 @@ pub fn train_step(
         &learned.model,
         &batch,
         rays,
+        occupancy,
         config,
         switches,
         schedule.alpha,
