@@ -260,9 +260,9 @@ pub fn cpu_seconds() -> Option<f64> {
 /// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
 /// the mean time of the whole step and of its tracing phase over `steps` steps after one
 /// warm-up step, the SDF evaluations per traced ray, and the peak memory. With
-/// `ray_tracer.occupancy` the grid is built before the first step and refreshed as in training
-/// (every `occupancy_refresh_steps`, no visual hull); its evaluations and time are reported
-/// apart and, per step, in the total.
+/// `ray_tracer.occupancy` the grid is built and rebuilt as in training
+/// ([`crate::train::occupancy`], no visual hull), its time in the steps', its evaluations
+/// reported apart.
 pub fn bench_step(
     scene: &crate::data::Scene,
     config: &crate::config::RunConfig,
@@ -280,35 +280,22 @@ pub fn bench_step(
     let mut optimizer: ModuleOptimizer = config.train.adam().init();
     let switches = loss_switches(config, scene);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
-    let (mut grid_s, mut grid_points, mut builds) = (0.0, 0usize, 0usize);
-    let mut occupancy = None;
+    let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
     let mut cpu_start = None;
     for s in 0..=steps {
         if s == 1 {
             cpu_start = cpu_seconds();
         }
-        if config.ray_tracer.occupancy && s.is_multiple_of(config.ray_tracer.occupancy_refresh_steps) {
-            let t0 = Instant::now();
-            let inference = crate::field::inference::SdfInference::from_network(&model.sdf);
-            let counted = std::cell::Cell::new(0);
-            let sdf = |p: &[glam::DVec3]| {
-                counted.set(counted.get() + p.len());
-                inference.sdf(p)
-            };
-            occupancy = crate::trace::occupancy::occupancy_grid(&sdf, &config.ray_tracer, None);
-            grid_s += t0.elapsed().as_secs_f64();
-            grid_points += counted.get();
-            builds += 1;
-        }
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
         let batch = sample_batch(view, &view.camera, config.train.pixels_per_step, &mut rng);
         let t1 = Instant::now();
+        let grid = occupancy.grid_for(s, &model.sdf, &config.ray_tracer);
         let loss = step_loss(
             &model,
             &batch,
             RayTensors::constant(&batch, device),
-            occupancy.as_ref(),
+            grid,
             config,
             switches,
             config.loss.alpha,
@@ -318,6 +305,7 @@ pub fn bench_step(
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
         model = optimizer.step(config.train.learning_rate, model, grads);
         let stepped = t1.elapsed().as_secs_f64();
+        occupancy.record(loss.drifted_points);
         if s > 0 {
             trace_s += loss.trace_seconds;
             step_s += stepped;
@@ -330,17 +318,14 @@ pub fn bench_step(
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
     let rays = n * config.train.pixels_per_step as f64;
-    let grid = match &occupancy {
-        Some(g) => format!(
-            "; occupancy grid {}³, {:.1}% occupied at the end, {builds} builds: {grid_points} SDF evaluations in {grid_s:.2} s, {:.1} per ray amortised over {} steps",
-            g.resolution(),
-            100.0 * g.occupied_fraction(),
-            grid_points as f64
-                / (builds * config.ray_tracer.occupancy_refresh_steps * config.train.pixels_per_step) as f64,
-            config.ray_tracer.occupancy_refresh_steps,
-        ),
-        None if config.ray_tracer.occupancy => "; occupancy grid degenerate, not used".into(),
-        None => String::new(),
+    let grid = if config.ray_tracer.occupancy {
+        format!(
+            "; {}: {:.1} per ray (the build before the first step included)",
+            occupancy.summary(),
+            occupancy.build_points as f64 / rays
+        )
+    } else {
+        String::new()
     };
     format!(
         "step: sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \

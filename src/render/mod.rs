@@ -96,8 +96,10 @@ pub fn shade(
         .expect("float tensor")
 }
 
-/// Renders `camera` at width × height with geometry `sdf` and appearance `appearance` (with
-/// `tracer.occupancy`, through an occupancy grid built from `sdf` first).
+/// Renders `camera` at width × height with geometry `sdf` and appearance `appearance`. With
+/// `tracer.occupancy`, through an occupancy grid built from `sdf` first, of at most one cell
+/// per pixel (R = min(occupancy_resolution, ⌊∛(width · height)⌋), so that the build costs no
+/// more than one evaluation per ray).
 pub fn render_view(
     sdf: &SdfInference,
     appearance: &AppearanceNetwork,
@@ -113,7 +115,16 @@ pub fn render_view(
     let mut depth = Grid::filled(width, height, 0.0f32);
     let mut mask = Grid::filled(width, height, false);
     let pixels: Vec<usize> = (0..count).collect();
-    let occupancy = occupancy_grid(&|p| sdf.sdf(p), tracer, None);
+    let resolution = (count as f64).cbrt().floor() as usize;
+    let occupancy = (resolution >= 4)
+        .then(|| {
+            let coarse = RayTracerConfig {
+                occupancy_resolution: tracer.occupancy_resolution.min(resolution),
+                ..tracer.clone()
+            };
+            occupancy_grid(&|p| sdf.sdf(p), &coarse, None)
+        })
+        .flatten();
     for chunk in pixels.chunks(CHUNK) {
         let (origins, dirs) = pixel_rays(camera, width, chunk);
         let traces = trace_with(

@@ -13,9 +13,12 @@ use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::mesh::extract::{extract_isosurface, ExtractOptions};
 use crate::mesh::TriMesh;
+use crate::trace::occupancy::{occupancy_grid, OccupancyGrid};
 
 /// The zero level set of `model`'s SDF on a `resolution`³ grid over [−r, r]³ (r: the ray
-/// tracer's bounding sphere), in world coordinates.
+/// tracer's bounding sphere), in world coordinates. With `ray_tracer.occupancy` the network is
+/// evaluated only at the grid points in occupied cells of an occupancy grid built first
+/// ([`OccupancyGrid::sdf_where_occupied`]).
 pub fn extract_surface(
     model: &IdrModel,
     config: &RunConfig,
@@ -25,8 +28,12 @@ pub fn extract_surface(
 ) -> TriMesh {
     let sdf = SdfInference::from_network(&model.sdf);
     let r = config.ray_tracer.bounding_sphere;
+    let occupancy = occupancy_grid(&|p| sdf.sdf(p), &config.ray_tracer, None);
     extract_isosurface(
-        |p: &[DVec3]| sdf.sdf(p),
+        |p: &[DVec3]| match &occupancy {
+            Some(grid) => grid.sdf_where_occupied(&|q| sdf.sdf(q), p),
+            None => sdf.sdf(p),
+        },
         &ExtractOptions {
             resolution,
             min: DVec3::splat(-r),

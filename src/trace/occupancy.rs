@@ -31,6 +31,9 @@ pub struct OccupancyGrid {
     radius: f64,
     /// τ: the largest |f(centre)| of an occupied cell.
     threshold: f64,
+    /// L and m of the test.
+    lipschitz: f64,
+    margin: f64,
     /// f at each cell's centre.
     values: Vec<f32>,
     occupied: Vec<bool>,
@@ -91,6 +94,8 @@ impl OccupancyGrid {
             resolution,
             radius,
             threshold,
+            lipschitz,
+            margin,
             values: values.iter().map(|&v| v as f32).collect(),
             occupied,
         }
@@ -130,6 +135,60 @@ impl OccupancyGrid {
     /// Occupied cells over all cells.
     pub fn occupied_fraction(&self) -> f64 {
         self.occupied.iter().filter(|&&o| o).count() as f64 / self.occupied.len() as f64
+    }
+
+    /// The cell holding `p`, if p is in the cube.
+    fn cell_at(&self, p: DVec3) -> Option<usize> {
+        let c = ((p + self.radius) / self.cell_size()).floor();
+        (c.min_element() >= 0.0 && c.max_element() < self.resolution as f64)
+            .then(|| self.index([c.x as usize, c.y as usize, c.z as usize]))
+    }
+
+    /// f at each point, evaluated by `sdf` (one batch) only at the points in occupied cells (or
+    /// outside the cube); a point in an empty cell gets the grid's value at its cell's centre,
+    /// which has f's sign there: an empty cell has |f(c)| > (√3/2) h L, so f has no zero in it
+    /// where it is L-Lipschitz (extraction's grid values; where a marching-cubes edge leaves an
+    /// occupied cell its crossing is interpolated against that estimate).
+    pub fn sdf_where_occupied(
+        &self,
+        sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+        points: &[DVec3],
+    ) -> Vec<f64> {
+        let cells: Vec<Option<usize>> = points.iter().map(|&p| self.cell_at(p)).collect();
+        let evaluate = |c: &Option<usize>| c.is_none_or(|c| self.occupied[c]);
+        let near: Vec<DVec3> = points
+            .iter()
+            .zip(&cells)
+            .filter(|(_, c)| evaluate(c))
+            .map(|(p, _)| *p)
+            .collect();
+        let mut values = if near.is_empty() {
+            Vec::new()
+        } else {
+            sdf(&near)
+        }
+        .into_iter();
+        cells
+            .iter()
+            .map(|c| match c {
+                Some(c) if !self.occupied[*c] => f64::from(self.values[*c]),
+                _ => values.next().expect("one value per point evaluated"),
+            })
+            .collect()
+    }
+
+    /// Whether f has moved by more than the margin at `p` since the grid was built, as far as
+    /// its value `f_now` there shows: with c the centre of p's cell and f₀ the build's f,
+    /// |f_now(p) − f₀(c)| ≤ |f_now(p) − f₀(p)| + L ‖p − c‖, so a difference above L ‖p − c‖ + m
+    /// means a drift |f_now(p) − f₀(p)| > m, more than the test allows for (points outside the
+    /// cube, or NaN, never count).
+    pub fn drifted(&self, p: DVec3, f_now: f64) -> bool {
+        let Some(cell) = self.cell_at(p) else {
+            return false;
+        };
+        let centre = cell_centre(self.radius, self.resolution, cell);
+        (f_now - f64::from(self.values[cell])).abs()
+            > self.lipschitz * (p - centre).length() + self.margin
     }
 
     /// Whether no cell is occupied, or every one is (a grid that skips nothing).

@@ -6,6 +6,7 @@ pub mod cameras;
 pub mod evaluation;
 pub mod init;
 pub mod loss;
+pub mod occupancy;
 pub mod prefit;
 pub mod sampling;
 pub mod step;

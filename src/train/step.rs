@@ -62,6 +62,9 @@ pub struct StepLoss {
     pub trace_seconds: f64,
     /// Points the tracing evaluated f at.
     pub trace_points: usize,
+    /// Those where f shows a drift beyond the occupancy grid's margin since its build
+    /// ([`OccupancyGrid::drifted`]; 0 without a grid).
+    pub drifted_points: usize,
 }
 
 /// The rays of a batch as tensors (N × 3 each): constants, or functions of the pose
@@ -125,9 +128,15 @@ pub fn step_loss(
     let trace_start = std::time::Instant::now();
     let inference = SdfInference::from_network(&model.sdf);
     let trace_points = std::cell::Cell::new(0);
+    let drifted_points = std::cell::Cell::new(0);
     let sdf = |p: &[DVec3]| {
         trace_points.set(trace_points.get() + p.len());
-        inference.sdf(p)
+        let f = inference.sdf(p);
+        if let Some(grid) = occupancy {
+            let drifted = p.iter().zip(&f).filter(|(x, v)| grid.drifted(**x, **v));
+            drifted_points.set(drifted_points.get() + drifted.count());
+        }
+        f
     };
     let points = ray_points(
         &sdf,
@@ -143,6 +152,7 @@ pub fn step_loss(
     );
     loss.trace_seconds = trace_seconds;
     loss.trace_points = trace_points.get();
+    loss.drifted_points = drifted_points.get();
     loss
 }
 
@@ -271,6 +281,7 @@ pub fn loss_at_points(
         surface_rays: m,
         trace_seconds: 0.0,
         trace_points: 0,
+        drifted_points: 0,
     }
 }
 

@@ -14,10 +14,9 @@
 //! checkpoints keep the last good state. `steps`, a time
 //! limit or a stop flag (Ctrl-C) end training cleanly with a final checkpoint, final renders,
 //! a last evaluation and the log flushed.
-//! With `ray_tracer.occupancy` the steps trace with an occupancy grid
-//! ([`crate::trace::occupancy`]) built from the training network at the session's first step
-//! and every `ray_tracer.occupancy_refresh_steps` steps, its cells outside the masks' visual
-//! hull ([`crate::fit::hull::hull_cells`], carved once per session) always empty.
+//! With `ray_tracer.occupancy` the steps trace with an occupancy grid rebuilt from the
+//! training network as [`super::occupancy`] says, its cells outside the masks' visual hull
+//! ([`crate::fit::hull::hull_cells`], carved once per session) always empty.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -31,6 +30,7 @@ use super::cameras::{load_cameras, CameraRefinement};
 use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
+use super::occupancy::OccupancySchedule;
 use super::step::LossSwitches;
 use super::update::{train_step, Learned, Schedule, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
@@ -50,7 +50,7 @@ use crate::run::checkpoint::{
     save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
-use crate::trace::occupancy::{occupancy_grid, OccupancyGrid};
+
 use crate::run::folder::{
     prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart,
 };
@@ -373,26 +373,12 @@ impl Session<'_> {
         let mut last_checkpoint = Instant::now();
         let (mut bad_steps, mut bad_in_a_row) = (0, 0);
         let mut latest_eval = None;
-        // The grid and the step it was built at.
-        let mut occupancy: Option<(Option<OccupancyGrid>, usize)> = None;
+        let mut occupancy = OccupancySchedule::new(self.hull.clone());
         let reason = loop {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
             }
-            let refresh = self.config.ray_tracer.occupancy_refresh_steps;
-            if self.config.ray_tracer.occupancy
-                && occupancy
-                    .as_ref()
-                    .is_none_or(|(_, at)| *at != step && step.is_multiple_of(refresh))
-            {
-                let sdf = SdfInference::from_network(&learned.model.sdf);
-                let grid = occupancy_grid(
-                    &|p: &[glam::DVec3]| sdf.sdf(p),
-                    &self.config.ray_tracer,
-                    self.hull.as_deref(),
-                );
-                occupancy = Some((grid, step));
-            }
+            let grid = occupancy.grid_for(step, &learned.model.sdf, &self.config.ray_tracer);
             let schedule = Schedule::at(self.config, step, bad_in_a_row, self.warm_up);
             let values = match train_step(
                 learned,
@@ -400,7 +386,7 @@ impl Session<'_> {
                 self.config,
                 self.switches,
                 schedule,
-                occupancy.as_ref().and_then(|(g, _)| g.as_ref()),
+                grid,
                 self.device,
             ) {
                 Ok(values) => values,
@@ -416,6 +402,7 @@ impl Session<'_> {
                 }
             };
             bad_in_a_row = 0;
+            occupancy.record(values.drifted_points);
             step += 1;
             bar.set_position(step as u64);
             if step.is_multiple_of(t.log_every) || step == t.steps {
@@ -449,6 +436,9 @@ impl Session<'_> {
             }
         };
         bar.finish_and_clear();
+        if self.config.ray_tracer.occupancy {
+            println!("{}", occupancy.summary());
+        }
         Ok((reason, step, bad_steps))
     }
 

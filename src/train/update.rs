@@ -106,6 +106,8 @@ pub struct StepValues {
     /// Each term present, unweighted.
     pub terms: Vec<(LossTerm, f64)>,
     pub surface_rays: usize,
+    /// Traced points where f has moved beyond the occupancy grid's margin since its build.
+    pub drifted_points: usize,
 }
 
 impl StepValues {
@@ -176,6 +178,7 @@ pub fn train_step(
             .map(|(term, v)| (*term, v.clone().into_scalar::<f64>()))
             .collect(),
         surface_rays: loss.surface_rays,
+        drifted_points: loss.drifted_points,
     };
     if let Some((term, v)) = values.terms.iter().find(|(_, v)| !v.is_finite()) {
         return Err(BadStep {
