@@ -134,10 +134,10 @@ impl Default for RayTracerConfig {
             n_secant_steps: 8,
             grazing_guard: 1e-3,
             occupancy: false,
-            occupancy_resolution: 64,
-            occupancy_refresh_steps: 200,
+            occupancy_resolution: 32,
+            occupancy_refresh_steps: 50,
             occupancy_lipschitz: 1.5,
-            occupancy_margin: 0.02,
+            occupancy_margin: 0.1,
         }
     }
 }

@@ -143,20 +143,22 @@ fn the_dda_walk_visits_exactly_the_cells_a_segment_test_finds() {
     let mut rng = Rng::new(11);
     let mut checked = 0;
     for case in 0..300 {
-        let o = DVec3::new(
-            rng.uniform(-3.0, 3.0),
-            rng.uniform(-3.0, 3.0),
-            rng.uniform(-3.0, 3.0),
-        );
-        let mut d = unit(&mut rng);
-        // Some rays parallel to an axis or a face: zero direction components.
+        let target = 0.9
+            * DVec3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            )
+            / 3f64.sqrt();
+        let mut o = 3.0 * unit(&mut rng);
+        // Some rays parallel to a coordinate plane or an axis: zero direction components.
         if case % 5 == 0 {
-            d.x = 0.0;
+            o.x = target.x;
         }
         if case % 10 == 0 {
-            d.y = 0.0;
+            o.y = target.y;
         }
-        let d = if d.length() > 0.1 { d.normalize() } else { DVec3::Z };
+        let d = (target - o).normalize();
         let Some(chord) = sphere_chord(o, d, 1.0) else {
             continue;
         };
@@ -194,7 +196,7 @@ fn the_dda_walk_visits_exactly_the_cells_a_segment_test_finds() {
         }
         checked += 1;
     }
-    assert!(checked > 100, "{checked} rays entered the sphere");
+    assert_eq!(checked, 300, "every ray enters the sphere");
 }
 
 fn camera_rays(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
@@ -324,4 +326,123 @@ fn rays_that_cross_no_occupied_cell_cost_no_evaluation() {
         let exact = (*o + t * DVec3::X).length() - 0.3;
         assert!((sdf - exact).abs() < 2.0 / 32.0, "f {sdf} vs {exact}");
     }
+}
+
+#[test]
+fn drift_beyond_the_margin_is_seen_and_none_is_seen_without_it() {
+    let sphere = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| x.length() - 0.5).collect() };
+    let grid = OccupancyGrid::build(&sphere, 1.0, 16, 1.0, 0.05, None);
+    let mut rng = Rng::new(17);
+    let points: Vec<DVec3> = (0..2000)
+        .map(|_| {
+            DVec3::new(
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+                rng.uniform(-1.0, 1.0),
+            )
+        })
+        .collect();
+    let same = sphere(&points);
+    assert!(points.iter().zip(&same).all(|(p, f)| !grid.drifted(*p, *f)));
+    // Moved by 0.04 < m: never drifted; by 0.06 > m: seen wherever the bound is tight enough
+    // (near the centres), at least somewhere.
+    assert!(points.iter().zip(&same).all(|(p, f)| !grid.drifted(*p, f + 0.04)));
+    assert!(points.iter().zip(&same).any(|(p, f)| grid.drifted(*p, f + 0.06)));
+    // Points outside the cube and NaN values never count.
+    assert!(!grid.drifted(DVec3::splat(1.5), 10.0));
+    assert!(!grid.drifted(DVec3::ZERO, f64::NAN));
+}
+
+#[test]
+fn values_outside_occupied_cells_keep_the_sign_of_f() {
+    for shape in shapes() {
+        let grid = OccupancyGrid::build(shape.f.as_ref(), 1.0, 16, shape.lipschitz, 0.0, None);
+        let mut rng = Rng::new(19);
+        let points: Vec<DVec3> = (0..3000)
+            .map(|_| {
+                DVec3::new(
+                    rng.uniform(-1.2, 1.2),
+                    rng.uniform(-1.2, 1.2),
+                    rng.uniform(-1.2, 1.2),
+                )
+            })
+            .collect();
+        let count = std::cell::Cell::new(0usize);
+        let counted = |p: &[DVec3]| {
+            count.set(count.get() + p.len());
+            (shape.f)(p)
+        };
+        let values = grid.sdf_where_occupied(&counted, &points);
+        let exact = (shape.f)(&points);
+        for ((p, v), e) in points.iter().zip(&values).zip(&exact) {
+            assert_eq!(v.signum(), e.signum(), "{} at {p}: {v} vs {e}", shape.name);
+        }
+        assert!(count.get() < points.len() / 2, "{}: {} evaluated", shape.name, count.get());
+    }
+}
+
+#[test]
+fn hull_cells_keep_every_cell_of_the_object_and_carve_most_others() {
+    use idr::fit::hull::{hull_cells, visual_hull};
+    use idr::stability::harness::sphere_scene;
+    use idr::synth_sdf::RaycastSettings;
+    let (scene, _) = sphere_scene(0.5, &RaycastSettings::default());
+    let n = 32;
+    let kept = hull_cells(&scene, 1.0, n).unwrap();
+    let mut rng = Rng::new(23);
+    // Every cell holding a point of the ball (surface or inside) is kept.
+    for _ in 0..5000 {
+        let p = rng.uniform(0.0, 0.5) * unit(&mut rng);
+        assert!(kept[cell_of(p, n)], "the cell of {p} is carved");
+    }
+    let fraction = kept.iter().filter(|&&k| k).count() as f64 / kept.len() as f64;
+    // The ball is 6.5% of the cube; 16 views carve the rest to within a few cells.
+    assert!(fraction > 0.065 && fraction < 0.2, "{fraction} kept");
+    // The point hull lies in kept cells too.
+    let hull = visual_hull(&scene, 1.0, 33).unwrap();
+    for v in &hull.mesh.positions {
+        let inward = *v * (1.0 - 1e-6);
+        assert!(kept[cell_of(inward, n)], "hull vertex {v} in a carved cell");
+    }
+    let no_masks = idr::data::Scene {
+        views: scene
+            .views
+            .iter()
+            .map(|v| idr::data::View {
+                mask: None,
+                ..v.clone()
+            })
+            .collect(),
+        ..scene.clone()
+    };
+    let err = hull_cells(&no_masks, 1.0, n).unwrap_err().to_string();
+    assert!(err.contains("no mask"), "{err}");
+}
+
+#[test]
+fn tracing_a_trained_network_through_its_grid_finds_the_same_hits() {
+    use common::training::small_config;
+    use idr::field::inference::SdfInference;
+    use idr::stability::harness::{torus_scene, train_scratch};
+    let (scene, _) = torus_scene(16, 64, 48);
+    // Trained with the grid on (rebuilt, carved by the hull, the drift check).
+    let mut config = small_config(200);
+    config.ray_tracer.occupancy = true;
+    config.ray_tracer.occupancy_resolution = 32;
+    config.ray_tracer.occupancy_refresh_steps = 50;
+    let trained = train_scratch(&scene, &config).unwrap();
+    assert_eq!(trained.summary.end_step, 200);
+    let sdf = SdfInference::from_network(&trained.run.model.sdf);
+    let f = |p: &[DVec3]| sdf.sdf(p);
+    let rt = &config.ray_tracer;
+    let grid = OccupancyGrid::build(
+        &f,
+        1.0,
+        64,
+        rt.occupancy_lipschitz,
+        rt.occupancy_margin,
+        None,
+    );
+    let (without, with) = compare_traces("trained torus", &f, &grid, rt, 1e-3);
+    assert!(with < without, "{with} evaluations per ray with the grid, {without} without");
 }

@@ -13,12 +13,12 @@ use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::mesh::extract::{extract_isosurface, ExtractOptions};
 use crate::mesh::TriMesh;
-use crate::trace::occupancy::{occupancy_grid, OccupancyGrid};
+use crate::trace::occupancy::occupancy_grid;
 
 /// The zero level set of `model`'s SDF on a `resolution`³ grid over [−r, r]³ (r: the ray
 /// tracer's bounding sphere), in world coordinates. With `ray_tracer.occupancy` the network is
 /// evaluated only at the grid points in occupied cells of an occupancy grid built first
-/// ([`OccupancyGrid::sdf_where_occupied`]).
+/// ([`crate::trace::occupancy::OccupancyGrid::sdf_where_occupied`]).
 pub fn extract_surface(
     model: &IdrModel,
     config: &RunConfig,

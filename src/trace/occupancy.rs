@@ -11,10 +11,11 @@
 //! L (√3/2) h ≤ τ: no cell holding surface is ever empty. The margin is for what L does not
 //! bound: an SDF network is only approximately 1-Lipschitz (the Eikonal term keeps |∇f| near 1
 //! on average, not everywhere) — with the margin the test stays conservative wherever
-//! |∇f| ≤ L + m / ((√3/2) h) around the cell (for m = h that is L + 1.15, more than the network's
-//! |∇f| reaches away from its initialisation) — and the network moves between two refreshes of
-//! the grid (a surface that moves by less than m / L stays inside occupied cells). Inside an
-//! empty cell, |f| > m wherever f is L-Lipschitz.
+//! |∇f| ≤ L + m / ((√3/2) h) around the cell (with the defaults R = 32, r = 1, L = 1.5,
+//! m = 0.1: |∇f| ≤ 3.3) — and the network moves between two refreshes of the grid: training
+//! checks every f it evaluates against the grid's build ([`OccupancyGrid::drifted`]) and stops
+//! using a grid once f is seen to have moved by more than m (src/train/occupancy.rs).
+//! Inside an empty cell, |f| > m wherever f is L-Lipschitz.
 //!
 //! The grid also keeps f at the cell centres (its own SDF estimate), which is what rays that
 //! cross no occupied cell get as their minimal-f point ([`OccupancyGrid::minimum_along`]), and
