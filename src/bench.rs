@@ -257,7 +257,15 @@ pub fn cpu_seconds() -> Option<f64> {
     Some((ticks(14)? + ticks(15)?) / 100.0)
 }
 
-/// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
+/// Where [`bench_step`] starts from: trained networks, their Adam state, the learning rate.
+pub struct StepStart {
+    pub model: crate::field::model::IdrModel,
+    pub optimizer: burn::optim::ModuleOptimizer,
+    pub learning_rate: f64,
+}
+
+/// Training steps on `scene` with `config` from `start` (new networks at the config's learning
+/// rate when `None`; forward, backward and Adam, nothing written):
 /// the mean time of the whole step and of its tracing phase over `steps` steps after one
 /// warm-up step, the SDF evaluations per traced ray, and the peak memory. With
 /// `ray_tracer.occupancy` the grid is built and rebuilt as in training
@@ -266,6 +274,7 @@ pub fn cpu_seconds() -> Option<f64> {
 pub fn bench_step(
     scene: &crate::data::Scene,
     config: &crate::config::RunConfig,
+    start: Option<StepStart>,
     steps: usize,
     device: &burn::tensor::Device,
 ) -> String {
@@ -273,11 +282,18 @@ pub fn bench_step(
     use crate::train::sampling::{sample_batch, sample_view};
     use crate::train::step::{step_loss, RayTensors};
     use crate::train::trainer::loss_switches;
-    use burn::optim::{GradientsParams, ModuleOptimizer};
+    use burn::optim::GradientsParams;
     use rand::SeedableRng;
 
-    let mut model = IdrModel::new(config, device);
-    let mut optimizer: ModuleOptimizer = config.train.adam().init();
+    let StepStart {
+        mut model,
+        mut optimizer,
+        learning_rate,
+    } = start.unwrap_or_else(|| StepStart {
+        model: IdrModel::new(config, device),
+        optimizer: config.train.adam().init(),
+        learning_rate: config.train.learning_rate,
+    });
     let switches = loss_switches(config, scene);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
@@ -303,7 +319,7 @@ pub fn bench_step(
             device,
         );
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        model = optimizer.step(config.train.learning_rate, model, grads);
+        model = optimizer.step(learning_rate, model, grads);
         let stepped = t1.elapsed().as_secs_f64();
         occupancy.record(loss.drifted_points);
         if s > 0 {

@@ -115,7 +115,10 @@ fn no_cell_that_holds_surface_is_marked_empty() {
     // A bound below the true L is not conservative: the check above can fail.
     let steep = &shapes()[3];
     let grid = OccupancyGrid::build(steep.f.as_ref(), 1.0, 64, 1.0, 0.0, None);
-    assert!(steep.surface.iter().any(|p| !grid.is_occupied(cell_of(*p, 64))));
+    assert!(steep
+        .surface
+        .iter()
+        .any(|p| !grid.is_occupied(cell_of(*p, 64))));
 }
 
 /// t-interval of the segment o + t d, t ∈ [t0, t1], inside the box [lo, hi] (slab test).
@@ -143,13 +146,12 @@ fn the_dda_walk_visits_exactly_the_cells_a_segment_test_finds() {
     let mut rng = Rng::new(11);
     let mut checked = 0;
     for case in 0..300 {
-        let target = 0.9
-            * DVec3::new(
+        let target =
+            0.9 * DVec3::new(
                 rng.uniform(-1.0, 1.0),
                 rng.uniform(-1.0, 1.0),
                 rng.uniform(-1.0, 1.0),
-            )
-            / 3f64.sqrt();
+            ) / 3f64.sqrt();
         let mut o = 3.0 * unit(&mut rng);
         // Some rays parallel to a coordinate plane or an axis: zero direction components.
         if case % 5 == 0 {
@@ -313,9 +315,18 @@ fn rays_that_cross_no_occupied_cell_cost_no_evaluation() {
         sphere(p)
     };
     // Rays passing 0.6 from the centre: far from every occupied cell.
-    let origins: Vec<DVec3> = (0..20).map(|k| DVec3::new(-3.0, 0.6, 0.01 * k as f64)).collect();
+    let origins: Vec<DVec3> = (0..20)
+        .map(|k| DVec3::new(-3.0, 0.6, 0.01 * k as f64))
+        .collect();
     let dirs = vec![DVec3::X; origins.len()];
-    let traces = trace_with(&counted, &origins, &dirs, &RayTracerConfig::default(), Some(&grid), true);
+    let traces = trace_with(
+        &counted,
+        &origins,
+        &dirs,
+        &RayTracerConfig::default(),
+        Some(&grid),
+        true,
+    );
     assert_eq!(count.get(), 0);
     for (trace, o) in traces.iter().zip(&origins) {
         let Trace::Miss { t, sdf } = *trace else {
@@ -346,8 +357,14 @@ fn drift_beyond_the_margin_is_seen_and_none_is_seen_without_it() {
     assert!(points.iter().zip(&same).all(|(p, f)| !grid.drifted(*p, *f)));
     // Moved by 0.04 < m: never drifted; by 0.06 > m: seen wherever the bound is tight enough
     // (near the centres), at least somewhere.
-    assert!(points.iter().zip(&same).all(|(p, f)| !grid.drifted(*p, f + 0.04)));
-    assert!(points.iter().zip(&same).any(|(p, f)| grid.drifted(*p, f + 0.06)));
+    assert!(points
+        .iter()
+        .zip(&same)
+        .all(|(p, f)| !grid.drifted(*p, f + 0.04)));
+    assert!(points
+        .iter()
+        .zip(&same)
+        .any(|(p, f)| grid.drifted(*p, f + 0.06)));
     // Points outside the cube and NaN values never count.
     assert!(!grid.drifted(DVec3::splat(1.5), 10.0));
     assert!(!grid.drifted(DVec3::ZERO, f64::NAN));
@@ -377,7 +394,12 @@ fn values_outside_occupied_cells_keep_the_sign_of_f() {
         for ((p, v), e) in points.iter().zip(&values).zip(&exact) {
             assert_eq!(v.signum(), e.signum(), "{} at {p}: {v} vs {e}", shape.name);
         }
-        assert!(count.get() < points.len() / 2, "{}: {} evaluated", shape.name, count.get());
+        assert!(
+            count.get() < points.len() / 2,
+            "{}: {} evaluated",
+            shape.name,
+            count.get()
+        );
     }
 }
 
@@ -444,5 +466,8 @@ fn tracing_a_trained_network_through_its_grid_finds_the_same_hits() {
         None,
     );
     let (without, with) = compare_traces("trained torus", &f, &grid, rt, 1e-3);
-    assert!(with < without, "{with} evaluations per ray with the grid, {without} without");
+    assert!(
+        with < without,
+        "{with} evaluations per ray with the grid, {without} without"
+    );
 }

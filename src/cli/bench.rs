@@ -52,6 +52,11 @@ pub enum BenchCommand {
         /// Pixels per step (default: the config's).
         #[arg(long)]
         pixels: Option<usize>,
+        /// Start from this run's latest checkpoint — its training networks, Adam state and
+        /// learning rate at its progress (the networks must fit the config) — instead of new
+        /// networks: a trained network's tracing cost.
+        #[arg(long)]
+        run: Option<PathBuf>,
     },
     /// The stiff and extreme cases (idr::stability): prints the table case | extreme | expected
     /// | observed | pass, and writes it as Markdown with --out. Exit status 1 if a case fails.
@@ -115,6 +120,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             config,
             steps,
             pixels,
+            run,
         } => {
             let mut config = match config {
                 Some(path) => RunConfig::load(&path)?,
@@ -125,7 +131,24 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
                 config.validate().map_err(Error::Invalid)?;
             }
             let scene = load_scene(&scene.dataset, &scene.options())?;
-            idr::bench::bench_step(&scene, &config, steps, &training_device()?)
+            let device = training_device()?;
+            let start = match run {
+                Some(run) => {
+                    use idr::run::checkpoint::{
+                        latest_checkpoint, load_model, load_optimizer, load_state,
+                    };
+                    let dir = latest_checkpoint(&run)?
+                        .ok_or_else(|| Error::data(&run, "the run has no checkpoint yet"))?;
+                    let progress = load_state(&dir)?.step as f64 / config.train.steps as f64;
+                    Some(idr::bench::StepStart {
+                        model: load_model(&dir, &config, &device)?,
+                        optimizer: load_optimizer(&dir, config.train.adam().init())?,
+                        learning_rate: config.learning_rate_at(progress),
+                    })
+                }
+                None => None,
+            };
+            idr::bench::bench_step(&scene, &config, start, steps, &device)
         }
         BenchCommand::Stability {
             out,

@@ -843,7 +843,14 @@ fn starts_inside(budget: Budget) -> Result<Observed> {
         let (origins, dirs): (Vec<DVec3>, Vec<DVec3>) = rays.iter().copied().unzip();
         let traces = trace_rays(&sdf, &origins, &dirs, &config);
         // The mask-loss point of a hit outside the GT mask: the least f between it and the exit.
-        let masked = ray_points(&sdf, &origins, &dirs, &vec![false; rays.len()], &config, None);
+        let masked = ray_points(
+            &sdf,
+            &origins,
+            &dirs,
+            &vec![false; rays.len()],
+            &config,
+            None,
+        );
         for ((&(o, d), trace), point) in rays.iter().zip(traces).zip(masked) {
             let Some((entry, exit)) = sphere_chord(o, d, config.bounding_sphere) else {
                 wrong += 1;

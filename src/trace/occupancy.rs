@@ -82,7 +82,10 @@ impl OccupancyGrid {
     ) -> Self {
         let count = resolution.pow(3);
         assert_eq!(values.len(), count, "one value per cell");
-        assert!(allowed.is_none_or(|a| a.len() == count), "one flag per cell");
+        assert!(
+            allowed.is_none_or(|a| a.len() == count),
+            "one flag per cell"
+        );
         let h = 2.0 * radius / resolution as f64;
         let threshold = 0.5 * 3f64.sqrt() * h * lipschitz + margin;
         let occupied = values
@@ -265,7 +268,12 @@ impl OccupancyGrid {
 
     /// The occupied parts of the segment [t₀, t₁] of the ray, as sorted disjoint t-intervals
     /// (runs of occupied cells merged; empty when the segment crosses no occupied cell).
-    pub fn occupied_intervals(&self, origin: DVec3, dir: DVec3, chord: (f64, f64)) -> Vec<(f64, f64)> {
+    pub fn occupied_intervals(
+        &self,
+        origin: DVec3,
+        dir: DVec3,
+        chord: (f64, f64),
+    ) -> Vec<(f64, f64)> {
         let mut intervals: Vec<(f64, f64)> = Vec::new();
         for c in self.walk(origin, dir, chord) {
             if !self.occupied[c.cell] {
@@ -377,7 +385,10 @@ mod tests {
         assert_eq!(point_at(&pieces, 4, 5), 4.0);
         // Zero total length: the first start.
         assert_eq!(point_at(&[(2.0, 2.0)], 1, 3), 2.0);
-        assert_eq!(clip_intervals(&pieces, (0.5, 3.5)), vec![(0.5, 1.0), (3.0, 3.5)]);
+        assert_eq!(
+            clip_intervals(&pieces, (0.5, 3.5)),
+            vec![(0.5, 1.0), (3.0, 3.5)]
+        );
         assert!(clip_intervals(&pieces, (1.5, 2.5)).is_empty());
     }
 }

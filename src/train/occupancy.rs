@@ -62,9 +62,10 @@ impl OccupancySchedule {
             return None;
         }
         self.steps += 1;
-        let due = self.built.as_ref().is_none_or(|(_, at)| {
-            step < *at || step - at >= config.occupancy_refresh_steps
-        });
+        let due = self
+            .built
+            .as_ref()
+            .is_none_or(|(_, at)| step < *at || step - at >= config.occupancy_refresh_steps);
         if due {
             let start = Instant::now();
             let inference = SdfInference::from_network(network);
