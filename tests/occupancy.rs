@@ -12,10 +12,13 @@ use idr::config::RayTracerConfig;
 use idr::trace::occupancy::{cell_centres, occupancy_grid, Degenerate, OccupancyGrid};
 use idr::trace::sphere_tracing::{sphere_chord, trace_rays, trace_with, Trace};
 
+/// A batched SDF.
+type Sdf = Box<dyn Fn(&[DVec3]) -> Vec<f64>>;
+
 /// An analytic SDF: its batch function, its Lipschitz bound, and surface points.
 struct Shape {
     name: &'static str,
-    f: Box<dyn Fn(&[DVec3]) -> Vec<f64>>,
+    f: Sdf,
     lipschitz: f64,
     surface: Vec<DVec3>,
 }

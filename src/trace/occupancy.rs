@@ -92,7 +92,7 @@ impl OccupancyGrid {
             .iter()
             .enumerate()
             // NaN is occupied: nothing says the cell is empty.
-            .map(|(k, v)| !(v.abs() > threshold) && allowed.is_none_or(|a| a[k]))
+            .map(|(k, v)| (v.abs() <= threshold || v.is_nan()) && allowed.is_none_or(|a| a[k]))
             .collect();
         OccupancyGrid {
             resolution,
