@@ -23,13 +23,14 @@ struct Shape {
     surface: Vec<DVec3>,
 }
 
+/// A uniform point of the cube [−a, a]³.
+fn in_cube(rng: &mut Rng, a: f64) -> DVec3 {
+    DVec3::new(rng.uniform(-a, a), rng.uniform(-a, a), rng.uniform(-a, a))
+}
+
 fn unit(rng: &mut Rng) -> DVec3 {
     loop {
-        let v = DVec3::new(
-            rng.uniform(-1.0, 1.0),
-            rng.uniform(-1.0, 1.0),
-            rng.uniform(-1.0, 1.0),
-        );
+        let v = in_cube(rng, 1.0);
         if v.length() > 0.1 && v.length() <= 1.0 {
             return v.normalize();
         }
@@ -149,12 +150,7 @@ fn the_dda_walk_visits_exactly_the_cells_a_segment_test_finds() {
     let mut rng = Rng::new(11);
     let mut checked = 0;
     for case in 0..300 {
-        let target =
-            0.9 * DVec3::new(
-                rng.uniform(-1.0, 1.0),
-                rng.uniform(-1.0, 1.0),
-                rng.uniform(-1.0, 1.0),
-            ) / 3f64.sqrt();
+        let target = 0.9 * in_cube(&mut rng, 1.0) / 3f64.sqrt();
         let mut o = 3.0 * unit(&mut rng);
         // Some rays parallel to a coordinate plane or an axis: zero direction components.
         if case % 5 == 0 {
@@ -210,11 +206,7 @@ fn camera_rays(n: usize, seed: u64) -> (Vec<DVec3>, Vec<DVec3>) {
     let mut dirs = Vec::new();
     for _ in 0..n {
         let o = 2.5 * unit(&mut rng);
-        let target = DVec3::new(
-            rng.uniform(-0.7, 0.7),
-            rng.uniform(-0.7, 0.7),
-            rng.uniform(-0.7, 0.7),
-        );
+        let target = in_cube(&mut rng, 0.7);
         origins.push(o);
         dirs.push((target - o).normalize());
     }
@@ -347,15 +339,7 @@ fn drift_beyond_the_margin_is_seen_and_none_is_seen_without_it() {
     let sphere = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| x.length() - 0.5).collect() };
     let grid = OccupancyGrid::build(&sphere, 1.0, 16, 1.0, 0.05, None);
     let mut rng = Rng::new(17);
-    let points: Vec<DVec3> = (0..2000)
-        .map(|_| {
-            DVec3::new(
-                rng.uniform(-1.0, 1.0),
-                rng.uniform(-1.0, 1.0),
-                rng.uniform(-1.0, 1.0),
-            )
-        })
-        .collect();
+    let points: Vec<DVec3> = (0..2000).map(|_| in_cube(&mut rng, 1.0)).collect();
     let same = sphere(&points);
     assert!(points.iter().zip(&same).all(|(p, f)| !grid.drifted(*p, *f)));
     // Moved by 0.04 < m: never drifted; by 0.06 > m: seen wherever the bound is tight enough
@@ -378,15 +362,7 @@ fn values_outside_occupied_cells_keep_the_sign_of_f() {
     for shape in shapes() {
         let grid = OccupancyGrid::build(shape.f.as_ref(), 1.0, 16, shape.lipschitz, 0.0, None);
         let mut rng = Rng::new(19);
-        let points: Vec<DVec3> = (0..3000)
-            .map(|_| {
-                DVec3::new(
-                    rng.uniform(-1.2, 1.2),
-                    rng.uniform(-1.2, 1.2),
-                    rng.uniform(-1.2, 1.2),
-                )
-            })
-            .collect();
+        let points: Vec<DVec3> = (0..3000).map(|_| in_cube(&mut rng, 1.2)).collect();
         let count = std::cell::Cell::new(0usize);
         let counted = |p: &[DVec3]| {
             count.set(count.get() + p.len());

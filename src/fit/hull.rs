@@ -30,20 +30,27 @@ pub struct VisualHull {
     pub resolution: usize,
 }
 
+/// An error naming the scene folder and the first view without a mask, if one has none: `what`
+/// needs every view's mask.
+fn every_mask(scene: &Scene, what: &str) -> Result<()> {
+    match scene.views.iter().find(|v| v.mask.is_none()) {
+        Some(view) => Err(Error::data(
+            &scene.root,
+            format!(
+                "view `{}` has no mask: {what} needs every view's mask",
+                view.name
+            ),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The visual hull of `scene`'s masks on a `resolution`³ grid over the bounding sphere of
 /// radius `radius`. Errors (naming the scene folder, and the view where one is at fault): a
 /// scene without masks, a view whose mask holds no point of the sphere that it sees, and a
 /// hull with no point left.
 pub fn visual_hull(scene: &Scene, radius: f64, resolution: usize) -> Result<VisualHull> {
-    if let Some(view) = scene.views.iter().find(|v| v.mask.is_none()) {
-        return Err(Error::data(
-            &scene.root,
-            format!(
-                "view `{}` has no mask: the visual hull needs every view's mask",
-                view.name
-            ),
-        ));
-    }
+    every_mask(scene, "the visual hull")?;
     let n = resolution.max(2);
     let spacing = 2.0 * radius / (n - 1) as f64;
     let origin = DVec3::splat(-radius);
@@ -117,15 +124,7 @@ pub fn visual_hull(scene: &Scene, radius: f64, resolution: usize) -> Result<Visu
 /// table of the mask). Conservative where the point hull is not: every point of the hull lies
 /// in a kept cell. Errors: a view without a mask (naming the scene folder).
 pub fn hull_cells(scene: &Scene, radius: f64, resolution: usize) -> Result<Vec<bool>> {
-    if let Some(view) = scene.views.iter().find(|v| v.mask.is_none()) {
-        return Err(Error::data(
-            &scene.root,
-            format!(
-                "view `{}` has no mask: carving the occupancy grid needs every view's mask",
-                view.name
-            ),
-        ));
-    }
+    every_mask(scene, "carving the occupancy grid")?;
     let n = resolution;
     let m = n + 1;
     let h = 2.0 * radius / n as f64;
