@@ -257,12 +257,24 @@ pub fn cpu_seconds() -> Option<f64> {
     Some((ticks(14)? + ticks(15)?) / 100.0)
 }
 
-/// Training steps on `scene` with `config` (forward, backward and Adam, nothing written):
+/// Where [`bench_step`] starts from: trained networks, their Adam state, the learning rate.
+pub struct StepStart {
+    pub model: crate::field::model::IdrModel,
+    pub optimizer: burn::optim::ModuleOptimizer,
+    pub learning_rate: f64,
+}
+
+/// Training steps on `scene` with `config` from `start` (new networks at the config's learning
+/// rate when `None`; forward, backward and Adam, nothing written):
 /// the mean time of the whole step and of its tracing phase over `steps` steps after one
-/// warm-up step, and the peak memory.
+/// warm-up step, the SDF evaluations per traced ray, and the peak memory. With
+/// `ray_tracer.occupancy` the grid is built and rebuilt as in training
+/// ([`crate::train::occupancy`], no visual hull), its time in the steps', its evaluations
+/// reported apart.
 pub fn bench_step(
     scene: &crate::data::Scene,
     config: &crate::config::RunConfig,
+    start: Option<StepStart>,
     steps: usize,
     device: &burn::tensor::Device,
 ) -> String {
@@ -274,10 +286,17 @@ pub fn bench_step(
     use burn::optim::GradientsParams;
     use rand::SeedableRng;
 
+    let StepStart {
+        mut model,
+        mut optimizer,
+        learning_rate,
+    } = start.unwrap_or_else(|| StepStart {
+        model: IdrModel::new(config, device),
+        optimizer: network_optimizer(config),
+        learning_rate: config.train.learning_rate,
+    });
     // Every hash-grid level on: the cost of the step at the end of the level schedule.
-    let mut model = IdrModel::new(config, device);
     model.sdf = model.sdf.with_active_levels(config.sdf.hashgrid.levels);
-    let mut optimizer = network_optimizer(config);
     let switches = loss_switches(config, scene);
     let sampler = PixelSampler::new(
         &scene.views,
@@ -285,6 +304,7 @@ pub fn bench_step(
         config.train.boundary_band_px,
     );
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
+    let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
     let mut cpu_start = None;
     for s in 0..=steps {
         if s == 1 {
@@ -301,10 +321,12 @@ pub fn bench_step(
             &mut rng,
         );
         let t1 = Instant::now();
+        let grid = occupancy.grid_for(s, &model.sdf, &config.ray_tracer);
         let loss = step_loss(
             &model,
             &batch,
             RayTensors::constant(&batch, device),
+            grid,
             config,
             switches,
             config.loss.alpha,
@@ -312,12 +334,9 @@ pub fn bench_step(
             device,
         );
         let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        model = optimizer.step(
-            learning_rates(config, config.train.learning_rate),
-            model,
-            grads,
-        );
+        model = optimizer.step(learning_rates(config, learning_rate), model, grads);
         let stepped = t1.elapsed().as_secs_f64();
+        occupancy.record(loss.drifted_points);
         if s > 0 {
             trace_s += loss.trace_seconds;
             step_s += stepped;
@@ -329,9 +348,19 @@ pub fn bench_step(
     let cpu = cpu_seconds()
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
+    let rays = n * config.train.pixels_per_step as f64;
+    let grid = if config.ray_tracer.occupancy {
+        format!(
+            "; {}: {:.1} per ray (the build before the first step included)",
+            occupancy.summary(),
+            occupancy.build_points as f64 / rays
+        )
+    } else {
+        String::new()
+    };
     format!(
         "step: sdf {:?} ({}) + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
-         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray), {:.0} surface rays/step, peak \
+         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} surface rays/step, peak \
          memory {:.0} MiB",
         config.sdf.hidden,
         match config.sdf.encoding {
@@ -350,7 +379,7 @@ pub fn bench_step(
         rayon::current_num_threads(),
         step_s / n,
         trace_s / n,
-        traced as f64 / (n * config.train.pixels_per_step as f64),
+        traced as f64 / rays,
         surface as f64 / n,
         peak_memory_mib().unwrap_or(f64::NAN)
     )

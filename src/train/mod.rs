@@ -7,6 +7,7 @@ pub mod decisions;
 pub mod evaluation;
 pub mod init;
 pub mod loss;
+pub mod occupancy;
 pub mod prefit;
 pub mod sampling;
 pub mod scene_measures;

@@ -14,6 +14,9 @@
 //! checkpoints keep the last good state. `steps`, a time
 //! limit or a stop flag (Ctrl-C) end training cleanly with a final checkpoint, final renders,
 //! a last evaluation and the log flushed.
+//! With `ray_tracer.occupancy` the steps trace with an occupancy grid rebuilt from the
+//! training network as [`super::occupancy`] says, its cells outside the masks' visual hull
+//! ([`crate::fit::hull::hull_cells`], carved once per session) always empty.
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -28,10 +31,11 @@ use super::decisions::Decisions;
 use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
+use super::occupancy::OccupancySchedule;
 use super::sampling::PixelSampler;
 use super::scene_measures::pixel_footprint;
 use super::step::LossSwitches;
-use super::update::{network_optimizer, train_step, Learned, Schedule, StepValues};
+use super::update::{network_optimizer, train_step, Learned, Schedule, StepScene, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
 use crate::camera::Pose;
 use crate::config::RunConfig;
@@ -40,6 +44,7 @@ use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
+use crate::fit::hull::hull_cells;
 use crate::mesh::ply::{write_ply, PlyEncoding};
 use crate::render::render_view;
 use crate::render::surface::extract_surface;
@@ -48,6 +53,7 @@ use crate::run::checkpoint::{
     save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
+
 use crate::run::folder::{
     prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart,
 };
@@ -183,10 +189,26 @@ pub fn train(
         }
         info.write(run)?;
     }
+    let rt = &config.ray_tracer;
+    let hull = if rt.occupancy && scene.has_masks() {
+        let cells = hull_cells(scene, rt.bounding_sphere, rt.occupancy_resolution)?;
+        let kept = cells.iter().filter(|&&k| k).count();
+        println!(
+            "occupancy grid: {n}³ cells, refreshed every {} steps ({} SDF evaluations each); {:.1}% of the cells inside the masks' visual hull",
+            rt.occupancy_refresh_steps,
+            cells.len(),
+            100.0 * kept as f64 / cells.len() as f64,
+            n = rt.occupancy_resolution
+        );
+        Some(cells)
+    } else {
+        None
+    };
     let session = Session {
         scene,
         config,
         run,
+        hull,
         switches: loss_switches(config, scene),
         sampler: PixelSampler::new(
             &scene.views,
@@ -321,6 +343,8 @@ struct Session<'a> {
     scene: &'a Scene,
     config: &'a RunConfig,
     run: &'a Path,
+    /// The occupancy grid's cells inside the masks' visual hull (with the grid and masks).
+    hull: Option<Vec<bool>>,
     switches: LossSwitches,
     sampler: PixelSampler,
     /// Whether the run started from a pre-fit (its learning rate warms up).
@@ -382,10 +406,12 @@ impl Session<'_> {
         let mut last_checkpoint = Instant::now();
         let (mut bad_steps, mut bad_in_a_row) = (0, 0);
         let mut latest_eval = None;
+        let mut occupancy = OccupancySchedule::new(self.hull.clone());
         let reason = loop {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
             }
+            let grid = occupancy.grid_for(step, &learned.model.sdf, &self.config.ray_tracer);
             let schedule = Schedule::at(
                 self.config,
                 self.progress(step),
@@ -393,10 +419,14 @@ impl Session<'_> {
                 bad_in_a_row,
                 self.warm_up,
             );
+            let data = StepScene {
+                scene: self.scene,
+                sampler: &self.sampler,
+                occupancy: grid,
+            };
             let values = match train_step(
                 learned,
-                self.scene,
-                &self.sampler,
+                data,
                 self.config,
                 self.switches,
                 schedule,
@@ -415,6 +445,7 @@ impl Session<'_> {
                 }
             };
             bad_in_a_row = 0;
+            occupancy.record(values.drifted_points);
             step += 1;
             bar.set_position(step as u64);
             if step.is_multiple_of(t.log_every) || step == t.steps {
@@ -448,6 +479,9 @@ impl Session<'_> {
             }
         };
         bar.finish_and_clear();
+        if self.config.ray_tracer.occupancy {
+            println!("{}", occupancy.summary());
+        }
         Ok((reason, step, bad_steps))
     }
 

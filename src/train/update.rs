@@ -22,6 +22,7 @@ use crate::config::{RunConfig, SdfEncoding};
 use crate::data::Scene;
 use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
+use crate::trace::occupancy::OccupancyGrid;
 
 /// The refined cameras of a run and their Adam state.
 pub type Cameras = (CameraRefinement, ModuleOptimizer);
@@ -149,6 +150,8 @@ pub struct StepValues {
     /// Each term present, unweighted.
     pub terms: Vec<(LossTerm, f64)>,
     pub surface_rays: usize,
+    /// Traced points where f has moved beyond the occupancy grid's margin since its build.
+    pub drifted_points: usize,
 }
 
 impl StepValues {
@@ -175,16 +178,29 @@ fn step_seed(seed: u64, step: usize, attempt: usize) -> u64 {
         ^ (attempt as u64).wrapping_mul(0xD1B5_4A32_D192_ED03)
 }
 
+/// What a step draws its rays from and traces them through.
+#[derive(Clone, Copy)]
+pub struct StepScene<'a> {
+    pub scene: &'a Scene,
+    pub sampler: &'a PixelSampler,
+    /// The occupancy grid to trace with, if there is one.
+    pub occupancy: Option<&'a OccupancyGrid>,
+}
+
 /// Runs one step on `learned` (updated in place unless the guard rejects the step).
 pub fn train_step(
     learned: &mut Learned,
-    scene: &Scene,
-    sampler: &PixelSampler,
+    data: StepScene,
     config: &RunConfig,
     switches: LossSwitches,
     schedule: Schedule,
     device: &Device,
 ) -> Result<StepValues, BadStep> {
+    let StepScene {
+        scene,
+        sampler,
+        occupancy,
+    } = data;
     let t = &config.train;
     if config.sdf.encoding == SdfEncoding::Hashgrid {
         activate_levels(learned, schedule.active_levels);
@@ -207,6 +223,7 @@ pub fn train_step(
         &learned.model,
         &batch,
         rays,
+        occupancy,
         config,
         switches,
         schedule.alpha,
@@ -221,6 +238,7 @@ pub fn train_step(
             .map(|(term, v)| (*term, v.clone().into_scalar::<f64>()))
             .collect(),
         surface_rays: loss.surface_rays,
+        drifted_points: loss.drifted_points,
     };
     if let Some((term, v)) = values.terms.iter().find(|(_, v)| !v.is_finite()) {
         return Err(BadStep {
