@@ -268,7 +268,7 @@ pub fn bench_step(
 ) -> String {
     use crate::field::model::IdrModel;
     use crate::train::sampling::{sample_batch, sample_view};
-    use crate::train::step::{step_loss, RayTensors};
+    use crate::train::step::{step_loss, RayTensors, StepSchedule};
     use crate::train::trainer::loss_switches;
     use burn::optim::{GradientsParams, ModuleOptimizer};
     use rand::SeedableRng;
@@ -276,6 +276,7 @@ pub fn bench_step(
     let mut model = IdrModel::new(config, device);
     let mut optimizer: ModuleOptimizer = config.train.adam().init();
     let switches = loss_switches(config, scene);
+    let rays = switches.rays_per_step(config);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let mut cpu_start = None;
     for s in 0..=steps {
@@ -284,7 +285,7 @@ pub fn bench_step(
         }
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let view = &scene.views[sample_view(scene.views.len(), &mut rng)];
-        let batch = sample_batch(view, &view.camera, config.train.pixels_per_step, &mut rng);
+        let batch = sample_batch(view, &view.camera, rays, &mut rng);
         let t1 = Instant::now();
         let loss = step_loss(
             &model,
@@ -292,7 +293,10 @@ pub fn bench_step(
             RayTensors::constant(&batch, device),
             config,
             switches,
-            config.loss.alpha,
+            StepSchedule {
+                alpha: config.loss.alpha,
+                cos_anneal_ratio: 1.0,
+            },
             &mut rng,
             device,
         );
@@ -310,18 +314,29 @@ pub fn bench_step(
     let cpu = cpu_seconds()
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
+    let (tracing, surface_rays) = match switches.renderer {
+        crate::config::RendererKind::Volume => (
+            format!(
+                "sampling ({} + {} samples per ray, {} up-sampling rounds)",
+                config.volume.n_samples, config.volume.n_importance, config.volume.up_sample_steps
+            ),
+            "rays in the sphere",
+        ),
+        _ => ("tracing".to_string(), "surface rays"),
+    };
     format!(
-        "step: sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
-         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray), {:.0} surface rays/step, peak \
+        "step ({:?} renderer): sdf {:?} + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
+         ({cpu:.2} CPU s/step; {tracing} {:.3} s of it, {:.1} SDF evaluations per ray), {:.0} {surface_rays}/step, peak \
          memory {:.0} MiB",
+        switches.renderer,
         config.sdf.hidden,
         config.appearance.hidden,
         config.feature_size,
-        config.train.pixels_per_step,
+        rays,
         rayon::current_num_threads(),
         step_s / n,
         trace_s / n,
-        traced as f64 / (n * config.train.pixels_per_step as f64),
+        traced as f64 / (n * rays as f64),
         surface as f64 / n,
         peak_memory_mib().unwrap_or(f64::NAN)
     )

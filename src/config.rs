@@ -348,6 +348,171 @@ impl Default for InitConfig {
     }
 }
 
+/// Which renderer trains the networks (`[renderer] kind`, `idr train --renderer`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RendererKind {
+    /// Volume rendering when the scene has no masks, surface rendering otherwise.
+    Auto,
+    /// IDR: sphere tracing and the implicit differentiable intersection (needs masks to carve
+    /// the background).
+    Surface,
+    /// NeuS: volume rendering of the SDF through its logistic density (no masks needed).
+    Volume,
+}
+
+impl RendererKind {
+    /// Parses `auto`, `surface` or `volume` (the `--renderer` flag).
+    pub fn parse(text: &str) -> std::result::Result<Self, String> {
+        match text {
+            "auto" => Ok(RendererKind::Auto),
+            "surface" => Ok(RendererKind::Surface),
+            "volume" => Ok(RendererKind::Volume),
+            _ => Err(format!("expected auto, surface or volume, got `{text}`")),
+        }
+    }
+
+    /// The renderer a run uses (`Auto` resolved by whether the scene has masks), with the
+    /// reason, e.g. `volume (no masks in DIR)`.
+    pub fn resolve(self, has_masks: bool, scene: &Path) -> (RendererKind, String) {
+        let dir = scene.display();
+        match (self, has_masks) {
+            (RendererKind::Auto, false) => (RendererKind::Volume, format!("no masks in {dir}")),
+            (RendererKind::Auto, true) => (RendererKind::Surface, format!("masks in {dir}")),
+            (kind, _) => (kind, "set by the config or --renderer".into()),
+        }
+    }
+
+    /// The name in the config and the flag.
+    pub fn name(self) -> &'static str {
+        match self {
+            RendererKind::Auto => "auto",
+            RendererKind::Surface => "surface",
+            RendererKind::Volume => "volume",
+        }
+    }
+}
+
+/// The renderer choice.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RendererConfig {
+    pub kind: RendererKind,
+}
+
+impl Default for RendererConfig {
+    fn default() -> Self {
+        RendererConfig {
+            kind: RendererKind::Auto,
+        }
+    }
+}
+
+/// NeuS's volume rendering (Wang et al. 2021; its `NeuSRenderer`): `rays` rays per step, each
+/// with `n_samples` stratified samples of its bounding-sphere chord and `n_importance` more
+/// placed in `up_sample_steps` rounds of inverse-CDF sampling with the fixed sharpness
+/// s = `up_sample_s` · 2^k of round k; the learnable sharpness s = exp(`variance_scale` · v),
+/// v starting at `init_variance`; NeuS's cos-anneal ratio rising from 0 to 1 over the first
+/// `cos_anneal` fraction of training; a learned constant background colour for what the
+/// weights leave uncovered. The defaults are NeuS's (512 rays, 64 + 64
+/// samples, 4 rounds, s₀ = 64, v₀ = 0.3, ×10, anneal over 50k of 300k steps).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VolumeConfig {
+    pub rays: usize,
+    pub n_samples: usize,
+    pub n_importance: usize,
+    pub up_sample_steps: usize,
+    pub up_sample_s: f64,
+    pub init_variance: f64,
+    pub variance_scale: f64,
+    pub cos_anneal: f64,
+    /// Jitter the coarse samples within their strata (NeuS's `perturb`).
+    pub perturb: bool,
+    pub background: [f64; 3],
+    /// Start the background colour at the mean colour of the views' border pixels (one pixel
+    /// wide) instead of `background`: a constant background is what the borders show, and a
+    /// learned colour that starts wrong is slow to move (Adam: ~ the learning rate per step),
+    /// while the SDF fills the sphere with the background's colour meanwhile.
+    pub background_from_borders: bool,
+    /// Learn the background colour (else it stays at its start).
+    pub learn_background: bool,
+}
+
+impl Default for VolumeConfig {
+    fn default() -> Self {
+        VolumeConfig {
+            rays: 512,
+            n_samples: 64,
+            n_importance: 64,
+            up_sample_steps: 4,
+            up_sample_s: 64.0,
+            init_variance: 0.3,
+            variance_scale: 10.0,
+            cos_anneal: 50_000.0 / 300_000.0,
+            perturb: true,
+            background: [0.5; 3],
+            background_from_borders: true,
+            learn_background: true,
+        }
+    }
+}
+
+impl VolumeConfig {
+    /// NeuS's cos-anneal ratio r after `progress` (fraction of training): min(1, p / cos_anneal),
+    /// 1 from the start when `cos_anneal` = 0.
+    pub fn cos_anneal_ratio(&self, progress: f64) -> f64 {
+        if self.cos_anneal > 0.0 {
+            (progress / self.cos_anneal).min(1.0)
+        } else {
+            1.0
+        }
+    }
+
+    /// Samples per ray after up-sampling.
+    pub fn samples_per_ray(&self) -> usize {
+        self.n_samples + self.n_importance
+    }
+
+    fn validate(&self) -> std::result::Result<(), String> {
+        if self.rays == 0 || self.n_samples < 2 {
+            return Err(format!(
+                "volume.rays must be >= 1 and volume.n_samples >= 2 (got {} and {})",
+                self.rays, self.n_samples
+            ));
+        }
+        if self.n_importance > 0
+            && (self.up_sample_steps == 0 || self.n_importance % self.up_sample_steps != 0)
+        {
+            return Err(format!(
+                "volume.n_importance ({}) must be a multiple of volume.up_sample_steps ({}, >= 1)",
+                self.n_importance, self.up_sample_steps
+            ));
+        }
+        for (name, v) in [
+            ("volume.up_sample_s", self.up_sample_s),
+            ("volume.variance_scale", self.variance_scale),
+        ] {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("{name} must be > 0 (got {v})"));
+            }
+        }
+        if !self.init_variance.is_finite() || !(0.0..=1.0).contains(&self.cos_anneal) {
+            return Err(format!(
+                "volume.init_variance must be finite and volume.cos_anneal in [0, 1] (got {} and {})",
+                self.init_variance, self.cos_anneal
+            ));
+        }
+        if !self.background.iter().all(|c| (0.0..=1.0).contains(c)) {
+            return Err(format!(
+                "volume.background must be a colour in [0, 1] (got {:?})",
+                self.background
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The finest subdivision level `init.fit_levels` may name (level 6: 40 962 vertices).
 pub const MAX_FIT_LEVEL: usize = 6;
 
@@ -363,6 +528,8 @@ pub struct RunConfig {
     pub loss: LossConfig,
     pub train: TrainConfig,
     pub init: InitConfig,
+    pub renderer: RendererConfig,
+    pub volume: VolumeConfig,
 }
 
 impl Default for RunConfig {
@@ -375,6 +542,8 @@ impl Default for RunConfig {
             loss: LossConfig::default(),
             train: TrainConfig::default(),
             init: InitConfig::default(),
+            renderer: RendererConfig::default(),
+            volume: VolumeConfig::default(),
         }
     }
 }
@@ -561,7 +730,7 @@ impl RunConfig {
             return Err("init.fit_width must be >= 16 and init.fit_iterations >= 1".into());
         }
         positive("init.fit_seconds", i.fit_seconds)?;
-        Ok(())
+        self.volume.validate()
     }
 
     /// α of the mask loss after `progress` (fraction of training done): α₀ · factor^(milestones passed).

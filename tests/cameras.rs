@@ -314,6 +314,7 @@ fn rgb_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss<
             rgb: true,
             mask: false,
             eikonal: false,
+            renderer: idr::config::RendererKind::Surface,
         },
         device,
     }
@@ -388,6 +389,7 @@ fn mask_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss
             rgb: false,
             mask: true,
             eikonal: false,
+            renderer: idr::config::RendererKind::Surface,
         },
         device,
     }

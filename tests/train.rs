@@ -585,3 +585,45 @@ fn an_unwritable_run_folder_fails_at_once_naming_it() {
         assert_eq!(std::fs::read_dir(&read_only).unwrap().count(), 0);
     }
 }
+
+/// Chamfer distance (normalised units) between the torus and the surface of `model`, from the
+/// vertices of its 48³ extraction.
+fn torus_chamfer(model: &idr::field::model::IdrModel, config: &RunConfig) -> f64 {
+    let mesh = idr::render::surface::extract_surface(model, config, &glam::DMat4::IDENTITY, 48, true);
+    let reference = torus_points(0.5, 0.2);
+    idr::eval::chamfer::chamfer(&mesh.positions, &reference, 1.0)
+        .overall
+        .expect("finite points")
+}
+
+#[test]
+fn volume_rendering_trains_a_torus_without_its_masks() {
+    let d = device();
+    let mut scene = small_scene(16);
+    for view in &mut scene.views {
+        view.mask = None;
+    }
+    let mut config = small_config(300);
+    // A small sample budget (README, "Training without masks"): 96 rays of 24 + 24 samples.
+    config.volume.rays = 96;
+    config.volume.n_samples = 24;
+    config.volume.n_importance = 24;
+    config.volume.up_sample_steps = 2;
+    config.volume.cos_anneal = 0.2;
+    let run = common::tempdir().unwrap();
+    let summary = run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
+    assert_eq!(summary.switches.renderer, idr::config::RendererKind::Volume);
+    assert!(!summary.switches.mask);
+    assert_eq!(summary.bad_steps, 0);
+    let recorded = idr::run::folder::read_run_config(run.path()).unwrap();
+    assert_eq!(recorded.renderer.kind, idr::config::RendererKind::Volume, "RUN/config.toml records the renderer");
+    let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
+    let (variance, background) = model.volume.values();
+    let start = idr::field::model::IdrModel::new(&config, &d);
+    let sphere = torus_chamfer(&start, &config);
+    let trained = torus_chamfer(&model, &config);
+    eprintln!("volume-rendered torus: Chamfer {trained:.4} (the start sphere: {sphere:.4}), variance {variance:.3}, background {background:?}");
+    assert!(sphere > 0.08, "the start sphere's Chamfer {sphere}");
+    assert!(trained < 0.04, "Chamfer {trained}");
+    assert!(variance > config.volume.init_variance, "the sharpness grows: {variance}");
+}

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 
 use clap::Subcommand;
-use idr::config::RunConfig;
+use idr::config::{RendererKind, RunConfig};
 use idr::data::load_scene;
 use idr::Error;
 
@@ -52,6 +52,9 @@ pub enum BenchCommand {
         /// Pixels per step (default: the config's).
         #[arg(long)]
         pixels: Option<usize>,
+        /// The renderer (sets renderer.kind; auto: volume for a scene without masks).
+        #[arg(long, value_parser = RendererKind::parse)]
+        renderer: Option<RendererKind>,
     },
     /// The stiff and extreme cases (idr::stability): prints the table case | extreme | expected
     /// | observed | pass, and writes it as Markdown with --out. Exit status 1 if a case fails.
@@ -115,6 +118,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             config,
             steps,
             pixels,
+            renderer,
         } => {
             let mut config = match config {
                 Some(path) => RunConfig::load(&path)?,
@@ -123,6 +127,9 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             if let Some(p) = pixels {
                 config.train.pixels_per_step = p;
                 config.validate().map_err(Error::Invalid)?;
+            }
+            if let Some(kind) = renderer {
+                config.renderer.kind = kind;
             }
             let scene = load_scene(&scene.dataset, &scene.options())?;
             idr::bench::bench_step(&scene, &config, steps, &training_device()?)

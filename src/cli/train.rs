@@ -1,7 +1,8 @@
 //! `idr train`: reads the scene and the run configuration, sets up camera refinement (initial
 //! poses from another camera file or perturbed, the reference the pose errors are measured
 //! against), says what the run leaves out, and trains with periodic evaluation into RUN,
-//! starting the SDF network from IDR's sphere or, with `--init hull|fit|MESH`, from a surface.
+//! starting the SDF network from IDR's sphere or, with `--init hull|fit|MESH`, from a surface;
+//! the renderer (surface, or volume for a scene without masks) is said at the start.
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -9,7 +10,7 @@ use std::sync::Arc;
 
 use clap::Args;
 use idr::camera::Pose;
-use idr::config::RunConfig;
+use idr::config::{RendererKind, RunConfig};
 use idr::data::{load_scene, Background, LoadOptions, Scene};
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::DEFAULT_DILATION;
@@ -18,7 +19,7 @@ use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
-use idr::train::trainer::{loss_switches, train, TrainOptions};
+use idr::train::trainer::{loss_switches, renderer_for, train, TrainOptions};
 use idr::Error;
 
 use super::{mask_culling, read_gt, training_device};
@@ -105,6 +106,11 @@ pub struct TrainArgs {
     /// an `idr fit`), which the network is pre-fitted to first ([init] of the config).
     #[arg(long, value_name = "sphere|hull|fit|MESH", default_value = "sphere", value_parser = SurfaceInit::parse)]
     pub init: SurfaceInit,
+    /// The renderer that trains the networks (sets renderer.kind): `surface` (IDR's sphere
+    /// tracing, needs masks), `volume` (NeuS's volume rendering, no masks needed) or `auto`
+    /// (volume when the scene has no masks). Ignored with --resume.
+    #[arg(long, value_name = "auto|surface|volume", value_parser = RendererKind::parse)]
+    pub renderer: Option<RendererKind>,
 }
 
 pub fn run(args: TrainArgs) -> idr::Result<()> {
@@ -206,6 +212,13 @@ fn run_config(args: &TrainArgs) -> idr::Result<RunConfig> {
     if let Some(lr) = args.camera_lr {
         config.train.camera_learning_rate = lr;
     }
+    match (args.renderer, args.resume) {
+        (Some(_), true) => {
+            println!("note: --renderer is ignored on resume: the run continues with RUN/config.toml's renderer")
+        }
+        (Some(kind), false) => config.renderer.kind = kind,
+        (None, _) => {}
+    }
     config.validate().map_err(Error::Invalid)?;
     if (args.init_cameras.is_some() || args.camera_noise.is_some()) && !config.train.train_cameras {
         println!("note: --init-cameras/--camera-noise: camera refinement on (train.train_cameras = true)");
@@ -254,7 +267,12 @@ fn camera_refinement(
 /// What the run trains on and which loss terms it uses (saying when the scene leaves one out).
 fn describe(args: &TrainArgs, config: &RunConfig, scene: &Scene) {
     let switches = loss_switches(config, scene);
-    if config.loss.mask && !switches.mask {
+    let (renderer, reason) = renderer_for(config, scene);
+    println!("renderer: {} ({reason})", renderer.name());
+    if renderer == RendererKind::Volume && scene.has_masks() {
+        println!("note: the volume renderer uses no mask loss: the scene's masks are not used");
+    }
+    if config.loss.mask && !switches.mask && !scene.has_masks() {
         eprintln!("note: the scene has no masks: the mask loss is off (rgb loss on the network's own hits)");
     }
     let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);

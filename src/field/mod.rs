@@ -1,6 +1,6 @@
 //! The neural fields of IDR on burn: positional encoding, the SDF network f(x; θ) → (sdf,
 //! feature) with its spatial gradient written out as a differentiable reverse sweep, and the
-//! appearance network (surface light field).
+//! appearance network (surface light field), and the scalars of volume rendering.
 
 pub mod appearance;
 pub mod average;
@@ -12,3 +12,4 @@ pub mod model;
 pub mod params;
 pub mod sdf;
 pub mod tensor;
+pub mod volume_params;

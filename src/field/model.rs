@@ -1,12 +1,14 @@
 //! The IDR model: the geometry (SDF network, with its feature z) and the appearance (surface
 //! light field) as one burn module — what a checkpoint holds. The two halves stay separate
-//! fields, so one run's geometry can be paired with another run's appearance.
+//! fields, so one run's geometry can be paired with another run's appearance; the volume
+//! renderer's variance and background colour ride along (unused by surface rendering).
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
 use super::appearance::AppearanceNetwork;
 use super::sdf::SdfNetwork;
+use super::volume_params::VolumeParams;
 use crate::config::RunConfig;
 
 /// Geometry + appearance.
@@ -14,6 +16,8 @@ use crate::config::RunConfig;
 pub struct IdrModel {
     pub sdf: SdfNetwork,
     pub appearance: AppearanceNetwork,
+    /// NeuS's variance and the background colour (trained by the volume renderer only).
+    pub volume: VolumeParams,
 }
 
 impl IdrModel {
@@ -28,24 +32,26 @@ impl IdrModel {
                 seed.wrapping_add(1),
                 device,
             ),
+            volume: VolumeParams::new(&config.volume, device),
         }
     }
 }
 
 impl IdrModel {
     /// The first layer whose effective weight (weight normalisation applied) or bias holds a
-    /// NaN or Inf, named like `sdf layer 3`.
+    /// NaN or Inf, named like `sdf layer 3` (or `volume parameters`).
     pub fn non_finite_weight(&self) -> Option<String> {
         let finite = |t: Tensor<2>| t.abs().sum().into_scalar::<f64>().is_finite();
         let networks = [
             ("sdf", self.sdf.layers()),
             ("appearance", self.appearance.layers()),
         ];
-        networks.iter().find_map(|(name, layers)| {
+        let layer = networks.iter().find_map(|(name, layers)| {
             layers.iter().enumerate().find_map(|(l, layer)| {
                 let ok = finite(layer.weight()) && finite(layer.bias().unsqueeze_dim::<2>(0));
                 (!ok).then(|| format!("{name} layer {l}"))
             })
-        })
+        });
+        layer.or_else(|| (!self.volume.is_finite()).then(|| "volume parameters".to_string()))
     }
 }

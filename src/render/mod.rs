@@ -6,7 +6,8 @@
 //! A rendered view is written as rgb/normal/mask PNGs and normal/depth EXRs
 //! ([`write_rendered`]); [`check_swap`] says whether one run's appearance network can shade
 //! another's geometry. [`surface`]: a trained model's surface as a mesh (extraction, vertex
-//! colours); [`frames`]: training views or novel-view paths rendered into a folder.
+//! colours); [`frames`]: training views or novel-view paths rendered into a folder; [`volume`]:
+//! NeuS's volume rendering of the SDF (samples along rays, compositing), which training uses.
 
 use burn::module::Module;
 use burn::tensor::Tensor;
@@ -14,6 +15,7 @@ use glam::DVec3;
 
 pub mod frames;
 pub mod surface;
+pub mod volume;
 
 use crate::camera::{pixel_rays, Camera};
 use crate::config::{RayTracerConfig, RunConfig};

@@ -200,6 +200,11 @@ fn burn_read<T, E: std::fmt::Display>(
 /// the error of a record that does not fit the module.
 fn load_module<M: Module>(path: &Path, module: M, hint: &str) -> Result<M> {
     let record = burn_read(path, || ModuleRecord::load(path))?;
+    apply_record(path, module, record, hint)
+}
+
+/// [`load_module`] for a record already read from `path`.
+fn apply_record<M: Module>(path: &Path, module: M, record: ModuleRecord, hint: &str) -> Result<M> {
     burn_read(path, || {
         module
             .try_load_record(record)
@@ -370,10 +375,18 @@ pub fn load_returned(dir: &Path, config: &RunConfig, device: &Device) -> Result<
 }
 
 /// The networks of the record file `path`, checked as [`load_model`] says.
+/// A record written before the volume renderer lacks exactly the tensors of
+/// [`crate::field::volume_params::VolumeParams`]: it loads with them at the config's start values
+/// (every tensor it has must still land on a parameter).
 fn load_networks(path: &Path, config: &RunConfig, device: &Device) -> Result<IdrModel> {
-    let model = load_module(
+    let fresh = IdrModel::new(config, device);
+    let record = burn_read(path, || ModuleRecord::load(path))?;
+    let volume_tensors = fresh.volume.clone().into_record().len();
+    let before_volume = record.len() + volume_tensors == fresh.clone().into_record().len();
+    let model = apply_record(
         path,
-        IdrModel::new(config, device),
+        fresh,
+        record.allow_partial(before_volume),
         " (does RUN/config.toml still describe these networks?)",
     )?;
     match model.non_finite_weight() {

@@ -1,4 +1,4 @@
-//! Training IDR: pixel sampling, the step's forward pass and losses, one step with its NaN
+//! Training IDR: pixel sampling, the step's forward pass and losses (surface or volume rendered), one step with its NaN
 //! guard, the loop with IDR's schedules, camera refinement, and the interface through which
 //! the loop hands its model to periodic evaluation.
 
@@ -11,3 +11,4 @@ pub mod sampling;
 pub mod step;
 pub mod trainer;
 pub mod update;
+pub mod volume_step;

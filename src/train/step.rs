@@ -1,4 +1,5 @@
-//! One training step's forward pass (IDR's `IDRNetwork.forward` in training, with its loss):
+//! One training step's forward pass (IDR's `IDRNetwork.forward` in training, with its loss; the
+//! volume renderer's is [`super::volume_step`]):
 //! 1. loss points of the sampled rays by gradient-free tracing ([`ray_points`]);
 //! 2. f(x; θ) at the surface points S (hit ∩ GT mask);
 //! 3. the differentiable surface points x̂ (implicit intersection) on S;
@@ -22,7 +23,8 @@ use rand::Rng;
 
 use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
 use super::sampling::PixelBatch;
-use crate::config::RunConfig;
+use super::volume_step::volume_step_loss;
+use crate::config::{RendererKind, RunConfig};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::field::sdf::SdfOutput;
@@ -30,16 +32,27 @@ use crate::field::tensor::{point_values, rows_of, tensor_from};
 use crate::trace::intersection::differentiable_points;
 use crate::trace::ray_points::{ray_points, RayPoint};
 
-/// Which loss terms this run uses (the config's switches, with the mask loss off for scenes
-/// without masks).
+/// Which loss terms and renderer this run uses (the config's switches, with the mask loss off
+/// for scenes without masks and for the volume renderer).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LossSwitches {
     pub rgb: bool,
     pub mask: bool,
     pub eikonal: bool,
+    /// `Surface` or `Volume` (never `Auto`: resolved for the scene).
+    pub renderer: RendererKind,
 }
 
 impl LossSwitches {
+    /// Rays per step: `train.pixels_per_step` for surface rendering, `volume.rays` for volume
+    /// rendering.
+    pub fn rays_per_step(&self, config: &RunConfig) -> usize {
+        match self.renderer {
+            RendererKind::Volume => config.volume.rays,
+            _ => config.train.pixels_per_step,
+        }
+    }
+
     /// Whether `term` is on.
     pub fn uses(&self, term: LossTerm) -> bool {
         match term {
@@ -107,9 +120,53 @@ impl RayRows {
     }
 }
 
-/// The forward pass and loss of one step on `batch` (its rays as `rays`).
+/// Where a step's loss stands in the schedules: the mask loss's α and NeuS's cos-anneal ratio.
+#[derive(Clone, Copy, Debug)]
+pub struct StepSchedule {
+    pub alpha: f64,
+    pub cos_anneal_ratio: f64,
+}
+
+/// The forward pass and loss of one step on `batch` (its rays as `rays`), by the renderer
+/// `switches` names.
 #[allow(clippy::too_many_arguments)]
 pub fn step_loss(
+    model: &IdrModel,
+    batch: &PixelBatch,
+    rays: RayTensors,
+    config: &RunConfig,
+    switches: LossSwitches,
+    schedule: StepSchedule,
+    rng: &mut StdRng,
+    device: &Device,
+) -> StepLoss {
+    match switches.renderer {
+        RendererKind::Volume => volume_step_loss(
+            model,
+            batch,
+            rays,
+            config,
+            switches,
+            schedule.cos_anneal_ratio,
+            rng,
+            device,
+        ),
+        _ => surface_step_loss(
+            model,
+            batch,
+            rays,
+            config,
+            switches,
+            schedule.alpha,
+            rng,
+            device,
+        ),
+    }
+}
+
+/// Steps 1–5 of the module doc.
+#[allow(clippy::too_many_arguments)]
+fn surface_step_loss(
     model: &IdrModel,
     batch: &PixelBatch,
     rays: RayTensors,
@@ -324,7 +381,7 @@ fn gradient_pass(
 }
 
 /// L = Σ w_term · L_term over the terms present (zero without any).
-fn weighted_total(
+pub(super) fn weighted_total(
     terms: &[(LossTerm, Tensor<1>)],
     config: &RunConfig,
     device: &Device,

@@ -31,12 +31,13 @@ use super::step::LossSwitches;
 use super::update::{train_step, Learned, Schedule, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
 use crate::camera::Pose;
-use crate::config::RunConfig;
+use crate::config::{RendererKind, RunConfig};
 use crate::data::image::{write_mask_png, write_rgb_png};
 use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
+use crate::field::volume_params::VolumeParams;
 use crate::mesh::ply::{write_ply, PlyEncoding};
 use crate::render::render_view;
 use crate::render::surface::extract_surface;
@@ -96,13 +97,21 @@ pub struct TrainSummary {
     pub init: Option<InitRecord>,
 }
 
-/// The loss terms a scene supports.
+/// The loss terms a scene supports and the renderer that trains it (`renderer.kind`, `auto`
+/// resolved by whether the scene has masks); the volume renderer uses no mask loss.
 pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
+    let renderer = renderer_for(config, scene).0;
     LossSwitches {
         rgb: config.loss.rgb,
-        mask: config.loss.mask && scene.has_masks(),
+        mask: config.loss.mask && scene.has_masks() && renderer == RendererKind::Surface,
         eikonal: config.loss.eikonal,
+        renderer,
     }
+}
+
+/// The renderer `scene` is trained with and why ([`RendererKind::resolve`]).
+pub fn renderer_for(config: &RunConfig, scene: &Scene) -> (RendererKind, String) {
+    config.renderer.kind.resolve(scene.has_masks(), &scene.root)
 }
 
 /// Trains `scene` (read with `load`) into `run`.
@@ -119,6 +128,10 @@ pub fn train(
     if scene.views.is_empty() {
         return Err(Error::data(&scene.root, "the scene has no views"));
     }
+    // The renderer resolved for the scene, so that RUN/config.toml records the one that ran.
+    let mut resolved = config.clone();
+    resolved.renderer.kind = renderer_for(config, scene).0;
+    let config = &resolved;
     // Before the run folder is touched, so a bad surface never replaces a previous run.
     let surface = match start {
         RunStart::Resume => None,
@@ -238,7 +251,7 @@ fn start_state(
             None,
         ),
         None => {
-            let (model, init) = new_model(config, surface, stop, device);
+            let (model, init) = new_model(scene, config, surface, stop, device);
             (model, adam.init(), TrainState::default(), None, None, init)
         }
     };
@@ -275,14 +288,36 @@ fn start_state(
     Ok((learned, state, init))
 }
 
-/// New networks; with a surface, the SDF network pre-fitted to it, and the pre-fit's record.
+/// The mean colour of the views' border pixels (the first and last rows and columns).
+pub fn border_colour(scene: &Scene) -> [f64; 3] {
+    let (mut sum, mut count) = ([0.0; 3], 0usize);
+    for view in &scene.views {
+        let (w, h) = (view.image.width as usize, view.image.height as usize);
+        for (p, rgb) in view.image.data.iter().enumerate() {
+            let (x, y) = (p % w, p / w);
+            if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+                sum.iter_mut().zip(rgb).for_each(|(s, &c)| *s += f64::from(c));
+                count += 1;
+            }
+        }
+    }
+    // A scene of empty images (no pixel) keeps black.
+    sum.map(|s| s / count.max(1) as f64)
+}
+
+/// New networks (the volume renderer's background colour started at the views' border colour
+/// with `volume.background_from_borders`); with a surface, the SDF network pre-fitted to it, and the pre-fit's record.
 fn new_model(
+    scene: &Scene,
     config: &RunConfig,
     surface: Option<&InitSurface>,
     stop: &AtomicBool,
     device: &Device,
 ) -> (IdrModel, Option<InitRecord>) {
     let mut model = IdrModel::new(config, device);
+    if config.volume.background_from_borders {
+        model.volume = VolumeParams::with_background(&config.volume, border_colour(scene), device);
+    }
     let record = surface.map(|surface| {
         let (sdf, record) = start_from_surface(model.sdf.clone(), surface, config, stop, device);
         model.sdf = sdf;

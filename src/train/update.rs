@@ -15,7 +15,7 @@ use rand::SeedableRng;
 use super::cameras::CameraRefinement;
 use super::loss::LossTerm;
 use super::sampling::{sample_batch, sample_view};
-use super::step::{step_loss, LossSwitches, RayTensors};
+use super::step::{step_loss, LossSwitches, RayTensors, StepSchedule};
 use crate::camera::{Camera, Pose};
 use crate::config::RunConfig;
 use crate::data::Scene;
@@ -70,8 +70,9 @@ pub struct Schedule {
     pub step: usize,
     /// Earlier attempts at this step that the NaN guard rejected: a retry draws other samples.
     pub attempt: usize,
-    /// Mask-loss α and learning rate at this step.
+    /// Mask-loss α, NeuS's cos-anneal ratio (volume rendering) and learning rate at this step.
     pub alpha: f64,
+    pub cos_anneal_ratio: f64,
     pub learning_rate: f64,
     /// The SDF network stays as it is (the first `init.appearance_steps` after a pre-fit).
     pub geometry_frozen: bool,
@@ -92,6 +93,7 @@ impl Schedule {
             step,
             attempt,
             alpha: config.alpha_at(progress),
+            cos_anneal_ratio: config.volume.cos_anneal_ratio(progress),
             learning_rate: config.learning_rate_at(progress) * warmup,
             geometry_frozen: warm_up && config.init.geometry_frozen(step),
         }
@@ -147,7 +149,7 @@ pub fn train_step(
     let batch = sample_batch(
         &scene.views[view_index],
         &camera,
-        t.pixels_per_step,
+        switches.rays_per_step(config),
         &mut rng,
     );
     let rays = match &learned.cameras {
@@ -160,7 +162,10 @@ pub fn train_step(
         rays,
         config,
         switches,
-        schedule.alpha,
+        StepSchedule {
+            alpha: schedule.alpha,
+            cos_anneal_ratio: schedule.cos_anneal_ratio,
+        },
         &mut rng,
         device,
     );

@@ -1,0 +1,298 @@
+//! NeuS's volume rendering of an SDF (Wang et al. 2021, its `NeuSRenderer`): the samples along
+//! a ray (plain functions, no gradient, the SDF through any closure such as the f32
+//! [`crate::field::inference::SdfInference`]) and the compositing of the sampled colours (burn
+//! tensors, differentiable in the SDF values, their directional derivatives, the sharpness and
+//! the colours).
+//!
+//! With Φ_s(x) = 1/(1 + e^{−s x}), the section of a ray around sample i, of length δᵢ, has the
+//! SDF estimated at its ends from the value fᵢ at its middle and the slope cᵢ along the ray,
+//! f_prev = fᵢ − cᵢ δᵢ/2 and f_next = fᵢ + cᵢ δᵢ/2, and the discrete opacity
+//!   αᵢ = clamp((Φ_s(f_prev) − Φ_s(f_next) + ε) / (Φ_s(f_prev) + ε), 0, 1),   ε = 10⁻⁵;
+//! the weights are wᵢ = αᵢ Πⱼ<ᵢ (1 − αⱼ + 10⁻⁷) and the colour C = Σ wᵢ cᵢ + (1 − Σ wᵢ) c_bg.
+//! In training cᵢ = ∇f·v annealed by NeuS's ratio r (0 → 1):
+//!   cᵢ = −[relu(−∇f·v/2 + 1/2)(1 − r) + relu(−∇f·v) r].
+//!
+//! Sampling ([`sample_rays`]): `n_samples` stratified samples of the bounding-sphere chord, then
+//! `up_sample_steps` rounds each adding `n_importance / up_sample_steps` samples by inverse-CDF
+//! sampling (NeuS's `sample_pdf`, deterministic) of the weights at the fixed sharpness
+//! s = `up_sample_s` · 2^k, the slopes there estimated from consecutive samples
+//! (cᵢ = min(slope of section i − 1, slope of section i), clipped to [−10³, 0]).
+
+use burn::tensor::activation::{relu, sigmoid};
+use burn::tensor::Tensor;
+use glam::DVec3;
+use rand::rngs::StdRng;
+use rand::Rng;
+
+use crate::config::VolumeConfig;
+
+/// NeuS's ε in αᵢ's numerator and denominator (keeps Φ_s(f_prev) → 0 finite).
+pub const ALPHA_EPSILON: f64 = 1e-5;
+/// NeuS's 10⁻⁷ in the transmittance Π (1 − αⱼ + 10⁻⁷): keeps its logarithm finite at α = 1.
+pub const TRANSMITTANCE_EPSILON: f64 = 1e-7;
+/// NeuS's floor on the sample spacing in the up-sampler's slopes, and on the CDF steps and
+/// weights of its inverse-CDF sampling.
+pub const SPACING_EPSILON: f64 = 1e-5;
+/// NeuS's clip of the up-sampler's slopes: [−10³, 0].
+pub const SLOPE_CLIP: f64 = 1e3;
+
+/// Φ_s(x) = 1/(1 + e^{−s x}).
+pub fn logistic_cdf(x: f64, s: f64) -> f64 {
+    1.0 / (1.0 + (-s * x).exp())
+}
+
+/// αᵢ of a section whose SDF goes from `f_prev` to `f_next`, at sharpness `s`.
+pub fn section_alpha(f_prev: f64, f_next: f64, s: f64) -> f64 {
+    let (p, n) = (logistic_cdf(f_prev, s), logistic_cdf(f_next, s));
+    ((p - n + ALPHA_EPSILON) / (p + ALPHA_EPSILON)).clamp(0.0, 1.0)
+}
+
+/// wᵢ = αᵢ Πⱼ<ᵢ (1 − αⱼ + 10⁻⁷).
+pub fn weights(alphas: &[f64]) -> Vec<f64> {
+    let mut transmittance = 1.0;
+    alphas
+        .iter()
+        .map(|&a| {
+            let w = a * transmittance;
+            transmittance *= 1.0 - a + TRANSMITTANCE_EPSILON;
+            w
+        })
+        .collect()
+}
+
+/// The depths (near, far) where the ray o + t d is inside the sphere of radius r about the
+/// origin (near ≥ 0); `None` for a ray that misses it or a zero direction.
+pub fn sphere_chord(o: DVec3, d: DVec3, r: f64) -> Option<(f64, f64)> {
+    // |o + t d|² = r²: a t² + 2 b t + c = 0.
+    let (a, b, c) = (d.dot(d), o.dot(d), o.dot(o) - r * r);
+    let disc = b * b - a * c;
+    if a <= 0.0 || disc <= 0.0 {
+        return None;
+    }
+    let root = disc.sqrt();
+    let (near, far) = (((-b - root) / a).max(0.0), (-b + root) / a);
+    (far > near).then_some((near, far))
+}
+
+/// The up-sampler's αᵢ of the sections between consecutive samples at depths `z` (sorted)
+/// with SDF values `f`, at sharpness `s` (module doc: the slopes from the samples).
+pub fn sample_section_alphas(z: &[f64], f: &[f64], s: f64) -> Vec<f64> {
+    let slopes: Vec<f64> = (0..z.len().saturating_sub(1))
+        .map(|i| (f[i + 1] - f[i]) / (z[i + 1] - z[i] + SPACING_EPSILON))
+        .collect();
+    (0..slopes.len())
+        .map(|i| {
+            let previous = if i == 0 { 0.0 } else { slopes[i - 1] };
+            let c = slopes[i].min(previous).clamp(-SLOPE_CLIP, 0.0);
+            let (mid, delta) = (0.5 * (f[i] + f[i + 1]), z[i + 1] - z[i]);
+            section_alpha(mid - 0.5 * c * delta, mid + 0.5 * c * delta, s)
+        })
+        .collect()
+}
+
+/// NeuS's deterministic `sample_pdf`: `n` depths at the quantiles (k + ½)/n of the piecewise
+/// uniform density with weight wᵢ + 10⁻⁵ on each bin [bᵢ, bᵢ₊₁] (`weights` has one entry
+/// fewer than `bins`).
+pub fn sample_pdf(bins: &[f64], weights: &[f64], n: usize) -> Vec<f64> {
+    let padded: Vec<f64> = weights.iter().map(|w| w + SPACING_EPSILON).collect();
+    let total: f64 = padded.iter().sum();
+    let mut cdf = Vec::with_capacity(bins.len());
+    cdf.push(0.0);
+    for w in &padded {
+        cdf.push(cdf.last().expect("non-empty") + w / total);
+    }
+    (0..n)
+        .map(|k| {
+            let u = (k as f64 + 0.5) / n as f64;
+            // The first CDF entry above u (searchsorted, right side).
+            let above = cdf.partition_point(|&c| c <= u).min(cdf.len() - 1);
+            let below = above.saturating_sub(1);
+            let step = cdf[above] - cdf[below];
+            let step = if step < SPACING_EPSILON { 1.0 } else { step };
+            let t = (u - cdf[below]) / step;
+            bins[below] + t * (bins[above] - bins[below])
+        })
+        .collect()
+}
+
+/// The final samples of some rays: each ray that crosses the bounding sphere has the same
+/// number of samples, at the middles of their sections.
+#[derive(Clone, Debug, Default)]
+pub struct RaySamples {
+    /// The rays (indices into the batch) that cross the sphere.
+    pub rays: Vec<usize>,
+    /// Samples per ray.
+    pub per_ray: usize,
+    /// Depth of each sample (the section's middle), `rays.len()` × `per_ray`, row-major.
+    pub depths: Vec<f64>,
+    /// Length δᵢ of each sample's section, laid out as `depths`.
+    pub dists: Vec<f64>,
+}
+
+impl RaySamples {
+    /// The sample points c + t v, in the order of `depths`.
+    pub fn points(&self, origins: &[DVec3], dirs: &[DVec3]) -> Vec<DVec3> {
+        self.rays
+            .iter()
+            .enumerate()
+            .flat_map(|(k, &i)| {
+                let row = &self.depths[k * self.per_ray..(k + 1) * self.per_ray];
+                row.iter().map(move |&t| origins[i] + t * dirs[i])
+            })
+            .collect()
+    }
+}
+
+/// The samples of the rays (`origins`, `dirs`) in the sphere of radius `radius` (module doc),
+/// with the SDF `sdf` evaluated on all rays' new samples of a round at once; `rng` jitters the
+/// coarse samples when `config.perturb`.
+pub fn sample_rays(
+    sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    radius: f64,
+    config: &VolumeConfig,
+    rng: &mut StdRng,
+) -> RaySamples {
+    let chords: Vec<(usize, (f64, f64))> = (0..origins.len())
+        .filter_map(|i| sphere_chord(origins[i], dirs[i], radius).map(|c| (i, c)))
+        .collect();
+    let n = config.n_samples;
+    // Per ray: the sorted depths and the SDF at them.
+    let mut z: Vec<Vec<f64>> = chords
+        .iter()
+        .map(|&(_, (near, far))| {
+            (0..n)
+                .map(|k| {
+                    let u = if config.perturb {
+                        rng.random::<f64>()
+                    } else {
+                        0.5
+                    };
+                    near + (far - near) * (k as f64 + u) / n as f64
+                })
+                .collect()
+        })
+        .collect();
+    let evaluate = |z: &[Vec<f64>]| -> Vec<Vec<f64>> {
+        let points: Vec<DVec3> = chords
+            .iter()
+            .zip(z)
+            .flat_map(|(&(i, _), zs)| zs.iter().map(move |&t| origins[i] + t * dirs[i]))
+            .collect();
+        let values = sdf(&points);
+        let mut offset = 0;
+        z.iter()
+            .map(|zs| {
+                offset += zs.len();
+                values[offset - zs.len()..offset].to_vec()
+            })
+            .collect()
+    };
+    let mut f = if config.n_importance > 0 {
+        evaluate(&z)
+    } else {
+        Vec::new()
+    };
+    let per_round = config
+        .n_importance
+        .checked_div(config.up_sample_steps)
+        .unwrap_or(0);
+    for round in 0..config.up_sample_steps.min(config.n_importance) {
+        let s = config.up_sample_s * 2f64.powi(round as i32);
+        let new_z: Vec<Vec<f64>> = z
+            .iter()
+            .zip(&f)
+            .map(|(zs, fs)| sample_pdf(zs, &weights(&sample_section_alphas(zs, fs, s)), per_round))
+            .collect();
+        // The last round's values are not needed: the final samples go through the network.
+        let new_f = if round + 1 < config.up_sample_steps {
+            evaluate(&new_z)
+        } else {
+            new_z.iter().map(|zs| vec![0.0; zs.len()]).collect()
+        };
+        for (k, (zs, fs)) in new_z.into_iter().zip(new_f).enumerate() {
+            let mut merged: Vec<(f64, f64)> = z[k]
+                .iter()
+                .copied()
+                .zip(f[k].iter().copied())
+                .chain(zs.into_iter().zip(fs))
+                .collect();
+            merged.sort_by(|a, b| a.0.total_cmp(&b.0));
+            (z[k], f[k]) = merged.into_iter().unzip();
+        }
+    }
+    let last_dist = 2.0 * radius / n as f64;
+    let per_ray = config.samples_per_ray();
+    let mut depths = Vec::with_capacity(z.len() * per_ray);
+    let mut dists = Vec::with_capacity(z.len() * per_ray);
+    for zs in &z {
+        for (i, &t) in zs.iter().enumerate() {
+            let delta = zs.get(i + 1).map_or(last_dist, |next| next - t);
+            depths.push(t + 0.5 * delta);
+            dists.push(delta);
+        }
+    }
+    RaySamples {
+        rays: chords.iter().map(|&(i, _)| i).collect(),
+        per_ray,
+        depths,
+        dists,
+    }
+}
+
+/// NeuS's slope cᵢ of the module doc from ∇f·v (`cos`) and the anneal ratio r.
+pub fn annealed_slope(cos: f64, ratio: f64) -> f64 {
+    -((0.5 - 0.5 * cos).max(0.0) * (1.0 - ratio) + (-cos).max(0.0) * ratio)
+}
+
+/// The composited rays: colour C (R × 3) and the weights w (R × K).
+pub struct Composite {
+    pub colour: Tensor<2>,
+    pub weights: Tensor<2>,
+}
+
+/// NeuS's compositing of R rays of K samples each (module doc): SDF values `sdf` and ∇f·v
+/// `cos` at the samples (R × K), section lengths `dists` (R × K), sharpness `s` (1 × 1),
+/// anneal ratio `ratio`, sample colours `colours` (R × K × 3) and the background colour
+/// `background` (1 × 3).
+pub fn composite(
+    sdf: Tensor<2>,
+    cos: Tensor<2>,
+    dists: Tensor<2>,
+    s: Tensor<2>,
+    ratio: f64,
+    colours: Tensor<3>,
+    background: Tensor<2>,
+) -> Composite {
+    let [r, k] = sdf.dims();
+    let slope = relu(cos.clone().mul_scalar(-0.5).add_scalar(0.5))
+        .mul_scalar(1.0 - ratio)
+        .add(relu(cos.neg()).mul_scalar(ratio))
+        .neg();
+    let half_step = slope.mul(dists).mul_scalar(0.5);
+    let prev = sigmoid(sdf.clone().sub(half_step.clone()).mul(s.clone()));
+    let next = sigmoid(sdf.add(half_step).mul(s));
+    let alpha = prev
+        .clone()
+        .sub(next)
+        .add_scalar(ALPHA_EPSILON)
+        .div(prev.add_scalar(ALPHA_EPSILON))
+        .clamp(0.0, 1.0);
+    // Πⱼ<ᵢ (1 − αⱼ + 10⁻⁷) = exp(Σⱼ≤ᵢ ln(…) − ln(…)ᵢ).
+    let log_keep = alpha
+        .clone()
+        .neg()
+        .add_scalar(1.0 + TRANSMITTANCE_EPSILON)
+        .log();
+    let transmittance = log_keep.clone().cumsum(1).sub(log_keep).exp();
+    let weights = alpha.mul(transmittance);
+    let covered = weights.clone().sum_dim(1);
+    let colour = colours
+        .mul(weights.clone().unsqueeze_dim::<3>(2))
+        .sum_dim(1)
+        .reshape([r, 3])
+        .add(covered.neg().add_scalar(1.0).mul(background));
+    debug_assert_eq!(weights.dims(), [r, k]);
+    Composite { colour, weights }
+}
