@@ -437,6 +437,11 @@ pub struct VolumeConfig {
     pub background_from_borders: bool,
     /// Learn the background colour (else it stays at its start).
     pub learn_background: bool,
+    /// The learning rate rises linearly from 0 over the first `lr_warmup_steps` steps (NeuS:
+    /// 5000): without it the first steps' random colours make the density vanish (a small
+    /// network at 1e-3 emptied the sphere within 40 steps, and an empty sphere has almost no
+    /// gradient back).
+    pub lr_warmup_steps: usize,
 }
 
 impl Default for VolumeConfig {
@@ -454,6 +459,7 @@ impl Default for VolumeConfig {
             background: [0.5; 3],
             background_from_borders: true,
             learn_background: true,
+            lr_warmup_steps: 5000,
         }
     }
 }
@@ -464,6 +470,15 @@ impl VolumeConfig {
     pub fn cos_anneal_ratio(&self, progress: f64) -> f64 {
         if self.cos_anneal > 0.0 {
             (progress / self.cos_anneal).min(1.0)
+        } else {
+            1.0
+        }
+    }
+
+    /// The learning-rate factor at `step`: (step + 1)/`lr_warmup_steps` during the warm-up.
+    pub fn warmup_factor(&self, step: usize) -> f64 {
+        if step < self.lr_warmup_steps {
+            (step + 1) as f64 / self.lr_warmup_steps as f64
         } else {
             1.0
         }

@@ -17,7 +17,7 @@ use super::loss::LossTerm;
 use super::sampling::{sample_batch, sample_view};
 use super::step::{step_loss, LossSwitches, RayTensors, StepSchedule};
 use crate::camera::{Camera, Pose};
-use crate::config::RunConfig;
+use crate::config::{RendererKind, RunConfig};
 use crate::data::Scene;
 use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
@@ -81,11 +81,17 @@ pub struct Schedule {
 impl Schedule {
     /// IDR's schedule at `step` of `config.train.steps`, attempt `attempt` of it; `warm_up`
     /// (a run started from a pre-fit) scales the learning rate by `init.warmup_factor` and
-    /// freezes the geometry for `init.appearance_steps`.
+    /// freezes the geometry for `init.appearance_steps`; the volume renderer warms up over
+    /// `volume.lr_warmup_steps`.
     pub fn at(config: &RunConfig, step: usize, attempt: usize, warm_up: bool) -> Self {
         let progress = step as f64 / config.train.steps as f64;
         let warmup = if warm_up {
             config.init.warmup_factor(step)
+        } else {
+            1.0
+        };
+        let volume_warmup = if config.renderer.kind == RendererKind::Volume {
+            config.volume.warmup_factor(step)
         } else {
             1.0
         };
@@ -94,7 +100,7 @@ impl Schedule {
             attempt,
             alpha: config.alpha_at(progress),
             cos_anneal_ratio: config.volume.cos_anneal_ratio(progress),
-            learning_rate: config.learning_rate_at(progress) * warmup,
+            learning_rate: config.learning_rate_at(progress) * warmup * volume_warmup,
             geometry_frozen: warm_up && config.init.geometry_frozen(step),
         }
     }
