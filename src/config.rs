@@ -497,7 +497,8 @@ impl VolumeConfig {
             ));
         }
         if self.n_importance > 0
-            && (self.up_sample_steps == 0 || self.n_importance % self.up_sample_steps != 0)
+            && (self.up_sample_steps == 0
+                || !self.n_importance.is_multiple_of(self.up_sample_steps))
         {
             return Err(format!(
                 "volume.n_importance ({}) must be a multiple of volume.up_sample_steps ({}, >= 1)",

@@ -589,7 +589,8 @@ fn an_unwritable_run_folder_fails_at_once_naming_it() {
 /// Chamfer distance (normalised units) between the torus and the surface of `model`, from the
 /// vertices of its 48³ extraction.
 fn torus_chamfer(model: &idr::field::model::IdrModel, config: &RunConfig) -> f64 {
-    let mesh = idr::render::surface::extract_surface(model, config, &glam::DMat4::IDENTITY, 48, true);
+    let mesh =
+        idr::render::surface::extract_surface(model, config, &glam::DMat4::IDENTITY, 48, true);
     let reference = torus_points(0.5, 0.2);
     idr::eval::chamfer::chamfer(&mesh.positions, &reference, 1.0)
         .overall
@@ -618,7 +619,11 @@ fn volume_rendering_trains_a_torus_without_its_masks() {
     assert!(!summary.switches.mask);
     assert_eq!(summary.bad_steps, 0);
     let recorded = idr::run::folder::read_run_config(run.path()).unwrap();
-    assert_eq!(recorded.renderer.kind, idr::config::RendererKind::Volume, "RUN/config.toml records the renderer");
+    assert_eq!(
+        recorded.renderer.kind,
+        idr::config::RendererKind::Volume,
+        "RUN/config.toml records the renderer"
+    );
     let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
     let (variance, background) = model.volume.values();
     let start = idr::field::model::IdrModel::new(&config, &d);
@@ -627,5 +632,8 @@ fn volume_rendering_trains_a_torus_without_its_masks() {
     eprintln!("volume-rendered torus: Chamfer {trained:.4} (the start sphere: {sphere:.4}), variance {variance:.3}, background {background:?}");
     assert!(sphere > 0.08, "the start sphere's Chamfer {sphere}");
     assert!(trained < 0.05, "Chamfer {trained}");
-    assert!(variance > config.volume.init_variance, "the sharpness grows: {variance}");
+    assert!(
+        variance > config.volume.init_variance,
+        "the sharpness grows: {variance}"
+    );
 }

@@ -67,11 +67,18 @@ fn a_plane_gets_unit_weight_at_its_crossing() {
         let peak = (0..w.len()).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap();
         let peak_depth = 0.5 * (z[peak] + z[peak + 1]);
         assert!((total - 1.0).abs() < 1e-3, "s = {s}: Σw = {total}");
-        assert!((peak_depth - d).abs() <= 3.0 / 256.0, "peak at {peak_depth}");
+        assert!(
+            (peak_depth - d).abs() <= 3.0 / 256.0,
+            "peak at {peak_depth}"
+        );
         // The expected depth Σ w t is the crossing (symmetric logistic density).
         let mean: f64 = (0..w.len()).map(|i| w[i] * 0.5 * (z[i] + z[i + 1])).sum();
         // (The discrete sections bias it by less than one sample spacing.)
-        assert!((mean / total - d).abs() < 3.0 / 256.0, "E[t] = {}", mean / total);
+        assert!(
+            (mean / total - d).abs() < 3.0 / 256.0,
+            "E[t] = {}",
+            mean / total
+        );
     }
     // A soft s spreads the weight: the peak is lower.
     let soft = weights(&sample_section_alphas(&z, &f, 10.0));
@@ -81,7 +88,15 @@ fn a_plane_gets_unit_weight_at_its_crossing() {
 }
 
 /// The plain-function colour of a ray with samples (f, ∇f·v, δ) and constant colours.
-fn plain_colour(f: &[f64], cos: &[f64], dist: &[f64], s: f64, ratio: f64, c: &[f64], bg: f64) -> f64 {
+fn plain_colour(
+    f: &[f64],
+    cos: &[f64],
+    dist: &[f64],
+    s: f64,
+    ratio: f64,
+    c: &[f64],
+    bg: f64,
+) -> f64 {
     let alphas: Vec<f64> = (0..f.len())
         .map(|i| {
             let half = 0.5 * annealed_slope(cos[i], ratio) * dist[i];
@@ -113,7 +128,7 @@ fn compositing_matches_the_plain_form_and_its_gradients_finite_differences() {
     let f = vec![0.3, 0.1, -0.05, -0.2, 0.4, 0.35, 0.3, 0.32];
     let cos = vec![-0.9, -1.0, -0.7, -0.2, -0.3, -0.1, 0.4, 0.8];
     let dist = vec![0.1, 0.12, 0.1, 0.15, 0.1, 0.1, 0.2, 0.1];
-    let grey = vec![0.2, 0.9, 0.4, 0.6, 0.1, 0.3, 0.8, 0.5];
+    let grey = [0.2, 0.9, 0.4, 0.6, 0.1, 0.3, 0.8, 0.5];
     let (ratio, scale, bg) = (0.4, 10.0, 0.25);
     let config = |variance: f64| VolumeConfig {
         init_variance: variance,
@@ -141,34 +156,63 @@ fn compositing_matches_the_plain_form_and_its_gradients_finite_differences() {
     let s = (scale * v0).exp();
     for ray in 0..2 {
         let r = ray * 4..ray * 4 + 4;
-        let plain = plain_colour(&f[r.clone()], &cos[r.clone()], &dist[r.clone()], s, ratio, &grey[r], bg);
-        assert!((colour[3 * ray] - plain).abs() < 1e-9, "ray {ray}: {} vs {plain}", colour[3 * ray]);
+        let plain = plain_colour(
+            &f[r.clone()],
+            &cos[r.clone()],
+            &dist[r.clone()],
+            s,
+            ratio,
+            &grey[r],
+            bg,
+        );
+        assert!(
+            (colour[3 * ray] - plain).abs() < 1e-9,
+            "ray {ray}: {} vs {plain}",
+            colour[3 * ray]
+        );
     }
     // L = Σ C (all channels of both rays): dL/dv, dL/dfᵢ, dL/d(∇f·v)ᵢ by central differences.
     let loss = |c: Tensor<2>| c.sum();
     let mut grads = loss(out.colour).backward();
-    let dv = values(GradientsParams::from_module(&mut grads, &params).get::<1>(param_ids(&params)[0]).unwrap())[0];
+    let dv = values(
+        GradientsParams::from_module(&mut grads, &params)
+            .get::<1>(param_ids(&params)[0])
+            .unwrap(),
+    )[0];
     let df = values(f_leaf.grad(&grads).unwrap());
     let dcos = values(cos_leaf.grad(&grads).unwrap());
     let h = 1e-6;
     let at = |v: f64, f: &[f64], cos: &[f64]| {
         let p = VolumeParams::new(&config(v), &dev);
-        values(loss(colour_of(&p, t2(f.to_vec(), 4, &dev), t2(cos.to_vec(), 4, &dev)).colour))[0]
+        values(loss(
+            colour_of(&p, t2(f.to_vec(), 4, &dev), t2(cos.to_vec(), 4, &dev)).colour,
+        ))[0]
     };
     let fd_v = (at(v0 + h, &f, &cos) - at(v0 - h, &f, &cos)) / (2.0 * h);
-    assert!((dv - fd_v).abs() < 1e-6 * (1.0 + fd_v.abs()), "dL/dv {dv} vs {fd_v}");
+    assert!(
+        (dv - fd_v).abs() < 1e-6 * (1.0 + fd_v.abs()),
+        "dL/dv {dv} vs {fd_v}"
+    );
     assert!(dv.abs() > 1e-3, "the variance matters here: {dv}");
     for i in 0..8 {
         let (mut up, mut down) = (f.clone(), f.clone());
         up[i] += h;
         down[i] -= h;
         let fd = (at(v0, &up, &cos) - at(v0, &down, &cos)) / (2.0 * h);
-        assert!((df[i] - fd).abs() < 1e-5 * (1.0 + fd.abs()), "dL/df[{i}] {} vs {fd}", df[i]);
+        assert!(
+            (df[i] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+            "dL/df[{i}] {} vs {fd}",
+            df[i]
+        );
         let (mut up, mut down) = (cos.clone(), cos.clone());
         up[i] += h;
         down[i] -= h;
         let fd = (at(v0, &f, &up) - at(v0, &f, &down)) / (2.0 * h);
-        assert!((dcos[i] - fd).abs() < 1e-5 * (1.0 + fd.abs()), "dL/dcos[{i}] {} vs {fd}", dcos[i]);
+        assert!(
+            (dcos[i] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
+            "dL/dcos[{i}] {} vs {fd}",
+            dcos[i]
+        );
     }
 }
 
@@ -177,7 +221,11 @@ fn the_up_sampler_puts_samples_at_the_surface() {
     // A sphere of radius 0.5; rays from (0, 0, −3) towards points of the disc of radius 0.3.
     let sdf = |p: &[DVec3]| p.iter().map(|x| x.length() - 0.5).collect::<Vec<f64>>();
     let origin = DVec3::new(0.0, 0.0, -3.0);
-    let targets = [DVec3::ZERO, DVec3::new(0.3, 0.0, 0.0), DVec3::new(0.0, -0.2, 0.1)];
+    let targets = [
+        DVec3::ZERO,
+        DVec3::new(0.3, 0.0, 0.0),
+        DVec3::new(0.0, -0.2, 0.1),
+    ];
     let dirs: Vec<DVec3> = targets.iter().map(|t| (*t - origin).normalize()).collect();
     // A ray that misses the bounding sphere gets no samples.
     let mut all_dirs = dirs.clone();
@@ -203,7 +251,10 @@ fn the_up_sampler_puts_samples_at_the_surface() {
         let (hit, _) = sphere_chord(origins[i], all_dirs[i], 0.5).unwrap();
         let close = row.iter().filter(|&&t| (t - hit).abs() < 0.05).count();
         // Coarse spacing ~0.06: about one coarse sample within 0.05; most of the 32 new ones are.
-        assert!(close >= 20, "ray {i}: {close} samples within 0.05 of the surface at {hit}");
+        assert!(
+            close >= 20,
+            "ray {i}: {close} samples within 0.05 of the surface at {hit}"
+        );
     }
 }
 
@@ -214,20 +265,40 @@ fn chord_and_inverse_cdf_guards() {
     assert!((near - 2.0).abs() < 1e-12 && (far - 4.0).abs() < 1e-12);
     let (near, far) = sphere_chord(DVec3::ZERO, DVec3::X, 1.0).unwrap();
     assert!(near == 0.0 && (far - 1.0).abs() < 1e-12);
-    assert!(sphere_chord(DVec3::new(0.0, 2.0, -3.0), DVec3::Z, 1.0).is_none(), "miss");
-    assert!(sphere_chord(DVec3::new(0.0, 1.0, -3.0), DVec3::Z, 1.0).is_none(), "tangent");
-    assert!(sphere_chord(DVec3::ZERO, DVec3::ZERO, 1.0).is_none(), "zero direction");
+    assert!(
+        sphere_chord(DVec3::new(0.0, 2.0, -3.0), DVec3::Z, 1.0).is_none(),
+        "miss"
+    );
+    assert!(
+        sphere_chord(DVec3::new(0.0, 1.0, -3.0), DVec3::Z, 1.0).is_none(),
+        "tangent"
+    );
+    assert!(
+        sphere_chord(DVec3::ZERO, DVec3::ZERO, 1.0).is_none(),
+        "zero direction"
+    );
     // All weight in bin [1, 2]: the samples fall in it, evenly.
     let bins = [0.0, 1.0, 2.0, 3.0];
     let z = sample_pdf(&bins, &[0.0, 1.0, 0.0], 4);
     assert!(z.iter().all(|&t| (1.0..=2.0).contains(&t)), "{z:?}");
-    assert!((z[0] - 1.125).abs() < 1e-4 && (z[3] - 1.875).abs() < 1e-4, "{z:?}");
+    assert!(
+        (z[0] - 1.125).abs() < 1e-4 && (z[3] - 1.875).abs() < 1e-4,
+        "{z:?}"
+    );
     // Zero weights (the guard): uniform over the bins, finite.
     let z = sample_pdf(&bins, &[0.0, 0.0, 0.0], 3);
-    assert!(z.iter().zip([0.5, 1.5, 2.5]).all(|(a, b)| (a - b).abs() < 1e-9), "{z:?}");
+    assert!(
+        z.iter()
+            .zip([0.5, 1.5, 2.5])
+            .all(|(a, b)| (a - b).abs() < 1e-9),
+        "{z:?}"
+    );
     // A zero-length bin (two equal depths) stays finite.
     let z = sample_pdf(&[0.0, 1.0, 1.0, 2.0], &[1.0, 0.0, 1.0], 5);
-    assert!(z.iter().all(|t| t.is_finite() && (0.0..=2.0).contains(t)), "{z:?}");
+    assert!(
+        z.iter().all(|t| t.is_finite() && (0.0..=2.0).contains(t)),
+        "{z:?}"
+    );
     // The logit of a black or white start is finite (the guard), and exact inside it.
     assert!(logit(0.0).is_finite() && logit(1.0).is_finite());
     assert!((logit(0.25) - (1.0f64 / 3.0).ln()).abs() < 1e-12);
@@ -237,22 +308,47 @@ fn chord_and_inverse_cdf_guards() {
 fn the_renderer_is_chosen_by_the_masks_and_the_flag() {
     let dir = std::path::Path::new("SCENE");
     let (kind, why) = RendererKind::Auto.resolve(false, dir);
-    assert_eq!((kind, why.as_str()), (RendererKind::Volume, "no masks in SCENE"));
-    assert_eq!(RendererKind::Auto.resolve(true, dir).0, RendererKind::Surface);
-    assert_eq!(RendererKind::Surface.resolve(false, dir).0, RendererKind::Surface);
-    assert_eq!(RendererKind::Volume.resolve(true, dir).0, RendererKind::Volume);
+    assert_eq!(
+        (kind, why.as_str()),
+        (RendererKind::Volume, "no masks in SCENE")
+    );
+    assert_eq!(
+        RendererKind::Auto.resolve(true, dir).0,
+        RendererKind::Surface
+    );
+    assert_eq!(
+        RendererKind::Surface.resolve(false, dir).0,
+        RendererKind::Surface
+    );
+    assert_eq!(
+        RendererKind::Volume.resolve(true, dir).0,
+        RendererKind::Volume
+    );
     assert_eq!(RendererKind::parse("volume"), Ok(RendererKind::Volume));
-    assert!(RendererKind::parse("nerf").unwrap_err().contains("auto, surface or volume"));
-    let config = RunConfig::from_toml("[renderer]\nkind = \"volume\"\n[volume]\nrays = 64").unwrap();
-    assert_eq!((config.renderer.kind, config.volume.rays), (RendererKind::Volume, 64));
+    assert!(RendererKind::parse("nerf")
+        .unwrap_err()
+        .contains("auto, surface or volume"));
+    let config =
+        RunConfig::from_toml("[renderer]\nkind = \"volume\"\n[volume]\nrays = 64").unwrap();
+    assert_eq!(
+        (config.renderer.kind, config.volume.rays),
+        (RendererKind::Volume, 64)
+    );
     let bad = RunConfig::from_toml("[volume]\nn_importance = 30\nup_sample_steps = 4").unwrap_err();
     assert!(bad.contains("volume.n_importance"), "{bad}");
     let bad = RunConfig::from_toml("[volume]\nbackground = [0.0, 2.0, 0.0]").unwrap_err();
     assert!(bad.contains("volume.background"), "{bad}");
     assert!(RunConfig::from_toml("[volume]\nup_sample_s = 0.0").is_err());
     assert_eq!(VolumeConfig::default().cos_anneal_ratio(1.0), 1.0);
-    let no_anneal = VolumeConfig { cos_anneal: 0.0, ..VolumeConfig::default() };
-    assert_eq!(no_anneal.cos_anneal_ratio(0.0), 1.0, "no division by a zero anneal");
+    let no_anneal = VolumeConfig {
+        cos_anneal: 0.0,
+        ..VolumeConfig::default()
+    };
+    assert_eq!(
+        no_anneal.cos_anneal_ratio(0.0),
+        1.0,
+        "no division by a zero anneal"
+    );
 }
 
 /// The model as checkpoints held it before the volume renderer.
@@ -267,7 +363,12 @@ fn a_checkpoint_without_volume_parameters_still_loads() {
     let dev = device();
     let config = idr::stability::harness::small_config(10);
     let model = IdrModel::new(&config, &dev);
-    let sdf_values = |m: &SdfNetwork| m.layers().iter().flat_map(|l| l.effective_values().0).collect::<Vec<f64>>();
+    let sdf_values = |m: &SdfNetwork| {
+        m.layers()
+            .iter()
+            .flat_map(|l| l.effective_values().0)
+            .collect::<Vec<f64>>()
+    };
     let expected = sdf_values(&model.sdf);
     let old = ModelBeforeVolume {
         sdf: model.sdf,
@@ -277,14 +378,22 @@ fn a_checkpoint_without_volume_parameters_still_loads() {
     old.save_file(dir.path().join("model.bpk")).unwrap();
     let loaded = load_model(dir.path(), &config, &dev).unwrap();
     assert_eq!(sdf_values(&loaded.sdf), expected);
-    assert_eq!(loaded.volume.values().0, config.volume.init_variance, "the config's start");
+    assert_eq!(
+        loaded.volume.values().0,
+        config.volume.init_variance,
+        "the config's start"
+    );
     // A record missing more than the volume parameters is still refused, naming the file.
     #[derive(Module, Debug)]
     struct SdfOnly {
         sdf: SdfNetwork,
     }
-    let partial = SdfOnly { sdf: IdrModel::new(&config, &dev).sdf };
+    let partial = SdfOnly {
+        sdf: IdrModel::new(&config, &dev).sdf,
+    };
     partial.save_file(dir.path().join("model.bpk")).unwrap();
-    let err = load_model(dir.path(), &config, &dev).unwrap_err().to_string();
+    let err = load_model(dir.path(), &config, &dev)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("model.bpk"), "{err}");
 }

@@ -272,7 +272,7 @@ fn describe(args: &TrainArgs, config: &RunConfig, scene: &Scene) {
     if renderer == RendererKind::Volume && scene.has_masks() {
         println!("note: the volume renderer uses no mask loss: the scene's masks are not used");
     }
-    if config.loss.mask && !switches.mask && !scene.has_masks() {
+    if config.loss.mask && !scene.has_masks() && renderer == RendererKind::Surface {
         eprintln!("note: the scene has no masks: the mask loss is off (rgb loss on the network's own hits)");
     }
     let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);

@@ -78,7 +78,12 @@ impl VolumeParams {
 
     /// Whether v and b are finite.
     pub fn is_finite(&self) -> bool {
-        let sum = self.variance.val().abs().sum().add(self.background.val().abs().sum());
+        let sum = self
+            .variance
+            .val()
+            .abs()
+            .sum()
+            .add(self.background.val().abs().sum());
         sum.into_scalar::<f64>().is_finite()
     }
 }

@@ -296,7 +296,9 @@ pub fn border_colour(scene: &Scene) -> [f64; 3] {
         for (p, rgb) in view.image.data.iter().enumerate() {
             let (x, y) = (p % w, p / w);
             if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
-                sum.iter_mut().zip(rgb).for_each(|(s, &c)| *s += f64::from(c));
+                sum.iter_mut()
+                    .zip(rgb)
+                    .for_each(|(s, &c)| *s += f64::from(c));
                 count += 1;
             }
         }
