@@ -194,25 +194,24 @@ fn compositing_matches_the_plain_form_and_its_gradients_finite_differences() {
         "dL/dv {dv} vs {fd_v}"
     );
     assert!(dv.abs() > 1e-3, "the variance matters here: {dv}");
+    // Central differences in entry i of f (`which` = 0) or of ∇f·v (1).
+    let fd = |which: usize, i: usize| {
+        let shifted = |delta: f64| {
+            let (mut f, mut cos) = (f.clone(), cos.clone());
+            [&mut f, &mut cos][which][i] += delta;
+            at(v0, &f, &cos)
+        };
+        (shifted(h) - shifted(-h)) / (2.0 * h)
+    };
     for i in 0..8 {
-        let (mut up, mut down) = (f.clone(), f.clone());
-        up[i] += h;
-        down[i] -= h;
-        let fd = (at(v0, &up, &cos) - at(v0, &down, &cos)) / (2.0 * h);
-        assert!(
-            (df[i] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
-            "dL/df[{i}] {} vs {fd}",
-            df[i]
-        );
-        let (mut up, mut down) = (cos.clone(), cos.clone());
-        up[i] += h;
-        down[i] -= h;
-        let fd = (at(v0, &f, &up) - at(v0, &f, &down)) / (2.0 * h);
-        assert!(
-            (dcos[i] - fd).abs() < 1e-5 * (1.0 + fd.abs()),
-            "dL/dcos[{i}] {} vs {fd}",
-            dcos[i]
-        );
+        for (which, name, analytic) in [(0, "f", &df), (1, "cos", &dcos)] {
+            let numeric = fd(which, i);
+            assert!(
+                (analytic[i] - numeric).abs() < 1e-5 * (1.0 + numeric.abs()),
+                "dL/d{name}[{i}] {} vs {numeric}",
+                analytic[i]
+            );
+        }
     }
 }
 

@@ -177,14 +177,9 @@ fn surface_step_loss(
     device: &Device,
 ) -> StepLoss {
     let trace_start = std::time::Instant::now();
-    let inference = SdfInference::from_network(&model.sdf);
-    let trace_points = std::cell::Cell::new(0);
-    let sdf = |p: &[DVec3]| {
-        trace_points.set(trace_points.get() + p.len());
-        inference.sdf(p)
-    };
+    let counted = CountedSdf::new(model);
     let points = ray_points(
-        &sdf,
+        &|p| counted.sdf(p),
         &batch.origins,
         &batch.dirs,
         &batch.mask,
@@ -192,11 +187,42 @@ fn surface_step_loss(
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
     let mut loss = loss_at_points(
-        model, &inference, batch, rays, &points, config, switches, alpha, rng, device,
+        model,
+        &counted.inference,
+        batch,
+        rays,
+        &points,
+        config,
+        switches,
+        alpha,
+        rng,
+        device,
     );
     loss.trace_seconds = trace_seconds;
-    loss.trace_points = trace_points.get();
+    loss.trace_points = counted.count.get();
     loss
+}
+
+/// The f32 copy of a model's SDF network (gradient-free tracing and sampling) with a count of
+/// the points it was evaluated at.
+pub(super) struct CountedSdf {
+    pub inference: SdfInference,
+    pub count: std::cell::Cell<usize>,
+}
+
+impl CountedSdf {
+    pub fn new(model: &IdrModel) -> Self {
+        CountedSdf {
+            inference: SdfInference::from_network(&model.sdf),
+            count: std::cell::Cell::new(0),
+        }
+    }
+
+    /// f at `points`, counted.
+    pub fn sdf(&self, points: &[DVec3]) -> Vec<f64> {
+        self.count.set(self.count.get() + points.len());
+        self.inference.sdf(points)
+    }
 }
 
 /// The sampled rays split by their traced points: S (hit by the network and inside the GT mask)

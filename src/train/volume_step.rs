@@ -14,15 +14,13 @@
 //!    without masks.
 
 use burn::tensor::{Device, Tensor};
-use glam::DVec3;
 use rand::rngs::StdRng;
 use rand::Rng;
 
 use super::loss::{eikonal_loss, rgb_loss, LossTerm};
 use super::sampling::PixelBatch;
-use super::step::{weighted_total, LossSwitches, RayTensors, StepLoss};
+use super::step::{weighted_total, CountedSdf, LossSwitches, RayTensors, StepLoss};
 use crate::config::RunConfig;
-use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::field::tensor::{rows_of, tensor_from};
 use crate::render::volume::{composite, sample_rays};
@@ -43,14 +41,9 @@ pub fn volume_step_loss(
     let n = batch.origins.len();
     let radius = config.ray_tracer.bounding_sphere;
     let sample_start = std::time::Instant::now();
-    let inference = SdfInference::from_network(&model.sdf);
-    let evaluated = std::cell::Cell::new(0);
-    let sdf = |p: &[DVec3]| {
-        evaluated.set(evaluated.get() + p.len());
-        inference.sdf(p)
-    };
+    let counted = CountedSdf::new(model);
     let samples = sample_rays(
-        &sdf,
+        &|p| counted.sdf(p),
         &batch.origins,
         &batch.dirs,
         radius,
@@ -121,7 +114,7 @@ pub fn volume_step_loss(
         terms,
         surface_rays: r,
         trace_seconds: sample_seconds,
-        trace_points: evaluated.get(),
+        trace_points: counted.count.get(),
     }
 }
 
