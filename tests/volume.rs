@@ -396,3 +396,38 @@ fn a_checkpoint_without_volume_parameters_still_loads() {
         .to_string();
     assert!(err.contains("model.bpk"), "{err}");
 }
+
+#[test]
+fn the_border_colour_skips_non_finite_pixels() {
+    let settings = idr::synth_sdf::RaycastSettings {
+        views: 2,
+        width: 16,
+        height: 12,
+        ..idr::synth_sdf::RaycastSettings::default()
+    };
+    let shape = idr::synth_sdf::AnalyticShape::Torus {
+        major: 0.3,
+        minor: 0.1,
+    };
+    let mut scene = idr::synth_sdf::raycast_scene(shape, &settings);
+    // A small torus: the borders are background (black).
+    assert_eq!(idr::train::trainer::border_colour(&scene), [0.0; 3]);
+    let grey = [0.5f32; 3];
+    scene.views[0].image.data.iter_mut().for_each(|p| *p = grey);
+    scene.views[1]
+        .image
+        .data
+        .iter_mut()
+        .for_each(|p| *p = [f32::NAN; 3]);
+    assert_eq!(idr::train::trainer::border_colour(&scene), [0.5; 3]);
+    scene.views[0]
+        .image
+        .data
+        .iter_mut()
+        .for_each(|p| *p = [f32::NAN; 3]);
+    assert_eq!(
+        idr::train::trainer::border_colour(&scene),
+        [0.0; 3],
+        "no usable pixel"
+    );
+}

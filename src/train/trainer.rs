@@ -288,14 +288,16 @@ fn start_state(
     Ok((learned, state, init))
 }
 
-/// The mean colour of the views' border pixels (the first and last rows and columns).
+/// The mean colour of the views' border pixels (the first and last rows and columns), those
+/// with a non-finite channel left out.
 pub fn border_colour(scene: &Scene) -> [f64; 3] {
     let (mut sum, mut count) = ([0.0; 3], 0usize);
     for view in &scene.views {
         let (w, h) = (view.image.width as usize, view.image.height as usize);
         for (p, rgb) in view.image.data.iter().enumerate() {
             let (x, y) = (p % w, p / w);
-            if x == 0 || y == 0 || x + 1 == w || y + 1 == h {
+            let border = x == 0 || y == 0 || x + 1 == w || y + 1 == h;
+            if border && rgb.iter().all(|c| c.is_finite()) {
                 sum.iter_mut()
                     .zip(rgb)
                     .for_each(|(s, &c)| *s += f64::from(c));
@@ -303,7 +305,7 @@ pub fn border_colour(scene: &Scene) -> [f64; 3] {
             }
         }
     }
-    // A scene of empty images (no pixel) keeps black.
+    // No usable pixel (empty or all-NaN images): black.
     sum.map(|s| s / count.max(1) as f64)
 }
 
@@ -317,7 +319,7 @@ fn new_model(
     device: &Device,
 ) -> (IdrModel, Option<InitRecord>) {
     let mut model = IdrModel::new(config, device);
-    if config.volume.background_from_borders {
+    if config.volume.background_from_borders && config.renderer.kind == RendererKind::Volume {
         model.volume = VolumeParams::with_background(&config.volume, border_colour(scene), device);
     }
     let record = surface.map(|surface| {
