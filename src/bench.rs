@@ -280,7 +280,7 @@ pub fn bench_step(
 ) -> String {
     use crate::field::model::IdrModel;
     use crate::train::sampling::{sample_view, PixelSampler};
-    use crate::train::step::{step_loss, RayTensors};
+    use crate::train::step::{step_loss, RayTensors, StepSchedule};
     use crate::train::trainer::loss_switches;
     use crate::train::update::{learning_rates, network_optimizer};
     use burn::optim::GradientsParams;
@@ -303,6 +303,7 @@ pub fn bench_step(
         config.train.boundary_fraction,
         config.train.boundary_band_px,
     );
+    let rays = switches.rays_per_step(config);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
     let mut cpu_start = None;
@@ -313,13 +314,7 @@ pub fn bench_step(
         let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
         let index = sample_view(scene.views.len(), &mut rng);
         let view = &scene.views[index];
-        let batch = sampler.sample(
-            &scene.views,
-            index,
-            &view.camera,
-            config.train.pixels_per_step,
-            &mut rng,
-        );
+        let batch = sampler.sample(&scene.views, index, &view.camera, rays, &mut rng);
         let t1 = Instant::now();
         let grid = occupancy.grid_for(s, &model.sdf, &config.ray_tracer);
         let loss = step_loss(
@@ -329,7 +324,10 @@ pub fn bench_step(
             grid,
             config,
             switches,
-            config.loss.alpha,
+            StepSchedule {
+                alpha: config.loss.alpha,
+                cos_anneal_ratio: 1.0,
+            },
             &mut rng,
             device,
         );
@@ -348,20 +346,31 @@ pub fn bench_step(
     let cpu = cpu_seconds()
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
-    let rays = n * config.train.pixels_per_step as f64;
+    let all_rays = n * rays as f64;
     let grid = if config.ray_tracer.occupancy {
         format!(
             "; {}: {:.1} per ray (the build before the first step included)",
             occupancy.summary(),
-            occupancy.build_points as f64 / rays
+            occupancy.build_points as f64 / all_rays
         )
     } else {
         String::new()
     };
+    let (tracing, surface_rays) = match switches.renderer {
+        crate::config::RendererKind::Volume => (
+            format!(
+                "sampling ({} + {} samples per ray, {} up-sampling rounds)",
+                config.volume.n_samples, config.volume.n_importance, config.volume.up_sample_steps
+            ),
+            "rays in the sphere",
+        ),
+        _ => ("tracing".to_string(), "surface rays"),
+    };
     format!(
-        "step: sdf {:?} ({}) + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
-         ({cpu:.2} CPU s/step; tracing {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} surface rays/step, peak \
+        "step ({:?} renderer): sdf {:?} ({}) + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
+         ({cpu:.2} CPU s/step; {tracing} {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} {surface_rays}/step, peak \
          memory {:.0} MiB",
+        switches.renderer,
         config.sdf.hidden,
         match config.sdf.encoding {
             crate::config::SdfEncoding::Fourier => format!("Fourier, {} octaves", config.sdf.multires),
@@ -375,11 +384,11 @@ pub fn bench_step(
         },
         config.appearance.hidden,
         config.feature_size,
-        config.train.pixels_per_step,
+        rays,
         rayon::current_num_threads(),
         step_s / n,
         trace_s / n,
-        traced as f64 / rays,
+        traced as f64 / all_rays,
         surface as f64 / n,
         peak_memory_mib().unwrap_or(f64::NAN)
     )

@@ -1,7 +1,7 @@
 //! The neural fields of IDR on burn: positional encoding (Fourier, or the multiresolution hash
 //! grid), the SDF network f(x; θ) → (sdf,
 //! feature) with its spatial gradient written out as a differentiable reverse sweep, and the
-//! appearance network (surface light field).
+//! appearance network (surface light field), and the scalars of volume rendering.
 
 pub mod appearance;
 pub mod average;
@@ -14,3 +14,4 @@ pub mod model;
 pub mod params;
 pub mod sdf;
 pub mod tensor;
+pub mod volume_params;

@@ -3,7 +3,7 @@
 //! reason it is printed with and recorded under in RUN/run.json. A switch off, or a config
 //! value that already differs from IDR's, keeps the config's choice and says so.
 
-use crate::config::{AppearanceMode, RunConfig};
+use crate::config::{AppearanceMode, RendererKind, RunConfig};
 use crate::data::Scene;
 use crate::error::Result;
 use crate::fit::hull::{visual_hull, VisualHull};
@@ -49,17 +49,21 @@ impl Decisions {
 pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     let mut decisions = Decisions::default();
     let masks = scene.views.iter().all(|v| v.mask.is_some());
+    let (renderer, why) = config.renderer.kind.resolve(masks, &scene.root);
+    decisions.record("renderer", renderer.name(), why);
+    let volume = renderer == RendererKind::Volume;
     decisions.record(
         "mask loss",
-        if masks && config.loss.mask {
+        if masks && config.loss.mask && !volume {
             "on"
         } else {
             "off"
         },
-        match (masks, config.loss.mask) {
-            (true, true) => "every view has a mask",
-            (false, _) => "the scene has no masks",
-            (true, false) => "loss.mask = false",
+        match (masks, config.loss.mask, volume) {
+            (false, _, _) => "the scene has no masks",
+            (true, _, true) => "the volume renderer uses none: the masks are not used",
+            (true, true, false) => "every view has a mask",
+            (true, false, false) => "loss.mask = false",
         },
     );
     decide_cameras(scene, config, masks, &mut decisions);

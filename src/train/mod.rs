@@ -1,6 +1,7 @@
-//! Training IDR: pixel sampling, the step's forward pass and losses, one step with its NaN
-//! guard, the loop with IDR's schedules, camera refinement, the settings a run takes from its
-//! data, and the interface through which the loop hands its model to periodic evaluation.
+//! Training IDR: pixel sampling, the step's forward pass and losses (surface or volume
+//! rendered), one step with its NaN guard, the loop with IDR's schedules, camera refinement,
+//! the settings a run takes from its data, and the interface through which the loop hands its
+//! model to periodic evaluation.
 
 pub mod cameras;
 pub mod decisions;
@@ -14,3 +15,4 @@ pub mod scene_measures;
 pub mod step;
 pub mod trainer;
 pub mod update;
+pub mod volume_step;

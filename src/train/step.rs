@@ -1,4 +1,5 @@
-//! One training step's forward pass (IDR's `IDRNetwork.forward` in training, with its loss):
+//! One training step's forward pass (IDR's `IDRNetwork.forward` in training, with its loss; the
+//! volume renderer's is [`super::volume_step`]):
 //! 1. loss points of the sampled rays by gradient-free tracing ([`ray_points`]);
 //! 2. f(x; θ) at the surface points S (hit ∩ GT mask);
 //! 3. the differentiable surface points x̂ (implicit intersection) on S;
@@ -22,7 +23,8 @@ use rand::Rng;
 
 use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
 use super::sampling::PixelBatch;
-use crate::config::RunConfig;
+use super::volume_step::volume_step_loss;
+use crate::config::{RendererKind, RunConfig};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::field::sdf::SdfOutput;
@@ -31,16 +33,27 @@ use crate::trace::intersection::differentiable_points;
 use crate::trace::occupancy::OccupancyGrid;
 use crate::trace::ray_points::{ray_points, RayPoint};
 
-/// Which loss terms this run uses (the config's switches, with the mask loss off for scenes
-/// without masks).
+/// Which loss terms and renderer this run uses (the config's switches, with the mask loss off
+/// for scenes without masks and for the volume renderer).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct LossSwitches {
     pub rgb: bool,
     pub mask: bool,
     pub eikonal: bool,
+    /// `Surface` or `Volume` (never `Auto`: resolved for the scene).
+    pub renderer: RendererKind,
 }
 
 impl LossSwitches {
+    /// Rays per step: `train.pixels_per_step` for surface rendering, `volume.rays` for volume
+    /// rendering.
+    pub fn rays_per_step(&self, config: &RunConfig) -> usize {
+        match self.renderer {
+            RendererKind::Volume => config.volume.rays,
+            _ => config.train.pixels_per_step,
+        }
+    }
+
     /// Whether `term` is on.
     pub fn uses(&self, term: LossTerm) -> bool {
         match term {
@@ -111,10 +124,55 @@ impl RayRows {
     }
 }
 
-/// The forward pass and loss of one step on `batch` (its rays as `rays`), tracing with the
-/// `occupancy` grid if there is one.
+/// Where a step's loss stands in the schedules: the mask loss's α and NeuS's cos-anneal ratio.
+#[derive(Clone, Copy, Debug)]
+pub struct StepSchedule {
+    pub alpha: f64,
+    pub cos_anneal_ratio: f64,
+}
+
+/// The forward pass and loss of one step on `batch` (its rays as `rays`), by the renderer
+/// `switches` names; the surface renderer traces with the `occupancy` grid if there is one.
 #[allow(clippy::too_many_arguments)]
 pub fn step_loss(
+    model: &IdrModel,
+    batch: &PixelBatch,
+    rays: RayTensors,
+    occupancy: Option<&OccupancyGrid>,
+    config: &RunConfig,
+    switches: LossSwitches,
+    schedule: StepSchedule,
+    rng: &mut StdRng,
+    device: &Device,
+) -> StepLoss {
+    match switches.renderer {
+        RendererKind::Volume => volume_step_loss(
+            model,
+            batch,
+            rays,
+            config,
+            switches,
+            schedule.cos_anneal_ratio,
+            rng,
+            device,
+        ),
+        _ => surface_step_loss(
+            model,
+            batch,
+            rays,
+            occupancy,
+            config,
+            switches,
+            schedule.alpha,
+            rng,
+            device,
+        ),
+    }
+}
+
+/// Steps 1–5 of the module doc.
+#[allow(clippy::too_many_arguments)]
+fn surface_step_loss(
     model: &IdrModel,
     batch: &PixelBatch,
     rays: RayTensors,
@@ -126,20 +184,9 @@ pub fn step_loss(
     device: &Device,
 ) -> StepLoss {
     let trace_start = std::time::Instant::now();
-    let inference = SdfInference::from_network(&model.sdf);
-    let trace_points = std::cell::Cell::new(0);
-    let drifted_points = std::cell::Cell::new(0);
-    let sdf = |p: &[DVec3]| {
-        trace_points.set(trace_points.get() + p.len());
-        let f = inference.sdf(p);
-        if let Some(grid) = occupancy {
-            let drifted = p.iter().zip(&f).filter(|(x, v)| grid.drifted(**x, **v));
-            drifted_points.set(drifted_points.get() + drifted.count());
-        }
-        f
-    };
+    let counted = CountedSdf::new(model, occupancy);
     let points = ray_points(
-        &sdf,
+        &|p| counted.sdf(p),
         &batch.origins,
         &batch.dirs,
         &batch.mask,
@@ -148,12 +195,56 @@ pub fn step_loss(
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
     let mut loss = loss_at_points(
-        model, &inference, batch, rays, &points, config, switches, alpha, rng, device,
+        model,
+        &counted.inference,
+        batch,
+        rays,
+        &points,
+        config,
+        switches,
+        alpha,
+        rng,
+        device,
     );
     loss.trace_seconds = trace_seconds;
-    loss.trace_points = trace_points.get();
-    loss.drifted_points = drifted_points.get();
+    loss.trace_points = counted.count.get();
+    loss.drifted_points = counted.drifted.get();
     loss
+}
+
+/// The f32 copy of a model's SDF network (gradient-free tracing and sampling) with a count of
+/// the points it was evaluated at and, against an occupancy grid, of those where f has moved
+/// beyond the grid's margin since its build.
+pub(super) struct CountedSdf<'a> {
+    pub inference: SdfInference,
+    pub count: std::cell::Cell<usize>,
+    pub drifted: std::cell::Cell<usize>,
+    occupancy: Option<&'a OccupancyGrid>,
+}
+
+impl<'a> CountedSdf<'a> {
+    pub fn new(model: &IdrModel, occupancy: Option<&'a OccupancyGrid>) -> Self {
+        CountedSdf {
+            inference: SdfInference::from_network(&model.sdf),
+            count: std::cell::Cell::new(0),
+            drifted: std::cell::Cell::new(0),
+            occupancy,
+        }
+    }
+
+    /// f at `points`, counted.
+    pub fn sdf(&self, points: &[DVec3]) -> Vec<f64> {
+        self.count.set(self.count.get() + points.len());
+        let f = self.inference.sdf(points);
+        if let Some(grid) = self.occupancy {
+            let drifted = points
+                .iter()
+                .zip(&f)
+                .filter(|(x, v)| grid.drifted(**x, **v));
+            self.drifted.set(self.drifted.get() + drifted.count());
+        }
+        f
+    }
 }
 
 /// The sampled rays split by their traced points: S (hit by the network and inside the GT mask)
@@ -288,7 +379,11 @@ pub fn loss_at_points(
 }
 
 /// The importance weights of the batch's pixels `rows` (K × 1), None when they are all 1.
-fn batch_weights(batch: &PixelBatch, rows: &[usize], device: &Device) -> Option<Tensor<2>> {
+pub(super) fn batch_weights(
+    batch: &PixelBatch,
+    rows: &[usize],
+    device: &Device,
+) -> Option<Tensor<2>> {
     let w: Vec<f32> = rows.iter().map(|&i| batch.weights[i]).collect();
     w.iter()
         .any(|&v| v != 1.0)
@@ -349,7 +444,7 @@ fn gradient_pass(
 }
 
 /// L = Σ w_term · L_term over the terms present (zero without any).
-fn weighted_total(
+pub(super) fn weighted_total(
     terms: &[(LossTerm, Tensor<1>)],
     config: &RunConfig,
     device: &Device,

@@ -16,9 +16,9 @@ use rand::SeedableRng;
 use super::cameras::CameraRefinement;
 use super::loss::LossTerm;
 use super::sampling::{sample_view, PixelSampler};
-use super::step::{step_loss, LossSwitches, RayTensors};
+use super::step::{step_loss, LossSwitches, RayTensors, StepSchedule};
 use crate::camera::{Camera, Pose};
-use crate::config::{RunConfig, SdfEncoding};
+use crate::config::{RendererKind, RunConfig, SdfEncoding};
 use crate::data::Scene;
 use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
@@ -107,8 +107,9 @@ pub struct Schedule {
     pub step: usize,
     /// Earlier attempts at this step that the NaN guard rejected: a retry draws other samples.
     pub attempt: usize,
-    /// Mask-loss α and learning rate at this step.
+    /// Mask-loss α, NeuS's cos-anneal ratio (volume rendering) and learning rate at this step.
     pub alpha: f64,
+    pub cos_anneal_ratio: f64,
     pub learning_rate: f64,
     /// The SDF network stays as it is (the first `init.appearance_steps` after a pre-fit).
     pub geometry_frozen: bool,
@@ -119,7 +120,8 @@ pub struct Schedule {
 impl Schedule {
     /// IDR's schedule at `progress` ([`RunConfig::progress_at`]), for attempt `attempt` of step
     /// `step`; `warm_up` (a run started from a pre-fit) scales the learning rate by
-    /// `init.warmup_factor` and freezes the geometry for `init.appearance_steps`.
+    /// `init.warmup_factor` and freezes the geometry for `init.appearance_steps`; the volume
+    /// renderer warms up over `volume.lr_warmup_steps`.
     pub fn at(
         config: &RunConfig,
         progress: f64,
@@ -132,11 +134,17 @@ impl Schedule {
         } else {
             1.0
         };
+        let volume_warmup = if config.renderer.kind == RendererKind::Volume {
+            config.volume.warmup_factor(step)
+        } else {
+            1.0
+        };
         Schedule {
             step,
             attempt,
             alpha: config.alpha_at(progress),
-            learning_rate: config.learning_rate_at(progress) * warmup,
+            cos_anneal_ratio: config.volume.cos_anneal_ratio(progress),
+            learning_rate: config.learning_rate_at(progress) * warmup * volume_warmup,
             geometry_frozen: warm_up && config.init.geometry_frozen(step),
             active_levels: config.sdf.hashgrid.active_levels(step),
         }
@@ -212,7 +220,7 @@ pub fn train_step(
         &scene.views,
         view_index,
         &camera,
-        t.pixels_per_step,
+        switches.rays_per_step(config),
         &mut rng,
     );
     let rays = match &learned.cameras {
@@ -226,7 +234,10 @@ pub fn train_step(
         occupancy,
         config,
         switches,
-        schedule.alpha,
+        StepSchedule {
+            alpha: schedule.alpha,
+            cos_anneal_ratio: schedule.cos_anneal_ratio,
+        },
         &mut rng,
         device,
     );
