@@ -5,6 +5,7 @@
 mod common;
 
 use common::idr;
+use std::path::Path;
 
 #[test]
 fn help_shows_examples() {
@@ -163,30 +164,28 @@ fn a_zero_or_nan_chamfer_density_is_refused() {
 const TINY_CONFIG: &str = "feature_size = 8\n[sdf]\nhidden = [32, 32]\nskip_in = []\nmultires = 2\n\
 [appearance]\nhidden = [32]\n[train]\npixels_per_step = 256\nrender_every = 0\neval_seconds = 0.0\n";
 
+/// `idr train` on the shared DTU scan at downscale 8 with `config` for `steps` steps into
+/// `run`, quiet, then `extra`.
+fn dtu_train_args(config: &Path, steps: usize, run: &Path, extra: &[&str]) -> Vec<String> {
+    let dtu = common::dtu();
+    let mut args: Vec<String> = ["train", "--data", dtu.to_str().unwrap(), "--downscale", "8"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.extend(["--config".into(), config.display().to_string()]);
+    args.extend(["--steps".into(), steps.to_string(), "--quiet".into()]);
+    args.extend(["--out".into(), run.display().to_string()]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
 #[test]
 fn train_refines_cameras_from_an_init_file_and_eval_reports_pose_errors() {
     let dir = common::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
     std::fs::write(&config, TINY_CONFIG).unwrap();
     let run = dir.path().join("run");
-    let dtu = common::dtu();
-    let base = [
-        "train",
-        "--data",
-        dtu.to_str().unwrap(),
-        "--downscale",
-        "8",
-        "--config",
-        config.to_str().unwrap(),
-        "--steps",
-        "3",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ];
-    let with = |extra: &[&str]| -> Vec<String> {
-        base.iter().chain(extra).map(|s| s.to_string()).collect()
-    };
+    let with = |extra: &[&str]| dtu_train_args(&config, 3, &run, extra);
     let args = with(&["--init-cameras", "cameras_linear_init.npz"]);
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
     let (ok, out, err) = idr(&args);
@@ -449,23 +448,9 @@ fn train_takes_its_settings_from_the_data_and_says_why() {
     let dir = common::tempdir().unwrap();
     let config = dir.path().join("tiny.toml");
     std::fs::write(&config, TINY_CONFIG).unwrap();
-    let dtu = common::dtu();
-    let train = |run: &std::path::Path, extra: &[&str]| {
-        let mut args = vec![
-            "train",
-            "--data",
-            dtu.to_str().unwrap(),
-            "--downscale",
-            "8",
-            "--config",
-            config.to_str().unwrap(),
-            "--steps",
-            "1",
-            "--quiet",
-            "--out",
-            run.to_str().unwrap(),
-        ];
-        args.extend(extra);
+    let train = |run: &Path, extra: &[&str]| {
+        let args = dtu_train_args(&config, 1, run, extra);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let (ok, out, err) = idr(&args);
         assert!(ok, "{err}");
         out
@@ -474,6 +459,7 @@ fn train_takes_its_settings_from_the_data_and_says_why() {
     let run = dir.path().join("run");
     let out = train(&run, &[]);
     for line in [
+        "adapt: renderer: surface (masks in",
         "adapt: mask loss: on",
         "adapt: cameras: fixed (the other views' masks",
         "adapt: appearance: idr (the views' colours of the hull's points differ",
@@ -483,7 +469,7 @@ fn train_takes_its_settings_from_the_data_and_says_why() {
     }
     let info: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("run.json")).unwrap()).unwrap();
-    assert_eq!(info["decisions"].as_array().unwrap().len(), 6, "{info}");
+    assert_eq!(info["decisions"].as_array().unwrap().len(), 7, "{info}");
     let n = info["extraction_resolution"].as_u64().unwrap();
     let mesh = dir.path().join("mesh.ply");
     let (ok, out, err) = idr(&[
