@@ -523,7 +523,8 @@ impl Default for InitConfig {
 /// - `extraction`: the grid of `idr extract` (without `--resolution`) made fine enough that a
 ///   cell is no larger than a pixel at the object, within [`min_extraction`, `max_extraction`].
 /// - `background`: black, white or another colour, from the pixels outside the masks (without
-///   masks, the image border), recorded for the renderers.
+///   masks, the image border), recorded in run.json (nothing reads it yet: the volume renderer
+///   starts its background colour from the image borders itself).
 ///
 /// At most `check_pixels` object pixels per view (strided) go into the camera check and
 /// `colour_points` hull points into the colour comparison.
