@@ -48,7 +48,7 @@ impl Decisions {
 /// decision says so.
 pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     let mut decisions = Decisions::default();
-    let masks = scene.views.iter().all(|v| v.mask.is_some());
+    let masks = scene.has_masks();
     let (renderer, why) = config.renderer.kind.resolve(masks, &scene.root);
     decisions.record("renderer", renderer.name(), why);
     let volume = renderer == RendererKind::Volume;
@@ -275,7 +275,7 @@ fn decide_background(scene: &Scene, config: &RunConfig, decisions: &mut Decision
         decisions.record("background", "not measured", "adapt.background = false");
         return;
     }
-    let source = if scene.views.iter().all(|v| v.mask.is_some()) {
+    let source = if scene.has_masks() {
         "outside the masks"
     } else {
         "on the image border"

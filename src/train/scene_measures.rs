@@ -39,9 +39,8 @@ fn object_pixels(view: &View, budget: usize) -> Vec<(u32, u32)> {
 /// The ray of pixel (col, row)'s centre: (origin, unit direction).
 fn pixel_ray(view: &View, (col, row): (u32, u32)) -> (DVec3, DVec3) {
     let camera = &view.camera;
-    let dir = camera
-        .ray_direction(DVec2::new(col as f64, row as f64))
-        .normalize();
+    // Camera::ray_direction is already of unit length.
+    let dir = camera.ray_direction(DVec2::new(col as f64, row as f64));
     (camera.pose.centre, dir)
 }
 
