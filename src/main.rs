@@ -20,6 +20,12 @@ use cli::train::TrainArgs;
 use cli::watch::WatchArgs;
 use cli::SceneArgs;
 
+/// mimalloc instead of glibc's malloc: the derivative renderer's sparse dual numbers allocate
+/// a small vector per arithmetic operation, from both threads, and spent ~40% of `idr bench fit`
+/// in glibc's malloc/free.
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "idr",

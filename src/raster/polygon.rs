@@ -11,7 +11,9 @@
 
 use std::cell::OnceCell;
 
-use super::real::{Real, V2};
+use glam::DVec2;
+
+use super::real::{LocalFn, Real, V2};
 
 /// A convex polygon, counter-clockwise.
 pub type Polygon<R> = Vec<V2<R>>;
@@ -88,6 +90,49 @@ pub fn area_and_centroid<R: Real>(poly: &[V2<R>]) -> (R, V2<R>) {
     (area, poly[0].add(&s.mul(&k)))
 }
 
+/// The area A = ∫_P 1 and first moments (Mx, My) = ∫_P (x, y) of a polygon of vertex values
+/// (counter-clockwise; clockwise gives their negatives) and their partials with respect to
+/// each vertex: per vertex i, [∇ᵢA, ∇ᵢMx, ∇ᵢMy] with ∇ᵢ = (∂/∂xᵢ, ∂/∂yᵢ). With cᵢ = xᵢ yᵢ₊₁ −
+/// xᵢ₊₁ yᵢ (indices mod n): A = ½ Σ cᵢ, Mx = ⅙ Σ (xᵢ + xᵢ₊₁) cᵢ, My = ⅙ Σ (yᵢ + yᵢ₊₁) cᵢ, so
+///   ∂A/∂xᵢ = ½ (yᵢ₊₁ − yᵢ₋₁),  ∂A/∂yᵢ = ½ (xᵢ₋₁ − xᵢ₊₁),
+///   ∂Mx/∂xᵢ = ⅙ [cᵢ + cᵢ₋₁ + (xᵢ + xᵢ₊₁) yᵢ₊₁ − (xᵢ₋₁ + xᵢ) yᵢ₋₁],
+///   ∂Mx/∂yᵢ = ⅙ [(xᵢ₋₁ + xᵢ) xᵢ₋₁ − (xᵢ + xᵢ₊₁) xᵢ₊₁],
+///   ∂My/∂xᵢ = ⅙ [(yᵢ + yᵢ₊₁) yᵢ₊₁ − (yᵢ₋₁ + yᵢ) yᵢ₋₁],
+///   ∂My/∂yᵢ = ⅙ [cᵢ + cᵢ₋₁ + (yᵢ₋₁ + yᵢ) xᵢ₋₁ − (yᵢ + yᵢ₊₁) xᵢ₊₁].
+/// Evaluated at dᵢ = pᵢ − p₀ (rounding, as [`relative`]) and translated back: Mx(p) = Mx(d) +
+/// x₀ A(d), so ∇ᵢMx(p) = ∇ᵢMx(d) + x₀ ∇ᵢA(d) (and My with y₀).
+pub fn moments_and_partials(poly: &[DVec2]) -> ([f64; 3], Vec<[DVec2; 3]>) {
+    let n = poly.len();
+    if n == 0 {
+        return ([0.0; 3], Vec::new());
+    }
+    let p0 = poly[0];
+    let d: Vec<DVec2> = poly.iter().map(|&p| p - p0).collect();
+    let c: Vec<f64> = (0..n).map(|i| d[i].perp_dot(d[(i + 1) % n])).collect();
+    let (mut a, mut mx, mut my) = (0.0, 0.0, 0.0);
+    let partials = (0..n)
+        .map(|i| {
+            let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
+            let (u, p, q) = (d[prev], d[i], d[next]);
+            a += 0.5 * c[i];
+            mx += (p.x + q.x) * c[i] / 6.0;
+            my += (p.y + q.y) * c[i] / 6.0;
+            let da = DVec2::new(0.5 * (q.y - u.y), 0.5 * (u.x - q.x));
+            let cc = c[i] + c[prev];
+            let dmx = DVec2::new(
+                (cc + (p.x + q.x) * q.y - (u.x + p.x) * u.y) / 6.0,
+                ((u.x + p.x) * u.x - (p.x + q.x) * q.x) / 6.0,
+            );
+            let dmy = DVec2::new(
+                ((p.y + q.y) * q.y - (u.y + p.y) * u.y) / 6.0,
+                (cc + (u.y + p.y) * u.x - (p.y + q.y) * q.x) / 6.0,
+            );
+            [da, dmx + p0.x * da, dmy + p0.y * da]
+        })
+        .collect();
+    ([a, mx + p0.x * a, my + p0.y * a], partials)
+}
+
 /// The polygon made counter-clockwise.
 pub fn counter_clockwise<R: Real>(mut poly: Polygon<R>) -> Polygon<R> {
     if area_value(&poly) < 0.0 {
@@ -101,22 +146,16 @@ pub trait Lerp<R> {
     fn lerp(&self, other: &Self, t: &R) -> Self;
 }
 
-impl<R: Real> Lerp<R> for V2<R> {
-    fn lerp(&self, other: &Self, t: &R) -> Self {
-        self.add(&other.sub(self).mul(t))
-    }
-}
-
-/// One Sutherland–Hodgman step on the convex polygon `poly`, for an affine function whose
-/// values at the vertices are `values` (they decide the sides) and whose value at vertex i in
-/// R is `exact(i, vertex)`: (the part where f ≥ 0, with `keep_outside` the part where f ≤ 0 — the
-/// part where −f ≥ 0 — else empty). A crossing edge p_i → p_j is cut at t = f_i / (f_i − f_j)
-/// (for −f the same t, bit for bit), `exact` called only there; fewer than 3 vertices left is
-/// the empty polygon. A polygon wholly on one side comes back as it is, nothing copied.
-pub fn cut_by_values<R: Real, P: Lerp<R> + Clone>(
+/// One Sutherland–Hodgman step on the convex polygon `poly`, for an affine function f whose
+/// values at the vertices are `values` (they decide the sides): (the part where f ≥ 0, with
+/// `keep_outside` the part where f ≤ 0 — the part where −f ≥ 0 — else empty). A crossing edge
+/// p_i → p_j is cut at `cut(p_i, p_j, i, j)`, the point p_i + t (p_j − p_i), t = f_i / (f_i − f_j)
+/// in R (for −f the same t, bit for bit), called only there; fewer than 3 vertices left is the
+/// empty polygon. A polygon wholly on one side comes back as it is, nothing copied.
+pub fn cut_by_values<P: Clone>(
     poly: Vec<P>,
     values: &[f64],
-    exact: impl Fn(usize, &P) -> R,
+    cut: impl Fn(&P, &P, usize, usize) -> P,
     keep_outside: bool,
 ) -> (Vec<P>, Vec<P>) {
     let n = poly.len();
@@ -145,11 +184,7 @@ pub fn cut_by_values<R: Real, P: Lerp<R> + Clone>(
         let (in_i, out_i) = (fi >= 0.0, fi <= 0.0);
         let crosses_in = in_i != (fj >= 0.0);
         let crosses_out = keep_outside && out_i != (fj <= 0.0);
-        let cut = (crosses_in || crosses_out).then(|| {
-            let (ei, ej) = (exact(i, &poly[i]), exact(j, &poly[j]));
-            let t = ei.clone() / (ei - ej);
-            poly[i].lerp(&poly[j], &t)
-        });
+        let cut = (crosses_in || crosses_out).then(|| cut(&poly[i], &poly[j], i, j));
         if in_i {
             inside.push(poly[i].clone());
         }
@@ -185,11 +220,42 @@ pub(super) fn cut_by_line<R: Real>(
         .map(|p| a * p.x.value() + b * p.y.value() + c)
         .collect();
     let coefficients = OnceCell::new();
-    let at = |_: usize, p: &V2<R>| {
+    let cut = |p: &V2<R>, q: &V2<R>, _: usize, _: usize| {
         let [a, b, c] = coefficients.get_or_init(&exact);
-        a.times(&p.x).plus(&b.times(&p.y)).plus(c)
+        let f = |u: &V2<R>| {
+            let [f] = R::apply(&LineValue, [&u.x, &u.y, a, b, c]);
+            f
+        };
+        let [x, y] = R::apply(&LineCrossing, [&p.x, &p.y, &q.x, &q.y, &f(p), &f(q)]);
+        V2::new(x, y)
     };
-    cut_by_values(poly, &values, at, keep_outside)
+    cut_by_values(poly, &values, cut, keep_outside)
+}
+
+/// f(u) = a·uₓ + b·u_y + c; inputs (uₓ, u_y, a, b, c). A step of its own (not folded into
+/// [`LineCrossing`]): where the cut point is ill-conditioned (an edge nearly along the line)
+/// ∂(cut)/∂(a, b, c) are large and cancel, which ∇f's sum at the size of the coefficients'
+/// gradients keeps exact; chained in one step, the cancellation would happen at their product.
+struct LineValue;
+
+impl LocalFn<5, 1> for LineValue {
+    fn eval<S: Real>(&self, [x, y, a, b, c]: [S; 5]) -> [S; 1] {
+        [a.times(&x).plus(&b.times(&y)).plus(&c)]
+    }
+}
+
+/// Where the segment p → q crosses the zero of an affine f: p + t (q − p) with
+/// t = f(p) / (f(p) − f(q)); inputs (pₓ, p_y, qₓ, q_y, f(p), f(q)).
+struct LineCrossing;
+
+impl LocalFn<6, 2> for LineCrossing {
+    fn eval<S: Real>(&self, [px, py, qx, qy, fp, fq]: [S; 6]) -> [S; 2] {
+        let t = fp.over(&fp.minus(&fq));
+        [
+            px.plus(&qx.minus(&px).times(&t)),
+            py.plus(&qy.minus(&py).times(&t)),
+        ]
+    }
 }
 
 /// The part of `poly` where a·x + b·y + c ≥ 0.
@@ -463,6 +529,46 @@ mod tests {
                 rest <= 1e-12 && (both - 4.0).abs() < 1e-12,
                 "{rest}, {both}"
             );
+        }
+    }
+
+    #[test]
+    fn moment_partials_match_finite_differences() {
+        let mut rng = StdRng::seed_from_u64(7);
+        for offset in [0.0, 250.0] {
+            let poly: Vec<DVec2> = random_convex(&mut rng, 1.5, offset)
+                .iter()
+                .map(V2::value)
+                .collect();
+            let (m, partials) = moments_and_partials(&poly);
+            let as_r: Polygon<f64> = poly.iter().map(|p| V2::new(p.x, p.y)).collect();
+            let (a, c) = area_and_centroid(&as_r);
+            let closed = [a, a * c.x, a * c.y];
+            for k in 0..3 {
+                assert!(
+                    (m[k] - closed[k]).abs() <= 1e-9 * (1.0 + closed[k].abs()),
+                    "{m:?} {closed:?}"
+                );
+            }
+            let h = 1e-6;
+            for i in 0..poly.len() {
+                for axis in 0..2 {
+                    let moved = |s: f64| {
+                        let mut q = poly.clone();
+                        q[i][axis] += s;
+                        moments_and_partials(&q).0
+                    };
+                    let (plus, minus) = (moved(h), moved(-h));
+                    for k in 0..3 {
+                        let fd = (plus[k] - minus[k]) / (2.0 * h);
+                        let got = partials[i][k][axis];
+                        assert!(
+                            (fd - got).abs() <= 1e-6 * (1.0 + fd.abs()),
+                            "vertex {i} axis {axis} moment {k}: {got} vs {fd}"
+                        );
+                    }
+                }
+            }
         }
     }
 

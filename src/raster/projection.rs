@@ -260,7 +260,11 @@ fn image_triangle<R: Real>(
     for plane in view.planes_cutting(&xc) {
         let values: Vec<R> = clipped.iter().map(|v| plane.value(&v.xc)).collect();
         let sides: Vec<f64> = values.iter().map(R::value).collect();
-        clipped = cut_by_values(clipped, &sides, |i, _| values[i].clone(), false).0;
+        let cut = |p: &ClipVertex<R>, q: &ClipVertex<R>, i: usize, j: usize| {
+            let t = values[i].over(&values[i].minus(&values[j]));
+            p.lerp(q, &t)
+        };
+        clipped = cut_by_values(clipped, &sides, cut, false).0;
         if clipped.is_empty() {
             return None;
         }

@@ -2,7 +2,14 @@
 //! dual number with a sparse gradient — for exact derivatives of the same computation. All
 //! branch decisions (which side of a line, which triangle is nearer) use the value, so away
 //! from degenerate configurations the derivative of the computed (exact) integral is exact.
+//!
+//! Small sub-computations that are done very often (a clipped polygon's new vertex) are
+//! *preaccumulated* ([`Real::apply`], [`LocalFn`]): run on [`Local`] duals — dense partials with
+//! respect to their own N inputs, on the stack — and each output's sparse gradient formed once,
+//! by the chain rule ∇y = Σₖ (∂y/∂xₖ) ∇xₖ ([`combination`]), instead of one sparse merge (and
+//! one allocation) per arithmetic operation. The value is the same f64 arithmetic either way.
 
+use std::cell::RefCell;
 use std::fmt::Debug;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -30,6 +37,23 @@ pub trait Real:
     fn times(&self, o: &Self) -> Self;
     /// self / o, by reference.
     fn over(&self, o: &Self) -> Self;
+    /// `f` at `inputs`: plainly for numbers without derivatives; preaccumulated (module doc)
+    /// for [`Dual`]s — the same values, bit for bit.
+    fn apply<F: LocalFn<N, M>, const N: usize, const M: usize>(
+        f: &F,
+        inputs: [&Self; N],
+    ) -> [Self; M];
+    /// Whether the type carries derivatives (without, callers need not compute partials).
+    const DIFFERENTIATED: bool;
+    /// The number of value `value` whose derivative is Σₖ wₖ ∇xₖ over `terms` (xₖ, wₖ): one
+    /// chain-rule step whose partials wₖ = ∂value/∂xₖ the caller worked out.
+    fn linear(value: f64, terms: &[(&Self, f64)]) -> Self;
+}
+
+/// A function of N reals to M, written once for any [`Real`] so that [`Real::apply`] can run
+/// it on [`Local`] duals.
+pub trait LocalFn<const N: usize, const M: usize> {
+    fn eval<S: Real>(&self, x: [S; N]) -> [S; M];
 }
 
 impl Real for f64 {
@@ -56,6 +80,16 @@ impl Real for f64 {
     }
     fn over(&self, o: &Self) -> Self {
         self / o
+    }
+    fn apply<F: LocalFn<N, M>, const N: usize, const M: usize>(
+        f: &F,
+        inputs: [&Self; N],
+    ) -> [Self; M] {
+        f.eval(inputs.map(|x| *x))
+    }
+    const DIFFERENTIATED: bool = false;
+    fn linear(value: f64, _: &[(&Self, f64)]) -> Self {
+        value
     }
 }
 
@@ -222,6 +256,201 @@ impl Real for Dual {
                 .collect(),
         }
     }
+    fn apply<F: LocalFn<N, M>, const N: usize, const M: usize>(
+        f: &F,
+        inputs: [&Self; N],
+    ) -> [Self; M] {
+        let locals: [Local<N>; N] = std::array::from_fn(|k| Local::variable(inputs[k].re, k));
+        f.eval(locals).map(|y| Dual {
+            re: y.re,
+            eps: combination(inputs.iter().zip(y.d).map(|(x, w)| (x.eps.as_slice(), w))),
+        })
+    }
+    const DIFFERENTIATED: bool = true;
+    fn linear(value: f64, terms: &[(&Self, f64)]) -> Self {
+        Dual {
+            re: value,
+            eps: combination(terms.iter().map(|(x, w)| (x.eps.as_slice(), *w))),
+        }
+    }
+}
+
+thread_local! {
+    /// [`combination`]'s dense accumulator (by parameter index, zero between calls) and the
+    /// indices it touched.
+    static SCRATCH: RefCell<(Vec<f64>, Vec<u32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// Σₖ wₖ gₖ of sparse gradients gₖ (sorted by index), zero entries dropped, sorted. Two terms
+/// are merged directly; more are summed in a dense per-thread accumulator (one pass over the
+/// entries and a sort of the distinct indices), so the work is linear in the entries whatever
+/// the number of terms.
+pub fn combination<'a>(
+    terms: impl IntoIterator<Item = (&'a [(u32, f64)], f64)>,
+) -> Vec<(u32, f64)> {
+    let terms: Vec<(&[(u32, f64)], f64)> = terms
+        .into_iter()
+        .filter(|(g, w)| !g.is_empty() && *w != 0.0)
+        .collect();
+    match terms.as_slice() {
+        [] => return Vec::new(),
+        [(g, w)] => return combine(g, *w, &[], 0.0),
+        [(g, w), (h, v)] => return combine(g, *w, h, *v),
+        _ => {}
+    }
+    SCRATCH.with(|scratch| {
+        let (dense, touched) = &mut *scratch.borrow_mut();
+        for (g, w) in &terms {
+            for &(i, v) in g.iter() {
+                let i_usize = i as usize;
+                if i_usize >= dense.len() {
+                    dense.resize(i_usize + 1, 0.0);
+                }
+                if dense[i_usize] == 0.0 {
+                    touched.push(i);
+                }
+                dense[i_usize] += w * v;
+                // An entry that cancels to exactly 0 is pushed again if touched again: the
+                // duplicates are skipped below (after the first, the slot is zero).
+            }
+        }
+        touched.sort_unstable();
+        let mut out = Vec::with_capacity(touched.len());
+        for &i in touched.iter() {
+            let v = std::mem::take(&mut dense[i as usize]);
+            if v != 0.0 {
+                out.push((i, v));
+            }
+        }
+        touched.clear();
+        out
+    })
+}
+
+/// A dual number with dense partials with respect to N local variables: what
+/// [`Real::apply`] evaluates a [`LocalFn`] in (no allocation; N is small).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Local<const N: usize> {
+    pub re: f64,
+    pub d: [f64; N],
+}
+
+impl<const N: usize> Local<N> {
+    /// Local variable k at value `re`.
+    pub fn variable(re: f64, k: usize) -> Self {
+        let mut d = [0.0; N];
+        d[k] = 1.0;
+        Local { re, d }
+    }
+    /// a·self + b·o, the partials only.
+    fn mix(&self, a: f64, o: &Self, b: f64) -> [f64; N] {
+        std::array::from_fn(|k| a * self.d[k] + b * o.d[k])
+    }
+}
+
+impl<const N: usize> Add for Local<N> {
+    type Output = Self;
+    fn add(self, o: Self) -> Self {
+        self.plus(&o)
+    }
+}
+
+impl<const N: usize> Sub for Local<N> {
+    type Output = Self;
+    fn sub(self, o: Self) -> Self {
+        self.minus(&o)
+    }
+}
+
+impl<const N: usize> Mul for Local<N> {
+    type Output = Self;
+    fn mul(self, o: Self) -> Self {
+        self.times(&o)
+    }
+}
+
+impl<const N: usize> Div for Local<N> {
+    type Output = Self;
+    fn div(self, o: Self) -> Self {
+        self.over(&o)
+    }
+}
+
+impl<const N: usize> Neg for Local<N> {
+    type Output = Self;
+    fn neg(self) -> Self {
+        Local {
+            re: -self.re,
+            d: self.d.map(|v| -v),
+        }
+    }
+}
+
+impl<const N: usize> Real for Local<N> {
+    fn constant(v: f64) -> Self {
+        Local { re: v, d: [0.0; N] }
+    }
+    fn value(&self) -> f64 {
+        self.re
+    }
+    fn sqrt(&self) -> Self {
+        let s = self.re.sqrt();
+        let k = if s > 0.0 { 0.5 / s } else { 0.0 };
+        Local {
+            re: s,
+            d: self.d.map(|v| v * k),
+        }
+    }
+    fn scaled(&self, k: f64) -> Self {
+        Local {
+            re: self.re * k,
+            d: self.d.map(|v| v * k),
+        }
+    }
+    fn plus(&self, o: &Self) -> Self {
+        Local {
+            re: self.re + o.re,
+            d: self.mix(1.0, o, 1.0),
+        }
+    }
+    fn minus(&self, o: &Self) -> Self {
+        Local {
+            re: self.re - o.re,
+            d: self.mix(1.0, o, -1.0),
+        }
+    }
+    fn times(&self, o: &Self) -> Self {
+        Local {
+            re: self.re * o.re,
+            d: self.mix(o.re, o, self.re),
+        }
+    }
+    /// (a/b)' = (a' − (a/b) b') / b, as [`Dual`]'s.
+    fn over(&self, o: &Self) -> Self {
+        let q = self.re / o.re;
+        Local {
+            re: q,
+            d: self.mix(1.0 / o.re, o, -q / o.re),
+        }
+    }
+    fn apply<F: LocalFn<K, M>, const K: usize, const M: usize>(
+        f: &F,
+        inputs: [&Self; K],
+    ) -> [Self; M] {
+        // Nested: evaluate in K local variables, then chain onto these N.
+        let locals: [Local<K>; K] = std::array::from_fn(|k| Local::variable(inputs[k].re, k));
+        f.eval(locals).map(|y| Local {
+            re: y.re,
+            d: std::array::from_fn(|n| (0..K).map(|k| y.d[k] * inputs[k].d[n]).sum()),
+        })
+    }
+    const DIFFERENTIATED: bool = true;
+    fn linear(value: f64, terms: &[(&Self, f64)]) -> Self {
+        Local {
+            re: value,
+            d: std::array::from_fn(|n| terms.iter().map(|(x, w)| w * x.d[n]).sum()),
+        }
+    }
 }
 
 /// A 2-D point of the image or light plane.
@@ -258,6 +487,10 @@ impl<R: Real> V2<R> {
     }
     pub fn value(&self) -> glam::DVec2 {
         glam::DVec2::new(self.x.value(), self.y.value())
+    }
+    /// The point of the values, as a [`V2`] of f64.
+    pub fn value_point(&self) -> V2<f64> {
+        V2::new(self.x.value(), self.y.value())
     }
 }
 
@@ -311,5 +544,88 @@ impl<R: Real> V3<R> {
     }
     pub fn value(&self) -> glam::DVec3 {
         glam::DVec3::new(self.x.value(), self.y.value(), self.z.value())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A cut point's arithmetic (as `polygon.rs` once did it in one step).
+    struct Crossing;
+    impl LocalFn<7, 2> for Crossing {
+        fn eval<S: Real>(&self, [px, py, qx, qy, a, b, c]: [S; 7]) -> [S; 2] {
+            let f = |x: &S, y: &S| a.times(x).plus(&b.times(y)).plus(&c);
+            let (fp, fq) = (f(&px, &py), f(&qx, &qy));
+            let t = fp.over(&fp.minus(&fq));
+            [
+                px.plus(&qx.minus(&px).times(&t)),
+                py.plus(&qy.minus(&py).times(&t)),
+            ]
+        }
+    }
+
+    /// A random sparse dual over parameters 0..40.
+    fn random_dual(rng: &mut impl Rng) -> Dual {
+        let mut idx: Vec<u32> = (0..rng.random_range(0..6))
+            .map(|_| rng.random_range(0..40))
+            .collect();
+        idx.sort_unstable();
+        idx.dedup();
+        Dual {
+            re: rng.random_range(-2.0..2.0),
+            eps: idx
+                .into_iter()
+                .map(|i| (i, rng.random_range(-1.0..1.0)))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn preaccumulation_matches_the_operation_by_operation_duals() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        for round in 0..2000 {
+            let x: Vec<Dual> = (0..7).map(|_| random_dual(&mut rng)).collect();
+            let direct = Crossing.eval(std::array::from_fn(|k| x[k].clone()));
+            let applied = Dual::apply(&Crossing, std::array::from_fn(|k| &x[k]));
+            // Nested: Local inputs evaluated through apply chain to the same partials.
+            let inputs: [Local<7>; 7] = std::array::from_fn(|k| Local::variable(x[k].re, k));
+            let nested = Local::apply(&Crossing, inputs.each_ref());
+            let plain = Crossing.eval(inputs);
+            for k in 0..2 {
+                assert_eq!(direct[k].re, applied[k].re, "the same value, bit for bit");
+                assert_eq!(direct[k].re, nested[k].re);
+                for n in 0..7 {
+                    assert!(
+                        (nested[k].d[n] - plain[k].d[n]).abs()
+                            <= 1e-9 * (1.0 + plain[k].d[n].abs())
+                    );
+                }
+                assert!(applied[k].eps.windows(2).all(|w| w[0].0 < w[1].0), "sorted");
+                for i in 0..40 {
+                    let (u, v) = (direct[k].derivative(i), applied[k].derivative(i));
+                    assert!(
+                        (u - v).abs() <= 1e-9 * (1.0 + u.abs()),
+                        "round {round} output {k} parameter {i}: {u} vs {v}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn combination_sums_many_terms_and_drops_cancelled_entries() {
+        let g = [
+            vec![(1, 1.0), (4, 2.0)],
+            vec![(1, -1.0), (3, 1.0)],
+            vec![(1, 0.5), (9, 1.0)],
+        ];
+        let out = combination(g.iter().map(|g| (g.as_slice(), 2.0)));
+        assert_eq!(out, vec![(1, 1.0), (3, 2.0), (4, 4.0), (9, 2.0)]);
+        // 1 cancels to exactly zero after two terms and comes back with the third.
+        let cancelled = combination([(&g[0][..], 1.0), (&g[1][..], 1.0), (&g[0][..], -1.0)]);
+        assert_eq!(cancelled, vec![(1, -1.0), (3, 1.0)]);
+        assert!(combination(std::iter::empty()).is_empty());
     }
 }

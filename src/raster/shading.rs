@@ -13,10 +13,11 @@ use glam::{DVec2, DVec3};
 
 use super::plane::BarycentricFrame;
 use super::polygon::{
-    area_and_centroid, area_value, bounds, clip_convex, clip_halfplane_owned, Polygon, MIN_AREA,
+    area_and_centroid, area_value, bounds, clip_convex, clip_halfplane_owned, moments_and_partials,
+    Polygon, MIN_AREA,
 };
 use super::projection::Tri;
-use super::real::{Real, V2};
+use super::real::{LocalFn, Real, V2};
 
 /// A rendered view. Per pixel: RGB, covered area (the soft mask, in [0, 1]), the mean depth
 /// of the visible surface (0 where none) and its mean normal (zero where none).
@@ -42,14 +43,56 @@ pub(super) struct Fragment<R> {
 /// A triangle's surface as shading sees it: how a piece's area turns into a pixel's value —
 /// radiance per unit area at an image point and, for the visible (not only lit) pieces, the
 /// coverage, depth and normal it adds.
+///
+/// Values are computed in f64 from the vertices' values (the same arithmetic as in R, bit for
+/// bit); derivatives, for an R that has them, by the chain rule through the exact integrals:
+/// over a cell C (a convex piece ∩ a pixel square) of shading triangle k, the radiance
+/// L(x) = l·(x, y, 1) is affine, so ∫_C L = l₀ Mx + l₁ My + l₂ A with the moments
+/// (A, Mx, My) = ∫_C (1, x, y), and ∇∫_C L = Mx ∇l₀ + My ∇l₁ + A ∇l₂ + Σᵢ (l · ∂(Mx, My, A)/∂pᵢ)
+/// ∇pᵢ over C's vertices pᵢ (`polygon::moments_and_partials`) — one sparse combination per
+/// fragment instead of the derivative arithmetic of the area, the centroid and the albedo.
 pub(super) struct Surface<'t, R> {
     tri: &'t Tri<R>,
     /// Per shading triangle of `tri`, the albedo at its corners: Σⱼ wᵢⱼ albedoⱼ over the
     /// face's corners j.
     albedo: Vec<[[R; 3]; 3]>,
-    /// Per shading triangle, its frame for barycentric coordinates.
-    frames: Vec<BarycentricFrame<R>>,
+    /// Per shading triangle, its frame for barycentric coordinates, in values.
+    frames: Vec<BarycentricFrame<f64>>,
+    /// Per shading triangle (only for an R with derivatives), the barycentric coordinates as
+    /// affine functions of the image point: bⱼ(x) = βⱼ·(x, y, 1).
+    coefficients: Vec<[[R; 3]; 3]>,
     normal: DVec3,
+}
+
+/// The barycentric coordinates of a triangle q as affine functions of the image point,
+/// bⱼ(p) = βⱼ·(pₓ, p_y, 1), from q's corners (q₀ₓ, q₀_y, q₁ₓ, q₁_y, q₂ₓ, q₂_y): with
+/// e₁ = q₁ − q₀, e₂ = q₂ − q₀, s = e₁ × e₂ (as [`BarycentricFrame::at`]),
+/// β₁ = (e₂_y, −e₂ₓ, q₀_y e₂ₓ − q₀ₓ e₂_y)/s, β₂ = (−e₁_y, e₁ₓ, e₁_y q₀ₓ − e₁ₓ q₀_y)/s,
+/// β₀ = (0, 0, 1) − β₁ − β₂.
+struct BarycentricCoefficients;
+
+impl LocalFn<6, 9> for BarycentricCoefficients {
+    fn eval<S: Real>(&self, [x0, y0, x1, y1, x2, y2]: [S; 6]) -> [S; 9] {
+        let (e1x, e1y) = (x1.minus(&x0), y1.minus(&y0));
+        let (e2x, e2y) = (x2.minus(&x0), y2.minus(&y0));
+        let s = e1x.times(&e2y).minus(&e1y.times(&e2x));
+        let b1 = [
+            e2y.over(&s),
+            (-e2x.clone()).over(&s),
+            y0.times(&e2x).minus(&x0.times(&e2y)).over(&s),
+        ];
+        let b2 = [
+            (-e1y.clone()).over(&s),
+            e1x.over(&s),
+            e1y.times(&x0).minus(&e1x.times(&y0)).over(&s),
+        ];
+        let one = [S::constant(0.0), S::constant(0.0), S::constant(1.0)];
+        let b0: [S; 3] = std::array::from_fn(|m| one[m].minus(&b1[m]).minus(&b2[m]));
+        let [b00, b01, b02] = b0;
+        let [b10, b11, b12] = b1;
+        let [b20, b21, b22] = b2;
+        [b00, b01, b02, b10, b11, b12, b20, b21, b22]
+    }
 }
 
 impl<'t, R: Real> Surface<'t, R> {
@@ -62,6 +105,20 @@ impl<'t, R: Real> Surface<'t, R> {
                     .plus(&w[2].times(&albedo[2][ch]))
             })
         };
+        let coefficients = if R::DIFFERENTIATED {
+            tri.shading
+                .iter()
+                .map(|s| {
+                    let [q0, q1, q2] = &s.corners;
+                    let inputs = [&q0.x, &q0.y, &q1.x, &q1.y, &q2.x, &q2.y];
+                    let [b00, b01, b02, b10, b11, b12, b20, b21, b22] =
+                        R::apply(&BarycentricCoefficients, inputs);
+                    [[b00, b01, b02], [b10, b11, b12], [b20, b21, b22]]
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         Surface {
             tri,
             albedo: tri
@@ -72,21 +129,48 @@ impl<'t, R: Real> Surface<'t, R> {
             frames: tri
                 .shading
                 .iter()
-                .map(|s| BarycentricFrame::new(&s.corners))
+                .map(|s| BarycentricFrame::new(&s.corners.each_ref().map(V2::value_point)))
                 .collect(),
+            coefficients,
             normal: tri.normal.value(),
         }
     }
 
-    /// The albedo at image point c of shading triangle k: Σ bᵢ(c) albedoᵢ, affine over it.
-    fn albedo_at(&self, k: usize, c: &V2<R>) -> [R; 3] {
+    /// The albedo's value at image point c of shading triangle k: Σ bᵢ(c) albedoᵢ, affine over
+    /// it.
+    fn albedo_at(&self, k: usize, c: &V2<f64>) -> [f64; 3] {
         let [b0, b1, b2] = self.frames[k].at(c);
         let albedo = &self.albedo[k];
         [0, 1, 2].map(|ch| {
-            b0.times(&albedo[0][ch])
-                .plus(&b1.times(&albedo[1][ch]))
-                .plus(&b2.times(&albedo[2][ch]))
+            b0 * albedo[0][ch].value() + b1 * albedo[1][ch].value() + b2 * albedo[2][ch].value()
         })
+    }
+
+    /// The radiance albedo · `weight` over shading triangle k as affine functions of the image
+    /// point, per channel: l = weight · Σⱼ albedoⱼ βⱼ (`coefficients`); empty without
+    /// derivatives (the values do not need it).
+    fn radiance_coefficients(&self, k: usize, weight: &R) -> Vec<[R; 3]> {
+        if !R::DIFFERENTIATED {
+            return Vec::new();
+        }
+        let (albedo, beta) = (&self.albedo[k], &self.coefficients[k]);
+        let w = weight.value();
+        (0..3)
+            .map(|ch| {
+                std::array::from_fn(|m| {
+                    // l_m = w Σⱼ aⱼ βⱼₘ: ∂/∂w = Σⱼ aⱼ βⱼₘ, ∂/∂aⱼ = w βⱼₘ, ∂/∂βⱼₘ = w aⱼ.
+                    let sum: f64 = (0..3)
+                        .map(|j| albedo[j][ch].value() * beta[j][m].value())
+                        .sum();
+                    let mut terms = vec![(weight, sum)];
+                    for j in 0..3 {
+                        terms.push((&albedo[j][ch], w * beta[j][m].value()));
+                        terms.push((&beta[j][m], w * albedo[j][ch].value()));
+                    }
+                    R::linear(w * sum, &terms)
+                })
+            })
+            .collect()
     }
 
     /// Camera depth z = 1/(1/z) at image point u (0 where 1/z ≤ 0).
@@ -111,9 +195,18 @@ impl<'t, R: Real> Surface<'t, R> {
         with_coverage: bool,
         out: &mut Vec<Fragment<R>>,
     ) {
+        let radiance: Vec<Vec<[R; 3]>> = (0..self.tri.shading.len())
+            .map(|k| self.radiance_coefficients(k, weight))
+            .collect();
         let mut emit = |k: usize, part: &[V2<R>]| {
+            let shading = Shading {
+                k,
+                weight: weight.value(),
+                radiance: &radiance[k],
+                with_coverage,
+            };
             for_each_pixel_cell(part, size, |pixel, cell| {
-                out.extend(self.fragment(k, pixel, &cell, weight, with_coverage));
+                out.extend(self.fragment(&shading, pixel, &cell));
             });
         };
         for piece in pieces {
@@ -130,26 +223,51 @@ impl<'t, R: Real> Surface<'t, R> {
         }
     }
 
-    /// The fragment of a piece's `cell` (in shading triangle k) in one pixel: area × radiance
-    /// at the centroid (and area, area × depth, area × normal); `None` for a sliver.
-    fn fragment(
-        &self,
-        k: usize,
-        pixel: u32,
-        cell: &[V2<R>],
-        weight: &R,
-        with_coverage: bool,
-    ) -> Option<Fragment<R>> {
+    /// The fragment of a piece's `cell` in one pixel: ∫_cell radiance = area × radiance at the
+    /// centroid (and area, area × depth, area × normal); `None` for a sliver. Derivatives as
+    /// the type's doc says.
+    fn fragment(&self, shading: &Shading<R>, pixel: u32, cell: &[V2<R>]) -> Option<Fragment<R>> {
         if area_value(cell) <= MIN_AREA {
             return None;
         }
-        let (a, c) = area_and_centroid(cell);
-        let rad = self.albedo_at(k, &c).map(|a| a.times(weight));
-        let av = a.value();
+        let values: Polygon<f64> = cell.iter().map(V2::value_point).collect();
+        let (av, c) = area_and_centroid(&values);
+        let rgb_value = self
+            .albedo_at(shading.k, &c)
+            .map(|a| a * shading.weight * av);
+        let (rgb, coverage) = if R::DIFFERENTIATED {
+            let points: Vec<DVec2> = values.iter().map(V2::value).collect();
+            let ([a, mx, my], partials) = moments_and_partials(&points);
+            let rgb = std::array::from_fn(|ch| {
+                let l = &shading.radiance[ch];
+                let lv = [l[0].value(), l[1].value(), l[2].value()];
+                let mut terms = vec![(&l[0], mx), (&l[1], my), (&l[2], a)];
+                for (p, [da, dmx, dmy]) in cell.iter().zip(&partials) {
+                    let g = lv[0] * *dmx + lv[1] * *dmy + lv[2] * *da;
+                    terms.extend([(&p.x, g.x), (&p.y, g.y)]);
+                }
+                R::linear(rgb_value[ch], &terms)
+            });
+            let coverage = shading.with_coverage.then(|| {
+                let terms: Vec<(&R, f64)> = cell
+                    .iter()
+                    .zip(&partials)
+                    .flat_map(|(p, [da, _, _])| [(&p.x, da.x), (&p.y, da.y)])
+                    .collect();
+                R::linear(av, &terms)
+            });
+            (rgb, coverage)
+        } else {
+            (
+                rgb_value.map(|v| R::linear(v, &[])),
+                shading.with_coverage.then(|| R::linear(av, &[])),
+            )
+        };
+        let with_coverage = shading.with_coverage;
         Some(Fragment {
             pixel,
-            coverage: with_coverage.then(|| a.clone()),
-            rgb: rad.map(|r| r.times(&a)),
+            coverage,
+            rgb,
             depth_area: if with_coverage {
                 av * self.depth_at(c.value())
             } else {
@@ -162,6 +280,16 @@ impl<'t, R: Real> Surface<'t, R> {
             },
         })
     }
+}
+
+/// What a pass of [`Surface::rasterize`] shades with: shading triangle `k`, the weight's value,
+/// the radiance as affine functions ([`Surface::radiance_coefficients`]) and whether coverage,
+/// depth and normal are recorded.
+struct Shading<'a, R> {
+    k: usize,
+    weight: f64,
+    radiance: &'a [[R; 3]],
+    with_coverage: bool,
 }
 
 /// A pixel square's pair of sides: columns (along x) or rows (along y).
