@@ -11,8 +11,6 @@
 
 use std::cell::OnceCell;
 
-use glam::DVec2;
-
 use super::real::{LocalFn, Real, V2};
 
 /// A convex polygon, counter-clockwise.
@@ -88,49 +86,6 @@ pub fn area_and_centroid<R: Real>(poly: &[V2<R>]) -> (R, V2<R>) {
     }
     let k = R::constant(1.0) / (a2.scaled(3.0));
     (area, poly[0].add(&s.mul(&k)))
-}
-
-/// The area A = ∫_P 1 and first moments (Mx, My) = ∫_P (x, y) of a polygon of vertex values
-/// (counter-clockwise; clockwise gives their negatives) and their partials with respect to
-/// each vertex: per vertex i, [∇ᵢA, ∇ᵢMx, ∇ᵢMy] with ∇ᵢ = (∂/∂xᵢ, ∂/∂yᵢ). With cᵢ = xᵢ yᵢ₊₁ −
-/// xᵢ₊₁ yᵢ (indices mod n): A = ½ Σ cᵢ, Mx = ⅙ Σ (xᵢ + xᵢ₊₁) cᵢ, My = ⅙ Σ (yᵢ + yᵢ₊₁) cᵢ, so
-///   ∂A/∂xᵢ = ½ (yᵢ₊₁ − yᵢ₋₁),  ∂A/∂yᵢ = ½ (xᵢ₋₁ − xᵢ₊₁),
-///   ∂Mx/∂xᵢ = ⅙ [cᵢ + cᵢ₋₁ + (xᵢ + xᵢ₊₁) yᵢ₊₁ − (xᵢ₋₁ + xᵢ) yᵢ₋₁],
-///   ∂Mx/∂yᵢ = ⅙ [(xᵢ₋₁ + xᵢ) xᵢ₋₁ − (xᵢ + xᵢ₊₁) xᵢ₊₁],
-///   ∂My/∂xᵢ = ⅙ [(yᵢ + yᵢ₊₁) yᵢ₊₁ − (yᵢ₋₁ + yᵢ) yᵢ₋₁],
-///   ∂My/∂yᵢ = ⅙ [cᵢ + cᵢ₋₁ + (yᵢ₋₁ + yᵢ) xᵢ₋₁ − (yᵢ + yᵢ₊₁) xᵢ₊₁].
-/// Evaluated at dᵢ = pᵢ − p₀ (rounding, as [`relative`]) and translated back: Mx(p) = Mx(d) +
-/// x₀ A(d), so ∇ᵢMx(p) = ∇ᵢMx(d) + x₀ ∇ᵢA(d) (and My with y₀).
-pub fn moments_and_partials(poly: &[DVec2]) -> ([f64; 3], Vec<[DVec2; 3]>) {
-    let n = poly.len();
-    if n == 0 {
-        return ([0.0; 3], Vec::new());
-    }
-    let p0 = poly[0];
-    let d: Vec<DVec2> = poly.iter().map(|&p| p - p0).collect();
-    let c: Vec<f64> = (0..n).map(|i| d[i].perp_dot(d[(i + 1) % n])).collect();
-    let (mut a, mut mx, mut my) = (0.0, 0.0, 0.0);
-    let partials = (0..n)
-        .map(|i| {
-            let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
-            let (u, p, q) = (d[prev], d[i], d[next]);
-            a += 0.5 * c[i];
-            mx += (p.x + q.x) * c[i] / 6.0;
-            my += (p.y + q.y) * c[i] / 6.0;
-            let da = DVec2::new(0.5 * (q.y - u.y), 0.5 * (u.x - q.x));
-            let cc = c[i] + c[prev];
-            let dmx = DVec2::new(
-                (cc + (p.x + q.x) * q.y - (u.x + p.x) * u.y) / 6.0,
-                ((u.x + p.x) * u.x - (p.x + q.x) * q.x) / 6.0,
-            );
-            let dmy = DVec2::new(
-                ((p.y + q.y) * q.y - (u.y + p.y) * u.y) / 6.0,
-                (cc + (u.y + p.y) * u.x - (p.y + q.y) * q.x) / 6.0,
-            );
-            [da, dmx + p0.x * da, dmy + p0.y * da]
-        })
-        .collect();
-    ([a, mx + p0.x * a, my + p0.y * a], partials)
 }
 
 /// The polygon made counter-clockwise.
@@ -529,46 +484,6 @@ mod tests {
                 rest <= 1e-12 && (both - 4.0).abs() < 1e-12,
                 "{rest}, {both}"
             );
-        }
-    }
-
-    #[test]
-    fn moment_partials_match_finite_differences() {
-        let mut rng = StdRng::seed_from_u64(7);
-        for offset in [0.0, 250.0] {
-            let poly: Vec<DVec2> = random_convex(&mut rng, 1.5, offset)
-                .iter()
-                .map(V2::value)
-                .collect();
-            let (m, partials) = moments_and_partials(&poly);
-            let as_r: Polygon<f64> = poly.iter().map(|p| V2::new(p.x, p.y)).collect();
-            let (a, c) = area_and_centroid(&as_r);
-            let closed = [a, a * c.x, a * c.y];
-            for k in 0..3 {
-                assert!(
-                    (m[k] - closed[k]).abs() <= 1e-9 * (1.0 + closed[k].abs()),
-                    "{m:?} {closed:?}"
-                );
-            }
-            let h = 1e-6;
-            for i in 0..poly.len() {
-                for axis in 0..2 {
-                    let moved = |s: f64| {
-                        let mut q = poly.clone();
-                        q[i][axis] += s;
-                        moments_and_partials(&q).0
-                    };
-                    let (plus, minus) = (moved(h), moved(-h));
-                    for k in 0..3 {
-                        let fd = (plus[k] - minus[k]) / (2.0 * h);
-                        let got = partials[i][k][axis];
-                        assert!(
-                            (fd - got).abs() <= 1e-6 * (1.0 + fd.abs()),
-                            "vertex {i} axis {axis} moment {k}: {got} vs {fd}"
-                        );
-                    }
-                }
-            }
         }
     }
 

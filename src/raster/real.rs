@@ -9,7 +9,6 @@
 //! by the chain rule ∇y = Σₖ (∂y/∂xₖ) ∇xₖ ([`combination`]), instead of one sparse merge (and
 //! one allocation) per arithmetic operation. The value is the same f64 arithmetic either way.
 
-use std::cell::RefCell;
 use std::fmt::Debug;
 use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -275,56 +274,56 @@ impl Real for Dual {
     }
 }
 
-thread_local! {
-    /// [`combination`]'s dense accumulator (by parameter index, zero between calls) and the
-    /// indices it touched.
-    static SCRATCH: RefCell<(Vec<f64>, Vec<u32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
-}
-
-/// Σₖ wₖ gₖ of sparse gradients gₖ (sorted by index), zero entries dropped, sorted. Two terms
-/// are merged directly; more are summed in a dense per-thread accumulator (one pass over the
-/// entries and a sort of the distinct indices), so the work is linear in the entries whatever
-/// the number of terms.
+/// Σₖ wₖ gₖ of sparse gradients gₖ (sorted by index), zero entries dropped, sorted: the
+/// terms merged one after the other into a running sum (two buffers, swapped), so a
+/// combination of k terms allocates twice, not k − 1 times.
 pub fn combination<'a>(
     terms: impl IntoIterator<Item = (&'a [(u32, f64)], f64)>,
 ) -> Vec<(u32, f64)> {
-    let terms: Vec<(&[(u32, f64)], f64)> = terms
+    let mut terms = terms
         .into_iter()
-        .filter(|(g, w)| !g.is_empty() && *w != 0.0)
-        .collect();
-    match terms.as_slice() {
-        [] => return Vec::new(),
-        [(g, w)] => return combine(g, *w, &[], 0.0),
-        [(g, w), (h, v)] => return combine(g, *w, h, *v),
-        _ => {}
+        .filter(|(g, w)| !g.is_empty() && *w != 0.0);
+    let Some((first, w0)) = terms.next() else {
+        return Vec::new();
+    };
+    let Some((second, w1)) = terms.next() else {
+        return combine(first, w0, &[], 0.0);
+    };
+    let mut sum = Vec::with_capacity(2 * (first.len() + second.len()));
+    merge_into(first, w0, second, w1, &mut sum);
+    let mut spare = Vec::with_capacity(sum.capacity());
+    for (g, w) in terms {
+        spare.clear();
+        merge_into(&sum, 1.0, g, w, &mut spare);
+        std::mem::swap(&mut sum, &mut spare);
     }
-    SCRATCH.with(|scratch| {
-        let (dense, touched) = &mut *scratch.borrow_mut();
-        for (g, w) in &terms {
-            for &(i, v) in g.iter() {
-                let i_usize = i as usize;
-                if i_usize >= dense.len() {
-                    dense.resize(i_usize + 1, 0.0);
-                }
-                if dense[i_usize] == 0.0 {
-                    touched.push(i);
-                }
-                dense[i_usize] += w * v;
-                // An entry that cancels to exactly 0 is pushed again if touched again: the
-                // duplicates are skipped below (after the first, the slot is zero).
+    sum.retain(|e| e.1 != 0.0);
+    sum
+}
+
+/// out = a·x + b·y of sorted sparse gradients, zeros kept (the caller drops them at the end).
+fn merge_into(x: &[(u32, f64)], a: f64, y: &[(u32, f64)], b: f64, out: &mut Vec<(u32, f64)>) {
+    let (mut i, mut j) = (0, 0);
+    while i < x.len() && j < y.len() {
+        let ((kx, vx), (ky, vy)) = (x[i], y[j]);
+        match kx.cmp(&ky) {
+            std::cmp::Ordering::Less => {
+                out.push((kx, a * vx));
+                i += 1;
+            }
+            std::cmp::Ordering::Greater => {
+                out.push((ky, b * vy));
+                j += 1;
+            }
+            std::cmp::Ordering::Equal => {
+                out.push((kx, a * vx + b * vy));
+                i += 1;
+                j += 1;
             }
         }
-        touched.sort_unstable();
-        let mut out = Vec::with_capacity(touched.len());
-        for &i in touched.iter() {
-            let v = std::mem::take(&mut dense[i as usize]);
-            if v != 0.0 {
-                out.push((i, v));
-            }
-        }
-        touched.clear();
-        out
-    })
+    }
+    out.extend(x[i..].iter().map(|&(k, v)| (k, a * v)));
+    out.extend(y[j..].iter().map(|&(k, v)| (k, b * v)));
 }
 
 /// A dual number with dense partials with respect to N local variables: what

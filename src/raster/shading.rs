@@ -10,11 +10,11 @@
 //! whose corners carry the albedo of their point on the face.
 
 use glam::{DVec2, DVec3};
+use rayon::prelude::*;
 
 use super::plane::BarycentricFrame;
 use super::polygon::{
-    area_and_centroid, area_value, bounds, clip_convex, clip_halfplane_owned, moments_and_partials,
-    Polygon, MIN_AREA,
+    area_and_centroid, area_value, bounds, clip_convex, clip_halfplane_owned, Polygon, MIN_AREA,
 };
 use super::projection::Tri;
 use super::real::{LocalFn, Real, V2};
@@ -44,13 +44,20 @@ pub(super) struct Fragment<R> {
 /// radiance per unit area at an image point and, for the visible (not only lit) pieces, the
 /// coverage, depth and normal it adds.
 ///
-/// Values are computed in f64 from the vertices' values (the same arithmetic as in R, bit for
-/// bit); derivatives, for an R that has them, by the chain rule through the exact integrals:
-/// over a cell C (a convex piece ∩ a pixel square) of shading triangle k, the radiance
-/// L(x) = l·(x, y, 1) is affine, so ∫_C L = l₀ Mx + l₁ My + l₂ A with the moments
-/// (A, Mx, My) = ∫_C (1, x, y), and ∇∫_C L = Mx ∇l₀ + My ∇l₁ + A ∇l₂ + Σᵢ (l · ∂(Mx, My, A)/∂pᵢ)
-/// ∇pᵢ over C's vertices pᵢ (`polygon::moments_and_partials`) — one sparse combination per
-/// fragment instead of the derivative arithmetic of the area, the centroid and the albedo.
+/// Values are computed in f64 from the vertices' values (the pieces are cut into pixel cells
+/// in f64: the same arithmetic as in R, bit for bit); derivatives, for an R that has them, by
+/// the exact integrals' derivatives. Over a cell C = P ∩ S (a convex piece P, a pixel square
+/// S) of shading triangle k the radiance L(x) = l·(x, y, 1) is affine, so ∫_C L = l₀ Mx + l₁ My
+/// + l₂ A with the moments (A, Mx, My) = ∫_C (1, x, y), and moving P's vertices moves only
+/// the part of C's boundary that is P's (S is fixed): by Reynolds' transport theorem
+///   ∇∫_C L = Mx ∇l₀ + My ∇l₁ + A ∇l₂ + Σᵢ ∫_{eᵢ ∩ S} L(x) (∇x · nᵢ) dℓ,
+/// over P's edges eᵢ = pᵢ → pᵢ₊₁, d = pᵢ₊₁ − pᵢ, x(s) = pᵢ + s d, nᵢ dℓ = (d_y, −dₓ) ds
+/// (outward for a counter-clockwise P) and ∇x(s) = (1 − s) ∇pᵢ + s ∇pᵢ₊₁. L is affine along
+/// the edge, L(x(s)) = α + β s, so for the segment [s₀, s₁] of eᵢ inside S (Liang–Barsky)
+///   ∫ L (1 − s) ds = α (I₀ − I₁) + β (I₁ − I₂),  ∫ L s ds = α I₁ + β I₂,  Iₖ = (s₁ᵏ⁺¹ − s₀ᵏ⁺¹)/(k+1),
+/// the weights of ∇pᵢ · (d_y, −dₓ) and ∇pᵢ₊₁ · (d_y, −dₓ). The coverage is the case L = 1. One
+/// sparse combination per fragment, of P's vertices and l, and no derivative arithmetic for
+/// the cells at all.
 pub(super) struct Surface<'t, R> {
     tri: &'t Tri<R>,
     /// Per shading triangle of `tri`, the albedo at its corners: Σⱼ wᵢⱼ albedoⱼ over the
@@ -198,15 +205,17 @@ impl<'t, R: Real> Surface<'t, R> {
         let radiance: Vec<Vec<[R; 3]>> = (0..self.tri.shading.len())
             .map(|k| self.radiance_coefficients(k, weight))
             .collect();
-        let mut emit = |k: usize, part: &[V2<R>]| {
+        let mut emit = |k: usize, piece: &[V2<R>]| {
             let shading = Shading {
                 k,
                 weight: weight.value(),
                 radiance: &radiance[k],
                 with_coverage,
             };
-            for_each_pixel_cell(part, size, |pixel, cell| {
-                out.extend(self.fragment(&shading, pixel, &cell));
+            let values: Polygon<f64> = piece.iter().map(V2::value_point).collect();
+            for_each_pixel_cell(&values, size, |pixel, cell| {
+                let square = (pixel % size.0, pixel / size.0);
+                out.extend(self.fragment(&shading, piece, pixel, square, &cell));
             });
         };
         for piece in pieces {
@@ -223,37 +232,38 @@ impl<'t, R: Real> Surface<'t, R> {
         }
     }
 
-    /// The fragment of a piece's `cell` in one pixel: ∫_cell radiance = area × radiance at the
-    /// centroid (and area, area × depth, area × normal); `None` for a sliver. Derivatives as
-    /// the type's doc says.
-    fn fragment(&self, shading: &Shading<R>, pixel: u32, cell: &[V2<R>]) -> Option<Fragment<R>> {
+    /// The fragment of `piece`'s `cell` (its part in pixel `square` = (column, row), in values)
+    /// in one pixel: ∫_cell radiance = area × radiance at the centroid (and area, area × depth,
+    /// area × normal); `None` for a sliver. Derivatives as the type's doc says.
+    fn fragment(
+        &self,
+        shading: &Shading<R>,
+        piece: &[V2<R>],
+        pixel: u32,
+        square: (u32, u32),
+        cell: &[V2<f64>],
+    ) -> Option<Fragment<R>> {
         if area_value(cell) <= MIN_AREA {
             return None;
         }
-        let values: Polygon<f64> = cell.iter().map(V2::value_point).collect();
-        let (av, c) = area_and_centroid(&values);
+        let (av, c) = area_and_centroid(cell);
         let rgb_value = self
             .albedo_at(shading.k, &c)
             .map(|a| a * shading.weight * av);
         let (rgb, coverage) = if R::DIFFERENTIATED {
-            let points: Vec<DVec2> = values.iter().map(V2::value).collect();
-            let ([a, mx, my], partials) = moments_and_partials(&points);
+            let moments = [av * c.x, av * c.y, av];
+            let edges = edge_segments(piece, square);
             let rgb = std::array::from_fn(|ch| {
                 let l = &shading.radiance[ch];
                 let lv = [l[0].value(), l[1].value(), l[2].value()];
-                let mut terms = vec![(&l[0], mx), (&l[1], my), (&l[2], a)];
-                for (p, [da, dmx, dmy]) in cell.iter().zip(&partials) {
-                    let g = lv[0] * *dmx + lv[1] * *dmy + lv[2] * *da;
-                    terms.extend([(&p.x, g.x), (&p.y, g.y)]);
-                }
+                let radiance = |p: DVec2| lv[0] * p.x + lv[1] * p.y + lv[2];
+                let mut terms: Vec<(&R, f64)> = l.iter().zip(moments).collect();
+                boundary_terms(piece, &edges, radiance, &mut terms);
                 R::linear(rgb_value[ch], &terms)
             });
             let coverage = shading.with_coverage.then(|| {
-                let terms: Vec<(&R, f64)> = cell
-                    .iter()
-                    .zip(&partials)
-                    .flat_map(|(p, [da, _, _])| [(&p.x, da.x), (&p.y, da.y)])
-                    .collect();
+                let mut terms = Vec::with_capacity(2 * piece.len());
+                boundary_terms(piece, &edges, |_| 1.0, &mut terms);
                 R::linear(av, &terms)
             });
             (rgb, coverage)
@@ -279,6 +289,86 @@ impl<'t, R: Real> Surface<'t, R> {
                 DVec3::ZERO
             },
         })
+    }
+}
+
+/// A piece's edge i (pᵢ → pᵢ₊₁) where it crosses a pixel square: the part s ∈ [s₀, s₁] of
+/// x(s) = pᵢ + s d inside it, as (i, d, I₀, I₁, I₂) with Iₖ = (s₁ᵏ⁺¹ − s₀ᵏ⁺¹)/(k+1).
+struct EdgeSegment {
+    i: usize,
+    start: DVec2,
+    d: DVec2,
+    moments: [f64; 3],
+}
+
+/// The edges of the convex `piece` (values) that cross the pixel square (column, row) =
+/// [col − ½, col + ½] × [row − ½, row + ½], each clipped to it by Liang–Barsky. The normal
+/// is flipped for a clockwise piece (so it is outward either way).
+fn edge_segments<R: Real>(piece: &[V2<R>], (col, row): (u32, u32)) -> Vec<EdgeSegment> {
+    let n = piece.len();
+    let orientation = area_value(piece).signum();
+    let (lo, hi) = (
+        DVec2::new(col as f64 - 0.5, row as f64 - 0.5),
+        DVec2::new(col as f64 + 0.5, row as f64 + 0.5),
+    );
+    (0..n)
+        .filter_map(|i| {
+            let p = piece[i].value();
+            let d = piece[(i + 1) % n].value() - p;
+            let (mut s0, mut s1) = (0.0f64, 1.0f64);
+            for (step, room) in [
+                (-d.x, p.x - lo.x),
+                (d.x, hi.x - p.x),
+                (-d.y, p.y - lo.y),
+                (d.y, hi.y - p.y),
+            ] {
+                if step == 0.0 {
+                    if room < 0.0 {
+                        return None;
+                    }
+                } else if step < 0.0 {
+                    s0 = s0.max(room / step);
+                } else {
+                    s1 = s1.min(room / step);
+                }
+            }
+            (s1 > s0).then(|| EdgeSegment {
+                i,
+                start: p,
+                d: orientation * d,
+                moments: [
+                    s1 - s0,
+                    (s1 * s1 - s0 * s0) / 2.0,
+                    (s1 * s1 * s1 - s0 * s0 * s0) / 3.0,
+                ],
+            })
+        })
+        .collect()
+}
+
+/// Appends to `terms` the boundary part of ∇∫_cell L (the type doc of [`Surface`]) for the
+/// radiance values `radiance(x)` at the piece's points: per edge segment, the weights of
+/// ∇pᵢ and ∇pᵢ₊₁ along (d_y, −dₓ).
+fn boundary_terms<'p, R: Real>(
+    piece: &'p [V2<R>],
+    edges: &[EdgeSegment],
+    radiance: impl Fn(DVec2) -> f64,
+    terms: &mut Vec<(&'p R, f64)>,
+) {
+    let n = piece.len();
+    for e in edges {
+        let alpha = radiance(e.start);
+        let beta = radiance(e.start + e.d) - alpha;
+        let [i0, i1, i2] = e.moments;
+        let w_start = alpha * (i0 - i1) + beta * (i1 - i2);
+        let w_end = alpha * i1 + beta * i2;
+        let (p, q) = (&piece[e.i], &piece[(e.i + 1) % n]);
+        terms.extend([
+            (&p.x, e.d.y * w_start),
+            (&p.y, -e.d.x * w_start),
+            (&q.x, e.d.y * w_end),
+            (&q.y, -e.d.x * w_end),
+        ]);
     }
 }
 
@@ -347,51 +437,99 @@ fn for_each_pixel_cell<R: Real>(
     }
 }
 
-/// Sums fragments per pixel: (rgb, coverage, depth, normal) images in R.
-pub(super) fn accumulate<R: Real>(
+/// Sums fragments per pixel: (rgb, coverage, depth, normal) images in R. The uncovered area
+/// (1 − coverage) shows the background. Pixel by pixel in parallel, each pixel's fragments in
+/// their order (so the values are the same sums, bit for bit, however it is scheduled) and
+/// each derivative formed by one sparse combination of its fragments'.
+pub(super) fn accumulate<R: Real + Send + Sync>(
     fragments: Vec<Fragment<R>>,
     width: u32,
     height: u32,
     background: [f64; 3],
 ) -> (Vec<[R; 3]>, Vec<R>, Rendered) {
     let n = (width * height) as usize;
-    let zero = || R::constant(0.0);
-    let mut rgb: Vec<[R; 3]> = (0..n).map(|_| [zero(), zero(), zero()]).collect();
-    let mut coverage: Vec<R> = (0..n).map(|_| zero()).collect();
-    let mut depth = vec![0.0; n];
-    let mut normal = vec![DVec3::ZERO; n];
-    for f in fragments {
+    // The fragments grouped by pixel, in order (a counting sort).
+    let mut start = vec![0usize; n + 1];
+    for f in &fragments {
+        start[f.pixel as usize + 1] += 1;
+    }
+    for p in 0..n {
+        start[p + 1] += start[p];
+    }
+    let mut order = vec![0usize; fragments.len()];
+    let mut next = start.clone();
+    for (k, f) in fragments.iter().enumerate() {
         let p = f.pixel as usize;
-        let [r, g, b] = f.rgb;
-        let old = std::mem::replace(&mut rgb[p], [zero(), zero(), zero()]);
-        rgb[p] = [old[0].plus(&r), old[1].plus(&g), old[2].plus(&b)];
-        if let Some(c) = f.coverage {
-            let old = std::mem::replace(&mut coverage[p], zero());
-            coverage[p] = old + c;
-            depth[p] += f.depth_area;
-            normal[p] += f.normal_area;
-        }
+        order[next[p]] = k;
+        next[p] += 1;
     }
-    // Uncovered area shows the background.
-    for p in 0..n {
-        let uncovered = R::constant(1.0).minus(&coverage[p]);
-        let old = std::mem::replace(&mut rgb[p], [zero(), zero(), zero()]);
-        rgb[p] = [0, 1, 2].map(|c| old[c].plus(&uncovered.scaled(background[c])));
-    }
-    let cov: Vec<f64> = coverage.iter().map(|c| c.value()).collect();
-    for p in 0..n {
-        if cov[p] > 0.0 {
-            depth[p] /= cov[p];
-            normal[p] = normal[p].normalize_or_zero();
-        }
-    }
+    let pixels: Vec<Pixel<R>> = (0..n)
+        .into_par_iter()
+        .map(|p| {
+            let mine: Vec<&Fragment<R>> = order[start[p]..start[p + 1]]
+                .iter()
+                .map(|&k| &fragments[k])
+                .collect();
+            pixel_sum(&mine, background)
+        })
+        .collect();
     let rendered = Rendered {
         width,
         height,
-        rgb: rgb.iter().map(|c| c.clone().map(|v| v.value())).collect(),
-        coverage: cov,
+        rgb: pixels
+            .iter()
+            .map(|p| p.rgb.each_ref().map(R::value))
+            .collect(),
+        coverage: pixels.iter().map(|p| p.coverage.value()).collect(),
+        depth: pixels.iter().map(|p| p.depth).collect(),
+        normal: pixels.iter().map(|p| p.normal).collect(),
+    };
+    let (rgb, coverage) = pixels.into_iter().map(|p| (p.rgb, p.coverage)).unzip();
+    (rgb, coverage, rendered)
+}
+
+/// One pixel's sums ([`accumulate`]).
+struct Pixel<R> {
+    rgb: [R; 3],
+    coverage: R,
+    depth: f64,
+    normal: DVec3,
+}
+
+/// The sums of one pixel's `fragments` (in order): rgb = Σ rgb_f + (1 − Σ coverage_f) ·
+/// background, coverage, the coverage-weighted mean depth and the mean normal.
+fn pixel_sum<R: Real>(fragments: &[&Fragment<R>], background: [f64; 3]) -> Pixel<R> {
+    let covering = || fragments.iter().filter_map(|f| f.coverage.as_ref());
+    let cov = covering().fold(0.0, |s, c| s + c.value());
+    let coverage = if R::DIFFERENTIATED {
+        let terms: Vec<(&R, f64)> = covering().map(|c| (c, 1.0)).collect();
+        R::linear(cov, &terms)
+    } else {
+        R::linear(cov, &[])
+    };
+    let rgb = std::array::from_fn(|ch| {
+        let sum = fragments.iter().fold(0.0, |s, f| s + f.rgb[ch].value());
+        let value = sum + (1.0 - cov) * background[ch];
+        if !R::DIFFERENTIATED {
+            return R::linear(value, &[]);
+        }
+        let mut terms: Vec<(&R, f64)> = fragments.iter().map(|f| (&f.rgb[ch], 1.0)).collect();
+        terms.extend(covering().map(|c| (c, -background[ch])));
+        R::linear(value, &terms)
+    });
+    let (mut depth, mut normal) = (0.0, DVec3::ZERO);
+    for f in fragments.iter().filter(|f| f.coverage.is_some()) {
+        depth += f.depth_area;
+        normal += f.normal_area;
+    }
+    if cov > 0.0 {
+        depth /= cov;
+        normal = normal.normalize_or_zero();
+    }
+    Pixel {
+        rgb,
+        coverage,
         depth,
         normal,
-    };
-    (rgb, coverage, rendered)
+    }
 }
