@@ -100,6 +100,24 @@ impl<R: Real> View<R> {
         }
     }
 
+    /// The pose's variables: the centre and, when it is differentiated, the rotation
+    /// increment ω.
+    pub(super) fn pose(&self) -> (&V3<R>, Option<&V3<R>>) {
+        (&self.centre, self.rotation.as_ref())
+    }
+
+    /// The same camera with its pose variables in another scalar type S (for
+    /// [`Real::apply`]): `rotation` is used only where this view has one.
+    pub(super) fn with_pose_in<S: Real>(&self, centre: V3<S>, rotation: V3<S>) -> View<S> {
+        View {
+            world_to_camera: self.world_to_camera,
+            centre,
+            rotation: self.rotation.as_ref().map(|_| rotation),
+            k: self.k,
+            frustum: self.frustum,
+        }
+    }
+
     /// x_c = R₀ (y + y × ω), y = X − C (x_c = R₀ y without a rotation increment).
     fn camera_space(&self, x: &V3<R>) -> V3<R> {
         let y = x.sub(&self.centre);

@@ -348,7 +348,8 @@ fn edge_segments<R: Real>(piece: &[V2<R>], (col, row): (u32, u32)) -> Vec<EdgeSe
 
 /// Appends to `terms` the boundary part of ∇∫_cell L (the type doc of [`Surface`]) for the
 /// radiance values `radiance(x)` at the piece's points: per edge segment, the weights of
-/// ∇pᵢ and ∇pᵢ₊₁ along (d_y, −dₓ).
+/// ∇pᵢ and ∇pᵢ₊₁ along (d_y, −dₓ), summed per vertex (a vertex ends two edges) before they
+/// become terms.
 fn boundary_terms<'p, R: Real>(
     piece: &'p [V2<R>],
     edges: &[EdgeSegment],
@@ -356,19 +357,21 @@ fn boundary_terms<'p, R: Real>(
     terms: &mut Vec<(&'p R, f64)>,
 ) {
     let n = piece.len();
+    let mut weights = vec![DVec2::ZERO; n];
     for e in edges {
         let alpha = radiance(e.start);
         let beta = radiance(e.start + e.d) - alpha;
         let [i0, i1, i2] = e.moments;
         let w_start = alpha * (i0 - i1) + beta * (i1 - i2);
         let w_end = alpha * i1 + beta * i2;
-        let (p, q) = (&piece[e.i], &piece[(e.i + 1) % n]);
-        terms.extend([
-            (&p.x, e.d.y * w_start),
-            (&p.y, -e.d.x * w_start),
-            (&q.x, e.d.y * w_end),
-            (&q.y, -e.d.x * w_end),
-        ]);
+        let normal = DVec2::new(e.d.y, -e.d.x);
+        weights[e.i] += w_start * normal;
+        weights[(e.i + 1) % n] += w_end * normal;
+    }
+    for (p, w) in piece.iter().zip(weights) {
+        if w != DVec2::ZERO {
+            terms.extend([(&p.x, w.x), (&p.y, w.y)]);
+        }
     }
 }
 

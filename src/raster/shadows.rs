@@ -14,7 +14,7 @@ use super::polygon::{
     area_value, bounds, clip_convex, clip_halfplane, counter_clockwise, Polygon, MIN_AREA,
 };
 use super::projection::{face_corners, View};
-use super::real::{Real, V2, V3};
+use super::real::{LocalFn, Real, V2, V3};
 use super::visibility::{Occluder, Occluders};
 
 /// A triangle in light space.
@@ -179,12 +179,36 @@ impl<R: Real> LightSpace<R> {
 }
 
 /// Light plane → T (barycentrics in light space, T's light-plane corners `q` and world
-/// corners `x`) → image.
+/// corners `x`) → image; preaccumulated ([`LightToImage`]).
 fn to_image<R: Real>(p: &V2<R>, q: &[V2<R>; 3], x: [&V3<R>; 3], view: &View<R>) -> V2<R> {
-    let [b0, b1, b2] = barycentric(p, q);
-    let [x0, x1, x2] = x;
-    let x = x0.mul(&b0).add(&x1.mul(&b1)).add(&x2.mul(&b2));
-    view.project(&x).0
+    let zero = R::constant(0.0);
+    let (centre, rotation) = view.pose();
+    let omega = rotation.map_or([&zero, &zero, &zero], |w| [&w.x, &w.y, &w.z]);
+    let ([q0, q1, q2], [x0, x1, x2]) = (q, x);
+    let inputs = [
+        &p.x, &p.y, &q0.x, &q0.y, &q1.x, &q1.y, &q2.x, &q2.y, &x0.x, &x0.y, &x0.z, &x1.x, &x1.y,
+        &x1.z, &x2.x, &x2.y, &x2.z, &centre.x, &centre.y, &centre.z, omega[0], omega[1], omega[2],
+    ];
+    let [u, v] = R::apply(&LightToImage { view }, inputs);
+    V2::new(u, v)
+}
+
+/// [`to_image`]'s arithmetic: X = Σ bₖ(p) Xₖ with the barycentrics bₖ of p in the triangle q,
+/// then the pixel of X; inputs (p, q₀, q₁, q₂, X₀, X₁, X₂, C, ω) component by component.
+struct LightToImage<'v, R> {
+    view: &'v View<R>,
+}
+
+impl<R: Real> LocalFn<23, 2> for LightToImage<'_, R> {
+    fn eval<S: Real>(&self, i: [S; 23]) -> [S; 2] {
+        let v2 = |k: usize| V2::new(i[k].clone(), i[k + 1].clone());
+        let v3 = |k: usize| V3::new(i[k].clone(), i[k + 1].clone(), i[k + 2].clone());
+        let [b0, b1, b2] = barycentric(&v2(0), &[v2(2), v2(4), v2(6)]);
+        let x = v3(8).mul(&b0).add(&v3(11).mul(&b1)).add(&v3(14).mul(&b2));
+        let view = self.view.with_pose_in(v3(17), v3(20));
+        let V2 { x: u, y: v } = view.project(&x).0;
+        [u, v]
+    }
 }
 
 /// The pairwise intersections of two sets of convex pieces, slivers dropped.
