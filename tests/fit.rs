@@ -9,7 +9,7 @@ use idr::fit::gauss_newton::{GaussNewtonSettings, Problem};
 use idr::fit::init::{sphere_positions, sphere_radius_from_masks};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitSettings};
-use idr::fit::state::{level_meshes, AlbedoModel, Unknowns};
+use idr::fit::state::{level_meshes, AlbedoModel, FitRoot, Unknowns};
 use idr::fit::uncertainty::{normal_sigma, ProbingSettings};
 use idr::mesh::bvh::Bvh;
 use idr::mesh::fractal::{fractal_surface, FractalShape};
@@ -90,6 +90,7 @@ fn normalised(world: &TriMesh) -> Vec<DVec3> {
 
 fn settings(levels: (usize, usize)) -> FitSettings {
     FitSettings {
+        root: FitRoot::Icosahedron,
         levels,
         albedo: AlbedoModel::Constant,
         calibrate_light: false,

@@ -18,7 +18,7 @@ use idr::fit::init::{start_positions, FitStart};
 use idr::fit::light_file::{read_light_file, DEFAULT_LIGHT};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow};
-use idr::fit::state::{AlbedoModel, FitState};
+use idr::fit::state::{AlbedoModel, FitRoot, FitState};
 use idr::fit::uncertainty::ProbingSettings;
 use idr::mesh::bvh::Bvh;
 use idr::mesh::measure::bounding_sphere;
@@ -40,14 +40,20 @@ pub struct FitArgs {
     /// Integer downscaling of images, masks and intrinsics.
     #[arg(long, default_value_t = 1)]
     pub downscale: u32,
-    /// Starting surface: `sphere` (sized to the masks), `hull` (the masks' visual hull) or a
-    /// closed genus-0 mesh in world coordinates (e.g. FIT/mesh.ply of an earlier fit).
-    #[arg(long, default_value = "sphere")]
-    pub init: String,
+    /// Root mesh of the subdivision: `icosahedron` (closed objects) or `grid` (height fields,
+    /// terrain: an open square grid).
+    #[arg(long, value_enum, default_value_t = FitRoot::Icosahedron)]
+    pub root: FitRoot,
+    /// Starting surface: with the icosahedron `sphere` (the default; sized to the masks), `hull`
+    /// (the masks' visual hull) or a closed genus-0 mesh in world coordinates (e.g. FIT/mesh.ply
+    /// of an earlier fit); with the grid `flat` (the default; a square at z = 0 sized to the
+    /// masks).
+    #[arg(long)]
+    pub init: Option<String>,
     /// Grid points per axis of the visual hull of `--init hull`.
     #[arg(long, default_value_t = 64)]
     pub hull_resolution: usize,
-    /// Subdivision levels of the icosahedron, coarse to fine: FIRST..LAST.
+    /// Subdivision levels of the root, coarse to fine: FIRST..LAST.
     #[arg(long, default_value = "2..4", value_parser = parse_levels)]
     pub levels: (usize, usize),
     #[arg(long, value_enum, default_value_t = AlbedoModel::Constant)]
@@ -210,8 +216,13 @@ fn start_state(
     obs: &[Observation],
     light: Light,
 ) -> Result<FitState> {
-    let start = match args.init.as_str() {
+    let init = args.init.as_deref().unwrap_or(match args.root {
+        FitRoot::Icosahedron => "sphere",
+        FitRoot::Grid => "flat",
+    });
+    let start = match init {
         "sphere" => FitStart::Sphere,
+        "flat" => FitStart::Flat,
         "hull" => FitStart::Hull {
             resolution: args.hull_resolution,
         },
@@ -220,7 +231,7 @@ fn start_state(
             name: path.to_string(),
         },
     };
-    let (positions, what) = start_positions(&start, scene, obs, args.levels.0)?;
+    let (positions, what) = start_positions(&start, args.root, scene, obs, args.levels.0)?;
     println!("init: {what}");
     Ok(initial_state(positions, [0.5; 3], light, obs))
 }
@@ -362,6 +373,7 @@ pub fn run(args: FitArgs) -> Result<()> {
         .map(|p| Truth::new(p, &scene))
         .transpose()?;
     let settings = FitSettings {
+        root: args.root,
         levels: args.levels,
         albedo: args.albedo,
         calibrate_light: args.calibrate.contains(&Calibrate::Light),
@@ -384,8 +396,9 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let start = start_state(&args, &scene, &obs, light)?;
     println!(
-        "fit: {} views, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {}, noise {}",
+        "fit: {} views, root {}, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {}, noise {}",
         obs.len(),
+        args.root.name(),
         args.levels.0,
         args.levels.1,
         args.albedo,
@@ -477,6 +490,7 @@ pub fn run(args: FitArgs) -> Result<()> {
         "camera_corrections": settings
             .calibrate_cameras
             .then(|| camera_corrections(&scene, &outcome.state)),
+        "root": args.root,
         "levels": [args.levels.0, args.levels.1],
         "seconds": outcome.seconds,
         "masked_psnr": psnr,

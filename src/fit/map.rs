@@ -14,7 +14,7 @@ use glam::DVec3;
 
 use super::gauss_newton::{Energy, GaussNewtonSettings, Problem};
 use super::likelihood::{ImageModel, Observation};
-use super::state::{level_meshes, AlbedoModel, FitState, Unknowns};
+use super::state::{AlbedoModel, FitRoot, FitState, Unknowns};
 use super::uncertainty::{normal_sigma, ProbingSettings};
 use crate::error::{Error, Result};
 use crate::mesh::measure::vertex_normals;
@@ -32,7 +32,9 @@ pub const MIN_NOISE: f64 = 1e-4;
 /// Everything that sets up a fit.
 #[derive(Clone, Debug)]
 pub struct FitSettings {
-    /// First and last subdivision level of the icosahedron (coarse to fine).
+    /// The root mesh: the icosahedron (closed objects) or a square grid (height fields).
+    pub root: FitRoot,
+    /// First and last subdivision level of the root (coarse to fine).
     pub levels: (usize, usize),
     pub albedo: AlbedoModel,
     pub calibrate_light: bool,
@@ -99,8 +101,7 @@ pub fn fit_surface(
             "fit: the parallel prior τ must be > 0 (it keeps the mesh regular)".into(),
         ));
     }
-    let root = crate::mesh::subdivision::icosahedron();
-    let meshes = level_meshes(12, &root.faces, last);
+    let meshes = settings.root.level_meshes(last);
     if start.positions.len() != meshes[first].vertex_count() {
         return Err(Error::Invalid(format!(
             "fit: the start has {} vertices, level {first} has {}",

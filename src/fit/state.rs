@@ -13,8 +13,45 @@
 use glam::DVec3;
 
 use crate::camera::Camera;
-use crate::mesh::subdivision::SemiRegularMesh;
+use crate::mesh::fractal::TERRAIN_ROOT_CELLS;
+use crate::mesh::subdivision::{icosahedron, square_grid, SemiRegularMesh};
+use crate::mesh::TriMesh;
 use crate::raster::{Light, ParamLayout};
+
+/// The root mesh the surface is subdivided from: seed 000's two cases.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FitRoot {
+    /// The icosahedron: a closed object (the asteroid case).
+    Icosahedron,
+    /// A flat grid of [`TERRAIN_ROOT_CELLS`]² squares (the root `idr synth --shape terrain`
+    /// samples from): an open height field, the terrain case.
+    Grid,
+}
+
+impl FitRoot {
+    /// The root mesh (the grid over [0, 1]² at z = 0, as [`square_grid`] makes it).
+    pub fn mesh(self) -> TriMesh {
+        match self {
+            FitRoot::Icosahedron => icosahedron(),
+            FitRoot::Grid => square_grid(TERRAIN_ROOT_CELLS),
+        }
+    }
+
+    /// The name `--root` gives it.
+    pub fn name(self) -> &'static str {
+        match self {
+            FitRoot::Icosahedron => "icosahedron",
+            FitRoot::Grid => "grid",
+        }
+    }
+
+    /// The semi-regular connectivity of levels 0..=`levels` of this root.
+    pub fn level_meshes(self, levels: usize) -> Vec<SemiRegularMesh> {
+        let root = self.mesh();
+        level_meshes(root.positions.len(), &root.faces, levels)
+    }
+}
 
 /// How the albedo is modelled.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]

@@ -26,7 +26,7 @@ use crate::fit::init::{start_positions, FitStart};
 use crate::fit::light_file::{read_light_file, DEFAULT_LIGHT};
 use crate::fit::likelihood::{observations, Observation};
 use crate::fit::map::{fit_surface, initial_state, FitSettings};
-use crate::fit::state::AlbedoModel;
+use crate::fit::state::{AlbedoModel, FitRoot};
 use crate::mesh::prior::FractalPrior;
 use crate::mesh::topology::{edge_defects, is_closed};
 use crate::mesh::{read_mesh, TriMesh};
@@ -187,7 +187,7 @@ fn fit_start(
             mesh: hull.mesh,
             name: format!("visual hull ({resolution}³)"),
         };
-        match start_positions(&start, scene, obs, level) {
+        match start_positions(&start, FitRoot::Icosahedron, scene, obs, level) {
             Ok(start) => return Ok(start),
             Err(e) => println!("init: {e}"),
         }
@@ -196,7 +196,7 @@ fn fit_start(
     println!(
         "init: no visual hull down to {MIN_FIT_HULL}³ is genus 0; the fit starts from a sphere"
     );
-    start_positions(&FitStart::Sphere, scene, obs, level)
+    start_positions(&FitStart::Sphere, FitRoot::Icosahedron, scene, obs, level)
 }
 
 /// The MAP fit of `--init fit` (settings `config.init.fit_*`), from the masks' visual hull
@@ -220,6 +220,7 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
     let (positions, what) = fit_start(scene, config, &obs, first)?;
     let light = read_light_file(&scene.root)?.unwrap_or(DEFAULT_LIGHT);
     let settings = FitSettings {
+        root: FitRoot::Icosahedron,
         levels: (first, last),
         albedo: if init.fit_vertex_albedo {
             AlbedoModel::Vertex
