@@ -452,6 +452,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
             shadows: true,
         },
         prior,
+        local_sigma: None,
         normaliser: true,
         unknowns: Unknowns {
             vertices: state.positions.len(),

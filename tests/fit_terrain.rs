@@ -8,7 +8,7 @@ use glam::DVec3;
 use idr::fit::gauss_newton::GaussNewtonSettings;
 use idr::fit::init::{flat_half_width_from_masks, flat_positions};
 use idr::fit::likelihood::{observations, Observation};
-use idr::fit::map::{fit_surface, initial_state, FitSettings};
+use idr::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
 use idr::fit::state::{AlbedoModel, FitRoot};
 use idr::mesh::bvh::Bvh;
 use idr::mesh::fractal::{fractal_surface, FractalShape};
@@ -113,6 +113,7 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
             tau: 0.05,
             ..TERRAIN
         },
+        prior_model: PriorModel::Given,
         normaliser: true,
         noise: None,
         psf: 0.0,

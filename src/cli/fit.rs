@@ -17,7 +17,7 @@ use idr::fit::gauss_newton::GaussNewtonSettings;
 use idr::fit::init::{start_positions, FitStart};
 use idr::fit::light_file::{read_light_file, DEFAULT_LIGHT};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
-use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow};
+use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow, PriorModel};
 use idr::fit::state::{AlbedoModel, FitRoot, FitState};
 use idr::fit::uncertainty::ProbingSettings;
 use idr::mesh::bvh::Bvh;
@@ -70,6 +70,14 @@ pub struct FitArgs {
     /// Parallel (regularity) prior τ, relative to the local scale.
     #[arg(long, default_value_t = 0.05)]
     pub tau: f64,
+    /// Estimate the prior's H and σ_S from the fitted surface at the start of every level after
+    /// the first (--hurst and --sigma are the starting values).
+    #[arg(long)]
+    pub estimate_prior: bool,
+    /// `fractal`: one σ_S for the whole surface; `adaptive`: one σ_S per root face, estimated
+    /// with H like --estimate-prior (the scale-invariant adaptive Gaussian model).
+    #[arg(long, value_enum, default_value_t = PriorFlag::Fractal)]
+    pub prior: PriorFlag,
     /// Leave the prior's normalising term (H + 2) Σ log ℓ out of the energy.
     #[arg(long)]
     pub no_normaliser: bool,
@@ -107,6 +115,13 @@ pub struct FitArgs {
     /// Write into a non-empty output folder.
     #[arg(long)]
     pub overwrite: bool,
+}
+
+/// What `--prior` may be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PriorFlag {
+    Fractal,
+    Adaptive,
 }
 
 /// What `--calibrate` may estimate.
@@ -383,6 +398,11 @@ pub fn run(args: FitArgs) -> Result<()> {
             sigma: args.sigma,
             tau: args.tau,
         },
+        prior_model: match (args.prior, args.estimate_prior) {
+            (PriorFlag::Adaptive, _) => PriorModel::Adaptive,
+            (PriorFlag::Fractal, true) => PriorModel::Estimated,
+            (PriorFlag::Fractal, false) => PriorModel::Given,
+        },
         normaliser: !args.no_normaliser,
         noise: args.noise,
         psf: args.psf,
@@ -396,7 +416,7 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let start = start_state(&args, &scene, &obs, light)?;
     println!(
-        "fit: {} views, root {}, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {}, noise {}",
+        "fit: {} views, root {}, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {} ({:?}), noise {}",
         obs.len(),
         args.root.name(),
         args.levels.0,
@@ -410,12 +430,13 @@ pub fn run(args: FitArgs) -> Result<()> {
         args.hurst,
         args.sigma,
         args.tau,
+        settings.prior_model,
         args.noise
             .map_or("estimated".to_string(), |n| n.to_string()),
     );
     let log_path = args.out.join("log.csv");
     let mut log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
-    let header = "iteration,seconds,level,energy,data,prior,normaliser,cg_iterations,noise,rms_residual,chamfer,rms_distance\n";
+    let header = "iteration,seconds,level,energy,data,prior,normaliser,cg_iterations,noise,rms_residual,hurst,sigma_s,chamfer,rms_distance\n";
     log.write_all(header.as_bytes())
         .map_err(|e| Error::io(&log_path, e))?;
     let mesh_path = args.out.join("mesh.ply");
@@ -427,7 +448,7 @@ pub fn run(args: FitArgs) -> Result<()> {
             .map(|t| t.errors(&mesh.mesh(&state.positions)));
         let e = row.energy;
         let line = format!(
-            "{},{:.3},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{},{}\n",
+            "{},{:.3},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6},{:.6e},{},{}\n",
             row.iteration,
             row.seconds,
             row.level,
@@ -438,6 +459,8 @@ pub fn run(args: FitArgs) -> Result<()> {
             row.cg_iterations,
             row.noise,
             e.fit.object_rms(),
+            row.hurst,
+            row.sigma,
             errors.map_or(String::new(), |x| format!("{:.6e}", x.0)),
             errors.map_or(String::new(), |x| format!("{:.6e}", x.1)),
         );
@@ -469,6 +492,43 @@ pub fn run(args: FitArgs) -> Result<()> {
     for note in &outcome.notes {
         println!("note: {note}");
     }
+    for (level, e) in &outcome.estimates {
+        println!(
+            "prior estimated {} from {} details: H = {:.4}{} σ_S = {:.4e}{}",
+            if *level > outcome.mesh.depth() {
+                "from the result".to_string()
+            } else {
+                format!("for level {level}")
+            },
+            e.details,
+            e.hurst,
+            if e.hurst_estimated {
+                ""
+            } else {
+                " (kept: too few scales)"
+            },
+            e.sigma,
+            e.region_sigma.as_ref().map_or(String::new(), |r| {
+                let lo = r.iter().cloned().fold(f64::INFINITY, f64::min);
+                let hi = r.iter().cloned().fold(0.0, f64::max);
+                format!(" (per root face {lo:.3e}..{hi:.3e})")
+            }),
+        );
+    }
+    let estimates: Vec<serde_json::Value> = outcome
+        .estimates
+        .iter()
+        .map(|(level, e)| {
+            serde_json::json!({
+                "level": level,
+                "hurst": e.hurst,
+                "hurst_estimated": e.hurst_estimated,
+                "sigma": e.sigma,
+                "region_sigma": e.region_sigma,
+                "details": e.details,
+            })
+        })
+        .collect();
     write_mesh(
         &mesh_path,
         &scene,
@@ -485,6 +545,13 @@ pub fn run(args: FitArgs) -> Result<()> {
             "calibrated": settings.calibrate_light,
         },
         "albedo": if args.albedo == AlbedoModel::Constant { Some(outcome.state.albedo[0]) } else { None },
+        "prior": {
+            "model": settings.prior_model,
+            "hurst": args.hurst,
+            "sigma": args.sigma,
+            "tau": args.tau,
+            "estimates": estimates,
+        },
         "noise": outcome.noise,
         "noise_estimated": args.noise.is_none(),
         "camera_corrections": settings

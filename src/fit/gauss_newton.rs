@@ -86,6 +86,8 @@ pub struct Problem<'a> {
     pub observations: &'a [Observation],
     pub image: ImageModel,
     pub prior: FractalPrior,
+    /// σ of every vertex's normal detail (the adaptive model); `None`: the prior's σ.
+    pub local_sigma: Option<&'a [f64]>,
     /// Whether E includes the prior's normalising term.
     pub normaliser: bool,
     pub unknowns: Unknowns,
@@ -111,9 +113,9 @@ impl Problem<'_> {
     pub fn energy(&self, state: &FitState) -> Result<Energy> {
         let fit = self.image.data_fit(self.faces(), state, self.observations);
         let data = fit.energy(self.image.noise);
-        let (prior, _) = self
-            .prior
-            .energy_and_gradient(self.mesh, &state.positions)?;
+        let (prior, _) =
+            self.prior
+                .energy_and_gradient_local(self.mesh, &state.positions, self.local_sigma)?;
         let normaliser = if self.normaliser {
             self.prior.log_normaliser(self.mesh, &state.positions)?.0
         } else {
@@ -139,11 +141,17 @@ impl Problem<'_> {
         let (r_data, j_data) =
             self.image
                 .linearise(self.faces(), state, self.observations, &self.unknowns);
-        let (_, j_prior) = prior_rows(&self.prior, self.mesh, &state.positions, &self.unknowns);
+        let (_, j_prior) = prior_rows(
+            &self.prior,
+            self.mesh,
+            &state.positions,
+            &self.unknowns,
+            self.local_sigma,
+        );
         let mut gradient = j_data.mul_transpose(&r_data);
-        let (_, prior_gradient) = self
-            .prior
-            .energy_and_gradient(self.mesh, &state.positions)?;
+        let (_, prior_gradient) =
+            self.prior
+                .energy_and_gradient_local(self.mesh, &state.positions, self.local_sigma)?;
         let normaliser_gradient = if self.normaliser {
             Some(self.prior.log_normaliser(self.mesh, &state.positions)?.1)
         } else {

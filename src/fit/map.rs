@@ -7,6 +7,15 @@
 //! energies Gauss-Newton compares are of one function). The light direction is estimated by
 //! alternating with the surface when asked (`calibrate_light`): it is part of the unknowns of
 //! each Gauss-Newton step, a joint step of the alternation's two blocks.
+//!
+//! The prior's (H, σ_S) are given, or estimated by alternating with the surface
+//! ([`PriorModel`]): at the start of every level after the first, the maximum-likelihood
+//! (H, σ) of the details of the levels fitted so far ([`estimate_prior`]: σ² closed-form for
+//! fixed H, then a 1-D search in H; H kept while those levels span too few scales) sets the
+//! prior that level is solved with; within a level the prior is fixed (one function for
+//! Gauss-Newton to lower). At the end the estimate from every level is reported. The details
+//! at the start of the first level are the start's own (a sphere's are ~0), so nothing is
+//! estimated there.
 
 use std::time::Instant;
 
@@ -19,6 +28,9 @@ use super::uncertainty::{normal_sigma, ProbingSettings};
 use crate::error::{Error, Result};
 use crate::mesh::measure::vertex_normals;
 use crate::mesh::prior::FractalPrior;
+use crate::mesh::prior_estimate::{
+    estimate_prior, normal_details, root_face_regions, EstimateSettings, PriorEstimate,
+};
 use crate::mesh::subdivision::SemiRegularMesh;
 use crate::mesh::TriMesh;
 
@@ -28,6 +40,20 @@ const LEVEL_COST: f64 = 4.0;
 
 /// Smallest noise σ an estimate may give (a perfect fit would make the data weight infinite).
 pub const MIN_NOISE: f64 = 1e-4;
+
+/// How the prior's (H, σ_S) are set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PriorModel {
+    /// As given (`--hurst`, `--sigma`).
+    Given,
+    /// One (H, σ) estimated from the fitted details at the start of every level after the
+    /// first (`--estimate-prior`).
+    Estimated,
+    /// H and one σ per root face estimated likewise (`--prior adaptive`, the adaptive model of
+    /// [`crate::mesh::prior_estimate`]).
+    Adaptive,
+}
 
 /// Everything that sets up a fit.
 #[derive(Clone, Debug)]
@@ -40,7 +66,9 @@ pub struct FitSettings {
     pub calibrate_light: bool,
     /// Estimate every view's rotation (the centres stay fixed).
     pub calibrate_cameras: bool,
+    /// The prior (its H and σ the starting values when estimated).
     pub prior: FractalPrior,
+    pub prior_model: PriorModel,
     /// Whether E includes the prior's normalising term.
     pub normaliser: bool,
     /// Noise σ; `None` estimates it.
@@ -65,6 +93,10 @@ pub struct LogRow {
     pub energy: Energy,
     pub noise: f64,
     pub cg_iterations: usize,
+    /// The prior's H and σ_S this level is solved with (σ_S pooled over the surface for the
+    /// adaptive model).
+    pub hurst: f64,
+    pub sigma: f64,
 }
 
 /// The result of a fit.
@@ -76,6 +108,10 @@ pub struct FitOutcome {
     pub noise: f64,
     /// Posterior σ along the vertex normals (normalised units), when computed.
     pub sigma: Option<Vec<f64>>,
+    /// The prior's parameters estimated at the start of each level (level, estimate) and, last,
+    /// from every level of the result (level = the last fitted + 1); empty with
+    /// [`PriorModel::Given`].
+    pub estimates: Vec<(usize, PriorEstimate)>,
     /// Why a level or the fit stopped early (time limit, no decrease), if it did.
     pub notes: Vec<String>,
     pub seconds: f64,
@@ -115,12 +151,45 @@ pub fn fit_surface(
     let mut noise = settings.noise.unwrap_or(1.0);
     let mut fitted_level = first;
     let mut last_iteration: Option<f64> = None;
+    let mut prior = settings.prior;
+    let mut local_sigma: Option<Vec<f64>> = None;
+    let mut estimates = Vec::new();
+    let regions = root_face_regions(&meshes[last]);
+    let estimate = |mesh: &SemiRegularMesh, positions: &[DVec3], levels: usize, hurst: f64| {
+        let adaptive = settings.prior_model == PriorModel::Adaptive;
+        estimate_prior(
+            &normal_details(mesh, positions, levels),
+            adaptive.then_some((regions.as_slice(), meshes[0].faces[0].len())),
+            hurst,
+            &EstimateSettings::default(),
+        )
+    };
     'levels: for (level, level_mesh) in meshes.iter().enumerate().skip(first) {
         if level > first {
             state = state.subdivided(&level_mesh.levels[level - 1]);
+            if settings.prior_model != PriorModel::Given {
+                if let Some(e) = estimate(level_mesh, &state.positions, level - 1, prior.hurst) {
+                    prior.hurst = e.hurst;
+                    prior.sigma = e.sigma;
+                    local_sigma = e.region_sigma.as_ref().map(|r| {
+                        regions[..level_mesh.vertex_count()]
+                            .iter()
+                            .map(|&g| r[g])
+                            .collect()
+                    });
+                    estimates.push((level, e));
+                }
+            }
         }
         fitted_level = level;
-        let mut problem = problem(level_mesh, observations, settings, noise);
+        let mut problem = problem(
+            level_mesh,
+            observations,
+            settings,
+            noise,
+            prior,
+            local_sigma.as_deref(),
+        );
         let mut energy = problem.energy(&state)?;
         if settings.noise.is_none() {
             noise = energy.fit.object_rms().max(MIN_NOISE);
@@ -135,6 +204,8 @@ pub fn fit_surface(
             energy,
             noise,
             cg_iterations,
+            hurst: prior.hurst,
+            sigma: prior.sigma,
         };
         on_step(&row(iteration, energy, 0), &state, level_mesh);
         for k in 0..settings.solver.max_iterations {
@@ -177,9 +248,21 @@ pub fn fit_surface(
         }
     }
     let mesh = meshes[fitted_level].clone();
+    if settings.prior_model != PriorModel::Given {
+        if let Some(e) = estimate(&mesh, &state.positions, fitted_level, prior.hurst) {
+            estimates.push((fitted_level + 1, e));
+        }
+    }
     let sigma = match settings.probing {
         Some(probing) => {
-            let problem = problem(&mesh, observations, settings, noise);
+            let problem = problem(
+                &mesh,
+                observations,
+                settings,
+                noise,
+                prior,
+                local_sigma.as_deref(),
+            );
             let (j_data, j_prior, _) = problem.linearise(&state)?;
             let faces = problem.faces();
             let normals = vertex_normals(&TriMesh::new(state.positions.clone(), faces.to_vec()));
@@ -198,17 +281,20 @@ pub fn fit_surface(
         state,
         noise,
         sigma,
+        estimates,
         notes,
         seconds: clock.elapsed().as_secs_f64(),
     })
 }
 
-/// The MAP problem of one level at noise σ.
+/// The MAP problem of one level at noise σ with `prior` (σ per vertex `local_sigma`).
 fn problem<'a>(
     mesh: &'a SemiRegularMesh,
     observations: &'a [Observation],
     settings: &FitSettings,
     noise: f64,
+    prior: FractalPrior,
+    local_sigma: Option<&'a [f64]>,
 ) -> Problem<'a> {
     Problem {
         mesh,
@@ -218,7 +304,8 @@ fn problem<'a>(
             psf: settings.psf,
             shadows: settings.shadows,
         },
-        prior: settings.prior,
+        prior,
+        local_sigma,
         normaliser: settings.normaliser,
         unknowns: Unknowns {
             vertices: mesh.vertex_count(),

@@ -15,12 +15,14 @@ use crate::mesh::subdivision::SemiRegularMesh;
 use crate::mesh::wavelet::local_frame;
 use glam::DVec3;
 
-/// The prior's residual rows at `positions`: (residuals, J) with J's columns `unknowns`.
+/// The prior's residual rows at `positions`: (residuals, J) with J's columns `unknowns`; σ per
+/// vertex when `local_sigma` is given (the adaptive model).
 pub fn prior_rows(
     prior: &FractalPrior,
     mesh: &SemiRegularMesh,
     positions: &[DVec3],
     unknowns: &Unknowns,
+    local_sigma: Option<&[f64]>,
 ) -> (Vec<f64>, SparseRows) {
     let mut residuals = Vec::new();
     let mut jacobian = SparseRows::new(unknowns.count());
@@ -37,7 +39,8 @@ pub fn prior_rows(
                 continue;
             }
             let d = positions[first + i] - level.predict(i, positions);
-            let a = frame.scale.powf(2.0 - 2.0 * prior.hurst) / (2.0 * prior.sigma * prior.sigma);
+            let sigma = prior.sigma_at(first + i, local_sigma);
+            let a = frame.scale.powf(2.0 - 2.0 * prior.hurst) / (2.0 * sigma * sigma);
             let mut directions = vec![(frame.normal, (2.0 * a).sqrt())];
             if b_weight > 0.0 {
                 directions.push((frame.tangent, b_weight));
@@ -84,7 +87,7 @@ mod tests {
             light: false,
             cameras: 0,
         };
-        let (r, j) = prior_rows(&prior, &mesh, &positions, &unknowns);
+        let (r, j) = prior_rows(&prior, &mesh, &positions, &unknowns, None);
         let half: f64 = 0.5 * r.iter().map(|v| v * v).sum::<f64>();
         let (energy, _) = prior.energy_and_gradient(&mesh, &positions).unwrap();
         assert!(

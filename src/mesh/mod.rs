@@ -12,6 +12,7 @@ pub mod mesh_spectrum;
 pub mod obj;
 pub mod ply;
 pub mod prior;
+pub mod prior_estimate;
 pub mod remesh;
 pub mod sampling;
 pub mod shapes;

@@ -59,6 +59,17 @@ impl FractalPrior {
         mesh: &SemiRegularMesh,
         positions: &[DVec3],
     ) -> Result<(f64, Vec<DVec3>)> {
+        self.energy_and_gradient_local(mesh, positions, None)
+    }
+
+    /// [`Self::energy_and_gradient`] with a roughness σ_v of every vertex's normal detail
+    /// (`local_sigma[v]`, the adaptive model of [`super::prior_estimate`]) instead of σ.
+    pub fn energy_and_gradient_local(
+        &self,
+        mesh: &SemiRegularMesh,
+        positions: &[DVec3],
+        local_sigma: Option<&[f64]>,
+    ) -> Result<(f64, Vec<DVec3>)> {
         if positions.len() != mesh.vertex_count() {
             return Err(Error::Invalid(format!(
                 "fractal prior: {} positions for a mesh of {} vertices",
@@ -115,7 +126,8 @@ impl FractalPrior {
                 let r = (positions[vertex] - level.predict(i, positions)) / ell;
                 let rn = r.dot(n);
                 let par2 = (r.length_squared() - rn * rn).max(0.0);
-                let a_coef = ell.powf(2.0 - 2.0 * h) / (2.0 * self.sigma * self.sigma);
+                let sigma = self.sigma_at(vertex, local_sigma);
+                let a_coef = ell.powf(2.0 - 2.0 * h) / (2.0 * sigma * sigma);
                 energy += a_coef * rn * rn + b_coef * par2;
 
                 // Through d = ℓ r: ∂E/∂d = (2A r_n n + 2B (r − r_n n))/ℓ.
@@ -199,16 +211,33 @@ impl FractalPrior {
         Ok((energy, grad))
     }
 
+    /// σ of vertex `v`'s normal detail: `local_sigma[v]` when given, else σ.
+    pub fn sigma_at(&self, v: usize, local_sigma: Option<&[f64]>) -> f64 {
+        local_sigma.map_or(self.sigma, |s| s[v])
+    }
+
     /// Draws a surface from the prior: the root, then each level's prediction plus a detail
     /// sampled in that vertex's local frame.
     pub fn sample(&self, mesh: &SemiRegularMesh, root: &[DVec3], rng: &mut impl Rng) -> Vec<DVec3> {
+        self.sample_local(mesh, root, rng, None)
+    }
+
+    /// [`Self::sample`] with a roughness σ_v per vertex (see [`Self::energy_and_gradient_local`]).
+    pub fn sample_local(
+        &self,
+        mesh: &SemiRegularMesh,
+        root: &[DVec3],
+        rng: &mut impl Rng,
+        local_sigma: Option<&[f64]>,
+    ) -> Vec<DVec3> {
         let mut p = root.to_vec();
         p.reserve(mesh.vertex_count() - root.len());
         for level in &mesh.levels {
             for i in 0..level.len() {
                 let f = local_frame(level, i, &p);
                 let mut gauss = || -> f64 { StandardNormal.sample(&mut *rng) };
-                let dn = self.sigma * f.scale.powf(self.hurst) * gauss();
+                let sigma = self.sigma_at(p.len(), local_sigma);
+                let dn = sigma * f.scale.powf(self.hurst) * gauss();
                 let (dt, db) = (self.tau * f.scale * gauss(), self.tau * f.scale * gauss());
                 let x = level.predict(i, &p) + dn * f.normal + dt * f.tangent + db * f.bitangent;
                 p.push(x);

@@ -25,7 +25,7 @@ use crate::fit::hull::visual_hull;
 use crate::fit::init::{start_positions, FitStart};
 use crate::fit::light_file::{read_light_file, DEFAULT_LIGHT};
 use crate::fit::likelihood::{observations, Observation};
-use crate::fit::map::{fit_surface, initial_state, FitSettings};
+use crate::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
 use crate::fit::state::{AlbedoModel, FitRoot};
 use crate::mesh::prior::FractalPrior;
 use crate::mesh::topology::{edge_defects, is_closed};
@@ -230,6 +230,7 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
         calibrate_light: init.fit_calibrate_light,
         calibrate_cameras: false,
         prior: FractalPrior::default(),
+        prior_model: PriorModel::Given,
         normaliser: true,
         noise: None,
         psf: 0.0,
