@@ -500,7 +500,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
         j_data.rows(),
         j_data.nonzeros(),
         step.cg_iterations,
-        step.accepted,
+        step.accepted(),
         energy.total,
         step.energy.total,
         peak_memory_mib().map_or("n/a".to_string(), |m| format!("{m:.0}")),

@@ -5,7 +5,7 @@
 mod common;
 
 use glam::{DMat4, DVec3};
-use idr::fit::gauss_newton::{GaussNewtonSettings, Problem};
+use idr::fit::gauss_newton::{Energy, GaussNewtonSettings, Problem, Stop};
 use idr::fit::init::{sphere_positions, sphere_radius_from_masks};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
@@ -690,4 +690,152 @@ fn a_fit_out_of_time_stops_before_its_first_iteration_and_says_so() {
         "{:?}",
         outcome.notes
     );
+}
+
+/// The level-1 problem of the icosphere on `obs` (noise 0.02, constant albedo), and the
+/// centred sphere sized to the masks as a state.
+fn sphere_problem<'a>(
+    mesh: &'a idr::mesh::subdivision::SemiRegularMesh,
+    obs: &'a [Observation],
+) -> (Problem<'a>, idr::fit::state::FitState) {
+    let r = sphere_radius_from_masks(obs).unwrap();
+    let state = initial_state(sphere_positions(mesh, r), [0.6; 3], light(), obs);
+    let problem = Problem {
+        mesh,
+        observations: obs,
+        image: ImageModel {
+            noise: 0.02,
+            psf: 0.0,
+            shadows: true,
+        },
+        prior: PRIOR,
+        local_sigma: None,
+        normaliser: true,
+        unknowns: Unknowns {
+            vertices: state.positions.len(),
+            albedo: AlbedoModel::Constant,
+            light: false,
+            cameras: 0,
+        },
+    };
+    (problem, state)
+}
+
+#[test]
+fn a_nan_residual_is_a_named_stop_and_at_the_start_one_clear_error() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (clean, state) = sphere_problem(&meshes[1], &obs);
+    let energy = clean.energy(&state).unwrap();
+    // A NaN where the render and the photograph meet (what a NaN render would give too).
+    let mut bad = obs.clone();
+    let p = bad[0].mask.iter().position(|&m| m).unwrap();
+    bad[0].rgb[p][1] = f64::NAN;
+    let broken = Problem {
+        observations: &bad,
+        ..sphere_problem(&meshes[1], &obs).0
+    };
+    let mut damping = 1e-2;
+    let step = broken
+        .iterate(
+            &state,
+            &energy,
+            &mut damping,
+            &GaussNewtonSettings::default(),
+        )
+        .unwrap();
+    assert!(
+        matches!(step.stop, Some(Stop::NonFinite { what }) if what.contains("gradient")),
+        "{:?}",
+        step.stop
+    );
+    assert_eq!(step.state, state, "the last good state is kept");
+    let err = fit_surface(&bad, state, &settings((1, 1)), |_, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("starting surface") && err.contains("not finite"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_surface_collapsing_at_the_next_level_ends_the_fit_with_the_last_good_mesh() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (_, mut start) = sphere_problem(&meshes[1], &obs);
+    // Vertex 12 onto an end of its parent edge: level 1 is still defined, but level 2's edge
+    // from that end to vertex 12 has zero length.
+    let [a, _] = meshes[1].levels[0].edges[0];
+    start.positions[12] = start.positions[a as usize];
+    let mut s = settings((1, 2));
+    s.solver.max_iterations = 0;
+    let outcome = fit_surface(&obs, start.clone(), &s, |_, _, _| {}).expect("a named stop");
+    assert_eq!(outcome.mesh.depth(), 1, "the fit ends with level 1");
+    assert_eq!(outcome.state.positions, start.positions);
+    assert!(
+        matches!(&outcome.stops[..], [(2, Stop::Degenerate { why })] if why.contains("zero local scale")),
+        "{:?}",
+        outcome.stops
+    );
+    assert!(
+        outcome.notes[0].contains("degenerate surface"),
+        "{:?}",
+        outcome.notes
+    );
+    // Collapsed from the start: one clear error naming the edge.
+    start.positions[1] = start.positions[0];
+    let err = fit_surface(&obs, start, &settings((1, 1)), |_, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("starting surface") && err.contains("zero local scale"),
+        "{err}"
+    );
+}
+
+#[test]
+fn energy_rising_at_every_step_is_a_named_divergence_stop_at_the_damping_cap() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (problem, state) = sphere_problem(&meshes[1], &obs);
+    let energy = problem.energy(&state).unwrap();
+    // Every candidate is a rise against an energy far below the true one.
+    let lowered = Energy {
+        total: energy.total - 1e30,
+        ..energy
+    };
+    let capped = GaussNewtonSettings {
+        max_damping: 1.0,
+        ..GaussNewtonSettings::default()
+    };
+    let mut damping = 1e-2;
+    let step = problem
+        .iterate(&state, &lowered, &mut damping, &capped)
+        .unwrap();
+    // λ = 0.01, 0.04, 0.16, 0.64 tried; 2.56 passes the cap.
+    assert!(
+        matches!(step.stop, Some(Stop::DampingCap { damping }) if (damping - 2.56).abs() < 1e-12),
+        "{:?}",
+        step.stop
+    );
+    assert_eq!(step.state, state);
+    assert!(step
+        .to_owned()
+        .stop
+        .unwrap()
+        .to_string()
+        .contains("diverging"));
+    // Below the cap every retry fails: no decrease.
+    let mut damping = 1e-2;
+    let step = problem
+        .iterate(
+            &state,
+            &lowered,
+            &mut damping,
+            &GaussNewtonSettings::default(),
+        )
+        .unwrap();
+    assert_eq!(step.stop, Some(Stop::NoDecrease));
+    assert!(damping > 1e-2 * 4f64.powi(6), "λ grew: {damping}");
 }

@@ -11,8 +11,11 @@
 //! by PCG (Jacobi preconditioner, JᵀJ·v = Jᵀ(J v) from the sparse rows, never formed); the
 //! step is kept when E falls (then λ ← λ/3), otherwise λ ← 4λ and the system is solved again.
 //! A level ends when the relative decrease falls below a tolerance, after a number of
-//! iterations, or when no damping gives a decrease (reported, not an error: the state is the
-//! last one that lowered E).
+//! iterations, or at a named [`Stop`] (reported, not an error: the state is the last one that
+//! lowered E): no damping gave a decrease, λ passed its cap (E rising at every step tried), the
+//! gradient or the step is not finite (NaN or ∞ in the renderer's output), or every step tried
+//! made the surface degenerate. Candidate states are checked by the prior first (finite
+//! positions, non-degenerate faces), so a collapsed or non-finite surface is never rendered.
 
 use super::cg::conjugate_gradient;
 use super::likelihood::{DataFit, ImageModel, Observation};
@@ -38,6 +41,8 @@ pub struct GaussNewtonSettings {
     pub damping: f64,
     /// Damping increases tried per iteration before the level stops.
     pub retries: usize,
+    /// λ's cap: a λ above it ends the level ([`Stop::DampingCap`]).
+    pub max_damping: f64,
 }
 
 impl Default for GaussNewtonSettings {
@@ -49,6 +54,7 @@ impl Default for GaussNewtonSettings {
             tolerance: 1e-3,
             damping: 1e-2,
             retries: 6,
+            max_damping: 1e10,
         }
     }
 }
@@ -93,6 +99,37 @@ pub struct Problem<'a> {
     pub unknowns: Unknowns,
 }
 
+/// Why an iteration kept the state it started from: the level ends there, with its last good
+/// state.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Stop {
+    /// Every damping tried raised E.
+    NoDecrease,
+    /// λ passed [`GaussNewtonSettings::max_damping`]: E rose at every step tried.
+    DampingCap { damping: f64 },
+    /// The gradient or the Gauss-Newton step is not finite (NaN or ∞ in the renderer's output
+    /// or its derivatives).
+    NonFinite { what: &'static str },
+    /// The surface has no defined energy: every step tried (or, at the start of a level, the
+    /// subdivided surface) is degenerate or renders to a non-finite image; `why` says which.
+    Degenerate { why: String },
+}
+
+impl std::fmt::Display for Stop {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Stop::NoDecrease => write!(f, "no damping lowered the energy"),
+            Stop::DampingCap { damping } => write!(
+                f,
+                "diverging: the energy rose at every step until the damping λ = {damping:e} \
+                 passed its cap"
+            ),
+            Stop::NonFinite { what } => write!(f, "{what} is not finite (NaN or ∞)"),
+            Stop::Degenerate { why } => write!(f, "degenerate surface: {why}"),
+        }
+    }
+}
+
 /// The outcome of one iteration.
 #[derive(Clone, Debug)]
 pub struct Iteration {
@@ -100,8 +137,24 @@ pub struct Iteration {
     pub energy: Energy,
     /// CG iterations over every solve tried.
     pub cg_iterations: usize,
-    /// Whether a step lowered E (false: `state` is the input state).
-    pub accepted: bool,
+    /// Why no step was taken (`state` is then the input state); `None`: a step lowered E.
+    pub stop: Option<Stop>,
+}
+
+impl Iteration {
+    /// Whether a step lowered E.
+    pub fn accepted(&self) -> bool {
+        self.stop.is_none()
+    }
+
+    fn stopped(state: &FitState, energy: &Energy, cg_iterations: usize, stop: Stop) -> Self {
+        Iteration {
+            state: state.clone(),
+            energy: *energy,
+            cg_iterations,
+            stop: Some(stop),
+        }
+    }
 }
 
 impl Problem<'_> {
@@ -110,9 +163,9 @@ impl Problem<'_> {
     }
 
     /// E and its terms; an error when a term is undefined (a degenerate surface) or not finite.
+    /// The prior comes first: it refuses non-finite positions and degenerate faces before
+    /// anything is rendered.
     pub fn energy(&self, state: &FitState) -> Result<Energy> {
-        let fit = self.image.data_fit(self.faces(), state, self.observations);
-        let data = fit.energy(self.image.noise);
         let (prior, _) =
             self.prior
                 .energy_and_gradient_local(self.mesh, &state.positions, self.local_sigma)?;
@@ -121,6 +174,8 @@ impl Problem<'_> {
         } else {
             0.0
         };
+        let fit = self.image.data_fit(self.faces(), state, self.observations);
+        let data = fit.energy(self.image.noise);
         let total = data + prior + normaliser;
         if !total.is_finite() {
             return Err(Error::Invalid(format!(
@@ -177,6 +232,12 @@ impl Problem<'_> {
         settings: &GaussNewtonSettings,
     ) -> Result<Iteration> {
         let (j_data, j_prior, gradient) = self.linearise(state)?;
+        if gradient.iter().any(|g| !g.is_finite()) {
+            let stop = Stop::NonFinite {
+                what: "the gradient ∇E",
+            };
+            return Ok(Iteration::stopped(state, energy, 0, stop));
+        }
         let mut diagonal = j_data.column_squares();
         for (d, p) in diagonal.iter_mut().zip(j_prior.column_squares()) {
             *d += p;
@@ -188,8 +249,14 @@ impl Problem<'_> {
             .collect();
         let b: Vec<f64> = gradient.iter().map(|g| -g).collect();
         let mut cg_iterations = 0;
-        for _ in 0..=settings.retries {
+        // The error of the last candidate when every candidate so far was degenerate.
+        let mut degenerate: Option<String> = None;
+        for attempt in 0..=settings.retries {
             let lambda = *damping;
+            if lambda > settings.max_damping {
+                let stop = Stop::DampingCap { damping: lambda };
+                return Ok(Iteration::stopped(state, energy, cg_iterations, stop));
+            }
             let apply = |v: &[f64]| {
                 let mut out = j_data.normal_mul(v);
                 for (o, p) in out.iter_mut().zip(j_prior.normal_mul(v)) {
@@ -213,6 +280,12 @@ impl Problem<'_> {
                 settings.cg_tolerance,
             );
             cg_iterations += solution.iterations;
+            if solution.x.iter().any(|x| !x.is_finite()) {
+                let stop = Stop::NonFinite {
+                    what: "the Gauss-Newton step",
+                };
+                return Ok(Iteration::stopped(state, energy, cg_iterations, stop));
+            }
             let candidate = self.unknowns.apply(state, &solution.x);
             match self.energy(&candidate) {
                 Ok(e) if e.total < energy.total => {
@@ -221,18 +294,22 @@ impl Problem<'_> {
                         state: candidate,
                         energy: e,
                         cg_iterations,
-                        accepted: true,
+                        stop: None,
                     });
                 }
                 // A rise, or a step onto a degenerate surface: more damping.
-                _ => *damping = lambda * 4.0,
+                Ok(_) => degenerate = None,
+                Err(why) if attempt == 0 || degenerate.is_some() => {
+                    degenerate = Some(why.to_string())
+                }
+                Err(_) => {}
             }
+            *damping = lambda * 4.0;
         }
-        Ok(Iteration {
-            state: state.clone(),
-            energy: *energy,
-            cg_iterations,
-            accepted: false,
-        })
+        let stop = match degenerate {
+            Some(why) => Stop::Degenerate { why },
+            None => Stop::NoDecrease,
+        };
+        Ok(Iteration::stopped(state, energy, cg_iterations, stop))
     }
 }

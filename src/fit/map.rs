@@ -21,7 +21,7 @@ use std::time::Instant;
 
 use glam::DVec3;
 
-use super::gauss_newton::{Energy, GaussNewtonSettings, Problem};
+use super::gauss_newton::{Energy, GaussNewtonSettings, Problem, Stop};
 use super::likelihood::{ImageModel, Observation};
 use super::state::{AlbedoModel, FitRoot, FitState, Unknowns};
 use super::uncertainty::{normal_sigma, ProbingSettings};
@@ -112,6 +112,8 @@ pub struct FitOutcome {
     /// from every level of the result (level = the last fitted + 1); empty with
     /// [`PriorModel::Given`].
     pub estimates: Vec<(usize, PriorEstimate)>,
+    /// The named stops (level, why) of levels that ended without converging.
+    pub stops: Vec<(usize, Stop)>,
     /// Why a level or the fit stopped early (time limit, no decrease), if it did.
     pub notes: Vec<String>,
     pub seconds: f64,
@@ -164,7 +166,10 @@ pub fn fit_surface(
             &EstimateSettings::default(),
         )
     };
+    let mut stops = Vec::new();
     'levels: for (level, level_mesh) in meshes.iter().enumerate().skip(first) {
+        // What the fit falls back to when this level cannot start.
+        let kept = (state.clone(), prior, local_sigma.clone());
         if level > first {
             state = state.subdivided(&level_mesh.levels[level - 1]);
             if settings.prior_model != PriorModel::Given {
@@ -181,7 +186,6 @@ pub fn fit_surface(
                 }
             }
         }
-        fitted_level = level;
         let mut problem = problem(
             level_mesh,
             observations,
@@ -190,7 +194,27 @@ pub fn fit_surface(
             prior,
             local_sigma.as_deref(),
         );
-        let mut energy = problem.energy(&state)?;
+        let mut energy = match problem.energy(&state) {
+            Ok(e) => e,
+            Err(why) if level > first => {
+                let stop = Stop::Degenerate {
+                    why: why.to_string(),
+                };
+                notes.push(format!(
+                    "level {level}: {stop}; the fit ends with level {}",
+                    level - 1
+                ));
+                stops.push((level, stop));
+                (state, prior, local_sigma) = kept;
+                break 'levels;
+            }
+            Err(why) => {
+                return Err(Error::Invalid(format!(
+                    "fit: the starting surface (level {level}) has no defined energy: {why}"
+                )))
+            }
+        };
+        fitted_level = level;
         if settings.noise.is_none() {
             noise = energy.fit.object_rms().max(MIN_NOISE);
             problem.image.noise = noise;
@@ -225,11 +249,19 @@ pub fn fit_surface(
             let began = clock.elapsed().as_secs_f64();
             let step = problem.iterate(&state, &energy, &mut damping, &settings.solver)?;
             last_iteration = Some(clock.elapsed().as_secs_f64() - began);
-            if !step.accepted {
+            if let Some(stop) = step.stop {
+                // No decrease ends the level; divergence, a non-finite render or a collapse
+                // ends the fit, both with the last state that lowered E.
+                let ends_fit = stop != Stop::NoDecrease;
                 notes.push(format!(
-                    "level {level}: no damping lowered the energy after iteration {iteration}; \
-                     the level ends at its last improvement"
+                    "level {level}: {stop} after iteration {iteration}; the {} ends at its last \
+                     improvement",
+                    if ends_fit { "fit" } else { "level" }
                 ));
+                stops.push((level, stop));
+                if ends_fit {
+                    break 'levels;
+                }
                 break;
             }
             iteration += 1;
@@ -282,6 +314,7 @@ pub fn fit_surface(
         noise,
         sigma,
         estimates,
+        stops,
         notes,
         seconds: clock.elapsed().as_secs_f64(),
     })
