@@ -49,18 +49,13 @@ fn asteroid_scene_of(
 ) -> (Vec<Observation>, TriMesh) {
     let (srm, positions) = fractal_surface(FractalShape::Asteroid, prior, levels, 7);
     let mesh = srm.mesh(&positions);
-    let settings = SynthSettings {
+    let settings = common::exact_synth(
         views,
-        layout: CameraLayout::Full,
-        width: w,
-        height: h,
-        albedo: AlbedoPattern::Constant,
-        light: light(),
-        shadows: true,
-        psf: 0.0,
-        noise: 0.0,
-        seed: 0,
-    };
+        CameraLayout::Full,
+        (w, h),
+        AlbedoPattern::Constant,
+        light(),
+    );
     let scene = synthesize(&mesh, &settings).expect("synth");
     let inverse: DMat4 = scene.scale_mat.inverse();
     let truth = TriMesh::new(
@@ -209,26 +204,7 @@ fn dense_inverse(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
 fn probed_uncertainty_matches_the_dense_inverse_on_a_small_mesh() {
     let (obs, truth) = asteroid_scene(2, 6, (40, 30));
     let meshes = level_meshes(12, &icosahedron().faces, 1);
-    let r = sphere_radius_from_masks(&obs).unwrap();
-    let state = initial_state(sphere_positions(&meshes[1], r), [0.7; 3], light(), &obs);
-    let problem = Problem {
-        mesh: &meshes[1],
-        observations: &obs,
-        image: ImageModel {
-            noise: 0.02,
-            psf: 0.0,
-            shadows: true,
-        },
-        prior: PRIOR,
-        local_sigma: None,
-        normaliser: true,
-        unknowns: Unknowns {
-            vertices: state.positions.len(),
-            albedo: AlbedoModel::Constant,
-            light: false,
-            cameras: 0,
-        },
-    };
+    let (problem, state) = sphere_problem(&meshes[1], &obs);
     let (j_data, j_prior, _) = problem.linearise(&state).unwrap();
     let faces = problem.faces();
     let normals = vertex_normals(&TriMesh::new(state.positions.clone(), faces.to_vec()));
@@ -692,14 +668,14 @@ fn a_fit_out_of_time_stops_before_its_first_iteration_and_says_so() {
     );
 }
 
-/// The level-1 problem of the icosphere on `obs` (noise 0.02, constant albedo), and the
-/// centred sphere sized to the masks as a state.
+/// The problem of `mesh` (an icosphere level) on `obs` (noise 0.02, constant albedo, fixed
+/// light and cameras), and the centred sphere sized to the masks as its state.
 fn sphere_problem<'a>(
     mesh: &'a idr::mesh::subdivision::SemiRegularMesh,
     obs: &'a [Observation],
 ) -> (Problem<'a>, idr::fit::state::FitState) {
     let r = sphere_radius_from_masks(obs).unwrap();
-    let state = initial_state(sphere_positions(mesh, r), [0.6; 3], light(), obs);
+    let state = initial_state(sphere_positions(mesh, r), [0.7; 3], light(), obs);
     let problem = Problem {
         mesh,
         observations: obs,

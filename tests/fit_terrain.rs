@@ -15,7 +15,7 @@ use idr::mesh::fractal::{fractal_surface, FractalShape};
 use idr::mesh::prior::FractalPrior;
 use idr::mesh::TriMesh;
 use idr::raster::Light;
-use idr::synth::{synthesize, AlbedoPattern, CameraLayout, SynthSettings};
+use idr::synth::{synthesize, AlbedoPattern, CameraLayout};
 
 /// The terrain's prior: rough enough that its relief spans a few pixels of the test images.
 const TERRAIN: FractalPrior = FractalPrior {
@@ -39,18 +39,7 @@ fn light() -> Light {
 fn terrain_scene(levels: usize, views: usize, (w, h): (u32, u32)) -> (Vec<Observation>, TriMesh) {
     let (srm, positions) = fractal_surface(FractalShape::Terrain, &TERRAIN, levels, 5);
     let mesh = srm.mesh(&positions);
-    let settings = SynthSettings {
-        views,
-        layout: CameraLayout::Dtu,
-        width: w,
-        height: h,
-        albedo: PATTERN,
-        light: light(),
-        shadows: true,
-        psf: 0.0,
-        noise: 0.0,
-        seed: 0,
-    };
+    let settings = common::exact_synth(views, CameraLayout::Dtu, (w, h), PATTERN, light());
     let scene = synthesize(&mesh, &settings).expect("synth");
     let truth = mesh.transformed(&scene.scale_mat.inverse());
     (observations(&scene.views), truth)

@@ -199,3 +199,26 @@ pub fn assert_inference_matches(
         .zip(&e.sdf)
         .all(|(a, b)| (a - f64::from(*b)).abs() < 1e-6));
 }
+
+/// `idr synth`'s settings for an exact scene (shadows, no PSF, no noise) of `views` views of
+/// w × h.
+pub fn exact_synth(
+    views: usize,
+    layout: idr::synth::CameraLayout,
+    (width, height): (u32, u32),
+    albedo: idr::synth::AlbedoPattern,
+    light: idr::raster::Light,
+) -> idr::synth::SynthSettings {
+    idr::synth::SynthSettings {
+        views,
+        layout,
+        width,
+        height,
+        albedo,
+        light,
+        shadows: true,
+        psf: 0.0,
+        noise: 0.0,
+        seed: 0,
+    }
+}
