@@ -138,7 +138,8 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
 }
 
 #[test]
-fn fit_command_on_the_grid_root_writes_an_open_mesh_and_refuses_a_closed_start() {
+fn fit_command_on_the_grid_root_with_adaptive_prior_writes_an_open_mesh_and_refuses_a_closed_start()
+{
     let dir = common::tempdir().expect("temporary folder");
     let scene = dir.path().join("scene");
     let s = scene.to_str().unwrap();
@@ -187,21 +188,43 @@ fn fit_command_on_the_grid_root_writes_an_open_mesh_and_refuses_a_closed_start()
         "--albedo",
         "vertex",
         "--levels",
-        "1..1",
+        "1..2",
         "--iterations",
-        "2",
+        "1",
+        "--prior",
+        "adaptive",
         "--out",
         fit.to_str().unwrap(),
     ]);
     assert!(ok, "{stdout}\n{err}");
     assert!(stdout.contains("init: flat square"), "{stdout}");
     assert!(stdout.contains("uncertainty: posterior σ"), "{stdout}");
+    // The adaptive prior: estimated for level 2 (from level 1's details) and from the result.
+    assert!(
+        stdout.contains("prior estimated for level 2") && stdout.contains("per root face"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("prior estimated from the result"),
+        "{stdout}"
+    );
     let mesh = idr::mesh::ply::read_ply(&fit.join("mesh.ply")).unwrap();
-    assert_eq!(mesh.positions.len(), 81, "the level-1 grid");
+    assert_eq!(mesh.positions.len(), 289, "the level-2 grid");
     assert!(
         !idr::mesh::topology::is_closed(&mesh),
         "the terrain stays open"
     );
-    let calibration = std::fs::read_to_string(fit.join("calibration.json")).unwrap();
-    assert!(calibration.contains("\"root\": \"grid\""), "{calibration}");
+    let calibration: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fit.join("calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(calibration["root"], "grid");
+    assert_eq!(calibration["prior"]["model"], "adaptive");
+    let estimates = calibration["prior"]["estimates"].as_array().unwrap();
+    assert_eq!(estimates.len(), 2, "{estimates:?}");
+    assert_eq!(estimates[0]["region_sigma"].as_array().unwrap().len(), 32);
+    let log = std::fs::read_to_string(fit.join("log.csv")).unwrap();
+    assert!(
+        log.lines().next().unwrap().contains(",hurst,sigma_s,"),
+        "{log}"
+    );
 }
