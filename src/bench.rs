@@ -452,6 +452,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
             shadows: true,
         },
         prior,
+        local_sigma: None,
         normaliser: true,
         unknowns: Unknowns {
             vertices: state.positions.len(),
@@ -499,7 +500,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
         j_data.rows(),
         j_data.nonzeros(),
         step.cg_iterations,
-        step.accepted,
+        step.accepted(),
         energy.total,
         step.energy.total,
         peak_memory_mib().map_or("n/a".to_string(), |m| format!("{m:.0}")),

@@ -5,11 +5,11 @@
 mod common;
 
 use glam::{DMat4, DVec3};
-use idr::fit::gauss_newton::{GaussNewtonSettings, Problem};
+use idr::fit::gauss_newton::{Energy, GaussNewtonSettings, Problem, Stop};
 use idr::fit::init::{sphere_positions, sphere_radius_from_masks};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
-use idr::fit::map::{fit_surface, initial_state, FitSettings};
-use idr::fit::state::{level_meshes, AlbedoModel, Unknowns};
+use idr::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
+use idr::fit::state::{level_meshes, AlbedoModel, FitRoot, Unknowns};
 use idr::fit::uncertainty::{normal_sigma, ProbingSettings};
 use idr::mesh::bvh::Bvh;
 use idr::mesh::fractal::{fractal_surface, FractalShape};
@@ -36,21 +36,26 @@ fn light() -> Light {
 
 /// A fractal asteroid (world = its own coordinates) rendered into `views` views of w × h, and
 /// the truth in the scene's normalised space.
-fn asteroid_scene(levels: usize, views: usize, (w, h): (u32, u32)) -> (Vec<Observation>, TriMesh) {
-    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &PRIOR, levels, 7);
+fn asteroid_scene(levels: usize, views: usize, size: (u32, u32)) -> (Vec<Observation>, TriMesh) {
+    asteroid_scene_of(&PRIOR, levels, views, size)
+}
+
+/// [`asteroid_scene`] of an asteroid sampled from `prior`.
+fn asteroid_scene_of(
+    prior: &FractalPrior,
+    levels: usize,
+    views: usize,
+    (w, h): (u32, u32),
+) -> (Vec<Observation>, TriMesh) {
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, prior, levels, 7);
     let mesh = srm.mesh(&positions);
-    let settings = SynthSettings {
+    let settings = common::exact_synth(
         views,
-        layout: CameraLayout::Full,
-        width: w,
-        height: h,
-        albedo: AlbedoPattern::Constant,
-        light: light(),
-        shadows: true,
-        psf: 0.0,
-        noise: 0.0,
-        seed: 0,
-    };
+        CameraLayout::Full,
+        (w, h),
+        AlbedoPattern::Constant,
+        light(),
+    );
     let scene = synthesize(&mesh, &settings).expect("synth");
     let inverse: DMat4 = scene.scale_mat.inverse();
     let truth = TriMesh::new(
@@ -90,11 +95,13 @@ fn normalised(world: &TriMesh) -> Vec<DVec3> {
 
 fn settings(levels: (usize, usize)) -> FitSettings {
     FitSettings {
+        root: FitRoot::Icosahedron,
         levels,
         albedo: AlbedoModel::Constant,
         calibrate_light: false,
         calibrate_cameras: false,
         prior: PRIOR,
+        prior_model: PriorModel::Given,
         normaliser: true,
         noise: None,
         psf: 0.0,
@@ -197,25 +204,7 @@ fn dense_inverse(a: &[Vec<f64>]) -> Vec<Vec<f64>> {
 fn probed_uncertainty_matches_the_dense_inverse_on_a_small_mesh() {
     let (obs, truth) = asteroid_scene(2, 6, (40, 30));
     let meshes = level_meshes(12, &icosahedron().faces, 1);
-    let r = sphere_radius_from_masks(&obs).unwrap();
-    let state = initial_state(sphere_positions(&meshes[1], r), [0.7; 3], light(), &obs);
-    let problem = Problem {
-        mesh: &meshes[1],
-        observations: &obs,
-        image: ImageModel {
-            noise: 0.02,
-            psf: 0.0,
-            shadows: true,
-        },
-        prior: PRIOR,
-        normaliser: true,
-        unknowns: Unknowns {
-            vertices: state.positions.len(),
-            albedo: AlbedoModel::Constant,
-            light: false,
-            cameras: 0,
-        },
-    };
+    let (problem, state) = sphere_problem(&meshes[1], &obs);
     let (j_data, j_prior, _) = problem.linearise(&state).unwrap();
     let faces = problem.faces();
     let normals = vertex_normals(&TriMesh::new(state.positions.clone(), faces.to_vec()));
@@ -300,6 +289,56 @@ fn coarse_to_fine_fit_recovers_an_asteroid_from_a_sphere() {
         (outcome.state.albedo[0][0] - 0.7).abs() < 0.05,
         "albedo {:?}",
         outcome.state.albedo[0]
+    );
+}
+
+#[test]
+fn estimate_prior_gives_the_generating_hurst_exponent_of_an_asteroid() {
+    let generating = FractalPrior {
+        hurst: 0.7,
+        ..PRIOR
+    };
+    let (obs, truth) = asteroid_scene_of(&generating, 3, 6, (40, 30));
+    let mut s = settings((1, 2));
+    s.prior_model = PriorModel::Estimated;
+    s.solver.max_iterations = 5;
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let r = sphere_radius_from_masks(&obs).unwrap();
+    let start = initial_state(sphere_positions(&meshes[1], r), [0.5; 3], light(), &obs);
+    let mut rows = Vec::new();
+    let outcome = fit_surface(&obs, start, &s, |row, _, _| {
+        rows.push((row.level, row.hurst, row.sigma))
+    })
+    .expect("fit");
+    // The truth's own estimate (its three levels), what a perfect fit would give.
+    let (srm, p) = fractal_surface(FractalShape::Asteroid, &generating, 3, 7);
+    let own = idr::mesh::prior_estimate::estimate_prior(
+        &idr::mesh::prior_estimate::normal_details(&srm, &p, 3),
+        None,
+        0.5,
+        &Default::default(),
+    )
+    .unwrap();
+    drop(truth);
+    // Level 2 is solved with the σ of level 1's details (H kept: one level spans one scale).
+    let (level, at_two) = &outcome.estimates[0];
+    assert_eq!(*level, 2);
+    assert!(!at_two.hurst_estimated && at_two.hurst == PRIOR.hurst);
+    assert!(rows
+        .iter()
+        .any(|&(l, h, sg)| l == 2 && h == PRIOR.hurst && sg == at_two.sigma));
+    let (_, fitted) = outcome.estimates.last().unwrap();
+    assert!(fitted.hurst_estimated, "{fitted:?}");
+    // The estimator given the truth's three levels is within the 0.1; the fit's two
+    // levels at 40×30 pixels are not (measured: H = 0.44, the level-2 details are partly
+    // fitting error), so this scene bounds the error at 0.35.
+    assert!((own.hurst - generating.hurst).abs() < 0.1, "{own:?}");
+    assert!(
+        (fitted.hurst - generating.hurst).abs() < 0.35,
+        "fitted H {} (generating {}, the truth's own {})",
+        fitted.hurst,
+        generating.hurst,
+        own.hurst
     );
 }
 
@@ -392,7 +431,7 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
     let log = std::fs::read_to_string(fit.join("log.csv")).unwrap();
     let rows: Vec<&str> = log.lines().collect();
     assert!(rows[0].starts_with("iteration,seconds,level,energy"));
-    assert!(rows.len() >= 2 && rows[1].split(',').count() == 12, "{log}");
+    assert!(rows.len() >= 2 && rows[1].split(',').count() == 14, "{log}");
     let header = std::fs::read(fit.join("mesh.ply")).unwrap();
     let header = String::from_utf8_lossy(&header[..300]);
     assert!(header.contains("property float sigma"), "{header}");
@@ -627,4 +666,152 @@ fn a_fit_out_of_time_stops_before_its_first_iteration_and_says_so() {
         "{:?}",
         outcome.notes
     );
+}
+
+/// The problem of `mesh` (an icosphere level) on `obs` (noise 0.02, constant albedo, fixed
+/// light and cameras), and the centred sphere sized to the masks as its state.
+fn sphere_problem<'a>(
+    mesh: &'a idr::mesh::subdivision::SemiRegularMesh,
+    obs: &'a [Observation],
+) -> (Problem<'a>, idr::fit::state::FitState) {
+    let r = sphere_radius_from_masks(obs).unwrap();
+    let state = initial_state(sphere_positions(mesh, r), [0.7; 3], light(), obs);
+    let problem = Problem {
+        mesh,
+        observations: obs,
+        image: ImageModel {
+            noise: 0.02,
+            psf: 0.0,
+            shadows: true,
+        },
+        prior: PRIOR,
+        local_sigma: None,
+        normaliser: true,
+        unknowns: Unknowns {
+            vertices: state.positions.len(),
+            albedo: AlbedoModel::Constant,
+            light: false,
+            cameras: 0,
+        },
+    };
+    (problem, state)
+}
+
+#[test]
+fn a_nan_residual_is_a_named_stop_and_at_the_start_one_clear_error() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (clean, state) = sphere_problem(&meshes[1], &obs);
+    let energy = clean.energy(&state).unwrap();
+    // A NaN where the render and the photograph meet (what a NaN render would give too).
+    let mut bad = obs.clone();
+    let p = bad[0].mask.iter().position(|&m| m).unwrap();
+    bad[0].rgb[p][1] = f64::NAN;
+    let broken = Problem {
+        observations: &bad,
+        ..sphere_problem(&meshes[1], &obs).0
+    };
+    let mut damping = 1e-2;
+    let step = broken
+        .iterate(
+            &state,
+            &energy,
+            &mut damping,
+            &GaussNewtonSettings::default(),
+        )
+        .unwrap();
+    assert!(
+        matches!(step.stop, Some(Stop::NonFinite { what }) if what.contains("gradient")),
+        "{:?}",
+        step.stop
+    );
+    assert_eq!(step.state, state, "the last good state is kept");
+    let err = fit_surface(&bad, state, &settings((1, 1)), |_, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("starting surface") && err.contains("not finite"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_surface_collapsing_at_the_next_level_ends_the_fit_with_the_last_good_mesh() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (_, mut start) = sphere_problem(&meshes[1], &obs);
+    // Vertex 12 onto an end of its parent edge: level 1 is still defined, but level 2's edge
+    // from that end to vertex 12 has zero length.
+    let [a, _] = meshes[1].levels[0].edges[0];
+    start.positions[12] = start.positions[a as usize];
+    let mut s = settings((1, 2));
+    s.solver.max_iterations = 0;
+    let outcome = fit_surface(&obs, start.clone(), &s, |_, _, _| {}).expect("a named stop");
+    assert_eq!(outcome.mesh.depth(), 1, "the fit ends with level 1");
+    assert_eq!(outcome.state.positions, start.positions);
+    assert!(
+        matches!(&outcome.stops[..], [(2, Stop::Degenerate { why })] if why.contains("zero local scale")),
+        "{:?}",
+        outcome.stops
+    );
+    assert!(
+        outcome.notes[0].contains("degenerate surface"),
+        "{:?}",
+        outcome.notes
+    );
+    // Collapsed from the start: one clear error naming the edge.
+    start.positions[1] = start.positions[0];
+    let err = fit_surface(&obs, start, &settings((1, 1)), |_, _, _| {})
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("starting surface") && err.contains("zero local scale"),
+        "{err}"
+    );
+}
+
+#[test]
+fn energy_rising_at_every_step_is_a_named_divergence_stop_at_the_damping_cap() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (problem, state) = sphere_problem(&meshes[1], &obs);
+    let energy = problem.energy(&state).unwrap();
+    // Every candidate is a rise against an energy far below the true one.
+    let lowered = Energy {
+        total: energy.total - 1e30,
+        ..energy
+    };
+    let capped = GaussNewtonSettings {
+        max_damping: 1.0,
+        ..GaussNewtonSettings::default()
+    };
+    let mut damping = 1e-2;
+    let step = problem
+        .iterate(&state, &lowered, &mut damping, &capped)
+        .unwrap();
+    // λ = 0.01, 0.04, 0.16, 0.64 tried; 2.56 passes the cap.
+    assert!(
+        matches!(step.stop, Some(Stop::DampingCap { damping }) if (damping - 2.56).abs() < 1e-12),
+        "{:?}",
+        step.stop
+    );
+    assert_eq!(step.state, state);
+    assert!(step
+        .to_owned()
+        .stop
+        .unwrap()
+        .to_string()
+        .contains("diverging"));
+    // Below the cap every retry fails: no decrease.
+    let mut damping = 1e-2;
+    let step = problem
+        .iterate(
+            &state,
+            &lowered,
+            &mut damping,
+            &GaussNewtonSettings::default(),
+        )
+        .unwrap();
+    assert_eq!(step.stop, Some(Stop::NoDecrease));
+    assert!(damping > 1e-2 * 4f64.powi(6), "λ grew: {damping}");
 }

@@ -17,8 +17,8 @@ use idr::fit::gauss_newton::GaussNewtonSettings;
 use idr::fit::init::{start_positions, FitStart};
 use idr::fit::light_file::{read_light_file, DEFAULT_LIGHT};
 use idr::fit::likelihood::{observations, ImageModel, Observation};
-use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow};
-use idr::fit::state::{AlbedoModel, FitState};
+use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow, PriorModel};
+use idr::fit::state::{AlbedoModel, FitRoot, FitState};
 use idr::fit::uncertainty::ProbingSettings;
 use idr::mesh::bvh::Bvh;
 use idr::mesh::measure::bounding_sphere;
@@ -40,14 +40,20 @@ pub struct FitArgs {
     /// Integer downscaling of images, masks and intrinsics.
     #[arg(long, default_value_t = 1)]
     pub downscale: u32,
-    /// Starting surface: `sphere` (sized to the masks), `hull` (the masks' visual hull) or a
-    /// closed genus-0 mesh in world coordinates (e.g. FIT/mesh.ply of an earlier fit).
-    #[arg(long, default_value = "sphere")]
-    pub init: String,
+    /// Root mesh of the subdivision: `icosahedron` (closed objects) or `grid` (height fields,
+    /// terrain: an open square grid).
+    #[arg(long, value_enum, default_value_t = FitRoot::Icosahedron)]
+    pub root: FitRoot,
+    /// Starting surface: with the icosahedron `sphere` (the default; sized to the masks), `hull`
+    /// (the masks' visual hull) or a closed genus-0 mesh in world coordinates (e.g. FIT/mesh.ply
+    /// of an earlier fit); with the grid `flat` (the default; a square at z = 0 sized to the
+    /// masks).
+    #[arg(long)]
+    pub init: Option<String>,
     /// Grid points per axis of the visual hull of `--init hull`.
     #[arg(long, default_value_t = 64)]
     pub hull_resolution: usize,
-    /// Subdivision levels of the icosahedron, coarse to fine: FIRST..LAST.
+    /// Subdivision levels of the root, coarse to fine: FIRST..LAST.
     #[arg(long, default_value = "2..4", value_parser = parse_levels)]
     pub levels: (usize, usize),
     #[arg(long, value_enum, default_value_t = AlbedoModel::Constant)]
@@ -64,6 +70,14 @@ pub struct FitArgs {
     /// Parallel (regularity) prior τ, relative to the local scale.
     #[arg(long, default_value_t = 0.05)]
     pub tau: f64,
+    /// Estimate the prior's H and σ_S from the fitted surface at the start of every level after
+    /// the first (--hurst and --sigma are the starting values).
+    #[arg(long)]
+    pub estimate_prior: bool,
+    /// `fractal`: one σ_S for the whole surface; `adaptive`: one σ_S per root face, estimated
+    /// with H like --estimate-prior (the scale-invariant adaptive Gaussian model).
+    #[arg(long, value_enum, default_value_t = PriorFlag::Fractal)]
+    pub prior: PriorFlag,
     /// Leave the prior's normalising term (H + 2) Σ log ℓ out of the energy.
     #[arg(long)]
     pub no_normaliser: bool,
@@ -101,6 +115,13 @@ pub struct FitArgs {
     /// Write into a non-empty output folder.
     #[arg(long)]
     pub overwrite: bool,
+}
+
+/// What `--prior` may be.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PriorFlag {
+    Fractal,
+    Adaptive,
 }
 
 /// What `--calibrate` may estimate.
@@ -210,8 +231,13 @@ fn start_state(
     obs: &[Observation],
     light: Light,
 ) -> Result<FitState> {
-    let start = match args.init.as_str() {
+    let init = args.init.as_deref().unwrap_or(match args.root {
+        FitRoot::Icosahedron => "sphere",
+        FitRoot::Grid => "flat",
+    });
+    let start = match init {
         "sphere" => FitStart::Sphere,
+        "flat" => FitStart::Flat,
         "hull" => FitStart::Hull {
             resolution: args.hull_resolution,
         },
@@ -220,7 +246,7 @@ fn start_state(
             name: path.to_string(),
         },
     };
-    let (positions, what) = start_positions(&start, scene, obs, args.levels.0)?;
+    let (positions, what) = start_positions(&start, args.root, scene, obs, args.levels.0)?;
     println!("init: {what}");
     Ok(initial_state(positions, [0.5; 3], light, obs))
 }
@@ -362,6 +388,7 @@ pub fn run(args: FitArgs) -> Result<()> {
         .map(|p| Truth::new(p, &scene))
         .transpose()?;
     let settings = FitSettings {
+        root: args.root,
         levels: args.levels,
         albedo: args.albedo,
         calibrate_light: args.calibrate.contains(&Calibrate::Light),
@@ -370,6 +397,11 @@ pub fn run(args: FitArgs) -> Result<()> {
             hurst: args.hurst,
             sigma: args.sigma,
             tau: args.tau,
+        },
+        prior_model: match (args.prior, args.estimate_prior) {
+            (PriorFlag::Adaptive, _) => PriorModel::Adaptive,
+            (PriorFlag::Fractal, true) => PriorModel::Estimated,
+            (PriorFlag::Fractal, false) => PriorModel::Given,
         },
         normaliser: !args.no_normaliser,
         noise: args.noise,
@@ -384,8 +416,9 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let start = start_state(&args, &scene, &obs, light)?;
     println!(
-        "fit: {} views, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {}, noise {}",
+        "fit: {} views, root {}, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {} ({:?}), noise {}",
         obs.len(),
+        args.root.name(),
         args.levels.0,
         args.levels.1,
         args.albedo,
@@ -397,12 +430,13 @@ pub fn run(args: FitArgs) -> Result<()> {
         args.hurst,
         args.sigma,
         args.tau,
+        settings.prior_model,
         args.noise
             .map_or("estimated".to_string(), |n| n.to_string()),
     );
     let log_path = args.out.join("log.csv");
     let mut log = std::fs::File::create(&log_path).map_err(|e| Error::io(&log_path, e))?;
-    let header = "iteration,seconds,level,energy,data,prior,normaliser,cg_iterations,noise,rms_residual,chamfer,rms_distance\n";
+    let header = "iteration,seconds,level,energy,data,prior,normaliser,cg_iterations,noise,rms_residual,hurst,sigma_s,chamfer,rms_distance\n";
     log.write_all(header.as_bytes())
         .map_err(|e| Error::io(&log_path, e))?;
     let mesh_path = args.out.join("mesh.ply");
@@ -414,7 +448,7 @@ pub fn run(args: FitArgs) -> Result<()> {
             .map(|t| t.errors(&mesh.mesh(&state.positions)));
         let e = row.energy;
         let line = format!(
-            "{},{:.3},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{},{}\n",
+            "{},{:.3},{},{:.6e},{:.6e},{:.6e},{:.6e},{},{:.6e},{:.6e},{:.6},{:.6e},{},{}\n",
             row.iteration,
             row.seconds,
             row.level,
@@ -425,6 +459,8 @@ pub fn run(args: FitArgs) -> Result<()> {
             row.cg_iterations,
             row.noise,
             e.fit.object_rms(),
+            row.hurst,
+            row.sigma,
             errors.map_or(String::new(), |x| format!("{:.6e}", x.0)),
             errors.map_or(String::new(), |x| format!("{:.6e}", x.1)),
         );
@@ -456,6 +492,43 @@ pub fn run(args: FitArgs) -> Result<()> {
     for note in &outcome.notes {
         println!("note: {note}");
     }
+    for (level, e) in &outcome.estimates {
+        println!(
+            "prior estimated {} from {} details: H = {:.4}{} σ_S = {:.4e}{}",
+            if *level > outcome.mesh.depth() {
+                "from the result".to_string()
+            } else {
+                format!("for level {level}")
+            },
+            e.details,
+            e.hurst,
+            if e.hurst_estimated {
+                ""
+            } else {
+                " (kept: too few scales)"
+            },
+            e.sigma,
+            e.region_sigma.as_ref().map_or(String::new(), |r| {
+                let lo = r.iter().cloned().fold(f64::INFINITY, f64::min);
+                let hi = r.iter().cloned().fold(0.0, f64::max);
+                format!(" (per root face {lo:.3e}..{hi:.3e})")
+            }),
+        );
+    }
+    let estimates: Vec<serde_json::Value> = outcome
+        .estimates
+        .iter()
+        .map(|(level, e)| {
+            serde_json::json!({
+                "level": level,
+                "hurst": e.hurst,
+                "hurst_estimated": e.hurst_estimated,
+                "sigma": e.sigma,
+                "region_sigma": e.region_sigma,
+                "details": e.details,
+            })
+        })
+        .collect();
     write_mesh(
         &mesh_path,
         &scene,
@@ -472,11 +545,19 @@ pub fn run(args: FitArgs) -> Result<()> {
             "calibrated": settings.calibrate_light,
         },
         "albedo": if args.albedo == AlbedoModel::Constant { Some(outcome.state.albedo[0]) } else { None },
+        "prior": {
+            "model": settings.prior_model,
+            "hurst": args.hurst,
+            "sigma": args.sigma,
+            "tau": args.tau,
+            "estimates": estimates,
+        },
         "noise": outcome.noise,
         "noise_estimated": args.noise.is_none(),
         "camera_corrections": settings
             .calibrate_cameras
             .then(|| camera_corrections(&scene, &outcome.state)),
+        "root": args.root,
         "levels": [args.levels.0, args.levels.1],
         "seconds": outcome.seconds,
         "masked_psnr": psnr,

@@ -7,18 +7,30 @@
 //! energies Gauss-Newton compares are of one function). The light direction is estimated by
 //! alternating with the surface when asked (`calibrate_light`): it is part of the unknowns of
 //! each Gauss-Newton step, a joint step of the alternation's two blocks.
+//!
+//! The prior's (H, σ_S) are given, or estimated by alternating with the surface
+//! ([`PriorModel`]): at the start of every level after the first, the maximum-likelihood
+//! (H, σ) of the details of the levels fitted so far ([`estimate_prior`]: σ² closed-form for
+//! fixed H, then a 1-D search in H; H kept while those levels span too few scales) sets the
+//! prior that level is solved with; within a level the prior is fixed (one function for
+//! Gauss-Newton to lower). At the end the estimate from every level is reported. The details
+//! at the start of the first level are the start's own (a sphere's are ~0), so nothing is
+//! estimated there.
 
 use std::time::Instant;
 
 use glam::DVec3;
 
-use super::gauss_newton::{Energy, GaussNewtonSettings, Problem};
+use super::gauss_newton::{Energy, GaussNewtonSettings, Problem, Stop};
 use super::likelihood::{ImageModel, Observation};
-use super::state::{level_meshes, AlbedoModel, FitState, Unknowns};
+use super::state::{AlbedoModel, FitRoot, FitState, Unknowns};
 use super::uncertainty::{normal_sigma, ProbingSettings};
 use crate::error::{Error, Result};
 use crate::mesh::measure::vertex_normals;
 use crate::mesh::prior::FractalPrior;
+use crate::mesh::prior_estimate::{
+    estimate_prior, normal_details, root_face_regions, EstimateSettings, PriorEstimate,
+};
 use crate::mesh::subdivision::SemiRegularMesh;
 use crate::mesh::TriMesh;
 
@@ -29,16 +41,34 @@ const LEVEL_COST: f64 = 4.0;
 /// Smallest noise σ an estimate may give (a perfect fit would make the data weight infinite).
 pub const MIN_NOISE: f64 = 1e-4;
 
+/// How the prior's (H, σ_S) are set.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PriorModel {
+    /// As given (`--hurst`, `--sigma`).
+    Given,
+    /// One (H, σ) estimated from the fitted details at the start of every level after the
+    /// first (`--estimate-prior`).
+    Estimated,
+    /// H and one σ per root face estimated likewise (`--prior adaptive`, the adaptive model of
+    /// [`crate::mesh::prior_estimate`]).
+    Adaptive,
+}
+
 /// Everything that sets up a fit.
 #[derive(Clone, Debug)]
 pub struct FitSettings {
-    /// First and last subdivision level of the icosahedron (coarse to fine).
+    /// The root mesh: the icosahedron (closed objects) or a square grid (height fields).
+    pub root: FitRoot,
+    /// First and last subdivision level of the root (coarse to fine).
     pub levels: (usize, usize),
     pub albedo: AlbedoModel,
     pub calibrate_light: bool,
     /// Estimate every view's rotation (the centres stay fixed).
     pub calibrate_cameras: bool,
+    /// The prior (its H and σ the starting values when estimated).
     pub prior: FractalPrior,
+    pub prior_model: PriorModel,
     /// Whether E includes the prior's normalising term.
     pub normaliser: bool,
     /// Noise σ; `None` estimates it.
@@ -63,6 +93,10 @@ pub struct LogRow {
     pub energy: Energy,
     pub noise: f64,
     pub cg_iterations: usize,
+    /// The prior's H and σ_S this level is solved with (σ_S pooled over the surface for the
+    /// adaptive model).
+    pub hurst: f64,
+    pub sigma: f64,
 }
 
 /// The result of a fit.
@@ -74,6 +108,12 @@ pub struct FitOutcome {
     pub noise: f64,
     /// Posterior σ along the vertex normals (normalised units), when computed.
     pub sigma: Option<Vec<f64>>,
+    /// The prior's parameters estimated at the start of each level (level, estimate) and, last,
+    /// from every level of the result (level = the last fitted + 1); empty with
+    /// [`PriorModel::Given`].
+    pub estimates: Vec<(usize, PriorEstimate)>,
+    /// The named stops (level, why) of levels that ended without converging.
+    pub stops: Vec<(usize, Stop)>,
     /// Why a level or the fit stopped early (time limit, no decrease), if it did.
     pub notes: Vec<String>,
     pub seconds: f64,
@@ -99,8 +139,7 @@ pub fn fit_surface(
             "fit: the parallel prior τ must be > 0 (it keeps the mesh regular)".into(),
         ));
     }
-    let root = crate::mesh::subdivision::icosahedron();
-    let meshes = level_meshes(12, &root.faces, last);
+    let meshes = settings.root.level_meshes(last);
     if start.positions.len() != meshes[first].vertex_count() {
         return Err(Error::Invalid(format!(
             "fit: the start has {} vertices, level {first} has {}",
@@ -114,13 +153,68 @@ pub fn fit_surface(
     let mut noise = settings.noise.unwrap_or(1.0);
     let mut fitted_level = first;
     let mut last_iteration: Option<f64> = None;
+    let mut prior = settings.prior;
+    let mut local_sigma: Option<Vec<f64>> = None;
+    let mut estimates = Vec::new();
+    let regions = root_face_regions(&meshes[last]);
+    let estimate = |mesh: &SemiRegularMesh, positions: &[DVec3], levels: usize, hurst: f64| {
+        let adaptive = settings.prior_model == PriorModel::Adaptive;
+        estimate_prior(
+            &normal_details(mesh, positions, levels),
+            adaptive.then_some((regions.as_slice(), meshes[0].faces[0].len())),
+            hurst,
+            &EstimateSettings::default(),
+        )
+    };
+    let mut stops = Vec::new();
     'levels: for (level, level_mesh) in meshes.iter().enumerate().skip(first) {
+        // What the fit falls back to when this level cannot start.
+        let kept = (state.clone(), prior, local_sigma.clone());
         if level > first {
             state = state.subdivided(&level_mesh.levels[level - 1]);
+            if settings.prior_model != PriorModel::Given {
+                if let Some(e) = estimate(level_mesh, &state.positions, level - 1, prior.hurst) {
+                    prior.hurst = e.hurst;
+                    prior.sigma = e.sigma;
+                    local_sigma = e.region_sigma.as_ref().map(|r| {
+                        regions[..level_mesh.vertex_count()]
+                            .iter()
+                            .map(|&g| r[g])
+                            .collect()
+                    });
+                    estimates.push((level, e));
+                }
+            }
         }
+        let mut problem = problem(
+            level_mesh,
+            observations,
+            settings,
+            noise,
+            prior,
+            local_sigma.as_deref(),
+        );
+        let mut energy = match problem.energy(&state) {
+            Ok(e) => e,
+            Err(why) if level > first => {
+                let stop = Stop::Degenerate {
+                    why: why.to_string(),
+                };
+                notes.push(format!(
+                    "level {level}: {stop}; the fit ends with level {}",
+                    level - 1
+                ));
+                stops.push((level, stop));
+                (state, prior, local_sigma) = kept;
+                break 'levels;
+            }
+            Err(why) => {
+                return Err(Error::Invalid(format!(
+                    "fit: the starting surface (level {level}) has no defined energy: {why}"
+                )))
+            }
+        };
         fitted_level = level;
-        let mut problem = problem(level_mesh, observations, settings, noise);
-        let mut energy = problem.energy(&state)?;
         if settings.noise.is_none() {
             noise = energy.fit.object_rms().max(MIN_NOISE);
             problem.image.noise = noise;
@@ -134,6 +228,8 @@ pub fn fit_surface(
             energy,
             noise,
             cg_iterations,
+            hurst: prior.hurst,
+            sigma: prior.sigma,
         };
         on_step(&row(iteration, energy, 0), &state, level_mesh);
         for k in 0..settings.solver.max_iterations {
@@ -153,11 +249,19 @@ pub fn fit_surface(
             let began = clock.elapsed().as_secs_f64();
             let step = problem.iterate(&state, &energy, &mut damping, &settings.solver)?;
             last_iteration = Some(clock.elapsed().as_secs_f64() - began);
-            if !step.accepted {
+            if let Some(stop) = step.stop {
+                // No decrease ends the level; divergence, a non-finite render or a collapse
+                // ends the fit, both with the last state that lowered E.
+                let ends_fit = stop != Stop::NoDecrease;
                 notes.push(format!(
-                    "level {level}: no damping lowered the energy after iteration {iteration}; \
-                     the level ends at its last improvement"
+                    "level {level}: {stop} after iteration {iteration}; the {} ends at its last \
+                     improvement",
+                    if ends_fit { "fit" } else { "level" }
                 ));
+                stops.push((level, stop));
+                if ends_fit {
+                    break 'levels;
+                }
                 break;
             }
             iteration += 1;
@@ -176,9 +280,21 @@ pub fn fit_surface(
         }
     }
     let mesh = meshes[fitted_level].clone();
+    if settings.prior_model != PriorModel::Given {
+        if let Some(e) = estimate(&mesh, &state.positions, fitted_level, prior.hurst) {
+            estimates.push((fitted_level + 1, e));
+        }
+    }
     let sigma = match settings.probing {
         Some(probing) => {
-            let problem = problem(&mesh, observations, settings, noise);
+            let problem = problem(
+                &mesh,
+                observations,
+                settings,
+                noise,
+                prior,
+                local_sigma.as_deref(),
+            );
             let (j_data, j_prior, _) = problem.linearise(&state)?;
             let faces = problem.faces();
             let normals = vertex_normals(&TriMesh::new(state.positions.clone(), faces.to_vec()));
@@ -197,17 +313,21 @@ pub fn fit_surface(
         state,
         noise,
         sigma,
+        estimates,
+        stops,
         notes,
         seconds: clock.elapsed().as_secs_f64(),
     })
 }
 
-/// The MAP problem of one level at noise σ.
+/// The MAP problem of one level at noise σ with `prior` (σ per vertex `local_sigma`).
 fn problem<'a>(
     mesh: &'a SemiRegularMesh,
     observations: &'a [Observation],
     settings: &FitSettings,
     noise: f64,
+    prior: FractalPrior,
+    local_sigma: Option<&'a [f64]>,
 ) -> Problem<'a> {
     Problem {
         mesh,
@@ -217,7 +337,8 @@ fn problem<'a>(
             psf: settings.psf,
             shadows: settings.shadows,
         },
-        prior: settings.prior,
+        prior,
+        local_sigma,
         normaliser: settings.normaliser,
         unknowns: Unknowns {
             vertices: mesh.vertex_count(),
