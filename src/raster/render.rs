@@ -31,7 +31,7 @@ pub use super::projection::NEAR;
 use super::projection::{face_corners, image_triangles, Tri, View};
 use super::real::{Dual, Real, V3};
 use super::shading::{accumulate, Fragment, Rendered, Surface};
-use super::shadows::LightSpace;
+use super::shadows::{LightSpace, Shadowing};
 use super::visibility::Occluders;
 use crate::camera::Camera;
 use crate::mesh::topology::is_closed;
@@ -137,6 +137,9 @@ struct Frame<'a, R> {
     light: V3<R>,
     /// The faces in light space, when shadows are on and the direct light is not zero.
     shadows: Option<LightSpace<R>>,
+    /// With derivatives, the same in values, with the corners' values: the first pass of
+    /// [`LightSpace::shadowing`].
+    shadow_values: Option<(LightSpace<f64>, Vec<V3<f64>>)>,
 }
 
 impl<'a, R: Real> Frame<'a, R> {
@@ -152,6 +155,16 @@ impl<'a, R: Real> Frame<'a, R> {
         let use_shadows = options.shadows && input.direct.value() != 0.0;
         let shadows = use_shadows
             .then(|| LightSpace::new(&input.positions, input.faces, &light, cull_back_faces));
+        let shadow_values = (use_shadows && R::DIFFERENTIATED).then(|| {
+            let positions: Vec<V3<f64>> = input
+                .positions
+                .iter()
+                .map(|p| V3::constant(p.value()))
+                .collect();
+            let light = V3::<f64>::constant(input.light_direction.value()).normalized();
+            let space = LightSpace::new(&positions, input.faces, &light, cull_back_faces);
+            (space, positions)
+        });
         Frame {
             input,
             view,
@@ -159,12 +172,13 @@ impl<'a, R: Real> Frame<'a, R> {
             image,
             light,
             shadows,
+            shadow_values,
         }
     }
 
     /// The fragments of face `index`, L = albedo · (ambient + direct · max(0, n·ℓ) · [lit]):
     /// the ambient term over its visible pieces (which also records their coverage), the
-    /// direct term over its lit pieces.
+    /// direct term over its lit pieces — one pass of the sum where the whole face is lit.
     fn triangle_fragments(&self, index: usize) -> Vec<Fragment<R>> {
         let mut out = Vec::new();
         let Some(t) = &self.image.triangles[index] else {
@@ -179,14 +193,23 @@ impl<'a, R: Real> Frame<'a, R> {
         }
         let face = self.input.faces[index];
         let surface = Surface::new(t, face.map(|v| &self.input.albedo[v as usize]));
-        surface.rasterize(&visible, self.size, &self.input.ambient, true, &mut out);
-
+        let ambient = &self.input.ambient;
         let n_dot_l = t.normal.dot(&self.light);
-        if self.input.direct.value() != 0.0 && n_dot_l.value() > 0.0 {
-            if let Some(lit) = self.lit_pieces(index, &visible) {
-                let weight = self.input.direct.clone() * n_dot_l;
-                surface.rasterize(&lit, self.size, &weight, false, &mut out);
+        let lit = (self.input.direct.value() != 0.0 && n_dot_l.value() > 0.0)
+            .then(|| self.lit_pieces(index, &visible))
+            .flatten();
+        let direct = || self.input.direct.times(&n_dot_l);
+        match lit {
+            // Wholly lit: one pass over the visible pieces with the whole radiance.
+            Some(Cow::Borrowed(_)) => {
+                let weight = ambient.plus(&direct());
+                surface.rasterize(&visible, self.size, &weight, true, &mut out);
             }
+            Some(Cow::Owned(lit)) => {
+                surface.rasterize(&visible, self.size, ambient, true, &mut out);
+                surface.rasterize(&lit, self.size, &direct(), false, &mut out);
+            }
+            None => surface.rasterize(&visible, self.size, ambient, true, &mut out),
         }
         out
     }
@@ -202,7 +225,15 @@ impl<'a, R: Real> Frame<'a, R> {
         let Some(light) = &self.shadows else {
             return Some(Cow::Borrowed(visible));
         };
-        let x = face_corners(&self.input.positions, &self.input.faces[index]);
+        let face = &self.input.faces[index];
+        if let Some((values, positions)) = &self.shadow_values {
+            match values.shadowing(index, face_corners(positions, face))? {
+                Shadowing::Lit => return Some(Cow::Borrowed(visible)),
+                Shadowing::Dark => return Some(Cow::Owned(Vec::new())),
+                Shadowing::Partly => {}
+            }
+        }
+        let x = face_corners(&self.input.positions, face);
         light.lit_pieces(index, x, &self.view, visible)
     }
 }

@@ -140,6 +140,25 @@ impl<R: Real> LightSpace<R> {
         LightSpace { plane, casters }
     }
 
+    /// Whether face `index` (world corners `x`) is lit wholly, partly or not at all (`None`
+    /// when it is degenerate in light space): the light-space subtraction of
+    /// [`Self::lit_pieces`] alone — in f64, a cheap first pass that spares the derivative
+    /// arithmetic of every face that is not partly shadowed (its decisions are those of the
+    /// pass in R, bit for bit).
+    pub(super) fn shadowing(&self, index: usize, x: [&V3<R>; 3]) -> Option<Shadowing> {
+        let face = self.plane.project(x)?;
+        let lit = self
+            .casters
+            .uncovered(index, &face.poly, &face.height, coordinate_scale(x));
+        Some(if lit.whole {
+            Shadowing::Lit
+        } else if lit.pieces.is_empty() {
+            Shadowing::Dark
+        } else {
+            Shadowing::Partly
+        })
+    }
+
     /// The parts of the `visible` image pieces of face `index` (world corners `x`) that the
     /// light reaches: the face's light-space polygon less the casters above it, cut to the
     /// view's guard frustum (for a face reaching outside it, e.g. behind the camera), mapped
@@ -176,6 +195,14 @@ impl<R: Real> LightSpace<R> {
             .collect();
         Some(Cow::Owned(intersections(visible, &lit_image)))
     }
+}
+
+/// How much of a face the light reaches ([`LightSpace::shadowing`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Shadowing {
+    Lit,
+    Partly,
+    Dark,
 }
 
 /// Light plane → T (barycentrics in light space, T's light-plane corners `q` and world
