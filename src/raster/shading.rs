@@ -47,9 +47,10 @@ pub(super) struct Fragment<R> {
 /// Values are computed in f64 from the vertices' values (the pieces are cut into pixel cells
 /// in f64: the same arithmetic as in R, bit for bit); derivatives, for an R that has them, by
 /// the exact integrals' derivatives. Over a cell C = P ∩ S (a convex piece P, a pixel square
-/// S) of shading triangle k the radiance L(x) = l·(x, y, 1) is affine, so ∫_C L = l₀ Mx + l₁ My
-/// + l₂ A with the moments (A, Mx, My) = ∫_C (1, x, y), and moving P's vertices moves only
-/// the part of C's boundary that is P's (S is fixed): by Reynolds' transport theorem
+/// S) of shading triangle k the radiance L(x) = l·(x, y, 1) is affine, so
+/// ∫_C L = l₀ Mx + l₁ My + l₂ A with the moments (A, Mx, My) = ∫_C (1, x, y), and moving P's
+/// vertices moves only the part of C's boundary that is P's (S is fixed): by Reynolds'
+/// transport theorem
 ///   ∇∫_C L = Mx ∇l₀ + My ∇l₁ + A ∇l₂ + Σᵢ ∫_{eᵢ ∩ S} L(x) (∇x · nᵢ) dℓ,
 /// over P's edges eᵢ = pᵢ → pᵢ₊₁, d = pᵢ₊₁ − pᵢ, x(s) = pᵢ + s d, nᵢ dℓ = (d_y, −dₓ) ds
 /// (outward for a counter-clockwise P) and ∇x(s) = (1 − s) ∇pᵢ + s ∇pᵢ₊₁. L is affine along
