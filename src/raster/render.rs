@@ -226,15 +226,16 @@ impl<'a, R: Real> Frame<'a, R> {
             return Some(Cow::Borrowed(visible));
         };
         let face = &self.input.faces[index];
+        let mut casters = None;
         if let Some((values, positions)) = &self.shadow_values {
             match values.shadowing(index, face_corners(positions, face))? {
                 Shadowing::Lit => return Some(Cow::Borrowed(visible)),
                 Shadowing::Dark => return Some(Cow::Owned(Vec::new())),
-                Shadowing::Partly => {}
+                Shadowing::Partly(hiders) => casters = Some(hiders),
             }
         }
         let x = face_corners(&self.input.positions, face);
-        light.lit_pieces(index, x, &self.view, visible)
+        light.lit_pieces(index, x, &self.view, visible, casters.as_deref())
     }
 }
 

@@ -155,7 +155,7 @@ impl<R: Real> LightSpace<R> {
         } else if lit.pieces.is_empty() {
             Shadowing::Dark
         } else {
-            Shadowing::Partly
+            Shadowing::Partly(lit.hiders)
         })
     }
 
@@ -165,17 +165,24 @@ impl<R: Real> LightSpace<R> {
     /// onto the image and intersected with the visible pieces — or the visible pieces
     /// themselves when no caster is above any part of the face; `None` when the face is
     /// degenerate in light space.
+    /// `casters`, when given (sorted), are the only casters considered: a first pass's
+    /// [`Shadowing::Partly`].
     pub(super) fn lit_pieces<'v>(
         &self,
         index: usize,
         x: [&V3<R>; 3],
         view: &View<R>,
         visible: &'v [Polygon<R>],
+        casters: Option<&[u32]>,
     ) -> Option<Cow<'v, [Polygon<R>]>> {
         let face = self.plane.project(x)?;
-        let lit = self
-            .casters
-            .uncovered(index, &face.poly, &face.height, coordinate_scale(x));
+        let lit = self.casters.uncovered_among(
+            index,
+            &face.poly,
+            &face.height,
+            coordinate_scale(x),
+            casters,
+        );
         if lit.whole {
             return Some(Cow::Borrowed(visible));
         }
@@ -197,11 +204,12 @@ impl<R: Real> LightSpace<R> {
     }
 }
 
-/// How much of a face the light reaches ([`LightSpace::shadowing`]).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// How much of a face the light reaches ([`LightSpace::shadowing`]); when partly, which
+/// casters shadow it.
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub(super) enum Shadowing {
     Lit,
-    Partly,
+    Partly(Vec<u32>),
     Dark,
 }
 

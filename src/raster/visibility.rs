@@ -44,6 +44,10 @@ pub(super) struct Uncovered<R> {
     pub(super) pieces: Vec<Polygon<R>>,
     /// Whether no occluder was subtracted at all: then the pieces are the whole triangle.
     pub(super) whole: bool,
+    /// The occluders whose subtraction removed area (by more than [`MIN_AREA`]), sorted: with
+    /// them alone the same parts are left (those that only split a piece, or touch it, are
+    /// not among them).
+    pub(super) hiders: Vec<u32>,
 }
 
 impl<O> Occluders<O> {
@@ -59,13 +63,30 @@ impl<O> Occluders<O> {
     where
         O: Occluder<R>,
     {
+        self.uncovered_among(index, poly, plane, scale, None)
+    }
+
+    /// [`Self::uncovered`] with only the occluders in `among` (sorted) considered, when given:
+    /// a first pass's [`Uncovered::hiders`] leave the same parts (up to how they are split
+    /// into pieces) for far less work.
+    pub(super) fn uncovered_among<R: Real>(
+        &self,
+        index: usize,
+        poly: &[V2<R>],
+        plane: &[R; 3],
+        scale: f64,
+        among: Option<&[u32]>,
+    ) -> Uncovered<R>
+    where
+        O: Occluder<R>,
+    {
         let target = Occludee {
             index,
             poly,
             plane,
             scale,
         };
-        uncovered_by_cells(self, &target)
+        uncovered_by_cells(self, &target, among)
     }
 }
 
@@ -88,6 +109,7 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
     piece_bbox: &[f64; 4],
     candidates: &[u32],
     occluders: &[Option<O>],
+    hiders: &mut Vec<u32>,
 ) -> (Vec<Polygon<R>>, bool) {
     let mut subtracted = false;
     let (target_poly, target_plane) = (target.poly, target.plane);
@@ -140,8 +162,12 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
         if region.is_empty() || area_value(&region) <= MIN_AREA {
             continue;
         }
+        let before = total_area(&pieces);
         pieces = subtract_convex(pieces, &region);
         subtracted = true;
+        if before - total_area(&pieces) > MIN_AREA {
+            hiders.push(o as u32);
+        }
         if pieces.is_empty() {
             break;
         }
@@ -155,20 +181,51 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
 fn uncovered_by_cells<R: Real, O: Occluder<R>>(
     occluders: &Occluders<O>,
     target: &Occludee<R>,
+    among: Option<&[u32]>,
 ) -> Uncovered<R> {
     let poly = target.poly;
     let mut pieces = Vec::new();
     let mut whole = true;
+    let mut hiders = Vec::new();
     for (cell, ids) in occluders.bins.cells_of::<R>(&bounds(poly)) {
         let piece = clip_convex(poly, &cell);
         if piece.is_empty() || area_value(&piece) <= MIN_AREA {
             continue;
         }
         let piece_box = bounds(&piece);
-        let (rest, subtracted) =
-            subtract_nearer(vec![piece], target, &piece_box, ids, &occluders.triangles);
+        let chosen: Vec<u32>;
+        let ids = match among {
+            Some(among) => {
+                chosen = ids
+                    .iter()
+                    .copied()
+                    .filter(|o| among.binary_search(o).is_ok())
+                    .collect();
+                &chosen
+            }
+            None => ids,
+        };
+        let (rest, subtracted) = subtract_nearer(
+            vec![piece],
+            target,
+            &piece_box,
+            ids,
+            &occluders.triangles,
+            &mut hiders,
+        );
         pieces.extend(rest);
         whole &= !subtracted;
     }
-    Uncovered { pieces, whole }
+    hiders.sort_unstable();
+    hiders.dedup();
+    Uncovered {
+        pieces,
+        whole,
+        hiders,
+    }
+}
+
+/// The summed area of the pieces' values.
+fn total_area<R: Real>(pieces: &[Polygon<R>]) -> f64 {
+    pieces.iter().map(|p| area_value(p)).sum()
 }
