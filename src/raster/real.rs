@@ -298,6 +298,8 @@ pub fn combination<'a>(
         std::mem::swap(&mut sum, &mut spare);
     }
     sum.retain(|e| e.1 != 0.0);
+    // The gradient lives on (in a fragment, a pixel): not with the merges' spare capacity.
+    sum.shrink_to_fit();
     sum
 }
 
