@@ -134,31 +134,8 @@ fn combine(x: &[(u32, f64)], a: f64, y: &[(u32, f64)], b: f64) -> Vec<(u32, f64)
         return scaled(y, b);
     }
     let mut out = Vec::with_capacity(x.len() + y.len());
-    let (mut i, mut j) = (0, 0);
-    while i < x.len() && j < y.len() {
-        let ((kx, vx), (ky, vy)) = (x[i], y[j]);
-        let (k, v) = match kx.cmp(&ky) {
-            std::cmp::Ordering::Less => {
-                i += 1;
-                (kx, a * vx)
-            }
-            std::cmp::Ordering::Greater => {
-                j += 1;
-                (ky, b * vy)
-            }
-            std::cmp::Ordering::Equal => {
-                i += 1;
-                j += 1;
-                (kx, a * vx + b * vy)
-            }
-        };
-        if v != 0.0 {
-            out.push((k, v));
-        }
-    }
-    for (tail, k) in [(&x[i..], a), (&y[j..], b)] {
-        out.extend(tail.iter().map(|&(i, v)| (i, k * v)).filter(|e| e.1 != 0.0));
-    }
+    merge_into(x, a, y, b, &mut out);
+    out.retain(|e| e.1 != 0.0);
     out
 }
 

@@ -161,7 +161,8 @@ impl<'a, R: Real> Frame<'a, R> {
                 .iter()
                 .map(|p| V3::constant(p.value()))
                 .collect();
-            let light = V3::<f64>::constant(input.light_direction.value()).normalized();
+            // ℓ's values: the same f64 arithmetic as normalising the values.
+            let light = V3::<f64>::constant(light.value());
             let space = LightSpace::new(&positions, input.faces, &light, cull_back_faces);
             (space, positions)
         });

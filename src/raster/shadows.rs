@@ -147,15 +147,21 @@ impl<R: Real> LightSpace<R> {
     /// pass in R, bit for bit).
     pub(super) fn shadowing(&self, index: usize, x: [&V3<R>; 3]) -> Option<Shadowing> {
         let face = self.plane.project(x)?;
-        let lit = self
-            .casters
-            .uncovered(index, &face.poly, &face.height, coordinate_scale(x));
+        let mut hiders = Vec::new();
+        let lit = self.casters.uncovered_among(
+            index,
+            &face.poly,
+            &face.height,
+            coordinate_scale(x),
+            None,
+            Some(&mut hiders),
+        );
         Some(if lit.whole {
             Shadowing::Lit
         } else if lit.pieces.is_empty() {
             Shadowing::Dark
         } else {
-            Shadowing::Partly(lit.hiders)
+            Shadowing::Partly(hiders)
         })
     }
 
@@ -182,6 +188,7 @@ impl<R: Real> LightSpace<R> {
             &face.height,
             coordinate_scale(x),
             casters,
+            None,
         );
         if lit.whole {
             return Some(Cow::Borrowed(visible));

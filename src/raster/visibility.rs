@@ -44,10 +44,6 @@ pub(super) struct Uncovered<R> {
     pub(super) pieces: Vec<Polygon<R>>,
     /// Whether no occluder was subtracted at all: then the pieces are the whole triangle.
     pub(super) whole: bool,
-    /// The occluders whose subtraction removed area (by more than [`MIN_AREA`]), sorted: with
-    /// them alone the same parts are left (those that only split a piece, or touch it, are
-    /// not among them).
-    pub(super) hiders: Vec<u32>,
 }
 
 impl<O> Occluders<O> {
@@ -63,12 +59,14 @@ impl<O> Occluders<O> {
     where
         O: Occluder<R>,
     {
-        self.uncovered_among(index, poly, plane, scale, None)
+        self.uncovered_among(index, poly, plane, scale, None, None)
     }
 
-    /// [`Self::uncovered`] with only the occluders in `among` (sorted) considered, when given:
-    /// a first pass's [`Uncovered::hiders`] leave the same parts (up to how they are split
-    /// into pieces) for far less work.
+    /// [`Self::uncovered`] with only the occluders in `among` (sorted) considered, when given,
+    /// and, with `hiders`, the occluders whose subtraction removed area (by more than
+    /// [`MIN_AREA`]) recorded there, sorted. With a first pass's hiders as `among` the same
+    /// parts are left (up to how they are split into pieces: the occluders that only split a
+    /// piece, or touch it, are not among them) for far less work.
     pub(super) fn uncovered_among<R: Real>(
         &self,
         index: usize,
@@ -76,6 +74,7 @@ impl<O> Occluders<O> {
         plane: &[R; 3],
         scale: f64,
         among: Option<&[u32]>,
+        hiders: Option<&mut Vec<u32>>,
     ) -> Uncovered<R>
     where
         O: Occluder<R>,
@@ -86,7 +85,7 @@ impl<O> Occluders<O> {
             plane,
             scale,
         };
-        uncovered_by_cells(self, &target, among)
+        uncovered_by_cells(self, &target, among, hiders)
     }
 }
 
@@ -109,7 +108,7 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
     piece_bbox: &[f64; 4],
     candidates: &[u32],
     occluders: &[Option<O>],
-    hiders: &mut Vec<u32>,
+    mut hiders: Option<&mut Vec<u32>>,
 ) -> (Vec<Polygon<R>>, bool) {
     let mut subtracted = false;
     let (target_poly, target_plane) = (target.poly, target.plane);
@@ -162,12 +161,17 @@ fn subtract_nearer<R: Real, O: Occluder<R>>(
         if region.is_empty() || area_value(&region) <= MIN_AREA {
             continue;
         }
-        let before = total_area(&pieces);
-        pieces = subtract_convex(pieces, &region);
-        subtracted = true;
-        if before - total_area(&pieces) > MIN_AREA {
-            hiders.push(o as u32);
+        match hiders.as_deref_mut() {
+            Some(hiders) => {
+                let before = total_area(&pieces);
+                pieces = subtract_convex(pieces, &region);
+                if before - total_area(&pieces) > MIN_AREA {
+                    hiders.push(o as u32);
+                }
+            }
+            None => pieces = subtract_convex(pieces, &region),
         }
+        subtracted = true;
         if pieces.is_empty() {
             break;
         }
@@ -182,11 +186,11 @@ fn uncovered_by_cells<R: Real, O: Occluder<R>>(
     occluders: &Occluders<O>,
     target: &Occludee<R>,
     among: Option<&[u32]>,
+    mut hiders: Option<&mut Vec<u32>>,
 ) -> Uncovered<R> {
     let poly = target.poly;
     let mut pieces = Vec::new();
     let mut whole = true;
-    let mut hiders = Vec::new();
     for (cell, ids) in occluders.bins.cells_of::<R>(&bounds(poly)) {
         let piece = clip_convex(poly, &cell);
         if piece.is_empty() || area_value(&piece) <= MIN_AREA {
@@ -211,18 +215,16 @@ fn uncovered_by_cells<R: Real, O: Occluder<R>>(
             &piece_box,
             ids,
             &occluders.triangles,
-            &mut hiders,
+            hiders.as_deref_mut(),
         );
         pieces.extend(rest);
         whole &= !subtracted;
     }
-    hiders.sort_unstable();
-    hiders.dedup();
-    Uncovered {
-        pieces,
-        whole,
-        hiders,
+    if let Some(hiders) = hiders {
+        hiders.sort_unstable();
+        hiders.dedup();
     }
+    Uncovered { pieces, whole }
 }
 
 /// The summed area of the pieces' values.
