@@ -280,8 +280,7 @@ pub fn bench_step(
 ) -> String {
     use crate::field::model::IdrModel;
     use crate::train::sampling::{sample_view, PixelSampler};
-    use crate::train::step::{step_loss, RayTensors, StepSchedule};
-    use crate::train::trainer::loss_switches;
+    use crate::train::step::{loss_switches, step_loss, RayTensors, StepSchedule};
     use crate::train::update::{learning_rates, network_optimizer};
     use burn::optim::GradientsParams;
     use rand::SeedableRng;

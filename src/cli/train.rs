@@ -20,7 +20,8 @@ use idr::train::cameras::{perturb_views, reference_poses};
 use idr::train::decisions::decide;
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
-use idr::train::trainer::{fit_grid_to_images, loss_switches, renderer_for, train, TrainOptions};
+use idr::train::step::{loss_switches, renderer_for};
+use idr::train::trainer::{fit_grid_to_images, train, TrainOptions};
 use idr::Error;
 
 use super::{mask_culling, read_gt, training_device};

@@ -12,6 +12,7 @@ use crate::run::folder::DecisionRecord;
 use super::scene_measures::{
     background_colour, colour_spread, mask_agreement, object_coverage, pixel_footprint,
 };
+use super::step::{loss_switches, renderer_for};
 
 /// A background whose RMS colour spread is at most this counts as one colour.
 const UNIFORM_BACKGROUND: f64 = 0.05;
@@ -49,12 +50,12 @@ impl Decisions {
 pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     let mut decisions = Decisions::default();
     let masks = scene.has_masks();
-    let (renderer, why) = config.renderer.kind.resolve(masks, &scene.root);
+    let (renderer, why) = renderer_for(config, scene);
     decisions.record("renderer", renderer.name(), why);
     let volume = renderer == RendererKind::Volume;
     decisions.record(
         "mask loss",
-        if masks && config.loss.mask && !volume {
+        if loss_switches(config, scene).mask {
             "on"
         } else {
             "off"

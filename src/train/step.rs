@@ -25,6 +25,7 @@ use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
 use super::sampling::PixelBatch;
 use super::volume_step::volume_step_loss;
 use crate::config::{RendererKind, RunConfig};
+use crate::data::Scene;
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::field::sdf::SdfOutput;
@@ -42,6 +43,23 @@ pub struct LossSwitches {
     pub eikonal: bool,
     /// `Surface` or `Volume` (never `Auto`: resolved for the scene).
     pub renderer: RendererKind,
+}
+
+/// The loss terms a scene supports and the renderer that trains it (`renderer.kind`, `auto`
+/// resolved by whether the scene has masks); the volume renderer uses no mask loss.
+pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
+    let renderer = renderer_for(config, scene).0;
+    LossSwitches {
+        rgb: config.loss.rgb,
+        mask: config.loss.mask && scene.has_masks() && renderer == RendererKind::Surface,
+        eikonal: config.loss.eikonal,
+        renderer,
+    }
+}
+
+/// The renderer `scene` is trained with and why ([`RendererKind::resolve`]).
+pub fn renderer_for(config: &RunConfig, scene: &Scene) -> (RendererKind, String) {
+    config.renderer.kind.resolve(scene.has_masks(), &scene.root)
 }
 
 impl LossSwitches {

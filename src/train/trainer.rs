@@ -34,7 +34,7 @@ use super::loss::LossTerm;
 use super::occupancy::OccupancySchedule;
 use super::sampling::PixelSampler;
 use super::scene_measures::pixel_footprint;
-use super::step::LossSwitches;
+use super::step::{loss_switches, renderer_for, LossSwitches};
 use super::update::{network_optimizer, train_step, Learned, Schedule, StepScene, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
 use crate::camera::Pose;
@@ -108,18 +108,6 @@ pub struct TrainSummary {
     pub init: Option<InitRecord>,
 }
 
-/// The loss terms a scene supports and the renderer that trains it (`renderer.kind`, `auto`
-/// resolved by whether the scene has masks); the volume renderer uses no mask loss.
-pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
-    let renderer = renderer_for(config, scene).0;
-    LossSwitches {
-        rgb: config.loss.rgb,
-        mask: config.loss.mask && scene.has_masks() && renderer == RendererKind::Surface,
-        eikonal: config.loss.eikonal,
-        renderer,
-    }
-}
-
 /// Lowers the hash grid's finest resolution to what `scene`'s images resolve
 /// ([`RunConfig::limit_hashgrid_resolution`]), saying so in one line; before a new run is
 /// built (a resumed run's RUN/config.toml already holds the lowered value).
@@ -127,11 +115,6 @@ pub fn fit_grid_to_images(config: &mut RunConfig, scene: &Scene) {
     if let Some(line) = config.limit_hashgrid_resolution(pixel_footprint(scene)) {
         println!("note: {line}");
     }
-}
-
-/// The renderer `scene` is trained with and why ([`RendererKind::resolve`]).
-pub fn renderer_for(config: &RunConfig, scene: &Scene) -> (RendererKind, String) {
-    config.renderer.kind.resolve(scene.has_masks(), &scene.root)
 }
 
 /// Trains `scene` (read with `load`) into `run`.
