@@ -395,9 +395,16 @@ pub fn bench_step(
 
 /// One Gauss-Newton iteration of `idr fit` on a fractal asteroid at subdivision `level`
 /// (H = 0.8, σ = 0.05) seen in `views` views of w × h with shadows, from the sphere that covers
-/// the masks: the forward renders of all views, the linearisation (derivative renders and the
-/// sparse Jacobian), 10 CG iterations on the normal equations, and a whole damped iteration.
-pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<String> {
+/// the masks (convex: no cast shadow) or, `from_truth`, from the asteroid itself (every cast
+/// shadow of a fitted surface): the forward renders of all views, the linearisation (derivative
+/// renders and the sparse Jacobian), 10 CG iterations on the normal equations, and a whole
+/// damped iteration.
+pub fn bench_fit(
+    views: usize,
+    (w, h): (u32, u32),
+    level: usize,
+    from_truth: bool,
+) -> Result<String> {
     use crate::fit::gauss_newton::{GaussNewtonSettings, Problem};
     use crate::fit::init::{sphere_positions, sphere_radius_from_masks};
     use crate::fit::likelihood::{observations, ImageModel};
@@ -432,6 +439,7 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
         height: h,
         albedo: AlbedoPattern::Constant,
         light,
+        light_frame: crate::raster::LightFrame::World,
         shadows: true,
         psf: 0.0,
         noise: 0.01,
@@ -440,8 +448,16 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
     let scene = synthesize(&srm.mesh(&positions), &settings)?;
     let obs = observations(&scene.views);
     let meshes = level_meshes(12, &icosahedron().faces, level);
-    let r = sphere_radius_from_masks(&obs)?;
-    let state = initial_state(sphere_positions(&meshes[level], r), [0.5; 3], light, &obs);
+    let start = if from_truth {
+        let inverse = scene.scale_mat.inverse();
+        positions
+            .iter()
+            .map(|&p| inverse.transform_point3(p))
+            .collect()
+    } else {
+        sphere_positions(&meshes[level], sphere_radius_from_masks(&obs)?)
+    };
+    let state = initial_state(start, [0.5; 3], light, &obs);
     let problem = Problem {
         mesh: &meshes[level],
         observations: &obs,
@@ -490,12 +506,13 @@ pub fn bench_fit(views: usize, (w, h): (u32, u32), level: usize) -> Result<Strin
     )?;
     let iteration_s = t.elapsed().as_secs_f64();
     Ok(format!(
-        "fit: level {level} ({} vertices, {} faces), {views} views of {w}x{h}, shadows; \
+        "fit: level {level} ({} vertices, {} faces), {views} views of {w}x{h}, shadows, from the {}; \
          forward renders {forward_s:.2} s, linearise {linearise_s:.2} s (J: {} rows, {} non-zeros), \
          10 CG iterations {cg_s:.2} s; one damped Gauss-Newton iteration {iteration_s:.2} s \
          ({} CG iterations, accepted: {}, E {:.4e} -> {:.4e}); peak memory {} MiB",
         state.positions.len(),
         meshes[level].faces[level].len(),
+        if from_truth { "truth" } else { "sphere" },
         j_data.rows(),
         j_data.nonzeros(),
         step.cg_iterations,

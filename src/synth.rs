@@ -24,7 +24,7 @@ use crate::mesh::ply::{write_ply, PlyEncoding};
 use crate::mesh::sampling::sample_surface;
 use crate::mesh::TriMesh;
 use crate::raster::formation::{add_noise, blur};
-use crate::raster::{render, Light, RenderOptions, Rendered};
+use crate::raster::{render, Light, LightFrame, RenderOptions, Rendered};
 
 /// Camera distance from the centre, in normalised units.
 pub const CAMERA_DISTANCE: f64 = 3.0;
@@ -82,8 +82,9 @@ pub struct SynthSettings {
     pub width: u32,
     pub height: u32,
     pub albedo: AlbedoPattern,
-    /// Light in world coordinates.
+    /// The light, its direction in `light_frame`.
     pub light: Light,
+    pub light_frame: LightFrame,
     pub shadows: bool,
     /// Gaussian PSF, pixels (0 = none).
     pub psf: f64,
@@ -188,7 +189,7 @@ pub fn synthesize(mesh: &TriMesh, settings: &SynthSettings) -> Result<SynthScene
             &camera,
             settings.width,
             settings.height,
-            &settings.light,
+            &settings.light.in_view(settings.light_frame, &camera),
             &options,
         );
         let mut rgb = blur(&r.rgb, r.width, r.height, settings.psf);

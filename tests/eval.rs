@@ -263,6 +263,7 @@ fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
             ambient: 0.5,
             direct: 0.5,
         },
+        light_frame: idr::raster::LightFrame::World,
         shadows: false,
         psf: 0.0,
         noise: 0.0,

@@ -7,7 +7,7 @@ mod common;
 use glam::{DMat4, DVec3};
 use idr::fit::gauss_newton::{Energy, GaussNewtonSettings, Problem, Stop};
 use idr::fit::init::{sphere_positions, sphere_radius_from_masks};
-use idr::fit::likelihood::{observations, ImageModel, Observation};
+use idr::fit::likelihood::{fix_light_to_cameras, observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
 use idr::fit::state::{level_meshes, AlbedoModel, FitRoot, Unknowns};
 use idr::fit::uncertainty::{normal_sigma, ProbingSettings};
@@ -17,7 +17,7 @@ use idr::mesh::measure::{bounding_sphere, vertex_normals};
 use idr::mesh::prior::FractalPrior;
 use idr::mesh::subdivision::icosahedron;
 use idr::mesh::TriMesh;
-use idr::raster::Light;
+use idr::raster::{Light, LightFrame};
 use idr::synth::{synthesize, AlbedoPattern, CameraLayout, SynthSettings};
 
 const PRIOR: FractalPrior = FractalPrior {
@@ -37,25 +37,40 @@ fn light() -> Light {
 /// A fractal asteroid (world = its own coordinates) rendered into `views` views of w × h, and
 /// the truth in the scene's normalised space.
 fn asteroid_scene(levels: usize, views: usize, size: (u32, u32)) -> (Vec<Observation>, TriMesh) {
-    asteroid_scene_of(&PRIOR, levels, views, size)
+    asteroid_scene_of(&PRIOR, levels, views, size, LightFrame::World)
 }
 
-/// [`asteroid_scene`] of an asteroid sampled from `prior`.
+/// `idr synth --light-frame camera`'s default light (camera frame: a 35° phase angle).
+fn camera_light() -> Light {
+    Light {
+        direction: DVec3::new(-0.4, -0.4, -0.82),
+        ..light()
+    }
+}
+
+/// [`asteroid_scene`] of an asteroid sampled from `prior`, lit by [`light`] fixed in the world
+/// or [`camera_light`] fixed in every camera (then the observations know their light).
 fn asteroid_scene_of(
     prior: &FractalPrior,
     levels: usize,
     views: usize,
     (w, h): (u32, u32),
+    light_frame: LightFrame,
 ) -> (Vec<Observation>, TriMesh) {
     let (srm, positions) = fractal_surface(FractalShape::Asteroid, prior, levels, 7);
     let mesh = srm.mesh(&positions);
-    let settings = common::exact_synth(
+    let light = match light_frame {
+        LightFrame::World => light(),
+        LightFrame::Camera => camera_light(),
+    };
+    let mut settings = common::exact_synth(
         views,
         CameraLayout::Full,
         (w, h),
         AlbedoPattern::Constant,
-        light(),
+        light,
     );
+    settings.light_frame = light_frame;
     let scene = synthesize(&mesh, &settings).expect("synth");
     let inverse: DMat4 = scene.scale_mat.inverse();
     let truth = TriMesh::new(
@@ -65,7 +80,11 @@ fn asteroid_scene_of(
             .collect(),
         mesh.faces.clone(),
     );
-    (observations(&scene.views), truth)
+    let mut obs = observations(&scene.views);
+    if light_frame == LightFrame::Camera {
+        fix_light_to_cameras(&mut obs, &light);
+    }
+    (obs, truth)
 }
 
 /// Two-sided RMS distance between `mesh` and `truth` (each one's vertices to the other's
@@ -293,12 +312,31 @@ fn coarse_to_fine_fit_recovers_an_asteroid_from_a_sphere() {
 }
 
 #[test]
+fn an_asteroid_lit_from_every_side_is_recovered_to_one_percent_of_its_radius() {
+    // Seed 000's first case with the light turning with the views (a rotating asteroid seen at
+    // one phase angle): every side is lit in some view, so photometry constrains all of it.
+    let (obs, truth) = asteroid_scene_of(&PRIOR, 3, 8, (64, 48), LightFrame::Camera);
+    let mut s = settings((1, 3));
+    s.solver.max_iterations = 6;
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let r = sphere_radius_from_masks(&obs).unwrap();
+    let start = initial_state(sphere_positions(&meshes[1], r), [0.5; 3], light(), &obs);
+    let start_error = rms_distance(&meshes[1].mesh(&start.positions), &truth);
+    let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
+    let error = rms_distance(&outcome.mesh.mesh(&outcome.state.positions), &truth);
+    assert!(
+        error < 0.01,
+        "RMS distance {error} of the radius (sphere: {start_error})"
+    );
+}
+
+#[test]
 fn estimate_prior_gives_the_generating_hurst_exponent_of_an_asteroid() {
     let generating = FractalPrior {
         hurst: 0.7,
         ..PRIOR
     };
-    let (obs, truth) = asteroid_scene_of(&generating, 3, 6, (40, 30));
+    let (obs, truth) = asteroid_scene_of(&generating, 3, 6, (40, 30), LightFrame::World);
     let mut s = settings((1, 2));
     s.prior_model = PriorModel::Estimated;
     s.solver.max_iterations = 5;
@@ -530,6 +568,7 @@ fn posterior_sigma_is_honest_and_larger_where_fewer_views_see() {
             height: 36,
             albedo: AlbedoPattern::Constant,
             light: light(),
+            light_frame: idr::raster::LightFrame::World,
             shadows: true,
             psf: 0.0,
             noise,
@@ -814,4 +853,125 @@ fn energy_rising_at_every_step_is_a_named_divergence_stop_at_the_damping_cap() {
         .unwrap();
     assert_eq!(step.stop, Some(Stop::NoDecrease));
     assert!(damping > 1e-2 * 4f64.powi(6), "λ grew: {damping}");
+}
+
+#[test]
+fn a_light_fixed_in_the_camera_frame_turns_with_each_view() {
+    let (srm, positions) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
+    let mesh = srm.mesh(&positions);
+    let camera_light = Light {
+        direction: DVec3::new(-0.4, -0.4, -0.82),
+        ambient: 0.3,
+        direct: 0.7,
+    };
+    let mut settings = common::exact_synth(
+        4,
+        CameraLayout::Full,
+        (40, 30),
+        AlbedoPattern::Constant,
+        camera_light,
+    );
+    settings.light_frame = idr::raster::LightFrame::Camera;
+    let scene = synthesize(&mesh, &settings).expect("synth");
+    let inverse = scene.scale_mat.inverse();
+    let truth: Vec<DVec3> = positions
+        .iter()
+        .map(|&p| inverse.transform_point3(p))
+        .collect();
+    let mut obs = observations(&scene.views);
+    let model = ImageModel {
+        noise: 1.0,
+        psf: 0.0,
+        shadows: true,
+    };
+    let state = initial_state(truth, [0.7; 3], camera_light, &obs);
+    // The same direction taken as a world light renders other images.
+    let as_world = model.data_fit(&mesh.faces, &state, &obs).object_rms();
+    idr::fit::likelihood::fix_light_to_cameras(&mut obs, &camera_light);
+    for o in &obs {
+        let d = o.light_direction.expect("a light per view");
+        let seen = o.camera.pose.world_to_camera() * d;
+        assert!((seen - camera_light.direction).length() < 1e-12, "{seen}");
+    }
+    // Per view, the truth reproduces the photographs (up to their 8-bit storage).
+    let per_view = model.data_fit(&mesh.faces, &state, &obs).object_rms();
+    assert!(per_view < 3e-3, "rms residual of the truth {per_view}");
+    assert!(as_world > 20.0 * per_view, "{as_world} vs {per_view}");
+}
+
+#[test]
+fn idr_synth_light_frame_camera_is_written_read_and_not_calibrated() {
+    let dir = common::tempdir().expect("temporary folder");
+    let scene = dir.path().join("scene");
+    let s = scene.to_str().unwrap();
+    let run = common::idr;
+    let (ok, _, err) = run(&[
+        "synth",
+        "--shape",
+        "asteroid",
+        "--levels",
+        "1",
+        "--views",
+        "2",
+        "--layout",
+        "full",
+        "--res",
+        "24x18",
+        "--albedo",
+        "constant",
+        "--light-frame",
+        "camera",
+        "--out",
+        s,
+    ]);
+    assert!(ok, "{err}");
+    let light = idr::fit::light_file::read_light_file(&scene)
+        .unwrap()
+        .expect("light.json");
+    assert_eq!(light.frame, idr::raster::LightFrame::Camera);
+    assert_eq!(light.light.direction, DVec3::new(-0.4, -0.4, -0.82));
+    let fit = dir.path().join("fit");
+    let f = fit.to_str().unwrap();
+    let (ok, _, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--levels",
+        "1..1",
+        "--calibrate",
+        "light",
+        "--out",
+        f,
+    ]);
+    assert!(!ok && err.contains("camera frame"), "{err}");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--levels",
+        "1..1",
+        "--iterations",
+        "1",
+        "--no-uncertainty",
+        "--out",
+        f,
+    ]);
+    assert!(
+        ok && stdout.contains("in the camera frame"),
+        "{stdout}\n{err}"
+    );
+    let calibration: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fit.join("calibration.json")).unwrap())
+            .unwrap();
+    assert_eq!(calibration["light"]["frame"], "camera");
+    // A malformed frame names the file.
+    std::fs::write(
+        scene.join("light.json"),
+        r#"{"direction": [0, 0, 1], "ambient": 0.3, "direct": 0.7, "frame": "sun"}"#,
+    )
+    .unwrap();
+    let bad = idr::fit::light_file::read_light_file(&scene)
+        .unwrap_err()
+        .to_string();
+    assert!(bad.contains("light.json") && bad.contains("frame"), "{bad}");
 }

@@ -504,6 +504,7 @@ fn exact_render_scene() -> (Scene, TriMesh) {
         height: 36,
         albedo: AlbedoPattern::Waves,
         light: DEFAULT_LIGHT,
+        light_frame: idr::raster::LightFrame::World,
         shadows: true,
         psf: 0.0,
         noise: 0.0,

@@ -26,6 +26,7 @@ fn settings(layout: CameraLayout) -> SynthSettings {
             ambient: 0.3,
             direct: 0.7,
         },
+        light_frame: idr::raster::LightFrame::World,
         shadows: true,
         psf: 0.5,
         noise: 0.01,

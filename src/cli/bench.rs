@@ -87,6 +87,10 @@ pub enum BenchCommand {
         /// Subdivision level of the mesh (5: 20 480 faces).
         #[arg(long, default_value_t = 5)]
         level: usize,
+        /// Linearise at the asteroid itself (its cast shadows, as late in a fit) instead of the
+        /// convex starting sphere.
+        #[arg(long)]
+        from_truth: bool,
     },
     /// Subdivision, wavelet transform and spectrum of an icosphere.
     Wavelet {
@@ -103,7 +107,12 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             idr::bench::bench_load(&scene.dataset, &scene.options(), repeats)?
         }
         BenchCommand::Chamfer => idr::bench::bench_chamfer(),
-        BenchCommand::Fit { views, res, level } => idr::bench::bench_fit(views, res, level)?,
+        BenchCommand::Fit {
+            views,
+            res,
+            level,
+            from_truth,
+        } => idr::bench::bench_fit(views, res, level, from_truth)?,
         BenchCommand::Render { repeats } => idr::bench::bench_render(repeats),
         BenchCommand::Raster {
             width,

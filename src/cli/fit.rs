@@ -15,8 +15,8 @@ use idr::eval::chamfer::{chamfer, evaluation_points, ChamferOptions};
 use idr::eval::metrics::psnr_from_mse;
 use idr::fit::gauss_newton::GaussNewtonSettings;
 use idr::fit::init::{start_positions, FitStart};
-use idr::fit::light_file::{read_light_file, DEFAULT_LIGHT};
-use idr::fit::likelihood::{observations, ImageModel, Observation};
+use idr::fit::light_file::{read_light_file, SceneLight};
+use idr::fit::likelihood::{fix_light_to_cameras, observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow, PriorModel};
 use idr::fit::state::{AlbedoModel, FitRoot, FitState};
 use idr::fit::uncertainty::ProbingSettings;
@@ -27,7 +27,7 @@ use idr::mesh::prior::FractalPrior;
 use idr::mesh::subdivision::SemiRegularMesh;
 use idr::mesh::{read_mesh, TriMesh};
 use idr::plot::plot_panels;
-use idr::raster::{render_albedo, Light};
+use idr::raster::{render_albedo, Light, LightFrame};
 
 #[derive(Args)]
 pub struct FitArgs {
@@ -90,10 +90,14 @@ pub struct FitArgs {
     /// Render without cast shadows.
     #[arg(long)]
     pub no_shadows: bool,
-    /// Direction towards the light X,Y,Z; default: DIR/light.json (written by `idr synth`), else
-    /// `idr synth`'s default 0.3,-0.5,0.8.
+    /// Direction towards the light X,Y,Z (in `--light-frame`); default: DIR/light.json (written
+    /// by `idr synth`), else `idr synth`'s default 0.3,-0.5,0.8 in the world.
     #[arg(long, value_parser = super::synth::parse_vec3)]
     pub light: Option<DVec3>,
+    /// The frame the light direction is fixed in: `world` or `camera` (it turns with each view;
+    /// then it is not calibrated); default: DIR/light.json's, else `world`.
+    #[arg(long, value_enum)]
+    pub light_frame: Option<LightFrame>,
     #[arg(long)]
     pub ambient: Option<f64>,
     #[arg(long)]
@@ -147,8 +151,16 @@ fn parse_levels(s: &str) -> std::result::Result<(usize, usize), String> {
 }
 
 /// The light: flags, else DIR/light.json, else `idr synth`'s defaults.
-fn scene_light(args: &FitArgs) -> Result<Light> {
-    let mut light = read_light_file(&args.data)?.unwrap_or(DEFAULT_LIGHT);
+fn scene_light(args: &FitArgs) -> Result<SceneLight> {
+    let SceneLight { mut light, frame } = read_light_file(&args.data)?.unwrap_or_default();
+    let frame = args.light_frame.unwrap_or(frame);
+    if frame == LightFrame::Camera && args.calibrate.contains(&Calibrate::Light) {
+        return Err(Error::Invalid(
+            "`--calibrate light` estimates one light fixed in the world; this light is fixed in \
+             the camera frame (--light-frame or light.json)"
+                .into(),
+        ));
+    }
     if let Some(d) = args.light {
         light.direction = d;
     }
@@ -159,7 +171,7 @@ fn scene_light(args: &FitArgs) -> Result<Light> {
             "the light direction must be finite and non-zero".into(),
         ));
     }
-    Ok(light)
+    Ok(SceneLight { light, frame })
 }
 
 /// A mesh file in world coordinates, mapped into the scene's normalised space.
@@ -380,8 +392,11 @@ pub fn run(args: FitArgs) -> Result<()> {
         println!("no masks: the photographs are used as they are (their background must be black)");
     }
     ensure_writable_dir(&args.out, args.overwrite)?;
-    let light = scene_light(&args)?;
-    let obs = observations(&scene.views);
+    let SceneLight { light, frame } = scene_light(&args)?;
+    let mut obs = observations(&scene.views);
+    if frame == LightFrame::Camera {
+        fix_light_to_cameras(&mut obs, &light);
+    }
     let truth = args
         .gt
         .as_deref()
@@ -416,7 +431,7 @@ pub fn run(args: FitArgs) -> Result<()> {
     };
     let start = start_state(&args, &scene, &obs, light)?;
     println!(
-        "fit: {} views, root {}, levels {}..{}, albedo {:?}, light {}, prior H = {} σ = {} τ = {} ({:?}), noise {}",
+        "fit: {} views, root {}, levels {}..{}, albedo {:?}, light {}{}, prior H = {} σ = {} τ = {} ({:?}), noise {}",
         obs.len(),
         args.root.name(),
         args.levels.0,
@@ -426,6 +441,10 @@ pub fn run(args: FitArgs) -> Result<()> {
             "calibrated"
         } else {
             "fixed"
+        },
+        match frame {
+            LightFrame::World => "",
+            LightFrame::Camera => " in the camera frame",
         },
         args.hurst,
         args.sigma,
@@ -543,6 +562,7 @@ pub fn run(args: FitArgs) -> Result<()> {
             "ambient": outcome.state.light.ambient,
             "direct": outcome.state.light.direct,
             "calibrated": settings.calibrate_light,
+            "frame": frame.name(),
         },
         "albedo": if args.albedo == AlbedoModel::Constant { Some(outcome.state.albedo[0]) } else { None },
         "prior": {

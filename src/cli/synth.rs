@@ -7,6 +7,7 @@ use std::time::Instant;
 use clap::Args;
 use glam::DVec3;
 use idr::data::writer::ensure_writable_dir;
+use idr::fit::light_file::{write_light_file, SceneLight, DEFAULT_LIGHT};
 use idr::mesh::fractal::{fractal_surface, FractalShape};
 use idr::mesh::mesh_spectrum::mesh_spectrum;
 use idr::mesh::ply::{write_ply, PlyEncoding};
@@ -14,9 +15,13 @@ use idr::mesh::prior::FractalPrior;
 use idr::mesh::remesh::Projection;
 use idr::mesh::spectrum_report::format_table;
 use idr::mesh::{read_mesh, shapes, TriMesh};
-use idr::raster::Light;
+use idr::raster::{Light, LightFrame};
 use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
 use idr::Error;
+
+/// `--light-frame camera`'s default direction (camera frame): from the upper left, behind the
+/// camera, 35° from the viewing direction.
+const CAMERA_LIGHT: DVec3 = DVec3::new(-0.4, -0.4, -0.82);
 
 /// Built-in shapes for `idr synth`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -55,9 +60,16 @@ pub struct SynthArgs {
     /// Per-vertex albedo pattern.
     #[arg(long, value_enum, default_value_t = AlbedoPattern::Waves)]
     pub albedo: AlbedoPattern,
-    /// Direction towards the light, X,Y,Z (world, z up).
-    #[arg(long, default_value = "0.3,-0.5,0.8", value_parser = parse_vec3)]
-    pub light: DVec3,
+    /// Direction towards the light, X,Y,Z, in `--light-frame` (world: z up; camera: x right,
+    /// y down, z forward). Default: 0.3,-0.5,0.8 in the world; in the camera frame
+    /// -0.4,-0.4,-0.82 (from the upper left behind the camera, a 35° phase angle).
+    #[arg(long, value_parser = parse_vec3)]
+    pub light: Option<DVec3>,
+    /// The frame the light is fixed in: `world` (one light for all views) or `camera` (it turns
+    /// with every view, as the sun does in the frame of a rotating asteroid: every side is lit in
+    /// some view).
+    #[arg(long, value_enum, default_value_t = LightFrame::World)]
+    pub light_frame: LightFrame,
     #[arg(long, default_value_t = 0.3)]
     pub ambient: f64,
     #[arg(long, default_value_t = 0.7)]
@@ -192,10 +204,14 @@ pub fn run(args: SynthArgs) -> idr::Result<()> {
         height: args.res.1,
         albedo: args.albedo,
         light: Light {
-            direction: args.light,
+            direction: args.light.unwrap_or(match args.light_frame {
+                LightFrame::World => DEFAULT_LIGHT.direction,
+                LightFrame::Camera => CAMERA_LIGHT,
+            }),
             ambient: args.ambient,
             direct: args.direct,
         },
+        light_frame: args.light_frame,
         shadows: !args.no_shadows,
         psf: args.psf,
         noise: args.noise,
@@ -203,7 +219,13 @@ pub fn run(args: SynthArgs) -> idr::Result<()> {
     };
     let scene = synthesize(&mesh, &settings)?;
     write_synth_scene(&args.out, &mesh, &scene, args.seed, true)?;
-    idr::fit::light_file::write_light_file(&args.out, &settings.light)?;
+    write_light_file(
+        &args.out,
+        &SceneLight {
+            light: settings.light,
+            frame: settings.light_frame,
+        },
+    )?;
     let seconds = start.elapsed().as_secs_f64();
     println!(
         "{} views of {}x{} of a {}-triangle mesh -> {} ({:.2} s, {:.3} s per view)",

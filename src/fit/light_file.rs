@@ -1,13 +1,15 @@
 //! The light of a scene, as `idr synth` writes it beside the images (`light.json`: the
-//! direction towards the light in normalised coordinates, ambient and direct intensities) and
-//! `idr fit` and `idr train --init fit` read it; without the file, `idr synth`'s defaults.
+//! direction towards the light, ambient and direct intensities, and the frame the direction is
+//! fixed in — `"world"` (normalised coordinates; the default when the key is absent) or
+//! `"camera"` (each view's camera frame, [`LightFrame::Camera`])) and `idr fit` and
+//! `idr train --init fit` read it; without the file, `idr synth`'s defaults.
 
 use std::path::Path;
 
 use glam::DVec3;
 
 use crate::error::{Error, Result};
-use crate::raster::Light;
+use crate::raster::{Light, LightFrame};
 
 /// The light file `idr synth` writes beside a scene.
 pub const LIGHT_FILE: &str = "light.json";
@@ -19,9 +21,25 @@ pub const DEFAULT_LIGHT: Light = Light {
     direct: 0.7,
 };
 
+/// A scene's light and the frame its direction is fixed in.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SceneLight {
+    pub light: Light,
+    pub frame: LightFrame,
+}
+
+impl Default for SceneLight {
+    fn default() -> Self {
+        SceneLight {
+            light: DEFAULT_LIGHT,
+            frame: LightFrame::World,
+        }
+    }
+}
+
 /// The light of the scene in `dir`: its `light.json` when there is one (`None` otherwise);
 /// a malformed file is an error naming it.
-pub fn read_light_file(dir: &Path) -> Result<Option<Light>> {
+pub fn read_light_file(dir: &Path) -> Result<Option<SceneLight>> {
     let path = dir.join(LIGHT_FILE);
     if !path.is_file() {
         return Ok(None);
@@ -51,16 +69,27 @@ pub fn read_light_file(dir: &Path) -> Result<Option<Light>> {
             "the light direction must be finite and non-zero",
         ));
     }
-    Ok(Some(light))
+    let frame = match v.get("frame").map(|f| f.as_str()) {
+        None | Some(Some("world")) => LightFrame::World,
+        Some(Some("camera")) => LightFrame::Camera,
+        Some(_) => {
+            return Err(Error::data(
+                &path,
+                "`frame` must be \"world\" or \"camera\"",
+            ))
+        }
+    };
+    Ok(Some(SceneLight { light, frame }))
 }
 
-/// Writes `light` as `dir/light.json`.
-pub fn write_light_file(dir: &Path, light: &Light) -> Result<()> {
+/// Writes `scene` as `dir/light.json`.
+pub fn write_light_file(dir: &Path, scene: &SceneLight) -> Result<()> {
     let path = dir.join(LIGHT_FILE);
     let json = serde_json::json!({
-        "direction": light.direction.to_array(),
-        "ambient": light.ambient,
-        "direct": light.direct,
+        "direction": scene.light.direction.to_array(),
+        "ambient": scene.light.ambient,
+        "direct": scene.light.direct,
+        "frame": scene.frame.name(),
     });
     std::fs::write(&path, serde_json::to_string_pretty(&json).expect("json"))
         .map_err(|e| Error::io(&path, e))

@@ -15,6 +15,7 @@
 //! with J's rows the renderer's exact derivatives (one row per pixel channel, blurred by the
 //! PSF like the image: the blur is linear), mapped onto the fit's unknowns.
 
+use glam::DVec3;
 use rayon::prelude::*;
 
 use super::sparse::SparseRows;
@@ -24,7 +25,7 @@ use crate::data::image::dilate;
 use crate::data::View;
 use crate::mesh::TriMesh;
 use crate::raster::formation::blur;
-use crate::raster::{render, render_with_derivatives, RenderOptions};
+use crate::raster::{render, render_with_derivatives, Light, LightFrame, RenderOptions};
 
 /// Largest mean intensity of a photograph outside its mask (dilated by one pixel) for its
 /// background to count as black.
@@ -46,6 +47,9 @@ pub struct Observation {
     pub used: Vec<bool>,
     /// Whether the photograph's background is black (then its silhouette band is used).
     pub black_background: bool,
+    /// The direction towards the light in this view (world) when the scene's light is fixed in
+    /// the camera frame ([`fix_light_to_cameras`]); `None`: the state's light.
+    pub light_direction: Option<DVec3>,
 }
 
 impl Observation {
@@ -64,6 +68,7 @@ impl Observation {
                 mask: vec![true; n],
                 used: vec![true; n],
                 black_background: true,
+                light_direction: None,
             };
         };
         let band = dilate(mask, 1);
@@ -92,7 +97,26 @@ impl Observation {
             mask: mask.data.clone(),
             used: (0..n).map(|p| black_background || !in_band(p)).collect(),
             black_background,
+            light_direction: None,
         }
+    }
+
+    /// The light this view is rendered with: the state's, its direction replaced by this
+    /// view's own when the light is fixed in the camera frame.
+    pub fn light(&self, state_light: &Light) -> Light {
+        Light {
+            direction: self.light_direction.unwrap_or(state_light.direction),
+            ..*state_light
+        }
+    }
+}
+
+/// Fixes `light`'s direction (camera frame) in every observation's camera
+/// ([`LightFrame::Camera`]): view i is lit from R_c2w,i d, R of the given camera (a camera
+/// calibration does not turn the light).
+pub fn fix_light_to_cameras(observations: &mut [Observation], light: &Light) {
+    for obs in observations {
+        obs.light_direction = Some(light.in_view(LightFrame::Camera, &obs.camera).direction);
     }
 }
 
@@ -160,7 +184,7 @@ impl ImageModel {
             &state.cameras[view],
             obs.width,
             obs.height,
-            &state.light,
+            &obs.light(&state.light),
             &self.options(false),
         );
         (blur(&r.rgb, r.width, r.height, self.psf), r.coverage)
@@ -210,7 +234,7 @@ impl ImageModel {
                 &state.cameras[view],
                 obs.width,
                 obs.height,
-                &state.light,
+                &obs.light(&state.light),
                 &self.options(unknowns.rotation(view, 0).is_some()),
             );
             let columns = &unknowns.raster_columns(&derivatives.layout, view);

@@ -14,6 +14,7 @@ mod shadows;
 mod visibility;
 
 pub use render::{
-    render, render_albedo, render_with_derivatives, Derivatives, Light, ParamLayout, RenderOptions,
+    render, render_albedo, render_with_derivatives, Derivatives, Light, LightFrame, ParamLayout,
+    RenderOptions,
 };
 pub use shading::Rendered;

@@ -46,6 +46,42 @@ pub struct Light {
     pub direct: f64,
 }
 
+/// The frame a scene's light direction is fixed in.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum LightFrame {
+    /// One light for every view, fixed in the world (a sun over a turntable).
+    #[default]
+    World,
+    /// Fixed in each camera's frame (x right, y down, z forward): a light mounted on the
+    /// camera, or a rotating asteroid imaged at one phase angle — in the object's frame the
+    /// sun turns with the viewer, so every side is lit in some view.
+    Camera,
+}
+
+impl LightFrame {
+    /// The frame's name in files (`light.json`, `calibration.json`).
+    pub fn name(self) -> &'static str {
+        match self {
+            LightFrame::World => "world",
+            LightFrame::Camera => "camera",
+        }
+    }
+}
+
+impl Light {
+    /// The light in world coordinates for `camera`: with [`LightFrame::Camera`] the direction
+    /// d_world = R_c2w d_camera, otherwise unchanged.
+    pub fn in_view(&self, frame: LightFrame, camera: &Camera) -> Light {
+        match frame {
+            LightFrame::World => *self,
+            LightFrame::Camera => Light {
+                direction: camera.pose.rotation * self.direction,
+                ..*self
+            },
+        }
+    }
+}
+
 /// Rendering switches.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {

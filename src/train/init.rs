@@ -23,13 +23,14 @@ use crate::field::sdf::SdfNetwork;
 use crate::fit::gauss_newton::GaussNewtonSettings;
 use crate::fit::hull::visual_hull;
 use crate::fit::init::{start_positions, FitStart};
-use crate::fit::light_file::{read_light_file, DEFAULT_LIGHT};
-use crate::fit::likelihood::{observations, Observation};
+use crate::fit::light_file::{read_light_file, SceneLight};
+use crate::fit::likelihood::{fix_light_to_cameras, observations, Observation};
 use crate::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
 use crate::fit::state::{AlbedoModel, FitRoot};
 use crate::mesh::prior::FractalPrior;
 use crate::mesh::topology::{edge_defects, is_closed};
 use crate::mesh::{read_mesh, TriMesh};
+use crate::raster::LightFrame;
 use crate::run::folder::InitRecord;
 
 /// What the SDF network starts from.
@@ -215,10 +216,17 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
     let factor = width.div_ceil(init.fit_width).max(1);
     let mut views = scene.views.clone();
     downscale_views(&mut views, factor);
-    let obs = observations(&views);
+    let mut obs = observations(&views);
     let [first, last] = init.fit_levels;
     let (positions, what) = fit_start(scene, config, &obs, first)?;
-    let light = read_light_file(&scene.root)?.unwrap_or(DEFAULT_LIGHT);
+    let SceneLight { light, frame } = read_light_file(&scene.root)?.unwrap_or_default();
+    let calibrate_light = init.fit_calibrate_light && frame == LightFrame::World;
+    if frame == LightFrame::Camera {
+        fix_light_to_cameras(&mut obs, &light);
+        if init.fit_calibrate_light {
+            println!("init: the light is fixed in the camera frame (light.json): not calibrated");
+        }
+    }
     let settings = FitSettings {
         root: FitRoot::Icosahedron,
         levels: (first, last),
@@ -227,7 +235,7 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
         } else {
             AlbedoModel::Constant
         },
-        calibrate_light: init.fit_calibrate_light,
+        calibrate_light,
         calibrate_cameras: false,
         prior: FractalPrior::default(),
         prior_model: PriorModel::Given,

@@ -216,6 +216,7 @@ pub fn exact_synth(
         height,
         albedo,
         light,
+        light_frame: idr::raster::LightFrame::World,
         shadows: true,
         psf: 0.0,
         noise: 0.0,
