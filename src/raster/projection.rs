@@ -118,6 +118,13 @@ impl<R: Real> View<R> {
         }
     }
 
+    /// The same camera in values (ω kept where this view has one, at its value 0: the same
+    /// f64 arithmetic as the values of the pass in R).
+    pub(super) fn values(&self) -> View<f64> {
+        let rotation = self.rotation.as_ref().map_or(DVec3::ZERO, |w| w.value());
+        self.with_pose_in(V3::constant(self.centre.value()), V3::constant(rotation))
+    }
+
     /// x_c = R₀ (y + y × ω), y = X − C (x_c = R₀ y without a rotation increment).
     fn camera_space(&self, x: &V3<R>) -> V3<R> {
         let y = x.sub(&self.centre);

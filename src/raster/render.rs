@@ -31,8 +31,8 @@ pub use super::projection::NEAR;
 use super::projection::{face_corners, image_triangles, Tri, View};
 use super::real::{Dual, Real, V3};
 use super::shading::{accumulate, Fragment, Rendered, Surface};
-use super::shadows::{LightSpace, Shadowing};
-use super::visibility::Occluders;
+use super::shadows::LightSpace;
+use super::visibility::{Cover, Occluders, Uncovered};
 use crate::camera::Camera;
 use crate::mesh::topology::is_closed;
 use crate::mesh::TriMesh;
@@ -173,9 +173,18 @@ struct Frame<'a, R> {
     light: V3<R>,
     /// The faces in light space, when shadows are on and the direct light is not zero.
     shadows: Option<LightSpace<R>>,
-    /// With derivatives, the same in values, with the corners' values: the first pass of
-    /// [`LightSpace::shadowing`].
-    shadow_values: Option<(LightSpace<f64>, Vec<V3<f64>>)>,
+    /// With derivatives, the scene in values: the first passes.
+    values: Option<FirstPass>,
+}
+
+/// The scene of a derivative render in values: the first passes ([`Occluders::cover`],
+/// [`LightSpace::shadowing`]) that decide, in f64, which faces are wholly visible (lit),
+/// hidden (dark) or partly — and then by which occluders (casters) — so that the pass in
+/// derivatives subtracts only those, from the whole face and without the tiles.
+struct FirstPass {
+    positions: Vec<V3<f64>>,
+    image: Occluders<Tri<f64>>,
+    shadows: Option<LightSpace<f64>>,
 }
 
 impl<'a, R: Real> Frame<'a, R> {
@@ -191,16 +200,28 @@ impl<'a, R: Real> Frame<'a, R> {
         let use_shadows = options.shadows && input.direct.value() != 0.0;
         let shadows = use_shadows
             .then(|| LightSpace::new(&input.positions, input.faces, &light, cull_back_faces));
-        let shadow_values = (use_shadows && R::DIFFERENTIATED).then(|| {
+        let values = R::DIFFERENTIATED.then(|| {
             let positions: Vec<V3<f64>> = input
                 .positions
                 .iter()
                 .map(|p| V3::constant(p.value()))
                 .collect();
+            let image = image_triangles(
+                &positions,
+                input.faces,
+                &view.values(),
+                size,
+                cull_back_faces,
+            );
             // ℓ's values: the same f64 arithmetic as normalising the values.
             let light = V3::<f64>::constant(light.value());
-            let space = LightSpace::new(&positions, input.faces, &light, cull_back_faces);
-            (space, positions)
+            let shadows = use_shadows
+                .then(|| LightSpace::new(&positions, input.faces, &light, cull_back_faces));
+            FirstPass {
+                positions,
+                image,
+                shadows,
+            }
         });
         Frame {
             input,
@@ -209,7 +230,7 @@ impl<'a, R: Real> Frame<'a, R> {
             image,
             light,
             shadows,
-            shadow_values,
+            values,
         }
     }
 
@@ -221,10 +242,10 @@ impl<'a, R: Real> Frame<'a, R> {
         let Some(t) = &self.image.triangles[index] else {
             return out;
         };
-        let visible = self
-            .image
-            .uncovered(index, &t.poly, &t.inv_depth, t.scale)
-            .pieces;
+        let Uncovered {
+            pieces: visible,
+            whole,
+        } = self.visible_pieces(index, t);
         if visible.is_empty() {
             return out;
         }
@@ -233,7 +254,7 @@ impl<'a, R: Real> Frame<'a, R> {
         let ambient = &self.input.ambient;
         let n_dot_l = t.normal.dot(&self.light);
         let lit = (self.input.direct.value() != 0.0 && n_dot_l.value() > 0.0)
-            .then(|| self.lit_pieces(index, &visible))
+            .then(|| self.lit_pieces(index, &visible, whole))
             .flatten();
         let direct = || self.input.direct.times(&n_dot_l);
         match lit {
@@ -251,28 +272,68 @@ impl<'a, R: Real> Frame<'a, R> {
         out
     }
 
-    /// The parts of face `index`'s visible pieces that the light reaches: all of them without
-    /// shadows; `None` when the face is degenerate in light space (then it gets no direct
-    /// light).
+    /// The parts of face `index` (`t`) that no other face hides; with derivatives, after the
+    /// first pass: the whole face when wholly visible, else only the faces that hide part of it
+    /// subtracted.
+    fn visible_pieces(&self, index: usize, t: &Tri<R>) -> Uncovered<R> {
+        let cover = self.values.as_ref().and_then(|values| {
+            let tv = values.image.triangles[index].as_ref()?;
+            Some(values.image.cover(index, &tv.poly, &tv.inv_depth, tv.scale))
+        });
+        let among = match cover {
+            Some(Cover::Whole) => {
+                return Uncovered {
+                    pieces: vec![t.poly.clone()],
+                    whole: true,
+                }
+            }
+            Some(Cover::Covered) => {
+                return Uncovered {
+                    pieces: Vec::new(),
+                    whole: false,
+                }
+            }
+            Some(Cover::Partly(hiders)) => Some(hiders),
+            None => None,
+        };
+        self.image.uncovered_among(
+            index,
+            &t.poly,
+            &t.inv_depth,
+            t.scale,
+            among.as_deref(),
+            None,
+        )
+    }
+
+    /// The parts of face `index`'s visible pieces (`whole`: the whole face) that the light
+    /// reaches: all of them without shadows; `None` when the face is degenerate in light space
+    /// (then it gets no direct light).
     fn lit_pieces<'v>(
         &self,
         index: usize,
         visible: &'v [Polygon<R>],
+        whole: bool,
     ) -> Option<Cow<'v, [Polygon<R>]>> {
         let Some(light) = &self.shadows else {
             return Some(Cow::Borrowed(visible));
         };
         let face = &self.input.faces[index];
         let mut casters = None;
-        if let Some((values, positions)) = &self.shadow_values {
+        if let Some(FirstPass {
+            positions,
+            shadows: Some(values),
+            ..
+        }) = &self.values
+        {
             match values.shadowing(index, face_corners(positions, face))? {
-                Shadowing::Lit => return Some(Cow::Borrowed(visible)),
-                Shadowing::Dark => return Some(Cow::Owned(Vec::new())),
-                Shadowing::Partly(hiders) => casters = Some(hiders),
+                Cover::Whole => return Some(Cow::Borrowed(visible)),
+                Cover::Covered => return Some(Cow::Owned(Vec::new())),
+                Cover::Partly(hiders) => casters = Some(hiders),
             }
         }
         let x = face_corners(&self.input.positions, face);
-        light.lit_pieces(index, x, &self.view, visible, casters.as_deref())
+        light.lit_pieces(index, x, &self.view, (visible, whole), casters.as_deref())
     }
 }
 

@@ -15,7 +15,7 @@ use super::polygon::{
 };
 use super::projection::{face_corners, View};
 use super::real::{LocalFn, Real, V2, V3};
-use super::visibility::{Occluder, Occluders};
+use super::visibility::{Cover, Occluder, Occluders};
 
 /// A triangle in light space.
 pub(super) struct LightTri<R> {
@@ -140,45 +140,20 @@ impl<R: Real> LightSpace<R> {
         LightSpace { plane, casters }
     }
 
-    /// Whether face `index` (world corners `x`) is lit wholly, partly or not at all (`None`
-    /// when it is degenerate in light space): the light-space subtraction of
-    /// [`Self::lit_pieces`] alone — in f64, a cheap first pass that spares the derivative
-    /// arithmetic of every face that is not partly shadowed (its decisions are those of the
-    /// pass in R, bit for bit).
-    pub(super) fn shadowing(&self, index: usize, x: [&V3<R>; 3]) -> Option<Shadowing> {
-        let face = self.plane.project(x)?;
-        let mut hiders = Vec::new();
-        let lit = self.casters.uncovered_among(
-            index,
-            &face.poly,
-            &face.height,
-            coordinate_scale(x),
-            None,
-            Some(&mut hiders),
-        );
-        Some(if lit.whole {
-            Shadowing::Lit
-        } else if lit.pieces.is_empty() {
-            Shadowing::Dark
-        } else {
-            Shadowing::Partly(hiders)
-        })
-    }
-
     /// The parts of the `visible` image pieces of face `index` (world corners `x`) that the
     /// light reaches: the face's light-space polygon less the casters above it, cut to the
     /// view's guard frustum (for a face reaching outside it, e.g. behind the camera), mapped
-    /// onto the image and intersected with the visible pieces — or the visible pieces
-    /// themselves when no caster is above any part of the face; `None` when the face is
-    /// degenerate in light space.
-    /// `casters`, when given (sorted), are the only casters considered: a first pass's
-    /// [`Shadowing::Partly`].
+    /// onto the image and intersected with the visible pieces — unless they are the whole face
+    /// (`whole`), which holds those parts already — or the visible pieces themselves when no
+    /// caster is above any part of the face; `None` when the face is degenerate in light space.
+    /// `casters`, when given, are the only casters considered: a first pass's
+    /// [`Cover::Partly`] of [`LightSpace::shadowing`].
     pub(super) fn lit_pieces<'v>(
         &self,
         index: usize,
         x: [&V3<R>; 3],
         view: &View<R>,
-        visible: &'v [Polygon<R>],
+        (visible, whole): (&'v [Polygon<R>], bool),
         casters: Option<&[u32]>,
     ) -> Option<Cow<'v, [Polygon<R>]>> {
         let face = self.plane.project(x)?;
@@ -207,17 +182,28 @@ impl<R: Real> LightSpace<R> {
                 ))
             })
             .collect();
-        Some(Cow::Owned(intersections(visible, &lit_image)))
+        Some(Cow::Owned(if whole {
+            lit_image
+                .into_iter()
+                .filter(|p| area_value(p) > MIN_AREA)
+                .collect()
+        } else {
+            intersections(visible, &lit_image)
+        }))
     }
 }
 
-/// How much of a face the light reaches ([`LightSpace::shadowing`]); when partly, which
-/// casters shadow it.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub(super) enum Shadowing {
-    Lit,
-    Partly(Vec<u32>),
-    Dark,
+impl LightSpace<f64> {
+    /// Whether face `index` (world corners `x`) is lit wholly, partly or not at all (`None`
+    /// when it is degenerate in light space): the light-space subtraction of
+    /// [`Self::lit_pieces`] alone, in values ([`Occluders::cover`]).
+    pub(super) fn shadowing(&self, index: usize, x: [&V3<f64>; 3]) -> Option<Cover> {
+        let face = self.plane.project(x)?;
+        Some(
+            self.casters
+                .cover(index, &face.poly, &face.height, coordinate_scale(x)),
+        )
+    }
 }
 
 /// Light plane → T (barycentrics in light space, T's light-plane corners `q` and world

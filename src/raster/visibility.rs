@@ -40,7 +40,7 @@ pub(super) struct Occluders<O> {
 
 /// The parts of a triangle that no other triangle covers.
 pub(super) struct Uncovered<R> {
-    /// Convex pieces, cell by cell.
+    /// Convex pieces: cell by cell, or of the whole polygon when only `among` is subtracted.
     pub(super) pieces: Vec<Polygon<R>>,
     /// Whether no occluder was subtracted at all: then the pieces are the whole triangle.
     pub(super) whole: bool,
@@ -48,25 +48,13 @@ pub(super) struct Uncovered<R> {
 
 impl<O> Occluders<O> {
     /// The parts of face `index` (`poly`, with affine `plane` of rounding scale `scale`) that
-    /// no other triangle covers.
-    pub(super) fn uncovered<R: Real>(
-        &self,
-        index: usize,
-        poly: &[V2<R>],
-        plane: &[R; 3],
-        scale: f64,
-    ) -> Uncovered<R>
-    where
-        O: Occluder<R>,
-    {
-        self.uncovered_among(index, poly, plane, scale, None, None)
-    }
-
-    /// [`Self::uncovered`] with only the occluders in `among` (sorted) considered, when given,
-    /// and, with `hiders`, the occluders whose subtraction removed area (by more than
-    /// [`MIN_AREA`]) recorded there, sorted. With a first pass's hiders as `among` the same
-    /// parts are left (up to how they are split into pieces: the occluders that only split a
-    /// piece, or touch it, are not among them) for far less work.
+    /// no other triangle covers; with only the occluders in `among` considered, when given (then
+    /// without the grid cells: the whole polygon less each of them, so parts outside the grid
+    /// are kept — the light-space grid covers every caster), and, with `hiders`, the occluders
+    /// whose subtraction removed area (by more than [`MIN_AREA`]) recorded there, sorted. With
+    /// a first pass's hiders as `among` the same parts are left (up to how they are split into
+    /// pieces: the occluders that only split a piece, or touch it, are not among them, nor are
+    /// the cells) for far less work.
     pub(super) fn uncovered_among<R: Real>(
         &self,
         index: usize,
@@ -86,6 +74,40 @@ impl<O> Occluders<O> {
             scale,
         };
         uncovered_by_cells(self, &target, among, hiders)
+    }
+}
+
+/// How much of a face a first pass in values leaves uncovered ([`Occluders::cover`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub(super) enum Cover {
+    /// No occluder is subtracted: the whole face.
+    Whole,
+    /// Part of it; the occluders that removed area, sorted (the only ones a pass in R needs).
+    Partly(Vec<u32>),
+    /// Nothing.
+    Covered,
+}
+
+impl<O: Occluder<f64>> Occluders<O> {
+    /// [`Self::uncovered_among`] in values, as a first pass that spares a pass in derivatives the
+    /// faces wholly uncovered or covered, and the occluders that do not hide a part of the
+    /// others (its decisions are those of the pass in R, bit for bit).
+    pub(super) fn cover(
+        &self,
+        index: usize,
+        poly: &[V2<f64>],
+        plane: &[f64; 3],
+        scale: f64,
+    ) -> Cover {
+        let mut hiders = Vec::new();
+        let u = self.uncovered_among(index, poly, plane, scale, None, Some(&mut hiders));
+        if u.whole {
+            Cover::Whole
+        } else if u.pieces.is_empty() {
+            Cover::Covered
+        } else {
+            Cover::Partly(hiders)
+        }
     }
 }
 
@@ -189,6 +211,22 @@ fn uncovered_by_cells<R: Real, O: Occluder<R>>(
     mut hiders: Option<&mut Vec<u32>>,
 ) -> Uncovered<R> {
     let poly = target.poly;
+    if let Some(among) = among {
+        // A first pass's few hiders: subtracted from the whole polygon, without the cells
+        // (which only keep the candidates local, and would split the result into more pieces).
+        let (pieces, subtracted) = subtract_nearer(
+            vec![poly.to_vec()],
+            target,
+            &bounds(poly),
+            among,
+            &occluders.triangles,
+            hiders,
+        );
+        return Uncovered {
+            pieces,
+            whole: !subtracted,
+        };
+    }
     let mut pieces = Vec::new();
     let mut whole = true;
     for (cell, ids) in occluders.bins.cells_of::<R>(&bounds(poly)) {
@@ -197,18 +235,6 @@ fn uncovered_by_cells<R: Real, O: Occluder<R>>(
             continue;
         }
         let piece_box = bounds(&piece);
-        let chosen: Vec<u32>;
-        let ids = match among {
-            Some(among) => {
-                chosen = ids
-                    .iter()
-                    .copied()
-                    .filter(|o| among.binary_search(o).is_ok())
-                    .collect();
-                &chosen
-            }
-            None => ids,
-        };
         let (rest, subtracted) = subtract_nearer(
             vec![piece],
             target,
