@@ -975,3 +975,39 @@ fn idr_synth_light_frame_camera_is_written_read_and_not_calibrated() {
         .to_string();
     assert!(bad.contains("light.json") && bad.contains("frame"), "{bad}");
 }
+
+#[test]
+fn idr_fit_init_hull_tries_coarser_hulls_and_names_each_refused() {
+    // A torus's hull has a tunnel at every resolution: each one tried is refused by name.
+    let dir = common::tempdir().expect("temporary folder");
+    let scene = dir.path().join("torus");
+    let s = scene.to_str().unwrap();
+    let run = common::idr;
+    let (ok, _, err) = run(&[
+        "synth", "--shape", "torus", "--views", "6", "--layout", "full", "--res", "48x36", "--out",
+        s,
+    ]);
+    assert!(ok, "{err}");
+    let fit = dir.path().join("fit");
+    let (ok, _, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--init",
+        "hull",
+        "--hull-resolution",
+        "32",
+        "--levels",
+        "1..1",
+        "--out",
+        fit.to_str().unwrap(),
+    ]);
+    assert!(!ok, "a torus cannot start a genus-0 fit");
+    assert!(
+        err.contains("no visual hull from 32³ down to 16³")
+            && err.contains("32³ (")
+            && err.contains("16³ (")
+            && err.contains("genus 1"),
+        "{err}"
+    );
+}

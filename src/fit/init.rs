@@ -123,6 +123,47 @@ pub fn mesh_positions(target: &TriMesh, level: usize, name: &str) -> Result<Vec<
     Ok(remeshed.positions)
 }
 
+/// Coarsest visual hull [`hull_positions`] tries.
+pub const MIN_HULL_RESOLUTION: usize = 16;
+
+/// The masks' visual hull (over the bounding sphere of radius `radius`) remeshed at `level`,
+/// and a line saying what it is: at `resolution` grid points per axis and, when that hull is not
+/// genus 0 (carving leaves tunnels), at half the resolution and so on down to
+/// [`MIN_HULL_RESOLUTION`] (coarser grids close the tunnels), each hull refused said in the
+/// line. The hull's own errors (an empty hull names the view) are errors; no usable hull at any
+/// resolution is the inner `Err`, saying why each was refused.
+pub fn hull_positions(
+    scene: &Scene,
+    radius: f64,
+    resolution: usize,
+    level: usize,
+) -> Result<std::result::Result<(Vec<DVec3>, String), String>> {
+    let mut refused = Vec::new();
+    let mut r = resolution;
+    while r >= MIN_HULL_RESOLUTION.min(resolution) {
+        let hull = visual_hull(scene, radius, r)?;
+        match remesh(&hull.mesh, level, Projection::Auto) {
+            Ok(remeshed) => {
+                let mut what = format!(
+                    "visual hull ({} of {}³ grid points kept), remeshed at level {level}",
+                    hull.kept, hull.resolution
+                );
+                if !refused.is_empty() {
+                    what += &format!(" — finer hulls refused: {}", refused.join("; "));
+                }
+                return Ok(Ok((remeshed.positions, what)));
+            }
+            Err(why) => refused.push(format!("{r}³ ({why})")),
+        }
+        r /= 2;
+    }
+    Ok(Err(format!(
+        "fit: no visual hull from {resolution}³ down to {}³ can start a fit: {}",
+        MIN_HULL_RESOLUTION.min(resolution),
+        refused.join("; ")
+    )))
+}
+
 /// What a fit starts from.
 #[derive(Clone, Debug)]
 pub enum FitStart {
@@ -197,14 +238,7 @@ pub fn start_positions(
             )
         }
         FitStart::Hull { resolution } => {
-            let hull = visual_hull(scene, 1.0, *resolution)?;
-            (
-                mesh_positions(&hull.mesh, level, "the visual hull")?,
-                format!(
-                    "visual hull ({} of {}³ grid points kept), remeshed at level {level}",
-                    hull.kept, hull.resolution
-                ),
-            )
+            hull_positions(scene, 1.0, *resolution, level)?.map_err(Error::Invalid)?
         }
         FitStart::Mesh { mesh, name } => (
             mesh_positions(mesh, level, name)?,

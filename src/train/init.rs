@@ -22,7 +22,7 @@ use crate::error::{Error, Result};
 use crate::field::sdf::SdfNetwork;
 use crate::fit::gauss_newton::GaussNewtonSettings;
 use crate::fit::hull::visual_hull;
-use crate::fit::init::{start_positions, FitStart};
+use crate::fit::init::{hull_positions, start_positions, FitStart};
 use crate::fit::light_file::{read_light_file, SceneLight};
 use crate::fit::likelihood::{fix_light_to_cameras, observations, Observation};
 use crate::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
@@ -167,37 +167,24 @@ fn check_inside(mesh: &TriMesh, radius: f64, path: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Coarsest visual hull `--init fit` tries before it starts from a sphere.
-const MIN_FIT_HULL: usize = 16;
-
-/// Where the fit of `--init fit` starts, at level `level`: the visual hull, at
-/// `init.hull_resolution` and, when that hull is not genus 0 (carving leaves tunnels), at half
-/// the resolution and so on down to [`MIN_FIT_HULL`] (coarser grids close the tunnels), else
-/// a sphere sized to the masks; each fallback said in one line. The hull's own errors (an
-/// empty hull names the view) stop the run.
+/// Where the fit of `--init fit` starts, at level `level`: the visual hull at
+/// `init.hull_resolution` or coarser ([`hull_positions`]: carving can leave tunnels), else a
+/// sphere sized to the masks; each fallback said in one line. The hull's own errors (an empty
+/// hull names the view) stop the run.
 fn fit_start(
     scene: &Scene,
     config: &RunConfig,
     obs: &[Observation],
     level: usize,
 ) -> Result<(Vec<DVec3>, String)> {
-    let mut resolution = config.init.hull_resolution;
-    while resolution >= MIN_FIT_HULL {
-        let hull = visual_hull(scene, config.ray_tracer.bounding_sphere, resolution)?;
-        let start = FitStart::Mesh {
-            mesh: hull.mesh,
-            name: format!("visual hull ({resolution}³)"),
-        };
-        match start_positions(&start, FitRoot::Icosahedron, scene, obs, level) {
-            Ok(start) => return Ok(start),
-            Err(e) => println!("init: {e}"),
+    let radius = config.ray_tracer.bounding_sphere;
+    match hull_positions(scene, radius, config.init.hull_resolution, level)? {
+        Ok(start) => Ok(start),
+        Err(why) => {
+            println!("init: {why}; the fit starts from a sphere");
+            start_positions(&FitStart::Sphere, FitRoot::Icosahedron, scene, obs, level)
         }
-        resolution /= 2;
     }
-    println!(
-        "init: no visual hull down to {MIN_FIT_HULL}³ is genus 0; the fit starts from a sphere"
-    );
-    start_positions(&FitStart::Sphere, FitRoot::Icosahedron, scene, obs, level)
 }
 
 /// The MAP fit of `--init fit` (settings `config.init.fit_*`), from the masks' visual hull
