@@ -192,7 +192,7 @@ pub fn synthesize(mesh: &TriMesh, settings: &SynthSettings) -> Result<SynthScene
             &settings.light.in_view(settings.light_frame, &camera),
             &options,
         );
-        let mut rgb = blur(&r.rgb, r.width, r.height, settings.psf);
+        let mut rgb = blur(r.rgb.clone(), r.width, r.height, settings.psf);
         add_noise(
             &mut rgb,
             settings.noise,

@@ -696,7 +696,7 @@ fn psf_blur_and_noise() {
     let (w, h) = (21u32, 21u32);
     let mut img = vec![[0.0; 3]; (w * h) as usize];
     img[(10 * w + 10) as usize] = [1.0, 2.0, 3.0];
-    let b = blur(&img, w, h, 1.5);
+    let b = blur(img, w, h, 1.5);
     let total: f64 = b.iter().map(|p| p[1]).sum();
     assert!((total - 2.0).abs() < 1e-12);
     assert!((b[(10 * w + 13) as usize][0] - k[5] * k[8]).abs() < 1e-15);

@@ -187,7 +187,7 @@ impl ImageModel {
             &obs.light(&state.light),
             &self.options(false),
         );
-        (blur(&r.rgb, r.width, r.height, self.psf), r.coverage)
+        (blur(r.rgb, r.width, r.height, self.psf), r.coverage)
     }
 
     /// The squared residuals of `state` (mesh faces `faces`) over all observations.
@@ -238,7 +238,7 @@ impl ImageModel {
                 &self.options(unknowns.rotation(view, 0).is_some()),
             );
             let columns = &unknowns.raster_columns(&derivatives.layout, view);
-            let rgb = blur(&derivatives.rgb, obs.width, obs.height, self.psf);
+            let rgb = blur(derivatives.rgb, obs.width, obs.height, self.psf);
             let rows: Vec<(f64, Vec<(u32, f64)>)> = rgb
                 .par_iter()
                 .zip(&obs.rgb)

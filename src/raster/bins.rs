@@ -8,9 +8,15 @@ use super::real::{Real, V2};
 
 /// Image tile size (pixels) for occluder candidates.
 const TILE: f64 = 8.0;
-/// Light-space grid cells per side for shadow-caster candidates: 2√F, within these bounds.
+/// Bounds of the light-space grid's cells per side (shadow-caster candidates).
 const LIGHT_GRID_MIN: usize = 16;
 const LIGHT_GRID_MAX: usize = 1024;
+/// The light-space grid's cells per side per √F (F faces). A face of a closed mesh spans about 4/√F of the light
+/// plane's width, so at 2 (the first choice) each face was cut into ~16 cell pieces with ~2
+/// casters each; at 1/4 a face meets 1–2 cells of ~16 candidate casters, whose box test is
+/// cheaper than the cuts: `idr bench fit --from-truth --views 8` forward renders 1.54 → 0.61 s,
+/// linearisation 4.83 → 3.70 s (1/8: the same as 1/4).
+const LIGHT_GRID_SCALE: f64 = 0.25;
 
 /// Whether two boxes (min x, min y, max x, max y) overlap.
 pub(super) fn overlaps(a: &[f64; 4], b: &[f64; 4]) -> bool {
@@ -70,15 +76,17 @@ impl Bins {
         bins
     }
 
-    /// A square grid of 2√F cells per side ([`LIGHT_GRID_MIN`] to [`LIGHT_GRID_MAX`], F
-    /// faces) over the union of the boxes, holding each box under its index.
+    /// A square grid of √F/4 cells per side ([`LIGHT_GRID_SCALE`]; [`LIGHT_GRID_MIN`]
+    /// to [`LIGHT_GRID_MAX`], F faces) over the union of the boxes, holding each box under its
+    /// index.
     pub(super) fn light_grid<'a>(
         faces: usize,
         boxes: impl Iterator<Item = Option<&'a [f64; 4]>> + Clone,
     ) -> Self {
         let ext = union(boxes.clone().flatten());
         let size = (ext[2] - ext[0]).max(ext[3] - ext[1]).max(1e-12);
-        let cells = ((2.0 * (faces as f64).sqrt()) as usize).clamp(LIGHT_GRID_MIN, LIGHT_GRID_MAX);
+        let cells = ((LIGHT_GRID_SCALE * (faces as f64).sqrt()) as usize)
+            .clamp(LIGHT_GRID_MIN, LIGHT_GRID_MAX);
         let mut bins = Bins::new(
             DVec2::new(ext[0], ext[1]),
             size / cells as f64 * (1.0 + 1e-9),

@@ -18,9 +18,9 @@ pub fn gaussian_kernel(sigma: f64) -> Vec<f64> {
 
 /// Convolves a W×H image of 3-channel pixels with the Gaussian PSF (σ in pixels; σ ≤ 0 is
 /// no blur). Linear, so applying it to [`super::real::Dual`] pixels blurs the derivatives too.
-pub fn blur<R: Real>(pixels: &[[R; 3]], width: u32, height: u32, sigma: f64) -> Vec<[R; 3]> {
+pub fn blur<R: Real>(pixels: Vec<[R; 3]>, width: u32, height: u32, sigma: f64) -> Vec<[R; 3]> {
     if sigma <= 0.0 {
-        return pixels.to_vec();
+        return pixels;
     }
     let kernel = gaussian_kernel(sigma);
     let radius = (kernel.len() / 2) as i64;
@@ -44,7 +44,7 @@ pub fn blur<R: Real>(pixels: &[[R; 3]], width: u32, height: u32, sigma: f64) -> 
             })
             .collect()
     };
-    pass(&pass(pixels, true), false)
+    pass(&pass(&pixels, true), false)
 }
 
 /// Adds N(0, σ²) noise to every channel, from a seeded generator.
