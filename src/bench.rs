@@ -474,7 +474,9 @@ pub fn bench_fit(
             albedo: AlbedoModel::Constant,
             light: false,
             cameras: 0,
+            centres: 0,
         },
+        centre_sigma: 1.0,
     };
     let t = Instant::now();
     let energy = problem.energy(&state)?;

@@ -119,6 +119,7 @@ fn settings(levels: (usize, usize)) -> FitSettings {
         albedo: AlbedoModel::Constant,
         calibrate_light: false,
         calibrate_cameras: false,
+        calibrate_centres: None,
         prior: PRIOR,
         prior_model: PriorModel::Given,
         normaliser: true,
@@ -159,6 +160,7 @@ fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
         albedo: AlbedoModel::Constant,
         light: true,
         cameras: obs.len(),
+        centres: obs.len(),
     };
     let faces = &meshes[1].faces[1];
     let (r, j) = image.linearise(faces, &state, &obs, &unknowns);
@@ -171,9 +173,10 @@ fn data_gradient_from_the_sparse_jacobian_matches_finite_differences() {
     assert!((0.5 * r.iter().map(|v| v * v).sum::<f64>() - e0).abs() < 1e-9 * e0);
     let h = 1e-6;
     let mut checked = 0;
-    // Positions, the constant albedo, the light direction and the three views' rotations.
+    // Positions, the constant albedo, the light direction, the three views' rotations and
+    // centres.
     for k in [
-        0, 4, 17, 30, 41, 60, 88, 125, 126, 127, 128, 129, 130, 132, 136, 140,
+        0, 4, 17, 30, 41, 60, 88, 125, 126, 127, 128, 129, 130, 132, 136, 140, 141, 145, 149,
     ] {
         let (mut plus, mut minus) = (vec![0.0; unknowns.count()], vec![0.0; unknowns.count()]);
         plus[k] = h;
@@ -435,7 +438,7 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         "--iterations",
         "2",
         "--calibrate",
-        "cameras",
+        "cameras,centres",
         "--gt",
         gt.to_str().unwrap(),
         "--out",
@@ -454,6 +457,9 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         let angle = c["rotation_deg"].as_f64().unwrap();
         assert!(angle.is_finite() && angle < 2.0, "{c}");
         assert_eq!(c["camera_to_world"].as_array().unwrap().len(), 3);
+        let shift = c["centre_shift"].as_array().expect("centre shift");
+        let norm: f64 = shift.iter().map(|v| v.as_f64().unwrap().powi(2)).sum();
+        assert!(norm.is_finite() && norm.sqrt() < 0.5, "{c}");
     }
     assert!(stdout.contains("init: sphere of radius"), "{stdout}");
     assert!(stdout.contains("uncertainty: posterior σ"), "{stdout}");
@@ -551,6 +557,18 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         other.to_str().unwrap(),
     ]);
     assert!(!ok && err.contains("FIRST <= LAST"), "{err}");
+    let (ok, _, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--calibrate",
+        "centres",
+        "--centre-sigma",
+        "0",
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--centre-sigma"), "{err}");
 }
 
 #[test]
@@ -680,6 +698,52 @@ fn camera_rotations_perturbed_by_one_degree_are_recovered() {
 }
 
 #[test]
+fn camera_centres_shifted_by_three_percent_are_recovered() {
+    let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
+    let (mut obs, _) = asteroid_scene(2, 6, (48, 36));
+    let positions = normalised(&srm.mesh(&truth));
+    let true_cameras: Vec<_> = obs.iter().map(|o| o.camera).collect();
+    // Shifts of 0.1 normalised units (~3% of the camera distance), with no common part (a
+    // common shift of every camera is the surface's own translation: the prior holds it).
+    let mut rng = common::Rng::new(5);
+    let mut shifts: Vec<DVec3> = (0..obs.len())
+        .map(|_| rng.vec3(-1.0, 1.0).normalize() * 0.1)
+        .collect();
+    let mean = shifts.iter().sum::<DVec3>() / shifts.len() as f64;
+    for (o, s) in obs.iter_mut().zip(&mut shifts) {
+        *s -= mean;
+        o.camera.pose = o.camera.pose.perturbed(DVec3::ZERO, *s);
+    }
+    // Centres alone: with the rotations estimated too, a sideways shift of a camera and a
+    // turn of it move the image of a distant object almost alike (measured: 0.093 -> 0.055
+    // with both, 0.093 -> 0.024 with the centres alone).
+    let mut s = settings((2, 2));
+    s.calibrate_centres = Some(0.2);
+    s.noise = Some(0.01);
+    s.solver.max_iterations = 6;
+    let start = initial_state(positions, [0.7; 3], light(), &obs);
+    let outcome = fit_surface(&obs, start, &s, |_, _, _| {}).expect("fit");
+    let rms = |cams: &mut dyn Iterator<Item = DVec3>| {
+        let d: Vec<f64> = cams.map(|c| c.length_squared()).collect();
+        (d.iter().sum::<f64>() / d.len() as f64).sqrt()
+    };
+    let before = rms(&mut obs
+        .iter()
+        .zip(&true_cameras)
+        .map(|(o, t)| o.camera.pose.centre - t.pose.centre));
+    let after = rms(&mut outcome
+        .state
+        .cameras
+        .iter()
+        .zip(&true_cameras)
+        .map(|(f, t)| f.pose.centre - t.pose.centre));
+    assert!(
+        after < 0.4 * before,
+        "RMS centre error {after} after calibration, {before} before"
+    );
+}
+
+#[test]
 fn a_fit_out_of_time_stops_before_its_first_iteration_and_says_so() {
     let (obs, _) = asteroid_scene(2, 3, (32, 24));
     let meshes = level_meshes(12, &icosahedron().faces, 1);
@@ -731,7 +795,9 @@ fn sphere_problem<'a>(
             albedo: AlbedoModel::Constant,
             light: false,
             cameras: 0,
+            centres: 0,
         },
+        centre_sigma: 1.0,
     };
     (problem, state)
 }

@@ -98,6 +98,7 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
         albedo: AlbedoModel::Vertex,
         calibrate_light: false,
         calibrate_cameras: false,
+        calibrate_centres: None,
         prior: FractalPrior {
             tau: 0.05,
             ..TERRAIN

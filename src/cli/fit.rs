@@ -58,9 +58,14 @@ pub struct FitArgs {
     pub levels: (usize, usize),
     #[arg(long, value_enum, default_value_t = AlbedoModel::Constant)]
     pub albedo: AlbedoModel,
-    /// Estimate the light direction together with the surface (`light`).
+    /// Estimate, together with the surface: `light` (its direction), `cameras` (every view's
+    /// rotation), `centres` (every view's optical centre).
     #[arg(long, value_delimiter = ',')]
     pub calibrate: Vec<Calibrate>,
+    /// σ_C of the prior C ~ N(C_given, σ_C²) on estimated camera centres (normalised units: the
+    /// scene's bounding sphere has radius 1); it also fixes the similarity gauge.
+    #[arg(long, default_value_t = 0.05)]
+    pub centre_sigma: f64,
     /// Hurst exponent H of the fractal prior.
     #[arg(long, default_value_t = 0.8)]
     pub hurst: f64,
@@ -132,8 +137,10 @@ pub enum PriorFlag {
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Calibrate {
     Light,
-    /// Every view's rotation (the centres stay fixed).
+    /// Every view's rotation.
     Cameras,
+    /// Every view's optical centre, held near the given one by N(C₀, σ_C²) (`--centre-sigma`).
+    Centres,
 }
 
 fn parse_levels(s: &str) -> std::result::Result<(usize, usize), String> {
@@ -343,8 +350,8 @@ fn fitted_psnr(settings: &FitSettings, outcome: &FitOutcome, obs: &[Observation]
 }
 
 /// Every view's estimated rotation correction ΔR = R_fit R_givenᵀ (camera-to-world rotations,
-/// world frame; the centres are not estimated) as an angle in degrees about a world axis, and
-/// the corrected camera-to-world rotation.
+/// world frame) as an angle in degrees about a world axis, the corrected camera-to-world
+/// rotation, and the centre's shift and corrected centre (world coordinates).
 fn camera_corrections(scene: &Scene, state: &FitState) -> serde_json::Value {
     let views = scene
         .views
@@ -355,11 +362,15 @@ fn camera_corrections(scene: &Scene, state: &FitState) -> serde_json::Value {
             let delta = fitted.pose.rotation * given.transpose();
             let (axis, angle) = glam::DQuat::from_mat3(&delta).to_axis_angle();
             let r = fitted.pose.rotation.transpose();
+            let world = |c: DVec3| scene.scale_mat.transform_point3(c);
+            let centre = world(fitted.pose.centre);
             serde_json::json!({
                 "view": view.name,
                 "rotation_deg": angle.to_degrees(),
                 "axis": axis.to_array(),
                 "camera_to_world": [r.x_axis.to_array(), r.y_axis.to_array(), r.z_axis.to_array()],
+                "centre_shift": (centre - world(view.camera.pose.centre)).to_array(),
+                "centre": centre.to_array(),
             })
         });
     serde_json::Value::Array(views.collect())
@@ -369,6 +380,11 @@ pub fn run(args: FitArgs) -> Result<()> {
     if !(args.hurst > 0.0 && args.hurst < 1.0 && args.sigma > 0.0 && args.tau > 0.0) {
         return Err(Error::Invalid(
             "--hurst must be in (0, 1), --sigma and --tau > 0".into(),
+        ));
+    }
+    if !(args.centre_sigma > 0.0 && args.centre_sigma.is_finite()) {
+        return Err(Error::Invalid(
+            "--centre-sigma must be a positive number".into(),
         ));
     }
     if args.hull_resolution < 8 {
@@ -408,6 +424,10 @@ pub fn run(args: FitArgs) -> Result<()> {
         albedo: args.albedo,
         calibrate_light: args.calibrate.contains(&Calibrate::Light),
         calibrate_cameras: args.calibrate.contains(&Calibrate::Cameras),
+        calibrate_centres: args
+            .calibrate
+            .contains(&Calibrate::Centres)
+            .then_some(args.centre_sigma),
         prior: FractalPrior {
             hurst: args.hurst,
             sigma: args.sigma,
@@ -574,8 +594,7 @@ pub fn run(args: FitArgs) -> Result<()> {
         },
         "noise": outcome.noise,
         "noise_estimated": args.noise.is_none(),
-        "camera_corrections": settings
-            .calibrate_cameras
+        "camera_corrections": (settings.calibrate_cameras || settings.calibrate_centres.is_some())
             .then(|| camera_corrections(&scene, &outcome.state)),
         "root": args.root,
         "levels": [args.levels.0, args.levels.1],

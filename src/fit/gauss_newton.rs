@@ -1,9 +1,10 @@
 //! MAP estimation on one subdivision level by damped Gauss-Newton (Levenberg–Marquardt) with a
 //! matrix-free preconditioned conjugate gradient. The energy is the negative log-posterior
 //!
-//!   E(x) = ½ ‖r_data(x)‖² + E_prior(x) + E_norm(x),
+//!   E(x) = ½ ‖r_data(x)‖² + E_prior(x) + E_norm(x)   (+ ½ Σ_views |C − C₀|²/σ_C²)
 //!
-//! (`likelihood.rs`, `prior_terms.rs`, [`FractalPrior::log_normaliser`]). Each iteration
+//! (`likelihood.rs`, `prior_terms.rs`, [`FractalPrior::log_normaliser`]; the last term when
+//! the camera centres C are estimated, about the given C₀: [`Problem::centre_sigma`]). Each iteration
 //! linearises the renderer and the prior around x, r ≈ r + J δ, and solves
 //!
 //!   (JᵀJ + λ D) δ = −g,   D = diag(JᵀJ) (floored),  g = ∇E (exact gradient),
@@ -97,6 +98,10 @@ pub struct Problem<'a> {
     /// Whether E includes the prior's normalising term.
     pub normaliser: bool,
     pub unknowns: Unknowns,
+    /// σ_C of the prior on estimated camera centres, C ~ N(C₀, σ_C² I) about the given ones
+    /// (normalised units): it holds the similarity gauge that free centres and a free surface
+    /// would leave (used only when `unknowns.centres` > 0).
+    pub centre_sigma: f64,
 }
 
 /// Why an iteration kept the state it started from: the level ends there, with its last good
@@ -162,13 +167,34 @@ impl Problem<'_> {
         &self.mesh.faces[self.mesh.depth()]
     }
 
+    /// The estimated camera centres' residuals (C − C₀)/σ_C, each with its unknown.
+    fn centre_residuals(&self, state: &FitState) -> Vec<(u32, f64)> {
+        let mut out = Vec::new();
+        for (view, (camera, obs)) in state.cameras.iter().zip(self.observations).enumerate() {
+            for k in 0..3 {
+                if let Some(u) = self.unknowns.centre(view, k) {
+                    let shift = camera.pose.centre[k] - obs.camera.pose.centre[k];
+                    out.push((u, shift / self.centre_sigma));
+                }
+            }
+        }
+        out
+    }
+
     /// E and its terms; an error when a term is undefined (a degenerate surface) or not finite.
     /// The prior comes first: it refuses non-finite positions and degenerate faces before
-    /// anything is rendered.
+    /// anything is rendered. The prior term includes the camera centres' ½ Σ |C − C₀|²/σ_C².
     pub fn energy(&self, state: &FitState) -> Result<Energy> {
-        let (prior, _) =
+        let (surface_prior, _) =
             self.prior
                 .energy_and_gradient_local(self.mesh, &state.positions, self.local_sigma)?;
+        let prior = surface_prior
+            + 0.5
+                * self
+                    .centre_residuals(state)
+                    .iter()
+                    .map(|(_, r)| r * r)
+                    .sum::<f64>();
         let normaliser = if self.normaliser {
             self.prior.log_normaliser(self.mesh, &state.positions)?.0
         } else {
@@ -196,7 +222,7 @@ impl Problem<'_> {
         let (r_data, j_data) =
             self.image
                 .linearise(self.faces(), state, self.observations, &self.unknowns);
-        let (_, j_prior) = prior_rows(
+        let (_, mut j_prior) = prior_rows(
             &self.prior,
             self.mesh,
             &state.positions,
@@ -204,6 +230,10 @@ impl Problem<'_> {
             self.local_sigma,
         );
         let mut gradient = j_data.mul_transpose(&r_data);
+        for (u, r) in self.centre_residuals(state) {
+            j_prior.push_row([(u, 1.0 / self.centre_sigma)]);
+            gradient[u as usize] += r / self.centre_sigma;
+        }
         let (_, prior_gradient) =
             self.prior
                 .energy_and_gradient_local(self.mesh, &state.positions, self.local_sigma)?;

@@ -235,7 +235,7 @@ impl ImageModel {
                 obs.width,
                 obs.height,
                 &obs.light(&state.light),
-                &self.options(unknowns.rotation(view, 0).is_some()),
+                &self.options(unknowns.pose(view)),
             );
             let columns = &unknowns.raster_columns(&derivatives.layout, view);
             let rgb = blur(derivatives.rgb, obs.width, obs.height, self.psf);

@@ -64,8 +64,11 @@ pub struct FitSettings {
     pub levels: (usize, usize),
     pub albedo: AlbedoModel,
     pub calibrate_light: bool,
-    /// Estimate every view's rotation (the centres stay fixed).
+    /// Estimate every view's rotation.
     pub calibrate_cameras: bool,
+    /// Estimate every view's optical centre, with this σ_C of the prior that holds the centres
+    /// near the given ones (normalised units; [`Problem::centre_sigma`]); `None`: fixed.
+    pub calibrate_centres: Option<f64>,
     /// The prior (its H and σ the starting values when estimated).
     pub prior: FractalPrior,
     pub prior_model: PriorModel,
@@ -349,7 +352,13 @@ fn problem<'a>(
             } else {
                 0
             },
+            centres: if settings.calibrate_centres.is_some() {
+                observations.len()
+            } else {
+                0
+            },
         },
+        centre_sigma: settings.calibrate_centres.unwrap_or(1.0),
     }
 }
 

@@ -86,6 +86,7 @@ mod tests {
             albedo: AlbedoModel::Constant,
             light: false,
             cameras: 0,
+            centres: 0,
         };
         let (r, j) = prior_rows(&prior, &mesh, &positions, &unknowns, None);
         let half: f64 = 0.5 * r.iter().map(|v| v * v).sum::<f64>();

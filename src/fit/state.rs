@@ -106,6 +106,8 @@ pub struct Unknowns {
     pub light: bool,
     /// Views whose rotation is estimated (0: cameras fixed).
     pub cameras: usize,
+    /// Views whose optical centre is estimated (0: centres fixed).
+    pub centres: usize,
 }
 
 impl Unknowns {
@@ -128,13 +130,28 @@ impl Unknowns {
         self.light_start() + if self.light { 3 } else { 0 }
     }
 
-    pub fn count(&self) -> usize {
+    fn centres_start(&self) -> usize {
         self.cameras_start() + 3 * self.cameras
+    }
+
+    pub fn count(&self) -> usize {
+        self.centres_start() + 3 * self.centres
     }
 
     /// The unknown of view `view`'s rotation increment component `k`, when cameras are estimated.
     pub fn rotation(&self, view: usize, k: usize) -> Option<u32> {
         (view < self.cameras).then(|| (self.cameras_start() + 3 * view + k) as u32)
+    }
+
+    /// The unknown of view `view`'s centre shift component `k`, when centres are estimated.
+    pub fn centre(&self, view: usize, k: usize) -> Option<u32> {
+        (view < self.centres).then(|| (self.centres_start() + 3 * view + k) as u32)
+    }
+
+    /// Whether any part of view `view`'s pose is estimated (its render then needs the pose
+    /// derivatives).
+    pub fn pose(&self, view: usize) -> bool {
+        self.rotation(view, 0).is_some() || self.centre(view, 0).is_some()
     }
 
     /// Vertex `v`'s coordinate `axis`.
@@ -158,7 +175,7 @@ impl Unknowns {
 
     /// For every parameter of the renderer's derivative `layout` of view `view`, the unknown it
     /// moves (`None`: held fixed — ambient and direct intensity, which only scale the albedo, and
-    /// the camera centre).
+    /// the pose parts not estimated).
     pub fn raster_columns(&self, layout: &ParamLayout, view: usize) -> Vec<Option<u32>> {
         assert_eq!(layout.vertices, self.vertices, "layout of another mesh");
         let mut map = vec![None; layout.count()];
@@ -172,6 +189,9 @@ impl Unknowns {
             map[layout.light_direction(k) as usize] = self.light_direction(k);
             if let Some(column) = layout.rotation(k) {
                 map[column as usize] = self.rotation(view, k);
+            }
+            if let Some(column) = layout.centre(k) {
+                map[column as usize] = self.centre(view, k);
             }
         }
         map
@@ -199,16 +219,22 @@ impl Unknowns {
             .cameras
             .iter()
             .enumerate()
-            .map(|(view, camera)| match self.rotation(view, 0) {
-                Some(start) => {
-                    let s = start as usize;
-                    let omega = DVec3::new(delta[s], delta[s + 1], delta[s + 2]);
-                    Camera {
-                        pose: camera.pose.perturbed(omega, DVec3::ZERO),
-                        ..*camera
-                    }
+            .map(|(view, camera)| {
+                if !self.pose(view) {
+                    return *camera;
                 }
-                None => *camera,
+                let part = |start: Option<u32>| {
+                    start.map_or(DVec3::ZERO, |s| {
+                        let s = s as usize;
+                        DVec3::new(delta[s], delta[s + 1], delta[s + 2])
+                    })
+                };
+                Camera {
+                    pose: camera
+                        .pose
+                        .perturbed(part(self.rotation(view, 0)), part(self.centre(view, 0))),
+                    ..*camera
+                }
             })
             .collect();
         FitState {
@@ -243,6 +269,7 @@ mod tests {
             albedo: AlbedoModel::Constant,
             light: true,
             cameras: 0,
+            centres: 0,
         };
         assert_eq!(u.count(), 12 + 3 + 3);
         let layout = ParamLayout {
@@ -264,6 +291,7 @@ mod tests {
             albedo: AlbedoModel::Vertex,
             light: true,
             cameras: 0,
+            centres: 0,
         };
         let state = FitState {
             positions: vec![DVec3::ONE],
