@@ -1077,3 +1077,43 @@ fn idr_fit_init_hull_tries_coarser_hulls_and_names_each_refused() {
         "{err}"
     );
 }
+
+#[test]
+fn idr_fit_estimate_prior_recovers_the_generating_hurst_exponent_within_a_tenth() {
+    // The check through the command line: an asteroid sampled at H = 0.7 (level 4,
+    // no parallel detail), 12 views of 80×60, fitted at levels 1..3 with --estimate-prior.
+    let dir = common::tempdir().expect("temporary folder");
+    let scene = dir.path().join("h7");
+    let s = scene.to_str().unwrap();
+    let run = common::idr;
+    let (ok, _, err) = run(&[
+        "synth", "--shape", "asteroid", "--levels", "4", "--hurst", "0.7", "--seed", "7",
+        "--views", "12", "--layout", "full", "--res", "80x60", "--albedo", "constant", "--out", s,
+    ]);
+    assert!(ok, "{err}");
+    let fit = dir.path().join("fit");
+    let (ok, stdout, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--levels",
+        "1..3",
+        "--iterations",
+        "8",
+        "--estimate-prior",
+        "--no-uncertainty",
+        "--out",
+        fit.to_str().unwrap(),
+    ]);
+    assert!(ok, "{stdout}\n{err}");
+    let calibration: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(fit.join("calibration.json")).unwrap())
+            .unwrap();
+    let last = calibration["prior"]["estimates"]
+        .as_array()
+        .and_then(|e| e.last().cloned())
+        .expect("estimates");
+    assert_eq!(last["details"], 630, "{last}");
+    let h = last["hurst"].as_f64().unwrap();
+    assert!((h - 0.7).abs() < 0.1, "fitted H {h} (generating 0.7)");
+}

@@ -3,7 +3,7 @@
 //! and the uncertainty it keeps. Writes FIT/mesh.ply (world coordinates, albedo as colour, σ
 //! per vertex), FIT/calibration.json, FIT/log.csv, FIT/eval.png and FIT/uncertainty.png.
 
-use std::io::Write;
+use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 
 use clap::Args;
@@ -28,6 +28,7 @@ use idr::mesh::subdivision::SemiRegularMesh;
 use idr::mesh::{read_mesh, TriMesh};
 use idr::plot::plot_panels;
 use idr::raster::{render_albedo, Light, LightFrame};
+use idr::train::trainer::progress_bar;
 
 #[derive(Args)]
 pub struct FitArgs {
@@ -481,6 +482,8 @@ pub fn run(args: FitArgs) -> Result<()> {
     let mesh_path = args.out.join("mesh.ply");
     let mut rows: Vec<(LogRow, Option<(f64, f64)>)> = Vec::new();
     let mut failure: Option<Error> = None;
+    let levels = args.levels.1 - args.levels.0 + 1;
+    let bar = progress_bar(std::io::stderr().is_terminal(), levels * args.iterations, 0);
     let outcome = fit_surface(&obs, start, &settings, |row, state, mesh| {
         let errors = truth
             .as_ref()
@@ -503,19 +506,23 @@ pub fn run(args: FitArgs) -> Result<()> {
             errors.map_or(String::new(), |x| format!("{:.6e}", x.0)),
             errors.map_or(String::new(), |x| format!("{:.6e}", x.1)),
         );
-        println!(
-            "level {} iteration {:>3} {:>7.1} s  E {:.4e}  rms residual {:.4}{}",
-            row.level,
-            row.iteration,
-            row.seconds,
-            e.total,
-            e.fit.object_rms(),
-            errors.map_or(String::new(), |x| format!(
-                "  Chamfer {:.3}% RMS distance {:.3}% of the radius",
-                100.0 * x.0,
-                100.0 * x.1
-            ))
-        );
+        bar.set_position(row.iteration as u64);
+        bar.set_message(format!("level {}", row.level));
+        bar.suspend(|| {
+            println!(
+                "level {} iteration {:>3} {:>7.1} s  E {:.4e}  rms residual {:.4}{}",
+                row.level,
+                row.iteration,
+                row.seconds,
+                e.total,
+                e.fit.object_rms(),
+                errors.map_or(String::new(), |x| format!(
+                    "  Chamfer {:.3}% RMS distance {:.3}% of the radius",
+                    100.0 * x.0,
+                    100.0 * x.1
+                ))
+            )
+        });
         let written = log
             .write_all(line.as_bytes())
             .map_err(|e| Error::io(&log_path, e))
@@ -524,7 +531,9 @@ pub fn run(args: FitArgs) -> Result<()> {
             failure.get_or_insert(e);
         }
         rows.push((*row, errors));
-    })?;
+    });
+    bar.finish_and_clear();
+    let outcome = outcome?;
     if let Some(e) = failure {
         return Err(e);
     }

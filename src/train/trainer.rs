@@ -550,8 +550,9 @@ impl Session<'_> {
     }
 }
 
-/// The progress bar (step, losses, α, steps/s, ETA), hidden unless `visible`.
-fn progress_bar(visible: bool, steps: usize, position: usize) -> ProgressBar {
+/// The progress bar (step, losses, α, steps/s, ETA; also `idr fit`'s, over its iterations),
+/// hidden unless `visible`.
+pub fn progress_bar(visible: bool, steps: usize, position: usize) -> ProgressBar {
     let bar = if visible {
         let bar = ProgressBar::new(steps as u64);
         bar.set_style(
