@@ -43,7 +43,7 @@ fn asteroid_scene(levels: usize, views: usize, size: (u32, u32)) -> (Vec<Observa
 /// `idr synth --light-frame camera`'s default light (camera frame: a 35° phase angle).
 fn camera_light() -> Light {
     Light {
-        direction: DVec3::new(-0.4, -0.4, -0.82),
+        direction: idr::fit::light_file::CAMERA_FRAME_DIRECTION,
         ..light()
     }
 }
@@ -651,12 +651,21 @@ fn posterior_sigma_is_honest_and_larger_where_fewer_views_see() {
     );
 }
 
+/// The level-2 asteroid's 6 views of `size`, its true positions (normalised) and the true
+/// cameras, for calibration tests that perturb the observations' cameras.
+fn asteroid_and_cameras(
+    size: (u32, u32),
+) -> (Vec<Observation>, Vec<DVec3>, Vec<idr::camera::Camera>) {
+    let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
+    let (obs, _) = asteroid_scene(2, 6, size);
+    let positions = normalised(&srm.mesh(&truth));
+    let cameras = obs.iter().map(|o| o.camera).collect();
+    (obs, positions, cameras)
+}
+
 #[test]
 fn camera_rotations_perturbed_by_one_degree_are_recovered() {
-    let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
-    let (mut obs, _) = asteroid_scene(2, 6, (40, 30));
-    let positions = normalised(&srm.mesh(&truth));
-    let true_cameras: Vec<_> = obs.iter().map(|o| o.camera).collect();
+    let (mut obs, positions, true_cameras) = asteroid_and_cameras((40, 30));
     let mut rng = common::Rng::new(4);
     for o in &mut obs {
         let axis = DVec3::new(
@@ -699,10 +708,7 @@ fn camera_rotations_perturbed_by_one_degree_are_recovered() {
 
 #[test]
 fn camera_centres_shifted_by_three_percent_are_recovered() {
-    let (srm, truth) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
-    let (mut obs, _) = asteroid_scene(2, 6, (48, 36));
-    let positions = normalised(&srm.mesh(&truth));
-    let true_cameras: Vec<_> = obs.iter().map(|o| o.camera).collect();
+    let (mut obs, positions, true_cameras) = asteroid_and_cameras((48, 36));
     // Shifts of 0.1 normalised units (~3% of the camera distance), with no common part (a
     // common shift of every camera is the surface's own translation: the prior holds it).
     let mut rng = common::Rng::new(5);
@@ -710,6 +716,42 @@ fn camera_centres_shifted_by_three_percent_are_recovered() {
         .map(|_| rng.vec3(-1.0, 1.0).normalize() * 0.1)
         .collect();
     let mean = shifts.iter().sum::<DVec3>() / shifts.len() as f64;
+    // The gradient of E with the centres' prior (and their data term) against central
+    // differences of E, at centres away from the given ones.
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (sphere, mut state) = sphere_problem(&meshes[1], &obs);
+    let problem = Problem {
+        unknowns: Unknowns {
+            centres: obs.len(),
+            ..sphere.unknowns
+        },
+        centre_sigma: 0.1,
+        ..sphere
+    };
+    for (camera, s) in state.cameras.iter_mut().zip(&shifts) {
+        camera.pose.centre += 0.5 * *s;
+    }
+    let (_, _, gradient) = problem.linearise(&state).unwrap();
+    let energy = |k: usize, h: f64| {
+        let mut delta = vec![0.0; problem.unknowns.count()];
+        delta[k] = h;
+        problem
+            .energy(&problem.unknowns.apply(&state, &delta))
+            .unwrap()
+            .total
+    };
+    for view in 0..obs.len() {
+        for k in 0..3 {
+            let u = problem.unknowns.centre(view, k).unwrap() as usize;
+            let h = 1e-6;
+            let fd = (energy(u, h) - energy(u, -h)) / (2.0 * h);
+            assert!(
+                (fd - gradient[u]).abs() <= 1e-4 * (1.0 + gradient[u].abs()),
+                "centre {view}.{k}: finite difference {fd} vs ∇E {}",
+                gradient[u]
+            );
+        }
+    }
     for (o, s) in obs.iter_mut().zip(&mut shifts) {
         *s -= mean;
         o.camera.pose = o.camera.pose.perturbed(DVec3::ZERO, *s);
@@ -925,11 +967,7 @@ fn energy_rising_at_every_step_is_a_named_divergence_stop_at_the_damping_cap() {
 fn a_light_fixed_in_the_camera_frame_turns_with_each_view() {
     let (srm, positions) = fractal_surface(FractalShape::Asteroid, &PRIOR, 2, 7);
     let mesh = srm.mesh(&positions);
-    let camera_light = Light {
-        direction: DVec3::new(-0.4, -0.4, -0.82),
-        ambient: 0.3,
-        direct: 0.7,
-    };
+    let camera_light = camera_light();
     let mut settings = common::exact_synth(
         4,
         CameraLayout::Full,
@@ -963,39 +1001,60 @@ fn a_light_fixed_in_the_camera_frame_turns_with_each_view() {
     let per_view = model.data_fit(&mesh.faces, &state, &obs).object_rms();
     assert!(per_view < 3e-3, "rms residual of the truth {per_view}");
     assert!(as_world > 20.0 * per_view, "{as_world} vs {per_view}");
+    // One world light cannot be calibrated for per-view lights.
+    let mut s = crate::settings((2, 2));
+    s.calibrate_light = true;
+    let err = fit_surface(&obs, state, &s, |_, _, _| {})
+        .map(|_| ())
+        .expect_err("refused")
+        .to_string();
+    assert!(err.contains("camera frame"), "{err}");
+}
+
+/// `idr synth ARGS --out DIR/name` in a new temporary folder (asserted to succeed): the
+/// folder, and the scene's path.
+fn synth_scene(name: &str, args: &[&str]) -> (common::TempDir, std::path::PathBuf) {
+    let dir = common::tempdir().expect("temporary folder");
+    let scene = dir.path().join(name);
+    let mut all = vec!["synth"];
+    all.extend_from_slice(args);
+    all.extend_from_slice(&["--out", scene.to_str().unwrap()]);
+    let (ok, _, err) = common::idr(&all);
+    assert!(ok, "{err}");
+    (dir, scene)
 }
 
 #[test]
 fn idr_synth_light_frame_camera_is_written_read_and_not_calibrated() {
-    let dir = common::tempdir().expect("temporary folder");
-    let scene = dir.path().join("scene");
+    let (dir, scene) = synth_scene(
+        "scene",
+        &[
+            "--shape",
+            "asteroid",
+            "--levels",
+            "1",
+            "--views",
+            "2",
+            "--layout",
+            "full",
+            "--res",
+            "24x18",
+            "--albedo",
+            "constant",
+            "--light-frame",
+            "camera",
+        ],
+    );
     let s = scene.to_str().unwrap();
     let run = common::idr;
-    let (ok, _, err) = run(&[
-        "synth",
-        "--shape",
-        "asteroid",
-        "--levels",
-        "1",
-        "--views",
-        "2",
-        "--layout",
-        "full",
-        "--res",
-        "24x18",
-        "--albedo",
-        "constant",
-        "--light-frame",
-        "camera",
-        "--out",
-        s,
-    ]);
-    assert!(ok, "{err}");
     let light = idr::fit::light_file::read_light_file(&scene)
         .unwrap()
         .expect("light.json");
     assert_eq!(light.frame, idr::raster::LightFrame::Camera);
-    assert_eq!(light.light.direction, DVec3::new(-0.4, -0.4, -0.82));
+    assert_eq!(
+        light.light.direction,
+        idr::fit::light_file::CAMERA_FRAME_DIRECTION
+    );
     let fit = dir.path().join("fit");
     let f = fit.to_str().unwrap();
     let (ok, _, err) = run(&[
@@ -1045,15 +1104,14 @@ fn idr_synth_light_frame_camera_is_written_read_and_not_calibrated() {
 #[test]
 fn idr_fit_init_hull_tries_coarser_hulls_and_names_each_refused() {
     // A torus's hull has a tunnel at every resolution: each one tried is refused by name.
-    let dir = common::tempdir().expect("temporary folder");
-    let scene = dir.path().join("torus");
+    let (dir, scene) = synth_scene(
+        "torus",
+        &[
+            "--shape", "torus", "--views", "6", "--layout", "full", "--res", "48x36",
+        ],
+    );
     let s = scene.to_str().unwrap();
     let run = common::idr;
-    let (ok, _, err) = run(&[
-        "synth", "--shape", "torus", "--views", "6", "--layout", "full", "--res", "48x36", "--out",
-        s,
-    ]);
-    assert!(ok, "{err}");
     let fit = dir.path().join("fit");
     let (ok, _, err) = run(&[
         "fit",
@@ -1082,15 +1140,15 @@ fn idr_fit_init_hull_tries_coarser_hulls_and_names_each_refused() {
 fn idr_fit_estimate_prior_recovers_the_generating_hurst_exponent_within_a_tenth() {
     // The check through the command line: an asteroid sampled at H = 0.7 (level 4,
     // no parallel detail), 12 views of 80×60, fitted at levels 1..3 with --estimate-prior.
-    let dir = common::tempdir().expect("temporary folder");
-    let scene = dir.path().join("h7");
+    let (dir, scene) = synth_scene(
+        "h7",
+        &[
+            "--shape", "asteroid", "--levels", "4", "--hurst", "0.7", "--seed", "7", "--views",
+            "12", "--layout", "full", "--res", "80x60", "--albedo", "constant",
+        ],
+    );
     let s = scene.to_str().unwrap();
     let run = common::idr;
-    let (ok, _, err) = run(&[
-        "synth", "--shape", "asteroid", "--levels", "4", "--hurst", "0.7", "--seed", "7",
-        "--views", "12", "--layout", "full", "--res", "80x60", "--albedo", "constant", "--out", s,
-    ]);
-    assert!(ok, "{err}");
     let fit = dir.path().join("fit");
     let (ok, stdout, err) = run(&[
         "fit",

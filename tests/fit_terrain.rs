@@ -136,7 +136,7 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
     // determined part: changes of the renderer at the rounding level (how pieces are split)
     // moved it between 0.137 and 0.176 (height 0.031–0.039) in four variants measured.
     assert!(
-        albedo < 0.9 * start_albedo,
+        albedo < 0.9 * start_albedo && albedo < 0.19,
         "RMS albedo error {albedo} (start {start_albedo})"
     );
 }

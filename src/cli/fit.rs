@@ -16,7 +16,7 @@ use idr::eval::metrics::psnr_from_mse;
 use idr::fit::gauss_newton::GaussNewtonSettings;
 use idr::fit::init::{start_positions, FitStart};
 use idr::fit::light_file::{read_light_file, SceneLight};
-use idr::fit::likelihood::{fix_light_to_cameras, observations, ImageModel, Observation};
+use idr::fit::likelihood::{observations, ImageModel, Observation};
 use idr::fit::map::{fit_surface, initial_state, FitOutcome, FitSettings, LogRow, PriorModel};
 use idr::fit::state::{AlbedoModel, FitRoot, FitState};
 use idr::fit::uncertainty::ProbingSettings;
@@ -160,8 +160,13 @@ fn parse_levels(s: &str) -> std::result::Result<(usize, usize), String> {
 
 /// The light: flags, else DIR/light.json, else `idr synth`'s defaults.
 fn scene_light(args: &FitArgs) -> Result<SceneLight> {
-    let SceneLight { mut light, frame } = read_light_file(&args.data)?.unwrap_or_default();
-    let frame = args.light_frame.unwrap_or(frame);
+    let file = read_light_file(&args.data)?;
+    let frame = args
+        .light_frame
+        .or(file.map(|f| f.frame))
+        .unwrap_or_default();
+    // Without light.json: `idr synth`'s default light in that frame.
+    let SceneLight { mut light, .. } = file.unwrap_or(SceneLight::default_in(frame));
     if frame == LightFrame::Camera && args.calibrate.contains(&Calibrate::Light) {
         return Err(Error::Invalid(
             "`--calibrate light` estimates one light fixed in the world; this light is fixed in \
@@ -409,11 +414,10 @@ pub fn run(args: FitArgs) -> Result<()> {
         println!("no masks: the photographs are used as they are (their background must be black)");
     }
     ensure_writable_dir(&args.out, args.overwrite)?;
-    let SceneLight { light, frame } = scene_light(&args)?;
+    let scene_light = scene_light(&args)?;
+    let SceneLight { light, frame } = scene_light;
     let mut obs = observations(&scene.views);
-    if frame == LightFrame::Camera {
-        fix_light_to_cameras(&mut obs, &light);
-    }
+    scene_light.fix_in(&mut obs);
     let truth = args
         .gt
         .as_deref()

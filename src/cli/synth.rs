@@ -7,7 +7,7 @@ use std::time::Instant;
 use clap::Args;
 use glam::DVec3;
 use idr::data::writer::ensure_writable_dir;
-use idr::fit::light_file::{write_light_file, SceneLight, DEFAULT_LIGHT};
+use idr::fit::light_file::{write_light_file, SceneLight};
 use idr::mesh::fractal::{fractal_surface, FractalShape};
 use idr::mesh::mesh_spectrum::mesh_spectrum;
 use idr::mesh::ply::{write_ply, PlyEncoding};
@@ -18,10 +18,6 @@ use idr::mesh::{read_mesh, shapes, TriMesh};
 use idr::raster::{Light, LightFrame};
 use idr::synth::{synthesize, write_synth_scene, AlbedoPattern, CameraLayout, SynthSettings};
 use idr::Error;
-
-/// `--light-frame camera`'s default direction (camera frame): from the upper left, behind the
-/// camera, 35° from the viewing direction.
-const CAMERA_LIGHT: DVec3 = DVec3::new(-0.4, -0.4, -0.82);
 
 /// Built-in shapes for `idr synth`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -204,10 +200,9 @@ pub fn run(args: SynthArgs) -> idr::Result<()> {
         height: args.res.1,
         albedo: args.albedo,
         light: Light {
-            direction: args.light.unwrap_or(match args.light_frame {
-                LightFrame::World => DEFAULT_LIGHT.direction,
-                LightFrame::Camera => CAMERA_LIGHT,
-            }),
+            direction: args
+                .light
+                .unwrap_or(SceneLight::default_in(args.light_frame).light.direction),
             ambient: args.ambient,
             direct: args.direct,
         },

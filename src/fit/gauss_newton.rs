@@ -66,7 +66,7 @@ pub struct Energy {
     pub total: f64,
     /// ½ ‖r_data‖².
     pub data: f64,
-    /// The prior's quadratic terms.
+    /// The prior's quadratic terms (with estimated camera centres, their ½ Σ |C − C₀|²/σ_C²).
     pub prior: f64,
     /// The prior's normalising term (H + k) Σ log ℓ (0 when left out).
     pub normaliser: f64,

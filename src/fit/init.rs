@@ -139,8 +139,9 @@ pub fn hull_positions(
     level: usize,
 ) -> Result<std::result::Result<(Vec<DVec3>, String), String>> {
     let mut refused = Vec::new();
+    let coarsest = MIN_HULL_RESOLUTION.min(resolution).max(1);
     let mut r = resolution;
-    while r >= MIN_HULL_RESOLUTION.min(resolution) {
+    while r >= coarsest {
         let hull = visual_hull(scene, radius, r)?;
         match remesh(&hull.mesh, level, Projection::Auto) {
             Ok(remeshed) => {
@@ -158,8 +159,7 @@ pub fn hull_positions(
         r /= 2;
     }
     Ok(Err(format!(
-        "fit: no visual hull from {resolution}³ down to {}³ can start a fit: {}",
-        MIN_HULL_RESOLUTION.min(resolution),
+        "no visual hull from {resolution}³ down to {coarsest}³ can start a fit: {}",
         refused.join("; ")
     )))
 }

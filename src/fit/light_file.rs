@@ -8,6 +8,7 @@ use std::path::Path;
 
 use glam::DVec3;
 
+use super::likelihood::{fix_light_to_cameras, Observation};
 use crate::error::{Error, Result};
 use crate::raster::{Light, LightFrame};
 
@@ -21,6 +22,10 @@ pub const DEFAULT_LIGHT: Light = Light {
     direct: 0.7,
 };
 
+/// `idr synth`'s default direction for a light fixed in the camera frame (camera frame: from the
+/// upper left, behind the camera, 35° from the viewing direction).
+pub const CAMERA_FRAME_DIRECTION: DVec3 = DVec3::new(-0.4, -0.4, -0.82);
+
 /// A scene's light and the frame its direction is fixed in.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SceneLight {
@@ -33,6 +38,32 @@ impl Default for SceneLight {
         SceneLight {
             light: DEFAULT_LIGHT,
             frame: LightFrame::World,
+        }
+    }
+}
+
+impl SceneLight {
+    /// `idr synth`'s default light in `frame` ([`DEFAULT_LIGHT`]'s intensities; its direction,
+    /// or [`CAMERA_FRAME_DIRECTION`] in the camera frame).
+    pub fn default_in(frame: LightFrame) -> SceneLight {
+        let direction = match frame {
+            LightFrame::World => DEFAULT_LIGHT.direction,
+            LightFrame::Camera => CAMERA_FRAME_DIRECTION,
+        };
+        SceneLight {
+            light: Light {
+                direction,
+                ..DEFAULT_LIGHT
+            },
+            frame,
+        }
+    }
+
+    /// Gives every observation its own light direction when the light is fixed in the camera
+    /// frame ([`fix_light_to_cameras`]); nothing otherwise.
+    pub fn fix_in(&self, observations: &mut [Observation]) {
+        if self.frame == LightFrame::Camera {
+            fix_light_to_cameras(observations, &self.light);
         }
     }
 }

@@ -142,6 +142,20 @@ pub fn fit_surface(
             "fit: the parallel prior τ must be > 0 (it keeps the mesh regular)".into(),
         ));
     }
+    if settings.calibrate_light && observations.iter().any(|o| o.light_direction.is_some()) {
+        return Err(Error::Invalid(
+            "fit: the light is fixed in the camera frame (one direction per view): it cannot be \
+             calibrated as one world light"
+                .into(),
+        ));
+    }
+    if let Some(sigma) = settings.calibrate_centres {
+        if !(sigma > 0.0 && sigma.is_finite()) {
+            return Err(Error::Invalid(format!(
+                "fit: the camera centres' prior σ_C must be a positive number (got {sigma})"
+            )));
+        }
+    }
     let meshes = settings.root.level_meshes(last);
     if start.positions.len() != meshes[first].vertex_count() {
         return Err(Error::Invalid(format!(

@@ -2,10 +2,12 @@
 //! the semi-regular mesh), the albedo (one RGB for the whole surface — the asteroid case — or one
 //! per vertex), with light calibration the light direction, and with camera calibration each
 //! view's rotation increment ω (the pose parametrisation of [`crate::camera::Pose::perturbed`],
-//! derivatives at ω = 0 around the current estimate; the centres stay fixed, which also fixes
-//! the similarity gauge that free centres and a free surface would leave). The unknown vector is
+//! derivatives at ω = 0 around the current estimate), and with centre calibration each view's
+//! centre shift ΔC (held by a prior about the given centre, which also fixes the similarity
+//! gauge; with the centres fixed, they fix it). The unknown vector is
 //!
-//!   x = (p₀.x, …, p_{N−1}.z | albedo: 3 or 3N | light direction: 3 or none | ω per view: 3V or none),
+//!   x = (p₀.x, …, p_{N−1}.z | albedo: 3 or 3N | light direction: 3 or none | ω per view: 3V or
+//!        none | ΔC per view: 3V or none),
 //!
 //! and [`Unknowns::raster_columns`] maps the renderer's derivative parameters
 //! ([`ParamLayout`]) onto it (a constant albedo sums the derivatives of every vertex's albedo).

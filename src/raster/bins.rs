@@ -11,10 +11,10 @@ const TILE: f64 = 8.0;
 /// Bounds of the light-space grid's cells per side (shadow-caster candidates).
 const LIGHT_GRID_MIN: usize = 16;
 const LIGHT_GRID_MAX: usize = 1024;
-/// The light-space grid's cells per side per √F (F faces). A face of a closed mesh spans about 4/√F of the light
-/// plane's width, so at 2 (the first choice) each face was cut into ~16 cell pieces with ~2
-/// casters each; at 1/4 a face meets 1–2 cells of ~16 candidate casters, whose box test is
-/// cheaper than the cuts: `idr bench fit --from-truth --views 8` forward renders 1.54 → 0.61 s,
+/// The light-space grid's cells per side per √F (F faces). At 2 (the first choice) the cells
+/// were much smaller than a face of a level-5 asteroid (cells 0.007 wide, faces ~0.03): each
+/// face was cut into many cell pieces of ~2 candidate casters; at 1/4 a face meets 1–2 cells
+/// of a few dozen candidates, whose box tests are cheaper than the cuts: `idr bench fit --from-truth --views 8` forward renders 1.54 → 0.61 s,
 /// linearisation 4.83 → 3.70 s (1/8: the same as 1/4).
 const LIGHT_GRID_SCALE: f64 = 0.25;
 

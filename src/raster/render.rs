@@ -10,7 +10,10 @@
 //!    candidates (`bins.rs`).
 //! 2. With shadows, lit(T) is the same subtraction in light space (orthographic along the light
 //!    direction ℓ, height h = X·ℓ), mapped back onto T's image through T's plane
-//!    (`shadows.rs`).
+//!    (`shadows.rs`). With derivatives, both subtractions are first done in values
+//!    ([`FirstPass`]): faces wholly visible (lit) or hidden (dark) skip the dual arithmetic,
+//!    and the others subtract only the occluders (casters) that hide a part of them, without
+//!    the tiles.
 //! 3. Radiance: L = albedo · (ambient + direct · max(0, n·ℓ) · [lit]), n the face normal on
 //!    the side facing the camera (two-sided for open meshes; back faces culled for closed ones),
 //!    the albedo interpolated affinely over T's image (`shading.rs`).

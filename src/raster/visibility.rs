@@ -5,7 +5,8 @@
 //! O clipped by one half-plane — a convex polygon — and visible(T) = T − ∪_O (O ∩ {u :
 //! f_O(u) > f_T(u)}) is exact, even for intersecting triangles. The work is done cell by cell
 //! of a [`Bins`] grid: T is clipped to each cell it touches and only the occluders binned in
-//! that cell are subtracted.
+//! that cell are subtracted — except for a pass given a first pass's hiders ([`Cover`]), which
+//! subtracts just those from the whole of T.
 
 use super::bins::{overlaps, Bins};
 use super::plane::eval_affine;
@@ -50,7 +51,8 @@ impl<O> Occluders<O> {
     /// The parts of face `index` (`poly`, with affine `plane` of rounding scale `scale`) that
     /// no other triangle covers; with only the occluders in `among` considered, when given (then
     /// without the grid cells: the whole polygon less each of them, so parts outside the grid
-    /// are kept — the light-space grid covers every caster), and, with `hiders`, the occluders
+    /// are kept — the light-space grid covers every caster; in the image they lie outside the
+    /// image, where the pixel loop does not reach), and, with `hiders`, the occluders
     /// whose subtraction removed area (by more than [`MIN_AREA`]) recorded there, sorted. With
     /// a first pass's hiders as `among` the same parts are left (up to how they are split into
     /// pieces: the occluders that only split a piece, or touch it, are not among them, nor are

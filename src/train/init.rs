@@ -23,8 +23,8 @@ use crate::field::sdf::SdfNetwork;
 use crate::fit::gauss_newton::GaussNewtonSettings;
 use crate::fit::hull::visual_hull;
 use crate::fit::init::{hull_positions, start_positions, FitStart};
-use crate::fit::light_file::{read_light_file, SceneLight};
-use crate::fit::likelihood::{fix_light_to_cameras, observations, Observation};
+use crate::fit::light_file::read_light_file;
+use crate::fit::likelihood::{observations, Observation};
 use crate::fit::map::{fit_surface, initial_state, FitSettings, PriorModel};
 use crate::fit::state::{AlbedoModel, FitRoot};
 use crate::mesh::prior::FractalPrior;
@@ -206,13 +206,12 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
     let mut obs = observations(&views);
     let [first, last] = init.fit_levels;
     let (positions, what) = fit_start(scene, config, &obs, first)?;
-    let SceneLight { light, frame } = read_light_file(&scene.root)?.unwrap_or_default();
-    let calibrate_light = init.fit_calibrate_light && frame == LightFrame::World;
-    if frame == LightFrame::Camera {
-        fix_light_to_cameras(&mut obs, &light);
-        if init.fit_calibrate_light {
-            println!("init: the light is fixed in the camera frame (light.json): not calibrated");
-        }
+    let scene_light = read_light_file(&scene.root)?.unwrap_or_default();
+    let light = scene_light.light;
+    scene_light.fix_in(&mut obs);
+    let calibrate_light = init.fit_calibrate_light && scene_light.frame == LightFrame::World;
+    if init.fit_calibrate_light && !calibrate_light {
+        println!("init: the light is fixed in the camera frame (light.json): not calibrated");
     }
     let settings = FitSettings {
         root: FitRoot::Icosahedron,
