@@ -477,6 +477,7 @@ pub fn bench_fit(
             centres: 0,
         },
         centre_sigma: 1.0,
+        albedo_sigma: None,
     };
     let t = Instant::now();
     let energy = problem.energy(&state)?;

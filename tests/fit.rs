@@ -120,6 +120,7 @@ fn settings(levels: (usize, usize)) -> FitSettings {
         calibrate_light: false,
         calibrate_cameras: false,
         calibrate_centres: None,
+        albedo_smoothness: None,
         prior: PRIOR,
         prior_model: PriorModel::Given,
         normaliser: true,
@@ -569,6 +570,16 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
         other.to_str().unwrap(),
     ]);
     assert!(!ok && err.contains("--centre-sigma"), "{err}");
+    let (ok, _, err) = run(&[
+        "fit",
+        "--data",
+        s,
+        "--albedo-smoothness",
+        "0.1",
+        "--out",
+        other.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("--albedo vertex"), "{err}");
 }
 
 #[test]
@@ -707,6 +718,53 @@ fn camera_rotations_perturbed_by_one_degree_are_recovered() {
 }
 
 #[test]
+fn albedo_smoothness_gradient_matches_finite_differences() {
+    let (obs, _) = asteroid_scene(2, 3, (32, 24));
+    let meshes = level_meshes(12, &icosahedron().faces, 1);
+    let (sphere, mut state) = sphere_problem(&meshes[1], &obs);
+    let problem = Problem {
+        unknowns: Unknowns {
+            albedo: AlbedoModel::Vertex,
+            ..sphere.unknowns
+        },
+        albedo_sigma: Some(0.1),
+        ..sphere
+    };
+    let mut rng = common::Rng::new(9);
+    for a in &mut state.albedo {
+        *a = [0, 1, 2].map(|_| rng.uniform(0.3, 0.9));
+    }
+    let (_, j_prior, gradient) = problem.linearise(&state).unwrap();
+    let energy = |k: usize, h: f64| {
+        let mut delta = vec![0.0; problem.unknowns.count()];
+        delta[k] = h;
+        problem
+            .energy(&problem.unknowns.apply(&state, &delta))
+            .unwrap()
+            .total
+    };
+    let without = Problem {
+        albedo_sigma: None,
+        ..problem
+    };
+    let (_, j_plain, _) = without.linearise(&state).unwrap();
+    // 120 edges × 3 channels more prior rows.
+    assert_eq!(j_prior.rows(), j_plain.rows() + 360);
+    for v in [0, 7, 20, 41] {
+        for c in 0..3 {
+            let u = problem.unknowns.albedo(v, c) as usize;
+            let h = 1e-6;
+            let fd = (energy(u, h) - energy(u, -h)) / (2.0 * h);
+            assert!(
+                (fd - gradient[u]).abs() <= 1e-4 * (1.0 + gradient[u].abs()),
+                "albedo {v}.{c}: finite difference {fd} vs ∇E {}",
+                gradient[u]
+            );
+        }
+    }
+}
+
+#[test]
 fn camera_centres_shifted_by_three_percent_are_recovered() {
     let (mut obs, positions, true_cameras) = asteroid_and_cameras((48, 36));
     // Shifts of 0.1 normalised units (~3% of the camera distance), with no common part (a
@@ -726,6 +784,7 @@ fn camera_centres_shifted_by_three_percent_are_recovered() {
             ..sphere.unknowns
         },
         centre_sigma: 0.1,
+        albedo_sigma: None,
         ..sphere
     };
     for (camera, s) in state.cameras.iter_mut().zip(&shifts) {
@@ -840,6 +899,7 @@ fn sphere_problem<'a>(
             centres: 0,
         },
         centre_sigma: 1.0,
+        albedo_sigma: None,
     };
     (problem, state)
 }

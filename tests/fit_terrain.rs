@@ -99,6 +99,7 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
         calibrate_light: false,
         calibrate_cameras: false,
         calibrate_centres: None,
+        albedo_smoothness: None,
         prior: FractalPrior {
             tau: 0.05,
             ..TERRAIN
@@ -115,7 +116,7 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
         time_limit: None,
         probing: None,
     };
-    let outcome = fit_surface(&obs, start, &settings, |_, _, _| {}).expect("fit");
+    let outcome = fit_surface(&obs, start.clone(), &settings, |_, _, _| {}).expect("fit");
     let (height, albedo, seen) =
         height_and_albedo_errors(&outcome.state.positions, &outcome.state.albedo, &truth, w);
     eprintln!(
@@ -138,6 +139,23 @@ fn terrain_with_painted_albedo_is_recovered_from_the_flat_square() {
     assert!(
         albedo < 0.9 * start_albedo && albedo < 0.19,
         "RMS albedo error {albedo} (start {start_albedo})"
+    );
+    // With the albedo smoothness prior at the pattern's own variation across an edge
+    // (0.35 · 3 · ~0.1): measured 0.147 -> 0.049, heights 0.031 -> 0.033.
+    let smooth = FitSettings {
+        albedo_smoothness: Some(0.1),
+        ..settings
+    };
+    let outcome = fit_surface(&obs, start, &smooth, |_, _, _| {}).expect("fit");
+    let (smooth_height, smooth_albedo, _) =
+        height_and_albedo_errors(&outcome.state.positions, &outcome.state.albedo, &truth, w);
+    assert!(
+        smooth_albedo < 0.6 * albedo && smooth_albedo < 0.1,
+        "RMS albedo error {smooth_albedo} with the smoothness prior, {albedo} without"
+    );
+    assert!(
+        smooth_height < 0.8 * start_height,
+        "RMS height error {smooth_height} with the smoothness prior"
     );
 }
 

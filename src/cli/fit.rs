@@ -59,6 +59,10 @@ pub struct FitArgs {
     pub levels: (usize, usize),
     #[arg(long, value_enum, default_value_t = AlbedoModel::Constant)]
     pub albedo: AlbedoModel,
+    /// With `--albedo vertex`: σ_a of a smoothness prior on the albedo, each channel's
+    /// difference across a mesh edge ~ N(0, σ_a²) (default: none).
+    #[arg(long)]
+    pub albedo_smoothness: Option<f64>,
     /// Estimate, together with the surface: `light` (its direction), `cameras` (every view's
     /// rotation), `centres` (every view's optical centre).
     #[arg(long, value_delimiter = ',')]
@@ -388,6 +392,11 @@ pub fn run(args: FitArgs) -> Result<()> {
             "--hurst must be in (0, 1), --sigma and --tau > 0".into(),
         ));
     }
+    if args.albedo_smoothness.is_some() && args.albedo != AlbedoModel::Vertex {
+        return Err(Error::Invalid(
+            "--albedo-smoothness is a prior on per-vertex albedo: it needs --albedo vertex".into(),
+        ));
+    }
     if !(args.centre_sigma > 0.0 && args.centre_sigma.is_finite()) {
         return Err(Error::Invalid(
             "--centre-sigma must be a positive number".into(),
@@ -433,6 +442,7 @@ pub fn run(args: FitArgs) -> Result<()> {
             .calibrate
             .contains(&Calibrate::Centres)
             .then_some(args.centre_sigma),
+        albedo_smoothness: args.albedo_smoothness,
         prior: FractalPrior {
             hurst: args.hurst,
             sigma: args.sigma,

@@ -1,10 +1,12 @@
 //! MAP estimation on one subdivision level by damped Gauss-Newton (Levenberg–Marquardt) with a
 //! matrix-free preconditioned conjugate gradient. The energy is the negative log-posterior
 //!
-//!   E(x) = ½ ‖r_data(x)‖² + E_prior(x) + E_norm(x)   (+ ½ Σ_views |C − C₀|²/σ_C²)
+//!   E(x) = ½ ‖r_data(x)‖² + E_prior(x) + E_norm(x)
+//!          (+ ½ Σ_views |C − C₀|²/σ_C²) (+ ½ Σ_edges (i,j) Σ_c (a_ic − a_jc)²/σ_a²)
 //!
-//! (`likelihood.rs`, `prior_terms.rs`, [`FractalPrior::log_normaliser`]; the last term when
-//! the camera centres C are estimated, about the given C₀: [`Problem::centre_sigma`]). Each iteration
+//! (`likelihood.rs`, `prior_terms.rs`, [`FractalPrior::log_normaliser`]; the camera-centre term
+//! when the centres C are estimated, about the given C₀: [`Problem::centre_sigma`]; the albedo
+//! smoothness term with per-vertex albedo and [`Problem::albedo_sigma`]). Each iteration
 //! linearises the renderer and the prior around x, r ≈ r + J δ, and solves
 //!
 //!   (JᵀJ + λ D) δ = −g,   D = diag(JᵀJ) (floored),  g = ∇E (exact gradient),
@@ -22,7 +24,7 @@ use super::cg::conjugate_gradient;
 use super::likelihood::{DataFit, ImageModel, Observation};
 use super::prior_terms::prior_rows;
 use super::sparse::SparseRows;
-use super::state::{FitState, Unknowns};
+use super::state::{AlbedoModel, FitState, Unknowns};
 use crate::error::{Error, Result};
 use crate::mesh::prior::FractalPrior;
 use crate::mesh::subdivision::SemiRegularMesh;
@@ -102,6 +104,9 @@ pub struct Problem<'a> {
     /// (normalised units): it holds the similarity gauge that free centres and a free surface
     /// would leave (used only when `unknowns.centres` > 0).
     pub centre_sigma: f64,
+    /// σ_a of the albedo smoothness prior (per-vertex albedo only): each channel's difference
+    /// across a mesh edge ~ N(0, σ_a²); `None`: no such prior.
+    pub albedo_sigma: Option<f64>,
 }
 
 /// Why an iteration kept the state it started from: the level ends there, with its last good
@@ -167,14 +172,39 @@ impl Problem<'_> {
         &self.mesh.faces[self.mesh.depth()]
     }
 
-    /// The estimated camera centres' residuals (C − C₀)/σ_C, each with its unknown.
-    fn centre_residuals(&self, state: &FitState) -> Vec<(u32, f64)> {
+    /// The residuals of the Gaussian priors that are linear in the unknowns, each with its
+    /// (constant) row: the estimated camera centres' (C − C₀)/σ_C and, with `albedo_sigma`, the
+    /// per-vertex albedo's (a_i − a_j)/σ_a over every mesh edge (i, j) and channel.
+    fn linear_prior_rows(&self, state: &FitState) -> Vec<(f64, Vec<(u32, f64)>)> {
         let mut out = Vec::new();
         for (view, (camera, obs)) in state.cameras.iter().zip(self.observations).enumerate() {
             for k in 0..3 {
                 if let Some(u) = self.unknowns.centre(view, k) {
                     let shift = camera.pose.centre[k] - obs.camera.pose.centre[k];
-                    out.push((u, shift / self.centre_sigma));
+                    out.push((
+                        shift / self.centre_sigma,
+                        vec![(u, 1.0 / self.centre_sigma)],
+                    ));
+                }
+            }
+        }
+        if let (Some(sigma), AlbedoModel::Vertex) = (self.albedo_sigma, self.unknowns.albedo) {
+            let mut edges: Vec<(u32, u32)> = self
+                .faces()
+                .iter()
+                .flat_map(|&[a, b, c]| [(a, b), (b, c), (c, a)])
+                .map(|(i, j)| (i.min(j), i.max(j)))
+                .collect();
+            edges.sort_unstable();
+            edges.dedup();
+            for (i, j) in edges {
+                for c in 0..3 {
+                    let (ai, aj) = (state.albedo[i as usize][c], state.albedo[j as usize][c]);
+                    let row = vec![
+                        (self.unknowns.albedo(i as usize, c), 1.0 / sigma),
+                        (self.unknowns.albedo(j as usize, c), -1.0 / sigma),
+                    ];
+                    out.push(((ai - aj) / sigma, row));
                 }
             }
         }
@@ -183,7 +213,8 @@ impl Problem<'_> {
 
     /// E and its terms; an error when a term is undefined (a degenerate surface) or not finite.
     /// The prior comes first: it refuses non-finite positions and degenerate faces before
-    /// anything is rendered. The prior term includes the camera centres' ½ Σ |C − C₀|²/σ_C².
+    /// anything is rendered. The prior term includes the linear priors' ½ Σ r²
+    /// ([`Self::linear_prior_rows`]).
     pub fn energy(&self, state: &FitState) -> Result<Energy> {
         let (surface_prior, _) =
             self.prior
@@ -191,9 +222,9 @@ impl Problem<'_> {
         let prior = surface_prior
             + 0.5
                 * self
-                    .centre_residuals(state)
+                    .linear_prior_rows(state)
                     .iter()
-                    .map(|(_, r)| r * r)
+                    .map(|(r, _)| r * r)
                     .sum::<f64>();
         let normaliser = if self.normaliser {
             self.prior.log_normaliser(self.mesh, &state.positions)?.0
@@ -230,9 +261,11 @@ impl Problem<'_> {
             self.local_sigma,
         );
         let mut gradient = j_data.mul_transpose(&r_data);
-        for (u, r) in self.centre_residuals(state) {
-            j_prior.push_row([(u, 1.0 / self.centre_sigma)]);
-            gradient[u as usize] += r / self.centre_sigma;
+        for (r, row) in self.linear_prior_rows(state) {
+            for &(u, d) in &row {
+                gradient[u as usize] += r * d;
+            }
+            j_prior.push_row(row);
         }
         let (_, prior_gradient) =
             self.prior

@@ -69,6 +69,9 @@ pub struct FitSettings {
     /// Estimate every view's optical centre, with this σ_C of the prior that holds the centres
     /// near the given ones (normalised units; [`Problem::centre_sigma`]); `None`: fixed.
     pub calibrate_centres: Option<f64>,
+    /// σ_a of the albedo smoothness prior over the mesh edges (per-vertex albedo;
+    /// [`Problem::albedo_sigma`]); `None`: none.
+    pub albedo_smoothness: Option<f64>,
     /// The prior (its H and σ the starting values when estimated).
     pub prior: FractalPrior,
     pub prior_model: PriorModel,
@@ -149,10 +152,13 @@ pub fn fit_surface(
                 .into(),
         ));
     }
-    if let Some(sigma) = settings.calibrate_centres {
-        if !(sigma > 0.0 && sigma.is_finite()) {
+    for (what, sigma) in [
+        ("the camera centres' prior σ_C", settings.calibrate_centres),
+        ("the albedo smoothness σ_a", settings.albedo_smoothness),
+    ] {
+        if let Some(sigma) = sigma.filter(|s| !(*s > 0.0 && s.is_finite())) {
             return Err(Error::Invalid(format!(
-                "fit: the camera centres' prior σ_C must be a positive number (got {sigma})"
+                "fit: {what} must be a positive number (got {sigma})"
             )));
         }
     }
@@ -373,6 +379,7 @@ fn problem<'a>(
             },
         },
         centre_sigma: settings.calibrate_centres.unwrap_or(1.0),
+        albedo_sigma: settings.albedo_smoothness,
     }
 }
 

@@ -224,6 +224,7 @@ pub fn fitted_surface(scene: &Scene, config: &RunConfig) -> Result<(TriMesh, Str
         calibrate_light,
         calibrate_cameras: false,
         calibrate_centres: None,
+        albedo_smoothness: None,
         prior: FractalPrior::default(),
         prior_model: PriorModel::Given,
         normaliser: true,
