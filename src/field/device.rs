@@ -1,6 +1,9 @@
 //! The compute device of the networks: one of burn's pure-Rust CPU backends with autodiff —
-//! Flex (the default: gemm matrix products, multi-threaded element-wise kernels; ~20% faster
-//! training steps here) or NdArray (the user's named crate, deprecated upstream in favour of
+//! Flex (the default: gemm matrix products and reductions on rayon; its element-wise kernels
+//! are serial loops in burn-flex 0.22.1, and in a profile of a training step they run on the
+//! main thread alone, ~12–15% of the samples, while the workers wait; once ~20% faster training
+//! steps here, the same as NdArray in a side-by-side `idr bench step` of DTU scan 65 at
+//! downscale 2, cpu.toml, Dec 2026: 0.217–0.231 against 0.231 s/step) or NdArray (the user's named crate, deprecated upstream in favour of
 //! Flex), chosen by the environment variable `IDR_BACKEND`. Swapping backends is a change to
 //! this file.
 
