@@ -535,51 +535,27 @@ fn fit_command_writes_its_outputs_and_refuses_bad_input() {
     grid.colors = None;
     idr::mesh::ply::write_ply(&open, &grid, idr::mesh::ply::PlyEncoding::Ascii).unwrap();
     let other = dir.path().join("fit_open");
-    let (ok, _, err) = run(&[
-        "fit",
-        "--data",
-        s,
-        "--init",
-        open.to_str().unwrap(),
-        "--out",
-        other.to_str().unwrap(),
-    ]);
-    assert!(
-        !ok && err.contains("open.ply") && err.contains("not closed"),
-        "{err}"
+    // `idr fit --data s FLAGS --out other` fails, its error containing every one of `expected`.
+    let refused = |flags: &[&str], expected: &[&str]| {
+        let mut args = vec!["fit", "--data", s];
+        args.extend_from_slice(flags);
+        args.extend_from_slice(&["--out", other.to_str().unwrap()]);
+        let (ok, _, err) = run(&args);
+        assert!(
+            !ok && expected.iter().all(|e| err.contains(e)),
+            "{flags:?}: {err}"
+        );
+    };
+    refused(
+        &["--init", open.to_str().unwrap()],
+        &["open.ply", "not closed"],
     );
-    let (ok, _, err) = run(&[
-        "fit",
-        "--data",
-        s,
-        "--levels",
-        "3..2",
-        "--out",
-        other.to_str().unwrap(),
-    ]);
-    assert!(!ok && err.contains("FIRST <= LAST"), "{err}");
-    let (ok, _, err) = run(&[
-        "fit",
-        "--data",
-        s,
-        "--calibrate",
-        "centres",
-        "--centre-sigma",
-        "0",
-        "--out",
-        other.to_str().unwrap(),
-    ]);
-    assert!(!ok && err.contains("--centre-sigma"), "{err}");
-    let (ok, _, err) = run(&[
-        "fit",
-        "--data",
-        s,
-        "--albedo-smoothness",
-        "0.1",
-        "--out",
-        other.to_str().unwrap(),
-    ]);
-    assert!(!ok && err.contains("--albedo vertex"), "{err}");
+    refused(&["--levels", "3..2"], &["FIRST <= LAST"]);
+    refused(
+        &["--calibrate", "centres", "--centre-sigma", "0"],
+        &["--centre-sigma"],
+    );
+    refused(&["--albedo-smoothness", "0.1"], &["--albedo vertex"]);
 }
 
 #[test]

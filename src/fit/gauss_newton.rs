@@ -68,7 +68,8 @@ pub struct Energy {
     pub total: f64,
     /// ½ ‖r_data‖².
     pub data: f64,
-    /// The prior's quadratic terms (with estimated camera centres, their ½ Σ |C − C₀|²/σ_C²).
+    /// The prior's quadratic terms, with the linear priors' ½ Σ r² (camera centres, albedo
+    /// smoothness: [`Problem::linear_prior_rows`]).
     pub prior: f64,
     /// The prior's normalising term (H + k) Σ log ℓ (0 when left out).
     pub normaliser: f64,
