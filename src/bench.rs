@@ -265,9 +265,10 @@ pub struct StepStart {
 }
 
 /// Training steps on `scene` with `config` from `start` (new networks at the config's learning
-/// rate when `None`; forward, backward and Adam, nothing written):
-/// the mean time of the whole step and of its tracing phase over `steps` steps after one
-/// warm-up step, the SDF evaluations per traced ray, and the peak memory. With
+/// rate when `None`; the trainer's own step — forward, backward, NaN guard, Adam, weight
+/// average — nothing written): the mean time of the whole step and of its tracing phase over `steps` steps after one
+/// warm-up step, the CPU seconds per wall second, the SDF evaluations per traced ray, and the
+/// peak memory. With
 /// `ray_tracer.occupancy` the grid is built and rebuilt as in training
 /// ([`crate::train::occupancy`], no visual hull), its time in the steps', its evaluations
 /// reported apart.
@@ -279,23 +280,26 @@ pub fn bench_step(
     device: &burn::tensor::Device,
 ) -> String {
     use crate::field::model::IdrModel;
-    use crate::train::sampling::{sample_view, PixelSampler};
-    use crate::train::step::{loss_switches, step_loss, RayTensors, StepSchedule};
-    use crate::train::update::{learning_rates, network_optimizer};
-    use burn::optim::GradientsParams;
-    use rand::SeedableRng;
+    use crate::train::sampling::PixelSampler;
+    use crate::train::step::loss_switches;
+    use crate::train::update::{network_optimizer, train_step, Learned, Schedule, StepScene};
 
     let StepStart {
-        mut model,
-        mut optimizer,
+        model,
+        optimizer,
         learning_rate,
     } = start.unwrap_or_else(|| StepStart {
         model: IdrModel::new(config, device),
         optimizer: network_optimizer(config),
         learning_rate: config.train.learning_rate,
     });
-    // Every hash-grid level on: the cost of the step at the end of the level schedule.
-    model.sdf = model.sdf.with_active_levels(config.sdf.hashgrid.levels);
+    let average = (config.train.weight_average > 0.0).then(|| model.clone());
+    let mut learned = Learned {
+        model,
+        optimizer,
+        cameras: None,
+        average,
+    };
     let switches = loss_switches(config, scene);
     let sampler = PixelSampler::new(
         &scene.views,
@@ -304,41 +308,43 @@ pub fn bench_step(
     );
     let rays = switches.rays_per_step(config);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
+    let mut rejected = 0;
     let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
     let mut cpu_start = None;
     for s in 0..=steps {
         if s == 1 {
             cpu_start = cpu_seconds();
         }
-        let mut rng = rand::rngs::StdRng::seed_from_u64(s as u64);
-        let index = sample_view(scene.views.len(), &mut rng);
-        let view = &scene.views[index];
-        let batch = sampler.sample(&scene.views, index, &view.camera, rays, &mut rng);
         let t1 = Instant::now();
-        let grid = occupancy.grid_for(s, &model.sdf, &config.ray_tracer);
-        let loss = step_loss(
-            &model,
-            &batch,
-            RayTensors::constant(&batch, device),
-            grid,
-            config,
-            switches,
-            StepSchedule {
-                alpha: config.loss.alpha,
-                cos_anneal_ratio: 1.0,
-            },
-            &mut rng,
-            device,
-        );
-        let grads = GradientsParams::from_grads(loss.total.backward(), &model);
-        model = optimizer.step(learning_rates(config, learning_rate), model, grads);
+        let grid = occupancy.grid_for(s, &learned.model.sdf, &config.ray_tracer);
+        // The trainer's step (NaN guard, rollback snapshot, weight average), every hash-grid
+        // level on: the cost of a step at the end of the level schedule.
+        let schedule = Schedule {
+            step: s,
+            attempt: 0,
+            alpha: config.loss.alpha,
+            cos_anneal_ratio: 1.0,
+            learning_rate,
+            geometry_frozen: false,
+            active_levels: config.sdf.hashgrid.levels,
+        };
+        let data = StepScene {
+            scene,
+            sampler: &sampler,
+            occupancy: grid,
+        };
+        let result = train_step(&mut learned, data, config, switches, schedule, device);
         let stepped = t1.elapsed().as_secs_f64();
-        occupancy.record(loss.drifted_points);
+        let Ok(values) = result else {
+            rejected += 1;
+            continue;
+        };
+        occupancy.record(values.drifted_points);
         if s > 0 {
-            trace_s += loss.trace_seconds;
+            trace_s += values.trace_seconds;
             step_s += stepped;
-            surface += loss.surface_rays;
-            traced += loss.trace_points;
+            surface += values.surface_rays;
+            traced += values.trace_points;
         }
     }
     let n = steps.max(1) as f64;
@@ -367,8 +373,8 @@ pub fn bench_step(
     };
     format!(
         "step ({:?} renderer): sdf {:?} ({}) + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
-         ({cpu:.2} CPU s/step; {tracing} {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} {surface_rays}/step, peak \
-         memory {:.0} MiB",
+         ({cpu:.2} CPU s/step, {:.2} cores busy; {} parts; {tracing} {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} {surface_rays}/step, peak \
+         memory {:.0} MiB{}",
         switches.renderer,
         config.sdf.hidden,
         match config.sdf.encoding {
@@ -386,10 +392,16 @@ pub fn bench_step(
         rays,
         rayon::current_num_threads(),
         step_s / n,
+        cpu / (step_s / n),
+        config.train.parallel_parts,
         trace_s / n,
         traced as f64 / all_rays,
         surface as f64 / n,
-        peak_memory_mib().unwrap_or(f64::NAN)
+        peak_memory_mib().unwrap_or(f64::NAN),
+        match rejected {
+            0 => String::new(),
+            r => format!("; {r} steps rejected by the NaN guard"),
+        }
     )
 }
 

@@ -320,6 +320,12 @@ pub struct TrainConfig {
     /// ([`crate::train::sampling`]); 0 = IDR's uniform sampler.
     pub boundary_fraction: f64,
     pub boundary_band_px: u32,
+    /// The step's rays are shared out among this many data-parallel parts, each with its own
+    /// autodiff graph on its own thread, their gradients summed ([`crate::train::parallel`]):
+    /// burn's element-wise kernels are serial, so one graph keeps one core busy in its
+    /// element-wise work. 1 = one graph (a step as before). The parts change rounding only;
+    /// a fixed number (not the machine's core count) keeps runs reproducible across machines.
+    pub parallel_parts: usize,
     pub learning_rate: f64,
     /// Fractions of training at which the learning rate is multiplied by `lr_factor`.
     pub lr_milestones: Vec<f64>,
@@ -393,6 +399,7 @@ impl Default for TrainConfig {
             time_schedule: true,
             boundary_fraction: 0.0,
             boundary_band_px: 4,
+            parallel_parts: 2,
             adam_epsilon: 1e-8,
             weight_average: 0.0,
             train_cameras: false,
@@ -927,8 +934,10 @@ impl RunConfig {
         positive("loss.alpha_factor", l.alpha_factor)?;
         fractions("loss.alpha_milestones", &l.alpha_milestones)?;
         let t = &self.train;
-        if t.steps == 0 || t.pixels_per_step == 0 {
-            return Err("train.steps and train.pixels_per_step must be >= 1".into());
+        if t.steps == 0 || t.pixels_per_step == 0 || t.parallel_parts == 0 {
+            return Err(
+                "train.steps, train.pixels_per_step and train.parallel_parts must be >= 1".into(),
+            );
         }
         positive("train.learning_rate", t.learning_rate)?;
         positive("train.camera_learning_rate", t.camera_learning_rate)?;

@@ -19,7 +19,10 @@ use idr::field::model::IdrModel;
 use idr::trace::ray_points::{ray_points, RayPoint};
 use idr::train::cameras::{corrected_pose, CameraRefinement};
 use idr::train::sampling::PixelBatch;
-use idr::train::step::{loss_at_points, LossSwitches};
+use idr::train::step::{
+    eikonal_uniform_count, loss_at_points, uniform_points, LossSwitches, LossTotals, RayTensors,
+    StepLoss,
+};
 use rand::SeedableRng;
 
 fn device() -> Device {
@@ -244,23 +247,51 @@ impl PoseLoss<'_> {
             }
         };
         let rays = refinement.ray_tensors(0, &batch, &self.device);
-        let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-        let loss = loss_at_points(
+        let loss = seeded_loss(
             self.model,
-            &SdfInference::from_network(&self.model.sdf),
             &batch,
             rays,
             points,
             &self.config,
             self.switches,
-            50.0,
-            &mut rng,
-            &self.device,
         );
         let value = loss.total.clone().into_scalar::<f64>();
         let grads = loss.total.backward();
         (value, refinement.gradient(0, &grads))
     }
+}
+
+/// The whole-batch loss at traced `points` (α = 50), its uniform Eikonal points drawn with
+/// seed 0.
+fn seeded_loss(
+    model: &IdrModel,
+    batch: &PixelBatch,
+    rays: RayTensors,
+    points: &[RayPoint],
+    config: &RunConfig,
+    switches: LossSwitches,
+) -> StepLoss {
+    let n = batch.origins.len();
+    let n_uniform = eikonal_uniform_count(n, config, switches);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0);
+    let uniform = uniform_points(n_uniform, config.ray_tracer.bounding_sphere, &mut rng);
+    let totals = LossTotals {
+        pixels: n,
+        eikonal_points: n + n_uniform,
+    };
+    loss_at_points(
+        model,
+        &SdfInference::from_network(&model.sdf),
+        batch,
+        rays,
+        points,
+        &uniform,
+        totals,
+        config,
+        switches,
+        50.0,
+        &device(),
+    )
 }
 
 /// Compares the analytic gradient at `p0` with central differences (step h).
@@ -417,7 +448,6 @@ fn the_mask_loss_from_the_gradient_pass_equals_its_own_pass() {
     // the same points); with pose-dependent rays it has a pass of its own. Same rays, same
     // uniform samples: the same terms.
     use idr::train::loss::LossTerm;
-    use idr::train::step::RayTensors;
     let device = device();
     let (model, config) = small_model(&device);
     let mut problem = mask_problem(&model, config, device.clone());
@@ -426,18 +456,13 @@ fn the_mask_loss_from_the_gradient_pass_equals_its_own_pass() {
     let points = problem.trace(&batch);
     assert!(points.iter().filter(|p| !p.hit).count() > 20);
     let terms = |rays: RayTensors| -> Vec<(LossTerm, f64)> {
-        let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-        let loss = loss_at_points(
+        let loss = seeded_loss(
             &model,
-            &SdfInference::from_network(&model.sdf),
             &batch,
             rays,
             &points,
             &problem.config,
             problem.switches,
-            50.0,
-            &mut rng,
-            &device,
         );
         loss.terms
             .into_iter()

@@ -73,11 +73,17 @@ fn loss_terms_on_hand_computed_inputs() {
     assert!((scalar(big) - 1600.0 / 1600.0).abs() < 1e-4);
     // eikonal: ‖(3,4,0)‖ = 5 → 16; ‖(0,0,1)‖ = 1 → 0; ‖0‖ → 1 (floored norm); mean = 17/3.
     let g = t2(vec![3.0, 4.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], 3, &d);
-    let eik = eikonal_loss(g.clone().require_grad());
+    let eik = eikonal_loss(g.clone().require_grad(), 3);
     assert!((scalar(eik) - 17.0 / 3.0).abs() < 1e-5);
+    // As a part of a batch of 6 points (the other part adds its own), the sum over 6.
+    let part = eikonal_loss(g.clone(), 6);
+    assert!((scalar(part) - 17.0 / 6.0).abs() < 1e-5);
+    // No point at all: 0, not 0/0.
+    let none = eikonal_loss(t2(vec![], 3, &d), 0);
+    assert_eq!(scalar(none), 0.0);
     // The floor keeps d(eikonal)/d∇f finite at ∇f = 0.
     let g = g.require_grad();
-    let grads = eikonal_loss(g.clone()).backward();
+    let grads = eikonal_loss(g.clone(), 3).backward();
     let dg: Vec<f32> = g
         .grad(&grads)
         .unwrap()
@@ -758,4 +764,88 @@ fn volume_rendering_trains_a_torus_without_its_masks() {
         variance > config.volume.init_variance,
         "the sharpness grows: {variance}"
     );
+}
+
+/// The NaN guard's gradient check names the first parameter whose gradient is not finite (it
+/// once visited nothing: burn 0.22's `Module::visit` never calls `visit_float_with_path`).
+#[test]
+fn a_non_finite_gradient_is_found_and_named_by_its_path() {
+    use burn::module::{Module, ModuleVisitor, Param};
+    use burn::optim::GradientsParams;
+    use idr::train::update::first_non_finite_gradient;
+
+    /// Multiplies the gradient of the `index`-th float parameter by `factor`.
+    struct Poison<'a> {
+        grads: &'a mut GradientsParams,
+        index: usize,
+        seen: usize,
+        factor: f64,
+    }
+    impl ModuleVisitor for Poison<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            if self.seen == self.index {
+                let g = self.grads.remove::<D>(param.id).expect("a gradient");
+                self.grads.register(param.id, g.mul_scalar(self.factor));
+            }
+            self.seen += 1;
+        }
+    }
+    let device = device();
+    let config = small_config(1);
+    let model = idr::field::model::IdrModel::new(&config, &device);
+    let fresh = || {
+        let x = t2(vec![0.1, 0.2, 0.3, -0.4, 0.0, 0.5], 3, &device);
+        let out = model.sdf.forward_with_gradient(x.clone());
+        let gradient = out.gradient.expect("∇f");
+        let rgb = model
+            .appearance
+            .forward(x.clone(), gradient, out.feature, x);
+        let loss = out.sdf.sum().add(rgb.sum());
+        GradientsParams::from_grads(loss.backward(), &model)
+    };
+    assert_eq!(first_non_finite_gradient(&model, &fresh()), None);
+    for (index, factor, prefix) in [(0, f64::NAN, "sdf"), (1, f64::INFINITY, "sdf")] {
+        let mut grads = fresh();
+        model.visit(&mut Poison {
+            grads: &mut grads,
+            index,
+            seen: 0,
+            factor,
+        });
+        let found = first_non_finite_gradient(&model, &grads).expect("found");
+        assert!(
+            found.starts_with(prefix) && found.len() > prefix.len(),
+            "{found}"
+        );
+    }
+    // An appearance parameter: the last float parameter before the volume parameters.
+    let mut grads = fresh();
+    let mut visited = 0;
+    struct Count<'a>(&'a mut usize, &'a mut usize, bool);
+    impl ModuleVisitor for Count<'_> {
+        fn enter_module(&mut self, name: &str, _container_type: &str) {
+            if name == "appearance" {
+                self.2 = true;
+            }
+            if name == "volume" {
+                self.2 = false;
+            }
+        }
+        fn visit_float<const D: usize>(&mut self, _param: &Param<Tensor<D>>) {
+            if self.2 {
+                *self.1 = *self.0;
+            }
+            *self.0 += 1;
+        }
+    }
+    let mut last_appearance = 0;
+    model.visit(&mut Count(&mut visited, &mut last_appearance, false));
+    model.visit(&mut Poison {
+        grads: &mut grads,
+        index: last_appearance,
+        seen: 0,
+        factor: f64::NAN,
+    });
+    let found = first_non_finite_gradient(&model, &grads).expect("found");
+    assert!(found.starts_with("appearance"), "{found}");
 }

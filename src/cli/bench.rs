@@ -39,7 +39,7 @@ pub enum BenchCommand {
         repeats: usize,
     },
     /// Training steps (tracing, forward, backward, Adam) on a scene with a config: seconds per
-    /// step and peak memory.
+    /// step, CPU seconds per wall second and peak memory.
     Step {
         #[command(flatten)]
         scene: SceneArgs,
@@ -52,6 +52,9 @@ pub enum BenchCommand {
         /// Pixels per step (default: the config's).
         #[arg(long)]
         pixels: Option<usize>,
+        /// Data-parallel parts of the step (sets train.parallel_parts; 1: one autodiff graph).
+        #[arg(long)]
+        parts: Option<usize>,
         /// Start from this run's latest checkpoint — its training networks, Adam state and
         /// learning rate at its progress (the networks must fit the config) — instead of new
         /// networks: a trained network's tracing cost.
@@ -132,6 +135,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             config,
             steps,
             pixels,
+            parts,
             run,
             renderer,
         } => {
@@ -141,8 +145,11 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             };
             if let Some(p) = pixels {
                 config.train.pixels_per_step = p;
-                config.validate().map_err(Error::Invalid)?;
             }
+            if let Some(p) = parts {
+                config.train.parallel_parts = p;
+            }
+            config.validate().map_err(Error::Invalid)?;
             if let Some(kind) = renderer {
                 config.renderer.kind = kind;
             }

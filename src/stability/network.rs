@@ -681,7 +681,7 @@ fn small_loss(sdf: &SdfNetwork, appearance: &AppearanceNetwork, device: &Device)
             50.0,
             n,
         ))
-        .add(eikonal_loss(gradient))
+        .add(eikonal_loss(gradient, n))
 }
 
 /// The column-norm floor of weight normalisation (on ‖V‖², `Dense::weight`).

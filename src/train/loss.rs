@@ -7,6 +7,10 @@
 //!   (its minimum along the ray), as binary cross-entropy with logits −α f_p;
 //! - L_eik = mean over the Eikonal points of (‖∇ₓf‖ − 1)².
 //!
+//! Each is a sum over pixels or points divided by a count of the whole batch, so a batch shared
+//! out among parts ([`super::parallel`]) passes the whole batch's N and number of Eikonal points
+//! to each part.
+//!
 //! A term over an empty set is absent (IDR counts it as 0).
 
 use burn::tensor::Tensor;
@@ -102,8 +106,9 @@ pub fn mask_loss(
         .mul_scalar(1.0 / (alpha * n_pixels as f64))
 }
 
-/// L_eik for ∇ₓf (P × 3).
-pub fn eikonal_loss(gradient: Tensor<2>) -> Tensor<1> {
+/// L_eik for ∇ₓf (P × 3) of a batch of `points` Eikonal points (P of them here, or more when
+/// this is a part of the batch): (1/points) Σ (‖∇ₓf‖ − 1)².
+pub fn eikonal_loss(gradient: Tensor<2>, points: usize) -> Tensor<1> {
     gradient
         .powi_scalar(2)
         .sum_dim(1)
@@ -111,5 +116,6 @@ pub fn eikonal_loss(gradient: Tensor<2>) -> Tensor<1> {
         .sqrt()
         .sub_scalar(1.0)
         .powi_scalar(2)
-        .mean()
+        .sum()
+        .div_scalar(points.max(1) as f64)
 }

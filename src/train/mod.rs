@@ -9,6 +9,7 @@ pub mod evaluation;
 pub mod init;
 pub mod loss;
 pub mod occupancy;
+pub mod parallel;
 pub mod prefit;
 pub mod sampling;
 pub mod scene_measures;

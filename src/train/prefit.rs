@@ -148,7 +148,7 @@ pub fn prefit(
         let d: Vec<f64> = batch.iter().map(|&i| pool.distances[i]).collect();
         let out = sdf.forward_with_gradient(tensor_from(point_values(&x), 3, device));
         let regression = out.sdf.sub(tensor_from(d, 1, device)).abs().mean();
-        let eikonal = eikonal_loss(out.gradient.expect("asked for ∇ₓf"));
+        let eikonal = eikonal_loss(out.gradient.expect("asked for ∇ₓf"), batch.len());
         let loss = regression.add(eikonal.mul_scalar(init.eikonal_weight));
         if !loss.clone().into_scalar::<f64>().is_finite() {
             // Keep the last finite weights; training's own guard takes over from here.

@@ -34,6 +34,19 @@ pub struct PixelBatch {
     pub weights: Vec<f32>,
 }
 
+impl PixelBatch {
+    /// The pixels `range` of the batch.
+    pub fn rows(&self, range: std::ops::Range<usize>) -> PixelBatch {
+        PixelBatch {
+            origins: self.origins[range.clone()].to_vec(),
+            dirs: self.dirs[range.clone()].to_vec(),
+            rgb: self.rgb[range.clone()].to_vec(),
+            mask: self.mask[range.clone()].to_vec(),
+            weights: self.weights[range].to_vec(),
+        }
+    }
+}
+
 /// `n` distinct random pixel indices (row-major) of a `count`-pixel image (all when n ≥ count).
 pub fn sample_pixel_indices(count: usize, n: usize, rng: &mut StdRng) -> Vec<usize> {
     if n >= count {

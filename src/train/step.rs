@@ -8,6 +8,10 @@
 //!    network, the Eikonal points, and f at the mask-loss points;
 //! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`].
 //!
+//! Steps 2–5 and the backward pass run in `train.parallel_parts` data-parallel parts, each on
+//! a share of the rays and of the uniform Eikonal points ([`super::parallel`]); every term is
+//! normalised by the whole batch's counts ([`LossTotals`]), so the parts add up to the batch.
+//!
 //! As in IDR, the Eikonal points are constants: the uniform samples and every ray's traced
 //! point x₀ detached (for the surface rays a copy of x̂'s value without its θ- and pose-
 //! dependence: at x̂ itself the term would also carry (‖∇f‖ − 1)-weighted gradient through
@@ -21,9 +25,11 @@ use glam::DVec3;
 use rand::rngs::StdRng;
 use rand::Rng;
 
+use super::cameras::CameraRefinement;
 use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
+use super::parallel::{part_ranges, parts_gradients, PartsGradients};
 use super::sampling::PixelBatch;
-use super::volume_step::volume_step_loss;
+use super::volume_step::volume_step_gradients;
 use crate::config::{RendererKind, RunConfig};
 use crate::data::Scene;
 use crate::field::inference::SdfInference;
@@ -82,13 +88,26 @@ impl LossSwitches {
     }
 }
 
-/// The loss of one step: the weighted total (for backward) and each term.
+/// The loss of (a part of) one step: the weighted total (for backward) and each term.
 pub struct StepLoss {
     pub total: Tensor<1>,
     /// Each term present, unweighted.
     pub terms: Vec<(LossTerm, Tensor<1>)>,
     /// Rays in S (hit by the network and inside the GT mask).
     pub surface_rays: usize,
+}
+
+/// The counts of the whole batch that every part's terms are divided by: N, the sampled pixels
+/// (L_rgb, L_mask), and the Eikonal points.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LossTotals {
+    pub pixels: usize,
+    pub eikonal_points: usize,
+}
+
+/// One step's loss values and gradients, and what its gradient-free tracing did.
+pub struct StepGradients {
+    pub gradients: PartsGradients,
     /// Wall-clock seconds of the gradient-free tracing (step 1).
     pub trace_seconds: f64,
     /// Points the tracing evaluated f at.
@@ -96,6 +115,33 @@ pub struct StepLoss {
     /// Those where f shows a drift beyond the occupancy grid's margin since its build
     /// ([`OccupancyGrid::drifted`]; 0 without a grid).
     pub drifted_points: usize,
+}
+
+/// The refined cameras of a step: the pose corrections and the view the batch was drawn from.
+#[derive(Clone, Copy)]
+pub struct StepCameras<'a> {
+    pub refinement: &'a CameraRefinement,
+    pub view: usize,
+}
+
+/// The rays of `batch` as tensors: functions of `cameras`' pose corrections (the view the batch
+/// was drawn with) when cameras are refined, else constants.
+pub fn ray_tensors(
+    cameras: Option<&CameraRefinement>,
+    view: usize,
+    batch: &PixelBatch,
+    device: &Device,
+) -> RayTensors {
+    match cameras {
+        Some(refinement) => refinement.ray_tensors(view, batch, device),
+        None => RayTensors::constant(batch, device),
+    }
+}
+
+/// `3 n` coordinates of n uniform samples of [−r, r]³ (the Eikonal term's uniform points).
+pub fn uniform_points(n: usize, r: f64, rng: &mut StdRng) -> Vec<f32> {
+    let r = r as f32;
+    (0..3 * n).map(|_| rng.random_range(-r..r)).collect()
 }
 
 /// The rays of a batch as tensors (N × 3 each): constants, or functions of the pose
@@ -149,35 +195,36 @@ pub struct StepSchedule {
     pub cos_anneal_ratio: f64,
 }
 
-/// The forward pass and loss of one step on `batch` (its rays as `rays`), by the renderer
-/// `switches` names; the surface renderer traces with the `occupancy` grid if there is one.
+/// The forward pass, loss and gradients of one step on `batch` (drawn from view
+/// `cameras.view` when cameras are refined), by the renderer `switches` names; the surface
+/// renderer traces with the `occupancy` grid if there is one.
 #[allow(clippy::too_many_arguments)]
-pub fn step_loss(
+pub fn step_gradients(
     model: &IdrModel,
     batch: &PixelBatch,
-    rays: RayTensors,
+    cameras: Option<StepCameras>,
     occupancy: Option<&OccupancyGrid>,
     config: &RunConfig,
     switches: LossSwitches,
     schedule: StepSchedule,
     rng: &mut StdRng,
     device: &Device,
-) -> StepLoss {
+) -> StepGradients {
     match switches.renderer {
-        RendererKind::Volume => volume_step_loss(
+        RendererKind::Volume => volume_step_gradients(
             model,
             batch,
-            rays,
+            cameras,
             config,
             switches,
             schedule.cos_anneal_ratio,
             rng,
             device,
         ),
-        _ => surface_step_loss(
+        _ => surface_step_gradients(
             model,
             batch,
-            rays,
+            cameras,
             occupancy,
             config,
             switches,
@@ -188,19 +235,19 @@ pub fn step_loss(
     }
 }
 
-/// Steps 1–5 of the module doc.
+/// Steps 1–5 of the module doc and the backward pass, in `train.parallel_parts` parts.
 #[allow(clippy::too_many_arguments)]
-fn surface_step_loss(
+fn surface_step_gradients(
     model: &IdrModel,
     batch: &PixelBatch,
-    rays: RayTensors,
+    cameras: Option<StepCameras>,
     occupancy: Option<&OccupancyGrid>,
     config: &RunConfig,
     switches: LossSwitches,
     alpha: f64,
     rng: &mut StdRng,
     device: &Device,
-) -> StepLoss {
+) -> StepGradients {
     let trace_start = std::time::Instant::now();
     let counted = CountedSdf::new(model, occupancy);
     let points = ray_points(
@@ -212,22 +259,55 @@ fn surface_step_loss(
         occupancy,
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
-    let mut loss = loss_at_points(
+    let n = batch.origins.len();
+    let n_uniform = eikonal_uniform_count(n, config, switches);
+    let uniform = uniform_points(n_uniform, config.ray_tracer.bounding_sphere, rng);
+    let totals = LossTotals {
+        pixels: n,
+        eikonal_points: n + n_uniform,
+    };
+    let rays = part_ranges(n, config.train.parallel_parts);
+    let uniform_rows = part_ranges(n_uniform, rays.len());
+    let inference = &counted.inference;
+    let view = cameras.map_or(0, |c| c.view);
+    let gradients = parts_gradients(
         model,
-        &counted.inference,
-        batch,
-        rays,
-        &points,
-        config,
-        switches,
-        alpha,
-        rng,
-        device,
+        cameras.map(|c| c.refinement),
+        rays.len(),
+        |k, model, cameras| {
+            let part = batch.rows(rays[k].clone());
+            let u = &uniform_rows[k];
+            loss_at_points(
+                model,
+                inference,
+                &part,
+                ray_tensors(cameras, view, &part, device),
+                &points[rays[k].clone()],
+                &uniform[3 * u.start..3 * u.end],
+                totals,
+                config,
+                switches,
+                alpha,
+                device,
+            )
+        },
     );
-    loss.trace_seconds = trace_seconds;
-    loss.trace_points = counted.count.get();
-    loss.drifted_points = counted.drifted.get();
-    loss
+    StepGradients {
+        gradients,
+        trace_seconds,
+        trace_points: counted.count.get(),
+        drifted_points: counted.drifted.get(),
+    }
+}
+
+/// Uniform Eikonal points of a batch of `n` rays: `loss.eikonal_uniform_fraction` · n (none
+/// without the Eikonal term).
+pub fn eikonal_uniform_count(n: usize, config: &RunConfig, switches: LossSwitches) -> usize {
+    if switches.eikonal {
+        ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
+    } else {
+        0
+    }
 }
 
 /// The f32 copy of a model's SDF network (gradient-free tracing and sampling) with a count of
@@ -288,8 +368,10 @@ impl RaySplit {
     }
 }
 
-/// Steps 2–5 of the module doc for traced `points` (one per ray of `batch`); `inference` is the
-/// f32 copy of `model.sdf` that gives ∇ₓf at the traced surface points.
+/// Steps 2–5 of the module doc for traced `points` (one per ray of `batch`) and the uniform
+/// Eikonal points `uniform` (3 coordinates each), the terms divided by `totals` (the whole
+/// batch's counts when `batch` is a part of it); `inference` is the f32 copy of `model.sdf`
+/// that gives ∇ₓf at the traced surface points.
 #[allow(clippy::too_many_arguments)]
 pub fn loss_at_points(
     model: &IdrModel,
@@ -297,13 +379,14 @@ pub fn loss_at_points(
     batch: &PixelBatch,
     rays: RayTensors,
     points: &[RayPoint],
+    uniform: &[f32],
+    totals: LossTotals,
     config: &RunConfig,
     switches: LossSwitches,
     alpha: f64,
-    rng: &mut StdRng,
     device: &Device,
 ) -> StepLoss {
-    let n = batch.origins.len();
+    let n = totals.pixels;
     let split = RaySplit::new(batch, points);
     let (m, k) = (split.surface.len(), split.rest.len());
     // f(x; θ) at S, and at the mask-loss points unless the ∇ₓf pass below gives it: it
@@ -330,22 +413,8 @@ pub fn loss_at_points(
             device,
         )
     });
-    let n_uniform = if switches.eikonal {
-        ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
-    } else {
-        0
-    };
     let normal_rows = if with_normals { m } else { 0 };
-    let out = gradient_pass(
-        model,
-        x_hat.clone(),
-        n_uniform,
-        &split,
-        switches,
-        config,
-        rng,
-        device,
-    );
+    let out = gradient_pass(model, x_hat.clone(), uniform, &split, switches, device);
     let mut terms = Vec::new();
     if use_mask {
         // The other rays' points are the last k rows of either pass.
@@ -372,7 +441,10 @@ pub fn loss_at_points(
         if switches.eikonal {
             let rows = gradient.dims()[0];
             let at_constants = gradient.clone().narrow(0, normal_rows, rows - normal_rows);
-            terms.push((LossTerm::Eikonal, eikonal_loss(at_constants)));
+            terms.push((
+                LossTerm::Eikonal,
+                eikonal_loss(at_constants, totals.eikonal_points),
+            ));
         }
         if let (Some(x_hat), Some(surface_rays)) = (x_hat, surface_rays) {
             // rgb = M(x̂, n, z, −v) on S: the first m rows of the ∇ₓf pass.
@@ -390,9 +462,6 @@ pub fn loss_at_points(
         total: weighted_total(&terms, config, device),
         terms,
         surface_rays: m,
-        trace_seconds: 0.0,
-        trace_points: 0,
-        drifted_points: 0,
     }
 }
 
@@ -430,29 +499,24 @@ fn surface_points(
 }
 
 /// f and ∇ₓf (step 4) at [x̂, and with the Eikonal term its constant points: the surface rays'
-/// x₀ (x̂'s value, detached), `n_uniform` uniform samples of [−r, r]³, the other rays' points];
+/// x₀ (x̂'s value, detached), the `uniform` samples of [−r, r]³, the other rays' points];
 /// `None` when there is no point.
-#[allow(clippy::too_many_arguments)]
 fn gradient_pass(
     model: &IdrModel,
     x_hat: Option<Tensor<2>>,
-    n_uniform: usize,
+    uniform: &[f32],
     split: &RaySplit,
     switches: LossSwitches,
-    config: &RunConfig,
-    rng: &mut StdRng,
     device: &Device,
 ) -> Option<SdfOutput> {
-    let r = config.ray_tracer.bounding_sphere as f32;
-    let uniform: Vec<f32> = (0..3 * n_uniform)
-        .map(|_| rng.random_range(-r..r))
-        .collect();
     let mut parts: Vec<Tensor<2>> = x_hat.into_iter().collect();
     if switches.eikonal {
         if !split.surface.is_empty() {
             parts.push(tensor_from(point_values(&split.x_surface), 3, device));
         }
-        parts.push(tensor_from(uniform, 3, device));
+        if !uniform.is_empty() {
+            parts.push(tensor_from(uniform.to_vec(), 3, device));
+        }
         if !split.rest.is_empty() {
             parts.push(tensor_from(point_values(&split.x_rest), 3, device));
         }

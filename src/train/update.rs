@@ -1,12 +1,12 @@
 //! One training step (IDR's `train` loop body): draw a view and its pixels (seeded by the step
 //! and the attempt at it, so a resumed run draws what an uninterrupted one would and a retry
-//! draws other samples), the loss of [`super::step`],
-//! backward, and Adam on the networks (and, with camera refinement, on the sampled view's pose
+//! draws other samples), the loss and its gradients of [`super::step`] (in data-parallel parts,
+//! [`super::parallel`]), and Adam on the networks (and, with camera refinement, on the sampled view's pose
 //! correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient rejects the
 //! attempt; an update that makes a weight or a pose non-finite is undone. Either way the step
 //! reports what it found, nothing non-finite is kept, and the caller tries the step again.
 
-use burn::module::{Module, ModuleVisitor, ParamGroup, ParamId};
+use burn::module::{Module, ModuleVisitor, Param, ParamGroup};
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
 use burn::optim::{GradientsParams, ModuleOptimizer};
 use burn::tensor::{Device, Tensor};
@@ -16,7 +16,7 @@ use rand::SeedableRng;
 use super::cameras::CameraRefinement;
 use super::loss::LossTerm;
 use super::sampling::{sample_view, PixelSampler};
-use super::step::{step_loss, LossSwitches, RayTensors, StepSchedule};
+use super::step::{step_gradients, LossSwitches, StepCameras, StepGradients, StepSchedule};
 use crate::camera::{Camera, Pose};
 use crate::config::{RendererKind, RunConfig, SdfEncoding};
 use crate::data::Scene;
@@ -160,6 +160,10 @@ pub struct StepValues {
     pub surface_rays: usize,
     /// Traced points where f has moved beyond the occupancy grid's margin since its build.
     pub drifted_points: usize,
+    /// Wall-clock seconds of the gradient-free tracing or sampling, and the points it
+    /// evaluated f at.
+    pub trace_seconds: f64,
+    pub trace_points: usize,
 }
 
 impl StepValues {
@@ -223,14 +227,14 @@ pub fn train_step(
         switches.rays_per_step(config),
         &mut rng,
     );
-    let rays = match &learned.cameras {
-        Some((refinement, _)) => refinement.ray_tensors(view_index, &batch, device),
-        None => RayTensors::constant(&batch, device),
-    };
-    let loss = step_loss(
+    let cameras = learned.cameras.as_ref().map(|(refinement, _)| StepCameras {
+        refinement,
+        view: view_index,
+    });
+    let step = step_gradients(
         &learned.model,
         &batch,
-        rays,
+        cameras,
         occupancy,
         config,
         switches,
@@ -241,15 +245,19 @@ pub fn train_step(
         &mut rng,
         device,
     );
+    let StepGradients {
+        gradients,
+        trace_seconds,
+        trace_points,
+        drifted_points,
+    } = step;
     let values = StepValues {
-        total: loss.total.clone().into_scalar::<f64>(),
-        terms: loss
-            .terms
-            .iter()
-            .map(|(term, v)| (*term, v.clone().into_scalar::<f64>()))
-            .collect(),
-        surface_rays: loss.surface_rays,
-        drifted_points: loss.drifted_points,
+        total: gradients.total,
+        terms: gradients.terms,
+        surface_rays: gradients.surface_rays,
+        drifted_points,
+        trace_seconds,
+        trace_points,
     };
     if let Some((term, v)) = values.terms.iter().find(|(_, v)| !v.is_finite()) {
         return Err(BadStep {
@@ -260,12 +268,7 @@ pub fn train_step(
     if values.terms.is_empty() {
         return Ok(values);
     }
-    let mut all = loss.total.backward();
-    let grads = GradientsParams::from_module(&mut all, &learned.model);
-    let camera_grads = learned
-        .cameras
-        .as_ref()
-        .map(|(refinement, _)| GradientsParams::from_module(&mut all, refinement));
+    let (grads, camera_grads) = (gradients.grads, gradients.camera_grads);
     if let Some(p) = non_finite_gradient(learned, &grads, camera_grads.as_ref()) {
         return Err(BadStep {
             problem: format!("the gradient of {p} has a NaN or Inf"),
@@ -341,47 +344,57 @@ fn apply_update(
 }
 
 /// The first parameter of the networks (or `cameras.` of the pose corrections) whose gradient
-/// holds a NaN or Inf.
+/// holds a NaN or Inf, by its path (`sdf.layers.3.v`).
 fn non_finite_gradient(
     learned: &Learned,
     grads: &GradientsParams,
     camera_grads: Option<&GradientsParams>,
 ) -> Option<String> {
-    let mut check = NonFiniteGradient { grads, found: None };
-    learned.model.visit(&mut check);
-    if let (Some(g), Some((refinement, _))) = (camera_grads, &learned.cameras) {
-        let mut camera_check = NonFiniteGradient {
-            grads: g,
-            found: None,
-        };
-        refinement.visit(&mut camera_check);
-        check.found = check
-            .found
-            .or(camera_check.found.map(|p| format!("cameras.{p}")));
-    }
+    let cameras = camera_grads.zip(learned.cameras.as_ref());
+    first_non_finite_gradient(&learned.model, grads).or_else(|| {
+        cameras.and_then(|(g, (refinement, _))| {
+            first_non_finite_gradient(refinement, g).map(|p| format!("cameras.{p}"))
+        })
+    })
+}
+
+/// The path (`sdf.layers.3.v`) of the first float parameter of `module` whose gradient in
+/// `grads` holds a NaN or Inf.
+pub fn first_non_finite_gradient<M: Module>(module: &M, grads: &GradientsParams) -> Option<String> {
+    let mut check = NonFiniteGradient {
+        grads,
+        path: Vec::new(),
+        found: None,
+    };
+    module.visit(&mut check);
     check.found
 }
 
-/// The first parameter whose gradient holds a NaN or Inf.
+/// The first parameter whose gradient holds a NaN or Inf. burn 0.22's `Module::visit` calls
+/// `visit_float` (not `visit_float_with_path`), so the path is kept from `enter_module`.
 struct NonFiniteGradient<'a> {
     grads: &'a GradientsParams,
+    path: Vec<String>,
     found: Option<String>,
 }
 
 impl ModuleVisitor for NonFiniteGradient<'_> {
-    fn visit_float_with_path<const D: usize>(
-        &mut self,
-        path: &[String],
-        id: ParamId,
-        _value: &Tensor<D>,
-    ) {
+    fn enter_module(&mut self, name: &str, _container_type: &str) {
+        self.path.push(name.to_string());
+    }
+
+    fn exit_module(&mut self, _name: &str, _container_type: &str) {
+        self.path.pop();
+    }
+
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         if self.found.is_some() {
             return;
         }
-        if let Some(g) = self.grads.get::<D>(id) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
             let sum: f64 = g.abs().sum().into_scalar::<f64>();
             if !sum.is_finite() {
-                self.found = Some(path.join("."));
+                self.found = Some(self.path.join("."));
             }
         }
     }

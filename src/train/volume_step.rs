@@ -12,32 +12,39 @@
 //! 4. the loss: L1 rgb over all rays (as [`super::loss::rgb_loss`]) + w_eik · the Eikonal term
 //!    over the samples and the uniform points. No mask term: the volume renderer is what runs
 //!    without masks.
+//!
+//! Steps 2–4 and the backward pass run in `train.parallel_parts` parts ([`super::parallel`]),
+//! each on a share of the rays that cross the sphere (the first part also on those that miss
+//! it) and of the uniform points, divided by the whole batch's counts.
 
 use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
-use rand::Rng;
 
 use super::loss::{eikonal_loss, rgb_loss, LossTerm};
+use super::parallel::{part_ranges, parts_gradients};
 use super::sampling::PixelBatch;
-use super::step::{batch_weights, weighted_total, CountedSdf, LossSwitches, RayTensors, StepLoss};
+use super::step::{
+    batch_weights, eikonal_uniform_count, ray_tensors, uniform_points, weighted_total, CountedSdf,
+    LossSwitches, LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
+};
 use crate::config::RunConfig;
 use crate::field::model::IdrModel;
 use crate::field::tensor::{rows_of, tensor_from};
-use crate::render::volume::{composite, sample_rays};
+use crate::render::volume::{composite, sample_rays, RaySamples};
 
-/// The forward pass and loss of one volume-rendered step on `batch` (its rays as `rays`), at
-/// NeuS's cos-anneal ratio `cos_anneal_ratio`.
+/// The forward pass, loss and gradients of one volume-rendered step on `batch` (drawn from view
+/// `cameras.view` when cameras are refined), at NeuS's cos-anneal ratio `cos_anneal_ratio`.
 #[allow(clippy::too_many_arguments)]
-pub fn volume_step_loss(
+pub fn volume_step_gradients(
     model: &IdrModel,
     batch: &PixelBatch,
-    rays: RayTensors,
+    cameras: Option<StepCameras>,
     config: &RunConfig,
     switches: LossSwitches,
     cos_anneal_ratio: f64,
     rng: &mut StdRng,
     device: &Device,
-) -> StepLoss {
+) -> StepGradients {
     let n = batch.origins.len();
     let radius = config.ray_tracer.bounding_sphere;
     let sample_start = std::time::Instant::now();
@@ -50,18 +57,90 @@ pub fn volume_step_loss(
         &config.volume,
         rng,
     );
-    let sample_seconds = sample_start.elapsed().as_secs_f64();
+    let trace_seconds = sample_start.elapsed().as_secs_f64();
     let (r, k) = (samples.rays.len(), samples.per_ray);
-    let n_uniform = if switches.eikonal {
-        ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
-    } else {
-        0
+    let n_uniform = eikonal_uniform_count(n, config, switches);
+    let uniform = uniform_points(n_uniform, radius, rng);
+    let totals = LossTotals {
+        pixels: n,
+        eikonal_points: r * k + n_uniform,
     };
+    let mut inside = vec![false; n];
+    samples.rays.iter().for_each(|&i| inside[i] = true);
+    let missing: Vec<usize> = (0..n).filter(|&i| !inside[i]).collect();
+    let crossing = part_ranges(r, config.train.parallel_parts);
+    let uniform_rows = part_ranges(n_uniform, crossing.len());
+    let view = cameras.map_or(0, |c| c.view);
+    let gradients = parts_gradients(
+        model,
+        cameras.map(|c| c.refinement),
+        crossing.len(),
+        |p, model, cameras| {
+            let u = &uniform_rows[p];
+            let share = VolumeShare {
+                samples: &samples,
+                crossing: crossing[p].clone(),
+                missing: if p == 0 { &missing } else { &[] },
+                uniform: &uniform[3 * u.start..3 * u.end],
+                totals,
+            };
+            let rays = ray_tensors(cameras, view, batch, device);
+            volume_loss(
+                model,
+                batch,
+                rays,
+                share,
+                config,
+                switches,
+                cos_anneal_ratio,
+                device,
+            )
+        },
+    );
+    StepGradients {
+        gradients,
+        trace_seconds,
+        trace_points: counted.count.get(),
+        drifted_points: 0,
+    }
+}
+
+/// A part of a volume-rendered batch: the crossing rays `samples.rays[crossing]` with their
+/// samples, the rays that miss the sphere, the uniform Eikonal points, and the batch's counts.
+struct VolumeShare<'a> {
+    samples: &'a RaySamples,
+    crossing: std::ops::Range<usize>,
+    missing: &'a [usize],
+    uniform: &'a [f32],
+    totals: LossTotals,
+}
+
+/// Steps 2–4 of the module doc for `share` of `batch` (its rays as `rays`).
+#[allow(clippy::too_many_arguments)]
+fn volume_loss(
+    model: &IdrModel,
+    batch: &PixelBatch,
+    rays: RayTensors,
+    share: VolumeShare,
+    config: &RunConfig,
+    switches: LossSwitches,
+    cos_anneal_ratio: f64,
+    device: &Device,
+) -> StepLoss {
+    let k = share.samples.per_ray;
+    let range = share.crossing.clone();
+    let crossing_rays = &share.samples.rays[range.clone()];
+    let r = crossing_rays.len();
+    let sample_rows = k * range.start..k * range.end;
     let mut parts = Vec::new();
     let crossing = (r > 0).then(|| {
-        let c = rows_of(&rays.origins, &samples.rays, device);
-        let v = rows_of(&rays.dirs, &samples.rays, device);
-        let t = tensor_from(samples.depths.clone(), k, device);
+        let c = rows_of(&rays.origins, crossing_rays, device);
+        let v = rows_of(&rays.dirs, crossing_rays, device);
+        let t = tensor_from(
+            share.samples.depths[sample_rows.clone()].to_vec(),
+            k,
+            device,
+        );
         // x = c + t v for every sample: R × K × 3, flattened to RK × 3.
         let x = c
             .unsqueeze_dim::<3>(1)
@@ -71,19 +150,18 @@ pub fn volume_step_loss(
         parts.push(x.clone());
         (x, v_samples)
     });
-    let s = config.ray_tracer.bounding_sphere as f32;
-    let uniform: Vec<f32> = (0..3 * n_uniform)
-        .map(|_| rng.random_range(-s..s))
-        .collect();
-    if n_uniform > 0 {
-        parts.push(tensor_from(uniform, 3, device));
+    if !share.uniform.is_empty() {
+        parts.push(tensor_from(share.uniform.to_vec(), 3, device));
     }
     let mut terms = Vec::new();
     if !parts.is_empty() {
         let out = model.sdf.forward_with_gradient(Tensor::cat(parts, 0));
         let gradient = out.gradient.expect("∇f");
         if switches.eikonal {
-            terms.push((LossTerm::Eikonal, eikonal_loss(gradient.clone())));
+            terms.push((
+                LossTerm::Eikonal,
+                eikonal_loss(gradient.clone(), share.totals.eikonal_points),
+            ));
         }
         if let (Some((x, v)), true) = (crossing, switches.rgb) {
             let normals = gradient.narrow(0, 0, r * k);
@@ -97,7 +175,7 @@ pub fn volume_step_loss(
             let rendered = composite(
                 out.sdf.narrow(0, 0, r * k).reshape([r, k]),
                 cos,
-                tensor_from(samples.dists.clone(), k, device),
+                tensor_from(share.samples.dists[sample_rows].to_vec(), k, device),
                 model.volume.sharpness(config.volume.variance_scale),
                 cos_anneal_ratio,
                 colours,
@@ -105,7 +183,15 @@ pub fn volume_step_loss(
             );
             terms.push((
                 LossTerm::Rgb,
-                rgb_of_all_rays(rendered.colour, background, &samples.rays, batch, device),
+                rgb_of_rays(
+                    rendered.colour,
+                    background,
+                    crossing_rays,
+                    share.missing,
+                    batch,
+                    share.totals.pixels,
+                    device,
+                ),
             ));
         }
     }
@@ -113,26 +199,21 @@ pub fn volume_step_loss(
         total: weighted_total(&terms, config, device),
         terms,
         surface_rays: r,
-        trace_seconds: sample_seconds,
-        trace_points: counted.count.get(),
-        drifted_points: 0,
     }
 }
 
-/// L_rgb over all N rays of `batch`: the rays `crossing` the sphere with their composited
-/// colours `colour`, the others with the background colour.
-fn rgb_of_all_rays(
+/// L_rgb's share of the rays `crossing` the sphere, with their composited colours `colour`,
+/// and of the rays `missing` it, with the background colour, in a batch of `n_pixels`.
+fn rgb_of_rays(
     colour: Tensor<2>,
     background: Tensor<2>,
     crossing: &[usize],
+    missing: &[usize],
     batch: &PixelBatch,
+    n_pixels: usize,
     device: &Device,
 ) -> Tensor<1> {
-    let n = batch.origins.len();
-    let mut inside = vec![false; n];
-    crossing.iter().for_each(|&i| inside[i] = true);
-    let missing: Vec<usize> = (0..n).filter(|&i| !inside[i]).collect();
-    let order: Vec<usize> = crossing.iter().chain(&missing).copied().collect();
+    let order: Vec<usize> = crossing.iter().chain(missing).copied().collect();
     let gt: Vec<f32> = order.iter().flat_map(|&i| batch.rgb[i]).collect();
     let mut rendered = vec![colour];
     if !missing.is_empty() {
@@ -143,6 +224,6 @@ fn rgb_of_all_rays(
         Tensor::cat(rendered, 0),
         tensor_from(gt, 3, device),
         weights,
-        n,
+        n_pixels,
     )
 }

@@ -1,0 +1,269 @@
+//! A step in data-parallel parts (`train.parallel_parts`, `idr::train::parallel`) is the same
+//! step: in f64, its loss values and every gradient — both networks, the volume parameters and
+//! the refined poses — agree with the one-graph step's to rounding, for the surface and the
+//! volume renderer; and the helpers' edge cases.
+
+use burn::module::{Module, ModuleVisitor, Param, ParamId};
+use burn::optim::GradientsParams;
+use burn::tensor::{Device, FloatDType, Tensor};
+use rand::SeedableRng;
+
+use idr::config::{RendererKind, RunConfig};
+use idr::field::device::cpu_device;
+use idr::field::model::IdrModel;
+use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
+use idr::train::cameras::CameraRefinement;
+use idr::train::loss::LossTerm;
+use idr::train::parallel::{fresh_leaves, part_ranges};
+use idr::train::sampling::PixelSampler;
+use idr::train::step::{step_gradients, LossSwitches, StepCameras, StepSchedule};
+
+fn device() -> Device {
+    cpu_device(FloatDType::F64).expect("f64 CPU device")
+}
+
+/// Every gradient of `grads` for the float parameters of `module`, in visiting order, with the
+/// parameters that have none.
+fn gradients_of<M: Module>(module: &M, grads: &GradientsParams) -> (Vec<f64>, usize) {
+    struct Collect<'a> {
+        grads: &'a GradientsParams,
+        values: Vec<f64>,
+        without: usize,
+    }
+    impl ModuleVisitor for Collect<'_> {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            match self.grads.get::<D>(param.id) {
+                Some(g) => self
+                    .values
+                    .extend(g.into_data().convert::<f64>().try_to_vec::<f64>().unwrap()),
+                None => self.without += 1,
+            }
+        }
+    }
+    let mut c = Collect {
+        grads,
+        values: Vec::new(),
+        without: 0,
+    };
+    module.visit(&mut c);
+    (c.values, c.without)
+}
+
+/// A small model and config on a ray-cast torus scene, the renderer `renderer`.
+fn setup(renderer: RendererKind) -> (idr::data::Scene, RunConfig, IdrModel, Device) {
+    let device = device();
+    let mut config = RunConfig {
+        feature_size: 4,
+        ..RunConfig::default()
+    };
+    config.sdf.hidden = vec![32; 4];
+    config.sdf.skip_in = vec![2];
+    config.sdf.multires = 2;
+    config.appearance.hidden = vec![16];
+    config.renderer.kind = renderer;
+    config.volume.rays = 96;
+    config.volume.n_samples = 8;
+    config.volume.n_importance = 8;
+    config.volume.up_sample_steps = 1;
+    config.validate().unwrap();
+    let scene = raycast_scene(
+        AnalyticShape::Torus {
+            major: 0.5,
+            minor: 0.2,
+        },
+        &RaycastSettings {
+            views: 4,
+            width: 32,
+            height: 24,
+            ..RaycastSettings::default()
+        },
+    );
+    let model = IdrModel::new(&config, &device);
+    (scene, config, model, device)
+}
+
+/// A step's values and gradients.
+struct Step {
+    total: f64,
+    terms: Vec<(LossTerm, f64)>,
+    network: Vec<f64>,
+    pose: Vec<f64>,
+    surface_rays: usize,
+}
+
+/// The step's values and gradients with `parts` parts.
+fn step_with(parts: usize, renderer: RendererKind, refine: bool) -> Step {
+    let (scene, mut config, model, device) = setup(renderer);
+    config.train.parallel_parts = parts;
+    let switches = LossSwitches {
+        rgb: true,
+        mask: renderer == RendererKind::Surface,
+        eikonal: true,
+        renderer,
+    };
+    let view = 1;
+    let poses: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
+    let corrections: Vec<[f64; 6]> = (0..poses.len())
+        .map(|v| [0.01, -0.02, 0.005 * v as f64, 0.01, 0.0, -0.01])
+        .collect();
+    let refinement = CameraRefinement::with_corrections(poses, &corrections, &device);
+    let mut camera = scene.views[view].camera;
+    camera.pose = refinement.pose(view);
+    let sampler = PixelSampler::new(&scene.views, 0.0, 4);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let rays = switches.rays_per_step(&config).min(300);
+    let batch = sampler.sample(&scene.views, view, &camera, rays, &mut rng);
+    let cameras = refine.then_some(StepCameras {
+        refinement: &refinement,
+        view,
+    });
+    let step = step_gradients(
+        &model,
+        &batch,
+        cameras,
+        None,
+        &config,
+        switches,
+        StepSchedule {
+            alpha: 50.0,
+            cos_anneal_ratio: 0.5,
+        },
+        &mut rng,
+        &device,
+    );
+    let g = step.gradients;
+    let (network, without) = gradients_of(&model, &g.grads);
+    // Every parameter has a gradient but the volume renderer's two (variance, background)
+    // under surface rendering.
+    let unused = if renderer == RendererKind::Surface {
+        2
+    } else {
+        0
+    };
+    assert_eq!(without, unused, "parameters without a gradient");
+    let pose = match (&g.camera_grads, refine) {
+        (Some(c), true) => gradients_of(&refinement, c).0,
+        (None, false) => Vec::new(),
+        _ => panic!("pose gradients exactly when cameras are refined"),
+    };
+    Step {
+        total: g.total,
+        terms: g.terms,
+        network,
+        pose,
+        surface_rays: g.surface_rays,
+    }
+}
+
+/// `a` and `b` agree to `tol` of the largest |a|, which is not trivially small.
+fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    let scale = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 1e-8, "{what}: a non-trivial gradient ({scale})");
+    let worst = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f64, f64::max);
+    assert!(
+        worst <= tol * scale,
+        "{what}: worst difference {worst} of scale {scale}"
+    );
+}
+
+fn check_parts_add_up(renderer: RendererKind, refine: bool) {
+    let one = step_with(1, renderer, refine);
+    let expected_terms = match renderer {
+        RendererKind::Surface => 3,
+        _ => 2,
+    };
+    assert_eq!(one.terms.len(), expected_terms, "{:?}", one.terms);
+    assert!(
+        one.surface_rays > 20,
+        "{} rays reach the surface or the sphere",
+        one.surface_rays
+    );
+    for parts in [2, 3] {
+        let split = step_with(parts, renderer, refine);
+        assert_eq!(
+            split.surface_rays, one.surface_rays,
+            "{parts} parts: surface rays"
+        );
+        let (a, b) = (one.total, split.total);
+        assert!(
+            (a - b).abs() <= 1e-12 * a.abs(),
+            "{parts} parts: total {b} vs {a}"
+        );
+        for ((name, a), (other, b)) in one.terms.iter().zip(&split.terms) {
+            assert_eq!(name, other);
+            assert!(
+                (a - b).abs() <= 1e-12 * a.abs(),
+                "{parts} parts, {name}: {a} vs {b}"
+            );
+        }
+        let what = format!("{parts} parts");
+        assert_close(
+            &one.network,
+            &split.network,
+            1e-10,
+            &format!("{what}, networks"),
+        );
+        if refine {
+            assert_close(&one.pose, &split.pose, 1e-10, &format!("{what}, poses"));
+        }
+    }
+}
+
+#[test]
+fn a_surface_step_in_parts_has_the_loss_and_gradients_of_one_graph() {
+    check_parts_add_up(RendererKind::Surface, false);
+}
+
+#[test]
+fn a_surface_step_in_parts_with_refined_cameras_has_the_pose_gradients_of_one_graph() {
+    check_parts_add_up(RendererKind::Surface, true);
+}
+
+#[test]
+fn a_volume_step_in_parts_has_the_loss_and_gradients_of_one_graph() {
+    check_parts_add_up(RendererKind::Volume, true);
+}
+
+#[test]
+fn part_ranges_cover_every_item_once_and_never_more_parts_than_items() {
+    assert_eq!(part_ranges(10, 3), vec![0..3, 3..6, 6..10]);
+    assert_eq!(part_ranges(2, 5), vec![0..1, 1..2]);
+    assert_eq!(part_ranges(0, 2), vec![0..0]);
+    assert_eq!(part_ranges(7, 0), vec![0..7]);
+}
+
+#[test]
+fn fresh_leaves_keep_values_and_ids_in_a_new_graph() {
+    let (_, _, model, _) = setup(RendererKind::Surface);
+    let copy = fresh_leaves(model.clone());
+    let ids = |m: &IdrModel| {
+        struct Ids(Vec<ParamId>);
+        impl ModuleVisitor for Ids {
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                self.0.push(param.id);
+            }
+        }
+        let mut v = Ids(Vec::new());
+        m.visit(&mut v);
+        v.0
+    };
+    assert_eq!(ids(&model), ids(&copy));
+    let (a, b) = (
+        model.sdf.layers()[0].effective_values(),
+        copy.sdf.layers()[0].effective_values(),
+    );
+    assert_eq!(a, b);
+    // A loss on the copy gives gradients to the copy's leaves, none to the original's.
+    let x = Tensor::<2>::from_data(
+        burn::tensor::TensorData::new(vec![0.1f64, 0.2, 0.3], [1, 3]),
+        &device(),
+    );
+    let mut grads = copy.sdf.forward(x).sdf.sum().backward();
+    assert!(GradientsParams::from_module(&mut grads, &model).is_empty());
+    assert!(!GradientsParams::from_module(&mut grads, &copy).is_empty());
+}
