@@ -266,12 +266,12 @@ pub struct StepStart {
 
 /// Training steps on `scene` with `config` from `start` (new networks at the config's learning
 /// rate when `None`; the trainer's own step — forward, backward, NaN guard, Adam, weight
-/// average — nothing written): the mean time of the whole step and of its tracing phase over `steps` steps after one
-/// warm-up step, the CPU seconds per wall second, the SDF evaluations per traced ray, and the
-/// peak memory. With
-/// `ray_tracer.occupancy` the grid is built and rebuilt as in training
-/// ([`crate::train::occupancy`], no visual hull), its time in the steps', its evaluations
-/// reported apart.
+/// average — nothing written): the mean time of the whole step and of its tracing phase over
+/// `steps` steps after one warm-up step, the CPU seconds per wall second, the SDF evaluations
+/// per traced ray, and the peak memory. With `ray_tracer.occupancy` the grid is built and
+/// rebuilt as in training ([`crate::train::occupancy`], no visual hull), its time in the
+/// steps', its evaluations reported apart. A step the NaN guard rejects is counted and left out
+/// of the means.
 pub fn bench_step(
     scene: &crate::data::Scene,
     config: &crate::config::RunConfig,
@@ -308,7 +308,7 @@ pub fn bench_step(
     );
     let rays = switches.rays_per_step(config);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
-    let mut rejected = 0;
+    let (mut rejected, mut accepted) = (0, 0usize);
     let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
     let mut cpu_start = None;
     for s in 0..=steps {
@@ -334,24 +334,28 @@ pub fn bench_step(
             occupancy: grid,
         };
         let result = train_step(&mut learned, data, config, switches, schedule, device);
-        let stepped = t1.elapsed().as_secs_f64();
+        if s > 0 {
+            step_s += t1.elapsed().as_secs_f64();
+        }
         let Ok(values) = result else {
             rejected += 1;
             continue;
         };
         occupancy.record(values.drifted_points);
         if s > 0 {
+            accepted += 1;
             trace_s += values.trace_seconds;
-            step_s += stepped;
             surface += values.surface_rays;
             traced += values.trace_points;
         }
     }
+    // Wall and CPU time per timed step; the tracing's figures per accepted step.
     let n = steps.max(1) as f64;
     let cpu = cpu_seconds()
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
-    let all_rays = n * rays as f64;
+    let accepted = accepted.max(1) as f64;
+    let all_rays = accepted * rays as f64;
     let grid = if config.ray_tracer.occupancy {
         format!(
             "; {}: {:.1} per ray (the build before the first step included)",
@@ -394,9 +398,9 @@ pub fn bench_step(
         step_s / n,
         cpu / (step_s / n),
         config.train.parallel_parts,
-        trace_s / n,
+        trace_s / accepted,
         traced as f64 / all_rays,
-        surface as f64 / n,
+        surface as f64 / accepted,
         peak_memory_mib().unwrap_or(f64::NAN),
         match rejected {
             0 => String::new(),

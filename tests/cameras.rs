@@ -20,8 +20,7 @@ use idr::trace::ray_points::{ray_points, RayPoint};
 use idr::train::cameras::{corrected_pose, CameraRefinement};
 use idr::train::sampling::PixelBatch;
 use idr::train::step::{
-    eikonal_uniform_count, loss_at_points, uniform_points, LossSwitches, LossTotals, RayTensors,
-    StepLoss,
+    eikonal_uniform_points, loss_at_points, LossSwitches, LossTotals, RayTensors, StepLoss,
 };
 use rand::SeedableRng;
 
@@ -272,12 +271,11 @@ fn seeded_loss(
     switches: LossSwitches,
 ) -> StepLoss {
     let n = batch.origins.len();
-    let n_uniform = eikonal_uniform_count(n, config, switches);
     let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-    let uniform = uniform_points(n_uniform, config.ray_tracer.bounding_sphere, &mut rng);
+    let uniform = eikonal_uniform_points(n, config, switches, &mut rng);
     let totals = LossTotals {
         pixels: n,
-        eikonal_points: n + n_uniform,
+        eikonal_points: n + uniform.len() / 3,
     };
     loss_at_points(
         model,

@@ -1,7 +1,8 @@
 //! A step in data-parallel parts (`train.parallel_parts`, `idr::train::parallel`) is the same
 //! step: in f64, its loss values and every gradient — both networks, the volume parameters and
 //! the refined poses — agree with the one-graph step's to rounding, for the surface and the
-//! volume renderer; and the helpers' edge cases.
+//! volume renderer, also with no uniform Eikonal point or no Eikonal term; and the helpers'
+//! edge cases.
 
 use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
@@ -14,7 +15,7 @@ use idr::field::model::IdrModel;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 use idr::train::cameras::CameraRefinement;
 use idr::train::loss::LossTerm;
-use idr::train::parallel::{fresh_leaves, part_ranges};
+use idr::train::parallel::{fresh_leaves, shares, Share};
 use idr::train::sampling::PixelSampler;
 use idr::train::step::{step_gradients, LossSwitches, StepCameras, StepSchedule};
 
@@ -91,16 +92,28 @@ struct Step {
     surface_rays: usize,
 }
 
+/// A step's setting: the renderer, refined cameras, and a change to the config and switches.
+#[derive(Clone, Copy)]
+struct Case {
+    renderer: RendererKind,
+    refine: bool,
+    tweak: fn(&mut RunConfig, &mut LossSwitches),
+}
+
 /// The step's values and gradients with `parts` parts.
-fn step_with(parts: usize, renderer: RendererKind, refine: bool) -> Step {
+fn step_with(parts: usize, case: Case) -> Step {
+    let Case {
+        renderer, refine, ..
+    } = case;
     let (scene, mut config, model, device) = setup(renderer);
     config.train.parallel_parts = parts;
-    let switches = LossSwitches {
+    let mut switches = LossSwitches {
         rgb: true,
         mask: renderer == RendererKind::Surface,
         eikonal: true,
         renderer,
     };
+    (case.tweak)(&mut config, &mut switches);
     let view = 1;
     let poses: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
     let corrections: Vec<[f64; 6]> = (0..poses.len())
@@ -171,12 +184,10 @@ fn assert_close(a: &[f64], b: &[f64], tol: f64, what: &str) {
     );
 }
 
-fn check_parts_add_up(renderer: RendererKind, refine: bool) {
-    let one = step_with(1, renderer, refine);
-    let expected_terms = match renderer {
-        RendererKind::Surface => 3,
-        _ => 2,
-    };
+/// `case`'s step in 2 and 3 parts has the values and gradients of its one-graph step, which
+/// has `expected_terms` loss terms.
+fn check_parts_add_up(case: Case, expected_terms: usize) {
+    let one = step_with(1, case);
     assert_eq!(one.terms.len(), expected_terms, "{:?}", one.terms);
     assert!(
         one.surface_rays > 20,
@@ -184,7 +195,7 @@ fn check_parts_add_up(renderer: RendererKind, refine: bool) {
         one.surface_rays
     );
     for parts in [2, 3] {
-        let split = step_with(parts, renderer, refine);
+        let split = step_with(parts, case);
         assert_eq!(
             split.surface_rays, one.surface_rays,
             "{parts} parts: surface rays"
@@ -208,33 +219,86 @@ fn check_parts_add_up(renderer: RendererKind, refine: bool) {
             1e-10,
             &format!("{what}, networks"),
         );
-        if refine {
+        if case.refine {
             assert_close(&one.pose, &split.pose, 1e-10, &format!("{what}, poses"));
         }
     }
 }
 
+fn unchanged(_: &mut RunConfig, _: &mut LossSwitches) {}
+
 #[test]
 fn a_surface_step_in_parts_has_the_loss_and_gradients_of_one_graph() {
-    check_parts_add_up(RendererKind::Surface, false);
+    let case = Case {
+        renderer: RendererKind::Surface,
+        refine: false,
+        tweak: unchanged,
+    };
+    check_parts_add_up(case, 3);
 }
 
 #[test]
 fn a_surface_step_in_parts_with_refined_cameras_has_the_pose_gradients_of_one_graph() {
-    check_parts_add_up(RendererKind::Surface, true);
+    let case = Case {
+        renderer: RendererKind::Surface,
+        refine: true,
+        tweak: unchanged,
+    };
+    check_parts_add_up(case, 3);
+}
+
+#[test]
+fn a_step_in_parts_without_uniform_eikonal_points_or_without_the_eikonal_term() {
+    // Fewer uniform points than parts (none): every part still gets its (empty) share.
+    for renderer in [RendererKind::Surface, RendererKind::Volume] {
+        let no_uniform = Case {
+            renderer,
+            refine: false,
+            tweak: |config, _| config.loss.eikonal_uniform_fraction = 0.0,
+        };
+        let terms = if renderer == RendererKind::Surface {
+            3
+        } else {
+            2
+        };
+        check_parts_add_up(no_uniform, terms);
+        let no_eikonal = Case {
+            renderer,
+            refine: false,
+            tweak: |_, switches| switches.eikonal = false,
+        };
+        check_parts_add_up(no_eikonal, terms - 1);
+    }
 }
 
 #[test]
 fn a_volume_step_in_parts_has_the_loss_and_gradients_of_one_graph() {
-    check_parts_add_up(RendererKind::Volume, true);
+    let case = Case {
+        renderer: RendererKind::Volume,
+        refine: true,
+        tweak: unchanged,
+    };
+    check_parts_add_up(case, 2);
 }
 
 #[test]
-fn part_ranges_cover_every_item_once_and_never_more_parts_than_items() {
-    assert_eq!(part_ranges(10, 3), vec![0..3, 3..6, 6..10]);
-    assert_eq!(part_ranges(2, 5), vec![0..1, 1..2]);
-    assert_eq!(part_ranges(0, 2), vec![0..0]);
-    assert_eq!(part_ranges(7, 0), vec![0..7]);
+fn shares_cover_every_ray_and_point_once_with_no_more_parts_than_rays() {
+    let share =
+        |rays: std::ops::Range<usize>, points: std::ops::Range<usize>| Share { rays, points };
+    assert_eq!(
+        shares(10, 5, 3),
+        vec![share(0..3, 0..1), share(3..6, 1..3), share(6..10, 3..5)]
+    );
+    // Fewer points than parts: some parts get none.
+    assert_eq!(shares(4, 1, 2), vec![share(0..2, 0..0), share(2..4, 0..1)]);
+    assert_eq!(shares(2, 6, 5), vec![share(0..1, 0..3), share(1..2, 3..6)]);
+    assert_eq!(shares(0, 3, 2), vec![share(0..0, 0..3)]);
+    assert_eq!(shares(7, 0, 0), vec![share(0..7, 0..0)]);
+    let coordinates: Vec<f32> = (0..15).map(|v| v as f32).collect();
+    assert_eq!(
+        share(0..2, 3..5).coordinates(&coordinates),
+        &coordinates[9..15]
+    );
 }
 
 #[test]

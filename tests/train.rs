@@ -804,7 +804,29 @@ fn a_non_finite_gradient_is_found_and_named_by_its_path() {
         GradientsParams::from_grads(loss.backward(), &model)
     };
     assert_eq!(first_non_finite_gradient(&model, &fresh()), None);
-    for (index, factor, prefix) in [(0, f64::NAN, "sdf"), (1, f64::INFINITY, "sdf")] {
+    /// Counts float parameters.
+    struct Count(usize);
+    impl ModuleVisitor for Count {
+        fn visit_float<const D: usize>(&mut self, _param: &Param<Tensor<D>>) {
+            self.0 += 1;
+        }
+    }
+    let count = |m: &dyn Fn(&mut Count)| {
+        let mut c = Count(0);
+        m(&mut c);
+        c.0
+    };
+    // The model visits the SDF network, then the appearance network, then the volume
+    // parameters: the last appearance parameter comes after all the SDF network's.
+    let last_appearance =
+        count(&|c| model.sdf.visit(c)) + count(&|c| model.appearance.visit(c)) - 1;
+    // small_config's appearance network: one hidden layer and the output layer (V, g, b each).
+    let cases = [
+        (0, f64::NAN, "sdf.layers.0.v"),
+        (1, f64::INFINITY, "sdf.layers.0.g"),
+        (last_appearance, f64::NAN, "appearance.layers.1.b"),
+    ];
+    for (index, factor, path) in cases {
         let mut grads = fresh();
         model.visit(&mut Poison {
             grads: &mut grads,
@@ -812,40 +834,7 @@ fn a_non_finite_gradient_is_found_and_named_by_its_path() {
             seen: 0,
             factor,
         });
-        let found = first_non_finite_gradient(&model, &grads).expect("found");
-        assert!(
-            found.starts_with(prefix) && found.len() > prefix.len(),
-            "{found}"
-        );
+        let found = first_non_finite_gradient(&model, &grads);
+        assert_eq!(found.as_deref(), Some(path), "parameter {index}");
     }
-    // An appearance parameter: the last float parameter before the volume parameters.
-    let mut grads = fresh();
-    let mut visited = 0;
-    struct Count<'a>(&'a mut usize, &'a mut usize, bool);
-    impl ModuleVisitor for Count<'_> {
-        fn enter_module(&mut self, name: &str, _container_type: &str) {
-            if name == "appearance" {
-                self.2 = true;
-            }
-            if name == "volume" {
-                self.2 = false;
-            }
-        }
-        fn visit_float<const D: usize>(&mut self, _param: &Param<Tensor<D>>) {
-            if self.2 {
-                *self.1 = *self.0;
-            }
-            *self.0 += 1;
-        }
-    }
-    let mut last_appearance = 0;
-    model.visit(&mut Count(&mut visited, &mut last_appearance, false));
-    model.visit(&mut Poison {
-        grads: &mut grads,
-        index: last_appearance,
-        seen: 0,
-        factor: f64::NAN,
-    });
-    let found = first_non_finite_gradient(&model, &grads).expect("found");
-    assert!(found.starts_with("appearance"), "{found}");
 }

@@ -8,6 +8,7 @@
 //! trilinear weights ([`super::hashgrid::PlainGrid`]).
 //! Tests check it against the burn forward of [`super::sdf::SdfNetwork`], for both encodings.
 
+use burn::module::Module;
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -189,6 +190,11 @@ fn chunk_size(n: usize) -> usize {
 impl SdfInference {
     /// Copies the effective weights of `net`.
     pub fn from_network(net: &SdfNetwork) -> Self {
+        // Off the autodiff graph: the effective weights' ops (weight normalisation) on tracked
+        // parameters would stay in burn's autodiff graph with no backward ever consuming them,
+        // and its clean-up after every backward walks all such nodes (a training run's steps
+        // slowed 3.5x over 2300 steps before this).
+        let net = net.valid();
         let layers = net
             .layers()
             .iter()

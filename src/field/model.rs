@@ -41,15 +41,17 @@ impl IdrModel {
     /// The first layer whose effective weight (weight normalisation applied) or bias holds a
     /// NaN or Inf, named like `sdf layer 3` (or the hash-grid table, or `volume parameters`).
     pub fn non_finite_weight(&self) -> Option<String> {
+        // Off the autodiff graph (see `SdfInference::from_network`).
+        let model = self.valid();
         let finite = |t: Tensor<2>| t.abs().sum().into_scalar::<f64>().is_finite();
-        if let Some(grid) = self.sdf.hashgrid() {
+        if let Some(grid) = model.sdf.hashgrid() {
             if !finite(grid.table().val()) {
                 return Some("sdf hash-grid table".into());
             }
         }
         let networks = [
-            ("sdf", self.sdf.layers()),
-            ("appearance", self.appearance.layers()),
+            ("sdf", model.sdf.layers()),
+            ("appearance", model.appearance.layers()),
         ];
         let layer = networks.iter().find_map(|(name, layers)| {
             layers.iter().enumerate().find_map(|(l, layer)| {
@@ -57,6 +59,6 @@ impl IdrModel {
                 (!ok).then(|| format!("{name} layer {l}"))
             })
         });
-        layer.or_else(|| (!self.volume.is_finite()).then(|| "volume parameters".to_string()))
+        layer.or_else(|| (!model.volume.is_finite()).then(|| "volume parameters".to_string()))
     }
 }

@@ -10,14 +10,17 @@
 //! used 1.1–1.3 cores). Two graphs run their element-wise work on two threads at once.
 //!
 //! Each copy has fresh autodiff leaves ([`fresh_leaves`]: the same buffers and parameter ids,
-//! new graph nodes), so the parts build separate graphs — burn's autodiff keeps one mutex per
-//! graph and merges graphs that share a node, which would serialise them again. Every tensor a
-//! part uses must be made inside it (or be a constant).
+//! new graph nodes), so the parts build separate graphs. burn's autodiff keeps one mutex per
+//! graph and merges graphs that share a tracked node: parts sharing one would at best run one
+//! after the other, and could deadlock (a backward holds its graph's lock and then takes the
+//! global graph-locator lock, which a merge takes before the graph's). So every tracked tensor
+//! a part uses must be made inside it; plain data and untracked constants may be shared.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
 use burn::tensor::Tensor;
 use rayon::prelude::*;
+use std::ops::Range;
 
 use super::cameras::CameraRefinement;
 use super::loss::LossTerm;
@@ -38,12 +41,32 @@ pub struct PartsGradients {
     pub camera_grads: Option<GradientsParams>,
 }
 
-/// The ranges of `n` items shared out among `parts` (at most `n`, at least one) as evenly as
-/// possible, in order.
-pub fn part_ranges(n: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
-    let parts = parts.clamp(1, n.max(1));
+/// A part's share of a batch: a range of its rays (of the batch's, or of those crossing the
+/// sphere) and a range of its uniform Eikonal points.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Share {
+    pub rays: Range<usize>,
+    pub points: Range<usize>,
+}
+
+impl Share {
+    /// This share's points of `coordinates` (3 per point, all the batch's points).
+    pub fn coordinates<'a>(&self, coordinates: &'a [f32]) -> &'a [f32] {
+        &coordinates[3 * self.points.start..3 * self.points.end]
+    }
+}
+
+/// The shares of `rays` rays and `points` uniform points among `parts` parts — no more parts
+/// than rays, at least one — each split as evenly as possible, in order (a part may get no
+/// point).
+pub fn shares(rays: usize, points: usize, parts: usize) -> Vec<Share> {
+    let parts = parts.clamp(1, rays.max(1));
+    let split = |n: usize, k: usize| (k * n / parts)..((k + 1) * n / parts);
     (0..parts)
-        .map(|k| (k * n / parts)..((k + 1) * n / parts))
+        .map(|k| Share {
+            rays: split(rays, k),
+            points: split(points, k),
+        })
         .collect()
 }
 
@@ -59,10 +82,10 @@ pub fn fresh_leaves<M: Module>(module: M) -> M {
     module.map(&mut Detach)
 }
 
-/// Runs `loss(k, model_k, cameras_k)` for the parts k = 0 … parts − 1 (each on its own
-/// parameter copy when there is more than one part, on rayon), the backward pass of each, and
-/// sums their values and gradients in the order of k. With one part it is one ordinary
-/// forward and backward on `model` itself.
+/// Runs `loss(k, model_k, cameras_k)` for the parts k = 0 … parts − 1 (on rayon; part 0 on
+/// `model` and `cameras` themselves, the others each on its own copy with fresh leaves), the
+/// backward pass of each, and sums their values and gradients in the order of k. With one part
+/// it is one ordinary forward and backward on `model` itself.
 pub fn parts_gradients<F>(
     model: &IdrModel,
     cameras: Option<&CameraRefinement>,
@@ -73,11 +96,11 @@ where
     F: Fn(usize, &IdrModel, Option<&CameraRefinement>) -> StepLoss + Sync,
 {
     let part = |k: usize| {
-        let own = (parts > 1).then(|| {
-            (
-                fresh_leaves(model.clone()),
-                cameras.cloned().map(fresh_leaves),
-            )
+        // Part 0 works on the parameters themselves (their leaves then end in its graph, as in
+        // a one-graph step), the others on copies with fresh leaves.
+        let own = (k > 0).then(|| {
+            let cameras = cameras.cloned().map(fresh_leaves);
+            (fresh_leaves(model.clone()), cameras)
         });
         let (model_k, cameras_k) = match &own {
             Some((m, c)) => (m, c.as_ref()),
@@ -95,14 +118,18 @@ where
         } else {
             let mut all = step.total.backward();
             let grads = GradientsParams::from_module(&mut all, model_k);
-            (
-                grads,
-                cameras_k.map(|c| GradientsParams::from_module(&mut all, c)),
-            )
+            let camera_grads = cameras_k.map(|c| GradientsParams::from_module(&mut all, c));
+            (grads, camera_grads)
         };
-        (total, terms, step.surface_rays, grads, camera_grads)
+        PartsGradients {
+            total,
+            terms,
+            surface_rays: step.surface_rays,
+            grads,
+            camera_grads,
+        }
     };
-    let results: Vec<_> = if parts > 1 {
+    let results: Vec<PartsGradients> = if parts > 1 {
         (0..parts).into_par_iter().map(part).collect()
     } else {
         vec![part(0)]
@@ -114,20 +141,23 @@ where
         grads: GradientsParams::new(),
         camera_grads: cameras.map(|_| GradientsParams::new()),
     };
-    for (total, terms, surface_rays, grads, camera_grads) in results {
-        sum.total += total;
-        sum.surface_rays += surface_rays;
-        for (term, v) in terms {
+    for part in results {
+        sum.total += part.total;
+        sum.surface_rays += part.surface_rays;
+        for (term, v) in part.terms {
             match sum.terms.iter_mut().find(|(t, _)| *t == term) {
                 Some((_, s)) => *s += v,
                 None => sum.terms.push((term, v)),
             }
         }
-        add_gradients(&mut sum.grads, grads, model);
-        if let (Some(into), Some(from), Some(c)) =
-            (sum.camera_grads.as_mut(), camera_grads, cameras)
-        {
-            add_gradients(into, from, c);
+        add_gradients(&mut sum.grads, part.grads, model);
+        let cameras = sum
+            .camera_grads
+            .as_mut()
+            .zip(part.camera_grads)
+            .zip(cameras);
+        if let Some(((into, from), refinement)) = cameras {
+            add_gradients(into, from, refinement);
         }
     }
     sum.terms

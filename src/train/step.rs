@@ -27,7 +27,7 @@ use rand::Rng;
 
 use super::cameras::CameraRefinement;
 use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
-use super::parallel::{part_ranges, parts_gradients, PartsGradients};
+use super::parallel::{parts_gradients, shares, PartsGradients};
 use super::sampling::PixelBatch;
 use super::volume_step::volume_step_gradients;
 use crate::config::{RendererKind, RunConfig};
@@ -124,24 +124,17 @@ pub struct StepCameras<'a> {
     pub view: usize,
 }
 
-/// The rays of `batch` as tensors: functions of `cameras`' pose corrections (the view the batch
-/// was drawn with) when cameras are refined, else constants.
+/// The rays of `batch` as tensors: with refined cameras, functions of the pose corrections of
+/// the view the batch was drawn with; else constants.
 pub fn ray_tensors(
-    cameras: Option<&CameraRefinement>,
-    view: usize,
+    cameras: Option<(&CameraRefinement, usize)>,
     batch: &PixelBatch,
     device: &Device,
 ) -> RayTensors {
     match cameras {
-        Some(refinement) => refinement.ray_tensors(view, batch, device),
+        Some((refinement, view)) => refinement.ray_tensors(view, batch, device),
         None => RayTensors::constant(batch, device),
     }
-}
-
-/// `3 n` coordinates of n uniform samples of [−r, r]³ (the Eikonal term's uniform points).
-pub fn uniform_points(n: usize, r: f64, rng: &mut StdRng) -> Vec<f32> {
-    let r = r as f32;
-    (0..3 * n).map(|_| rng.random_range(-r..r)).collect()
 }
 
 /// The rays of a batch as tensors (N × 3 each): constants, or functions of the pose
@@ -260,30 +253,28 @@ fn surface_step_gradients(
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
     let n = batch.origins.len();
-    let n_uniform = eikonal_uniform_count(n, config, switches);
-    let uniform = uniform_points(n_uniform, config.ray_tracer.bounding_sphere, rng);
+    let uniform = eikonal_uniform_points(n, config, switches, rng);
     let totals = LossTotals {
         pixels: n,
-        eikonal_points: n + n_uniform,
+        eikonal_points: n + uniform.len() / 3,
     };
-    let rays = part_ranges(n, config.train.parallel_parts);
-    let uniform_rows = part_ranges(n_uniform, rays.len());
+    let shares = shares(n, uniform.len() / 3, config.train.parallel_parts);
     let inference = &counted.inference;
-    let view = cameras.map_or(0, |c| c.view);
+    let view = cameras.map(|c| c.view);
     let gradients = parts_gradients(
         model,
         cameras.map(|c| c.refinement),
-        rays.len(),
+        shares.len(),
         |k, model, cameras| {
-            let part = batch.rows(rays[k].clone());
-            let u = &uniform_rows[k];
+            let share = &shares[k];
+            let part = batch.rows(share.rays.clone());
             loss_at_points(
                 model,
                 inference,
                 &part,
-                ray_tensors(cameras, view, &part, device),
-                &points[rays[k].clone()],
-                &uniform[3 * u.start..3 * u.end],
+                ray_tensors(cameras.zip(view), &part, device),
+                &points[share.rays.clone()],
+                share.coordinates(&uniform),
                 totals,
                 config,
                 switches,
@@ -300,14 +291,21 @@ fn surface_step_gradients(
     }
 }
 
-/// Uniform Eikonal points of a batch of `n` rays: `loss.eikonal_uniform_fraction` · n (none
-/// without the Eikonal term).
-pub fn eikonal_uniform_count(n: usize, config: &RunConfig, switches: LossSwitches) -> usize {
-    if switches.eikonal {
+/// The uniform Eikonal points of a batch of `n` rays, 3 coordinates each:
+/// `loss.eikonal_uniform_fraction` · n samples of [−r, r]³ (none without the Eikonal term).
+pub fn eikonal_uniform_points(
+    n: usize,
+    config: &RunConfig,
+    switches: LossSwitches,
+    rng: &mut StdRng,
+) -> Vec<f32> {
+    let count = if switches.eikonal {
         ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
     } else {
         0
-    }
+    };
+    let r = config.ray_tracer.bounding_sphere as f32;
+    (0..3 * count).map(|_| rng.random_range(-r..r)).collect()
 }
 
 /// The f32 copy of a model's SDF network (gradient-free tracing and sampling) with a count of

@@ -1,8 +1,8 @@
 //! One training step (IDR's `train` loop body): draw a view and its pixels (seeded by the step
 //! and the attempt at it, so a resumed run draws what an uninterrupted one would and a retry
-//! draws other samples), the loss and its gradients of [`super::step`] (in data-parallel parts,
-//! [`super::parallel`]), and Adam on the networks (and, with camera refinement, on the sampled view's pose
-//! correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient rejects the
+//! draws other samples), the loss and its gradients of [`super::step`] (in data-parallel
+//! parts, [`super::parallel`]), and Adam on the networks (and, with camera refinement, on the
+//! sampled view's pose correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient rejects the
 //! attempt; an update that makes a weight or a pose non-finite is undone. Either way the step
 //! reports what it found, nothing non-finite is kept, and the caller tries the step again.
 

@@ -21,11 +21,11 @@ use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
 
 use super::loss::{eikonal_loss, rgb_loss, LossTerm};
-use super::parallel::{part_ranges, parts_gradients};
+use super::parallel::{parts_gradients, shares};
 use super::sampling::PixelBatch;
 use super::step::{
-    batch_weights, eikonal_uniform_count, ray_tensors, uniform_points, weighted_total, CountedSdf,
-    LossSwitches, LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
+    batch_weights, eikonal_uniform_points, ray_tensors, weighted_total, CountedSdf, LossSwitches,
+    LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
 };
 use crate::config::RunConfig;
 use crate::field::model::IdrModel;
@@ -59,32 +59,29 @@ pub fn volume_step_gradients(
     );
     let trace_seconds = sample_start.elapsed().as_secs_f64();
     let (r, k) = (samples.rays.len(), samples.per_ray);
-    let n_uniform = eikonal_uniform_count(n, config, switches);
-    let uniform = uniform_points(n_uniform, radius, rng);
+    let uniform = eikonal_uniform_points(n, config, switches, rng);
     let totals = LossTotals {
         pixels: n,
-        eikonal_points: r * k + n_uniform,
+        eikonal_points: r * k + uniform.len() / 3,
     };
     let mut inside = vec![false; n];
     samples.rays.iter().for_each(|&i| inside[i] = true);
     let missing: Vec<usize> = (0..n).filter(|&i| !inside[i]).collect();
-    let crossing = part_ranges(r, config.train.parallel_parts);
-    let uniform_rows = part_ranges(n_uniform, crossing.len());
-    let view = cameras.map_or(0, |c| c.view);
+    let shares = shares(r, uniform.len() / 3, config.train.parallel_parts);
+    let view = cameras.map(|c| c.view);
     let gradients = parts_gradients(
         model,
         cameras.map(|c| c.refinement),
-        crossing.len(),
+        shares.len(),
         |p, model, cameras| {
-            let u = &uniform_rows[p];
             let share = VolumeShare {
                 samples: &samples,
-                crossing: crossing[p].clone(),
+                crossing: shares[p].rays.clone(),
                 missing: if p == 0 { &missing } else { &[] },
-                uniform: &uniform[3 * u.start..3 * u.end],
+                uniform: shares[p].coordinates(&uniform),
                 totals,
             };
-            let rays = ray_tensors(cameras, view, batch, device);
+            let rays = ray_tensors(cameras.zip(view), batch, device);
             volume_loss(
                 model,
                 batch,
