@@ -163,15 +163,7 @@ fn pose_errors_measure_known_perturbations_after_a_similarity() {
 
 /// A small model (sphere-initialised SDF, random appearance) in f64.
 fn small_model(device: &Device) -> (IdrModel, RunConfig) {
-    let mut config = RunConfig {
-        feature_size: 4,
-        ..RunConfig::default()
-    };
-    config.sdf.hidden = vec![32; 4];
-    config.sdf.skip_in = vec![2];
-    config.sdf.multires = 2;
-    config.appearance.hidden = vec![16];
-    config.validate().unwrap();
+    let config = common::tiny_config();
     (IdrModel::new(&config, device), config)
 }
 

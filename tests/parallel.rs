@@ -4,6 +4,8 @@
 //! volume renderer, also with no uniform Eikonal point or no Eikonal term; and the helpers'
 //! edge cases.
 
+mod common;
+
 use burn::module::{Module, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, FloatDType, Tensor};
@@ -53,14 +55,7 @@ fn gradients_of<M: Module>(module: &M, grads: &GradientsParams) -> (Vec<f64>, us
 /// A small model and config on a ray-cast torus scene, the renderer `renderer`.
 fn setup(renderer: RendererKind) -> (idr::data::Scene, RunConfig, IdrModel, Device) {
     let device = device();
-    let mut config = RunConfig {
-        feature_size: 4,
-        ..RunConfig::default()
-    };
-    config.sdf.hidden = vec![32; 4];
-    config.sdf.skip_in = vec![2];
-    config.sdf.multires = 2;
-    config.appearance.hidden = vec![16];
+    let mut config = common::tiny_config();
     config.renderer.kind = renderer;
     config.volume.rays = 96;
     config.volume.n_samples = 8;

@@ -223,3 +223,18 @@ pub fn exact_synth(
         seed: 0,
     }
 }
+
+/// A tiny network config for gradient checks: 4-d feature, SDF 4 × 32 with a skip at layer 2
+/// and 2 octaves, appearance 1 × 16; validated.
+pub fn tiny_config() -> idr::config::RunConfig {
+    let mut config = idr::config::RunConfig {
+        feature_size: 4,
+        ..idr::config::RunConfig::default()
+    };
+    config.sdf.hidden = vec![32; 4];
+    config.sdf.skip_in = vec![2];
+    config.sdf.multires = 2;
+    config.appearance.hidden = vec![16];
+    config.validate().unwrap();
+    config
+}
