@@ -1,6 +1,7 @@
 //! A step's loss in data-parallel parts: the rays of a batch are shared out among `parts`
-//! rayon tasks, each evaluates its share of the loss on its own copy of the parameters and runs
-//! its own backward pass, and the gradients are summed. The loss terms are sums over rays (and
+//! rayon tasks, each evaluates its share of the loss (the first on the parameters themselves,
+//! the others each on its own copy of them) and runs its own backward pass, and the gradients
+//! are summed. The loss terms are sums over rays (and
 //! Eikonal points) divided by the whole batch's counts, so the parts' losses add up to the
 //! batch's loss and their gradients to its gradient.
 //!
