@@ -2,9 +2,10 @@
 //! and the attempt at it, so a resumed run draws what an uninterrupted one would and a retry
 //! draws other samples), the loss and its gradients of [`super::step`] (in data-parallel
 //! parts, [`super::parallel`]), and Adam on the networks (and, with camera refinement, on the
-//! sampled view's pose correction). The NaN guard: a NaN or Inf in a loss term or a parameter gradient rejects the
-//! attempt; an update that makes a weight or a pose non-finite is undone. Either way the step
-//! reports what it found, nothing non-finite is kept, and the caller tries the step again.
+//! sampled view's pose correction). The NaN guard: a NaN or Inf in a loss term or a parameter
+//! gradient rejects the attempt; an update that makes a weight or a pose non-finite is undone.
+//! Either way the step reports what it found, nothing non-finite is kept, and the caller tries
+//! the step again.
 
 use burn::module::{Module, ModuleVisitor, Param, ParamGroup};
 use burn::optim::lr_scheduler::module_lr_scheduler::{ModuleLearningRate, ModuleLrScheduler};
