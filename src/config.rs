@@ -654,6 +654,57 @@ impl Default for RendererConfig {
     }
 }
 
+/// What lies outside the bounding sphere in volume rendering (`[volume] background_model`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackgroundModel {
+    /// `field` when the views' background (outside the masks, else the image border) is not
+    /// one colour, `constant` otherwise; resolved when a run starts (RUN/config.toml records
+    /// the choice).
+    Auto,
+    /// One learned colour (`volume.background`, `learn_background`).
+    Constant,
+    /// NeRF++'s inverted-sphere field ([`crate::field::background`], `[volume.background_field]`).
+    Field,
+}
+
+impl BackgroundModel {
+    /// The name in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            BackgroundModel::Auto => "auto",
+            BackgroundModel::Constant => "constant",
+            BackgroundModel::Field => "field",
+        }
+    }
+}
+
+/// NeRF++'s background field: `hidden` ReLU layers over the Fourier encoding (`multires`
+/// octaves) of the inverted-sphere coordinates, the view direction encoded with
+/// `multires_view` octaves, `samples` samples per ray outside the sphere. NeuS's DTU setting
+/// without masks: 8 × 256 (with a skip), 10 and 4 octaves, 32 samples; the defaults here are a
+/// quarter of its width and half its depth for a CPU (a background is smooth next to the
+/// object).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BackgroundFieldConfig {
+    pub hidden: Vec<usize>,
+    pub multires: usize,
+    pub multires_view: usize,
+    pub samples: usize,
+}
+
+impl Default for BackgroundFieldConfig {
+    fn default() -> Self {
+        BackgroundFieldConfig {
+            hidden: vec![64; 4],
+            multires: 10,
+            multires_view: 4,
+            samples: 32,
+        }
+    }
+}
+
 /// The most levels `sdf.hashgrid.levels` may have.
 pub const MAX_GRID_LEVELS: usize = 32;
 
@@ -662,9 +713,10 @@ pub const MAX_GRID_LEVELS: usize = 32;
 /// placed in `up_sample_steps` rounds of inverse-CDF sampling with the fixed sharpness
 /// s = `up_sample_s` · 2^k of round k; the learnable sharpness s = exp(`variance_scale` · v),
 /// v starting at `init_variance`; NeuS's cos-anneal ratio rising from 0 to 1 over the first
-/// `cos_anneal` fraction of training; a learned constant background colour for what the
-/// weights leave uncovered. The defaults are NeuS's (512 rays, 64 + 64
-/// samples, 4 rounds, s₀ = 64, v₀ = 0.3, ×10, anneal over 50k of 300k steps).
+/// `cos_anneal` fraction of training; for what the weights leave uncovered a learned constant
+/// background colour or NeRF++'s background field (`background_model`). The defaults are
+/// NeuS's (512 rays, 64 + 64 samples, 4 rounds, s₀ = 64, v₀ = 0.3, ×10, anneal over 50k of
+/// 300k steps).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct VolumeConfig {
@@ -691,6 +743,8 @@ pub struct VolumeConfig {
     /// network at 1e-3 emptied the sphere within 40 steps, and an empty sphere has almost no
     /// gradient back).
     pub lr_warmup_steps: usize,
+    pub background_model: BackgroundModel,
+    pub background_field: BackgroundFieldConfig,
 }
 
 impl Default for VolumeConfig {
@@ -709,6 +763,8 @@ impl Default for VolumeConfig {
             background_from_borders: true,
             learn_background: true,
             lr_warmup_steps: 5000,
+            background_model: BackgroundModel::Auto,
+            background_field: BackgroundFieldConfig::default(),
         }
     }
 }
@@ -766,6 +822,13 @@ impl VolumeConfig {
             return Err(format!(
                 "volume.init_variance must be finite and volume.cos_anneal in [0, 1] (got {} and {})",
                 self.init_variance, self.cos_anneal
+            ));
+        }
+        let field = &self.background_field;
+        if field.samples == 0 || field.hidden.is_empty() || field.hidden.contains(&0) {
+            return Err(format!(
+                "volume.background_field needs samples >= 1 and at least one hidden layer, none of width 0 (got {} samples, hidden {:?})",
+                field.samples, field.hidden
             ));
         }
         if !self.background.iter().all(|c| (0.0..=1.0).contains(c)) {

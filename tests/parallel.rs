@@ -1,8 +1,8 @@
 //! A step in data-parallel parts (`train.parallel_parts`, `idr::train::parallel`) is the same
 //! step: in f64, its loss values and every gradient — both networks, the volume parameters and
 //! the refined poses — agree with the one-graph step's to rounding, for the surface and the
-//! volume renderer, also with no uniform Eikonal point or no Eikonal term; and the helpers'
-//! edge cases.
+//! volume renderer (also with NeRF++'s background field), also with no uniform Eikonal point or no
+//! Eikonal term; and the helpers' edge cases.
 
 mod common;
 
@@ -11,7 +11,7 @@ use burn::optim::GradientsParams;
 use burn::tensor::{Device, FloatDType, Tensor};
 use rand::SeedableRng;
 
-use idr::config::{RendererKind, RunConfig};
+use idr::config::{BackgroundModel, RendererKind, RunConfig};
 use idr::field::device::cpu_device;
 use idr::field::model::IdrModel;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
@@ -100,7 +100,7 @@ fn step_with(parts: usize, case: Case) -> Step {
     let Case {
         renderer, refine, ..
     } = case;
-    let (scene, mut config, model, device) = setup(renderer);
+    let (scene, mut config, _, device) = setup(renderer);
     config.train.parallel_parts = parts;
     let mut switches = LossSwitches {
         rgb: true,
@@ -109,6 +109,9 @@ fn step_with(parts: usize, case: Case) -> Step {
         renderer,
     };
     (case.tweak)(&mut config, &mut switches);
+    // The model of the tweaked config (the same weights as setup's unless the tweak adds a
+    // module).
+    let model = IdrModel::new(&config, &device);
     let view = 1;
     let poses: Vec<_> = scene.views.iter().map(|v| v.camera.pose).collect();
     let corrections: Vec<[f64; 6]> = (0..poses.len())
@@ -142,11 +145,12 @@ fn step_with(parts: usize, case: Case) -> Step {
     let g = step.gradients;
     let (network, without) = gradients_of(&model, &g.grads);
     // Every parameter has a gradient but the volume renderer's two (variance, background)
-    // under surface rendering.
-    let unused = if renderer == RendererKind::Surface {
-        2
-    } else {
-        0
+    // under surface rendering, and the constant background colour when the background field
+    // takes its place.
+    let unused = match (renderer, config.volume.background_model) {
+        (RendererKind::Surface, _) => 2,
+        (_, BackgroundModel::Field) => 1,
+        _ => 0,
     };
     assert_eq!(without, unused, "parameters without a gradient");
     let pose = match (&g.camera_grads, refine) {
@@ -272,6 +276,20 @@ fn a_volume_step_in_parts_has_the_loss_and_gradients_of_one_graph() {
         renderer: RendererKind::Volume,
         refine: true,
         tweak: unchanged,
+    };
+    check_parts_add_up(case, 2);
+}
+
+#[test]
+fn a_volume_step_with_the_background_field_in_parts_has_the_gradients_of_one_graph() {
+    let case = Case {
+        renderer: RendererKind::Volume,
+        refine: true,
+        tweak: |config, _| {
+            config.volume.background_model = BackgroundModel::Field;
+            config.volume.background_field.hidden = vec![16, 16];
+            config.volume.background_field.samples = 6;
+        },
     };
     check_parts_add_up(case, 2);
 }

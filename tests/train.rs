@@ -1,6 +1,7 @@
 //! The trainer in f32 (as `idr train` runs): loss terms on hand-computed inputs, convergence on
-//! a ray-cast torus, camera refinement from perturbed poses, the NaN/Inf guard, and the
-//! run-folder rules (fresh, resume, overwrite).
+//! a ray-cast torus, camera refinement from perturbed poses, the NaN/Inf guard, the run-folder
+//! rules (fresh, resume, overwrite), and the volume renderer without masks (with a constant
+//! background, and NeRF++'s background field learning a sky).
 
 mod common;
 
@@ -8,12 +9,13 @@ use common::training::{all_weights, device, run_training, small_config};
 use idr::field::params::edit_params;
 
 use burn::tensor::{Device, Tensor, TensorData};
-use glam::DVec3;
-use idr::config::RunConfig;
+use glam::{DVec2, DVec3};
+use idr::config::{BackgroundModel, RendererKind, RunConfig};
 use idr::eval::eval_csv::read_eval_csv;
 use idr::eval::periodic::PeriodicEval;
 use idr::eval::view_metrics::view_metrics;
 use idr::field::inference::SdfInference;
+use idr::render::volume::{background_colour, outside_ray_samples, sphere_chord, LAST_SECTION};
 use idr::run::checkpoint::{latest_checkpoint, load_model};
 use idr::run::folder::RunStart;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
@@ -837,4 +839,128 @@ fn a_non_finite_gradient_is_found_and_named_by_its_path() {
         let found = first_non_finite_gradient(&model, &grads);
         assert_eq!(found.as_deref(), Some(path), "parameter {index}");
     }
+}
+
+fn to_f64<const D: usize>(t: Tensor<D>) -> Vec<f64> {
+    t.into_data().convert::<f64>().try_to_vec().unwrap()
+}
+
+#[test]
+fn the_near_samples_keep_their_weights_in_f32_beside_an_opaque_last_section() {
+    // Σ_{k≤j} a_k − a_j would lose the near samples' depths next to a_last ~ 10¹⁰ σ in f32.
+    let d = device();
+    let density = vec![0.5, 1.0, 0.3];
+    let dist = vec![0.2, 0.3, LAST_SECTION as f32];
+    let colours = vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+    let c = to_f64(background_colour(
+        t2(density, 3, &d),
+        t2(colours, 3, &d).reshape([1, 3, 3]),
+        t2(dist, 3, &d),
+    ));
+    let w0 = 1.0 - (-0.1f64).exp();
+    let w1 = (-0.1f64).exp() * (1.0 - (-0.3f64).exp());
+    let w2 = (-0.4f64).exp();
+    for (got, want) in c.iter().zip([w0, w1, w2]) {
+        assert!((got - want).abs() < 1e-6, "{c:?} vs {:?}", [w0, w1, w2]);
+    }
+}
+
+#[test]
+fn a_mask_free_scene_learns_its_sky_with_the_background_field() {
+    let scene = common::torus_under_a_sky();
+    let mut config = idr::stability::harness::small_config(300);
+    config.volume.rays = 128;
+    config.volume.n_samples = 16;
+    config.volume.n_importance = 16;
+    config.volume.up_sample_steps = 2;
+    config.volume.cos_anneal = 0.2;
+    config.volume.lr_warmup_steps = 30;
+    config.volume.background_field.hidden = vec![32, 32];
+    config.volume.background_field.samples = 8;
+    config.train.learning_rate = 2e-3;
+    let trained = idr::stability::harness::train_scratch(&scene, &config).unwrap();
+    assert_eq!(trained.summary.switches.renderer, RendererKind::Volume);
+    assert_eq!(trained.summary.bad_steps, 0);
+    // RUN/config.toml records the field, and the run loads with it.
+    assert_eq!(
+        trained.run.config.volume.background_model,
+        BackgroundModel::Field
+    );
+    let field = trained
+        .run
+        .model
+        .background
+        .as_ref()
+        .expect("the run's model has the field");
+    // The field's colour of rays that miss the bounding sphere against the sky, beside the
+    // best one colour (the sky's mean over those rays).
+    let unused = trained.run.model.volume.values().1;
+    let radius = config.ray_tracer.bounding_sphere;
+    let (mut origins, mut dirs) = (Vec::new(), Vec::new());
+    for view in &scene.views {
+        for row in (0..view.image.height).step_by(2) {
+            for col in (0..view.image.width).step_by(2) {
+                let dir = view
+                    .camera
+                    .ray_direction(DVec2::new(col as f64, row as f64));
+                if sphere_chord(view.camera.pose.centre, dir, radius).is_none() {
+                    origins.push(view.camera.pose.centre);
+                    dirs.push(dir);
+                }
+            }
+        }
+    }
+    assert!(
+        origins.len() > 200,
+        "{} rays miss the sphere",
+        origins.len()
+    );
+    let dev = device();
+    let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0);
+    let k = config.volume.background_field.samples;
+    let samples = outside_ray_samples(&origins, &dirs, radius, k, false, &mut rng);
+    let points: Vec<f32> = samples
+        .rays
+        .iter()
+        .enumerate()
+        .flat_map(|(s, &i)| {
+            let (o, v) = (origins[i], dirs[i]);
+            let row = &samples.depths[s * k..(s + 1) * k];
+            row.iter()
+                .flat_map(move |&t| (o + t * v).as_vec3().to_array())
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let ray_dirs: Vec<f32> = dirs
+        .iter()
+        .flat_map(|d| std::iter::repeat_n(d.as_vec3().to_array(), k).flatten())
+        .collect();
+    let n = dirs.len();
+    let out = field.forward(t2(points, 3, &dev), t2(ray_dirs, 3, &dev), radius);
+    let dists: Vec<f32> = samples.dists.iter().map(|&d| d as f32).collect();
+    let colour = to_f64(background_colour(
+        out.density.reshape([n, k]),
+        out.rgb.reshape([n, k, 3]),
+        t2(dists, k, &dev),
+    ));
+    let truth: Vec<[f32; 3]> = dirs.iter().map(|&d| common::sky(d)).collect();
+    let mean: [f64; 3] =
+        std::array::from_fn(|c| truth.iter().map(|t| f64::from(t[c])).sum::<f64>() / n as f64);
+    let error = |predict: &dyn Fn(usize, usize) -> f64| {
+        (0..n)
+            .flat_map(|i| (0..3).map(move |c| (i, c)))
+            .map(|(i, c)| (predict(i, c) - f64::from(truth[i][c])).abs())
+            .sum::<f64>()
+            / (3 * n) as f64
+    };
+    let field_error = error(&|i, c| colour[3 * i + c]);
+    let constant_error = error(&|_, c| mean[c]);
+    eprintln!(
+        "sky behind the torus: field error {field_error:.4}, best constant {constant_error:.4} (the unused constant colour {unused:?}), {n} rays"
+    );
+    assert!(constant_error > 0.05, "the sky varies: {constant_error}");
+    assert!(
+        field_error < 0.5 * constant_error,
+        "the field learns the sky: {field_error} vs the best constant's {constant_error}"
+    );
 }

@@ -8,7 +8,6 @@
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 use rand::SeedableRng;
-use rand_distr::{Distribution, Uniform};
 
 use super::dense::Dense;
 use super::encoding::{encoding_width, positional_encoding};
@@ -63,13 +62,7 @@ impl AppearanceNetwork {
         let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
         let layers = dims
             .windows(2)
-            .map(|d| {
-                let k = 1.0 / (d[0] as f64).sqrt();
-                let uniform = Uniform::new_inclusive(-k, k).expect("k > 0");
-                let w = (0..d[0] * d[1]).map(|_| uniform.sample(&mut rng)).collect();
-                let b = (0..d[1]).map(|_| uniform.sample(&mut rng)).collect();
-                Dense::from_values(w, b, d[0], d[1], config.weight_norm, device)
-            })
+            .map(|d| Dense::pytorch_default(d[0], d[1], config.weight_norm, &mut rng, device))
             .collect();
         AppearanceNetwork {
             layers,

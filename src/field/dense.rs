@@ -4,6 +4,8 @@
 
 use burn::module::{Module, Param};
 use burn::tensor::{Device, Tensor, TensorData};
+use rand::rngs::StdRng;
+use rand_distr::{Distribution, Uniform};
 
 /// One layer of the networks.
 #[derive(Module, Debug)]
@@ -50,6 +52,22 @@ impl Dense {
                 device,
             )),
         }
+    }
+
+    /// PyTorch's default initialisation of `nn.Linear`: W and b drawn from
+    /// U(−1/√d_in, 1/√d_in).
+    pub fn pytorch_default(
+        d_in: usize,
+        d_out: usize,
+        weight_norm: bool,
+        rng: &mut StdRng,
+        device: &Device,
+    ) -> Self {
+        let k = 1.0 / (d_in as f64).sqrt();
+        let uniform = Uniform::new_inclusive(-k, k).expect("k > 0");
+        let w = (0..d_in * d_out).map(|_| uniform.sample(rng)).collect();
+        let b = (0..d_out).map(|_| uniform.sample(rng)).collect();
+        Dense::from_values(w, b, d_in, d_out, weight_norm, device)
     }
 
     /// The effective weight W.

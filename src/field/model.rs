@@ -1,15 +1,17 @@
 //! The IDR model: the geometry (SDF network, with its feature z) and the appearance (surface
 //! light field) as one burn module — what a checkpoint holds. The two halves stay separate
 //! fields, so one run's geometry can be paired with another run's appearance; the volume
-//! renderer's variance and background colour ride along (unused by surface rendering).
+//! renderer's variance and background colour ride along (unused by surface rendering), and,
+//! with `volume.background_model = "field"`, NeRF++'s background field.
 
 use burn::module::Module;
 use burn::tensor::{Device, Tensor};
 
 use super::appearance::AppearanceNetwork;
+use super::background::BackgroundField;
 use super::sdf::SdfNetwork;
 use super::volume_params::VolumeParams;
-use crate::config::RunConfig;
+use crate::config::{BackgroundModel, RunConfig};
 
 /// Geometry + appearance.
 #[derive(Module, Debug)]
@@ -18,6 +20,9 @@ pub struct IdrModel {
     pub appearance: AppearanceNetwork,
     /// NeuS's variance and the background colour (trained by the volume renderer only).
     pub volume: VolumeParams,
+    /// What lies outside the bounding sphere, for the volume renderer (`None`: the constant
+    /// colour of `volume`).
+    pub background: Option<BackgroundField>,
 }
 
 impl IdrModel {
@@ -33,6 +38,13 @@ impl IdrModel {
                 device,
             ),
             volume: VolumeParams::new(&config.volume, device),
+            background: (config.volume.background_model == BackgroundModel::Field).then(|| {
+                BackgroundField::new(
+                    &config.volume.background_field,
+                    seed.wrapping_add(2),
+                    device,
+                )
+            }),
         }
     }
 }
@@ -49,9 +61,11 @@ impl IdrModel {
                 return Some("sdf hash-grid table".into());
             }
         }
+        let background = model.background.as_ref().map(|b| b.layers());
         let networks = [
-            ("sdf", model.sdf.layers()),
-            ("appearance", model.appearance.layers()),
+            ("sdf", model.sdf.layers().iter().collect::<Vec<_>>()),
+            ("appearance", model.appearance.layers().iter().collect()),
+            ("background", background.unwrap_or_default()),
         ];
         let layer = networks.iter().find_map(|(name, layers)| {
             layers.iter().enumerate().find_map(|(l, layer)| {

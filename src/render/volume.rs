@@ -8,7 +8,9 @@
 //! SDF estimated at its ends from the value fᵢ at its middle and the slope cᵢ along the ray,
 //! f_prev = fᵢ − cᵢ δᵢ/2 and f_next = fᵢ + cᵢ δᵢ/2, and the discrete opacity
 //!   αᵢ = clamp((Φ_s(f_prev) − Φ_s(f_next) + ε) / (Φ_s(f_prev) + ε), 0, 1),   ε = 10⁻⁵;
-//! the weights are wᵢ = αᵢ Πⱼ<ᵢ (1 − αⱼ + 10⁻⁷) and the colour C = Σ wᵢ cᵢ + (1 − Σ wᵢ) c_bg.
+//! the weights are wᵢ = αᵢ Πⱼ<ᵢ (1 − αⱼ + 10⁻⁷) and the colour C = Σ wᵢ cᵢ + (1 − Σ wᵢ) c_bg,
+//! c_bg a learned constant or each ray's composite of NeRF++'s background field at samples
+//! beyond the sphere ([`outside_samples`], [`background_colour`]).
 //! In training cᵢ = ∇f·v annealed by NeuS's ratio r (0 → 1):
 //!   cᵢ = −[relu(−∇f·v/2 + 1/2)(1 − r) + relu(−∇f·v) r].
 //!
@@ -72,6 +74,100 @@ pub fn sphere_chord(o: DVec3, d: DVec3, r: f64) -> Option<(f64, f64)> {
     let root = disc.sqrt();
     let (near, far) = (((-b - root) / a).max(0.0), (-b + root) / a);
     (far > near).then_some((near, far))
+}
+
+/// NeuS's least disparity of the samples outside the sphere: the farthest lies at about 1/ε
+/// of the depth where the ray leaves the sphere.
+pub const OUTSIDE_MIN_DISPARITY: f64 = 1e-3;
+/// NeRF's (and NeRF++'s) length of the last outside section: the rest of the ray, so that what
+/// the ray has left at its last sample is taken by that sample's colour.
+pub const LAST_SECTION: f64 = 1e10;
+
+/// Where the ray o + t d is outside the sphere of radius r for good: the far end of its chord,
+/// or, for a ray that misses the sphere, the depth of its point nearest the centre (≥ 0).
+pub fn outside_start(o: DVec3, d: DVec3, r: f64) -> f64 {
+    match sphere_chord(o, d, r) {
+        Some((_, far)) => far,
+        None => (-o.dot(d) / d.dot(d).max(f64::MIN_POSITIVE)).max(0.0),
+    }
+}
+
+/// The depths and section lengths of `n` samples of a ray beyond depth `start` (NeRF++'s
+/// inverted sphere, NeuS's `z_vals_outside`), uniform in disparity:
+///   t_k = start + h (1/u_k − 1),   u_k = 1 − (k + ξ_k)(1 − ε)/n,   h = max(start, r),
+/// ξ_k = ½, or uniform in [0, 1) with `perturb`; for a ray through the sphere (start = far ≥ r)
+/// this is NeuS's t = far/u. δ_k = t_{k+1} − t_k, the last δ = [`LAST_SECTION`].
+pub fn outside_samples(
+    start: f64,
+    radius: f64,
+    n: usize,
+    perturb: bool,
+    rng: &mut StdRng,
+) -> (Vec<f64>, Vec<f64>) {
+    let h = start.max(radius);
+    let depths: Vec<f64> = (0..n)
+        .map(|k| {
+            let xi = if perturb { rng.random::<f64>() } else { 0.5 };
+            let u = 1.0 - (k as f64 + xi) * (1.0 - OUTSIDE_MIN_DISPARITY) / n as f64;
+            start + h * (1.0 / u - 1.0)
+        })
+        .collect();
+    let dists = (0..n)
+        .map(|k| {
+            depths
+                .get(k + 1)
+                .map_or(LAST_SECTION, |next| next - depths[k])
+        })
+        .collect();
+    (depths, dists)
+}
+
+/// [`outside_samples`] of every ray (`origins`, `dirs`) beyond [`outside_start`], as
+/// [`RaySamples`] over all the rays (`depths` are the samples themselves, not section
+/// middles: a section's colour is its sample's).
+pub fn outside_ray_samples(
+    origins: &[DVec3],
+    dirs: &[DVec3],
+    radius: f64,
+    n: usize,
+    perturb: bool,
+    rng: &mut StdRng,
+) -> RaySamples {
+    let mut depths = Vec::with_capacity(origins.len() * n);
+    let mut dists = Vec::with_capacity(origins.len() * n);
+    for (&o, &d) in origins.iter().zip(dirs) {
+        let (t, delta) = outside_samples(outside_start(o, d, radius), radius, n, perturb, rng);
+        depths.extend(t);
+        dists.extend(delta);
+    }
+    RaySamples {
+        rays: (0..origins.len()).collect(),
+        per_ray: n,
+        depths,
+        dists,
+    }
+}
+
+/// The colour of R rays' backgrounds from their K outside samples (NeRF's compositing):
+/// densities σ (R × K, ≥ 0), colours (R × K × 3), section lengths δ (R × K):
+///   a_j = σ_j δ_j,   w_j = (1 − e^{−a_j}) e^{−Σ_{k<j} a_k},   c_bg = Σ_j w_j c_j   (R × 3).
+pub fn background_colour(density: Tensor<2>, colours: Tensor<3>, dists: Tensor<2>) -> Tensor<2> {
+    let [r, k] = density.dims();
+    let depth = density.mul(dists);
+    // Σ_{k<j} a_k as the cumulative sum of a shifted by one, not Σ_{k≤j} − a_j: the last a is
+    // ~10¹⁰ σ and would cancel the others away in f32.
+    let first = depth.zeros_like().narrow(1, 0, 1);
+    let before = if k > 1 {
+        Tensor::cat(vec![first, depth.clone().narrow(1, 0, k - 1)], 1)
+    } else {
+        first
+    };
+    let transmittance = before.cumsum(1).neg().exp();
+    let weights = depth.neg().exp().neg().add_scalar(1.0).mul(transmittance);
+    colours
+        .mul(weights.unsqueeze_dim::<3>(2))
+        .sum_dim(1)
+        .reshape([r, 3])
 }
 
 /// The up-sampler's αᵢ of the sections between consecutive samples at depths `z` (sorted)
@@ -255,7 +351,7 @@ pub struct Composite {
 /// NeuS's compositing of R rays of K samples each (module doc): SDF values `sdf` and ∇f·v
 /// `cos` at the samples (R × K), section lengths `dists` (R × K), sharpness `s` (1 × 1),
 /// anneal ratio `ratio`, sample colours `colours` (R × K × 3) and the background colour
-/// `background` (1 × 3).
+/// `background` (1 × 3, or R × 3: each ray's own).
 pub fn composite(
     sdf: Tensor<2>,
     cos: Tensor<2>,

@@ -3,7 +3,7 @@
 //! reason it is printed with and recorded under in RUN/run.json. A switch off, or a config
 //! value that already differs from IDR's, keeps the config's choice and says so.
 
-use crate::config::{AppearanceMode, RendererKind, RunConfig};
+use crate::config::{AppearanceMode, BackgroundModel, RendererKind, RunConfig};
 use crate::data::Scene;
 use crate::error::Result;
 use crate::fit::hull::{visual_hull, VisualHull};
@@ -53,6 +53,11 @@ pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     let (renderer, why) = renderer_for(config, scene);
     decisions.record("renderer", renderer.name(), why);
     let volume = renderer == RendererKind::Volume;
+    if volume {
+        let (model, why) = background_model_for(config, scene);
+        config.volume.background_model = model;
+        decisions.record("background model", model.name(), why);
+    }
     decisions.record(
         "mask loss",
         if loss_switches(config, scene).mask {
@@ -82,6 +87,41 @@ pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     decide_extraction(scene, config, &mut decisions);
     decide_background(scene, config, &mut decisions);
     Ok(decisions)
+}
+
+/// The background model of a volume-rendered run: `volume.background_model`, `auto` resolved
+/// to NeRF++'s field when the views' background (outside the masks, else the image border) is
+/// not one colour (RMS spread above 0.05) and to the constant colour otherwise, with the reason.
+/// A surface-rendered run needs none: `auto` is then `constant` (the colour rides along unused).
+pub fn background_model_for(config: &RunConfig, scene: &Scene) -> (BackgroundModel, String) {
+    let model = config.volume.background_model;
+    let volume = config
+        .renderer
+        .kind
+        .resolve(scene.has_masks(), &scene.root)
+        .0
+        == RendererKind::Volume;
+    match (model, volume) {
+        (BackgroundModel::Auto, false) => (
+            BackgroundModel::Constant,
+            "surface rendering uses no background".into(),
+        ),
+        (BackgroundModel::Auto, true) => match background_colour(scene) {
+            Some((_, spread)) if spread > UNIFORM_BACKGROUND => (
+                BackgroundModel::Field,
+                format!("NeRF++'s inverted-sphere field: the background is not one colour (RMS spread {spread:.3} > {UNIFORM_BACKGROUND})"),
+            ),
+            Some((_, spread)) => (
+                BackgroundModel::Constant,
+                format!("one learned colour: the background is one colour (RMS spread {spread:.3} ≤ {UNIFORM_BACKGROUND})"),
+            ),
+            None => (
+                BackgroundModel::Constant,
+                "one learned colour: no background pixel to measure".into(),
+            ),
+        },
+        (model, _) => (model, "set by volume.background_model".into()),
+    }
 }
 
 fn decide_cameras(scene: &Scene, config: &mut RunConfig, masks: bool, decisions: &mut Decisions) {

@@ -7,8 +7,10 @@
 //!    refined) and at uniform Eikonal points of [−r, r]³, in one
 //!    [`crate::field::sdf::SdfNetwork::forward_with_gradient`] pass;
 //! 3. the colour of each sample M(x, ∇ₓf, z, −v), composited with NeuS's weights and the
-//!    learned background colour ([`crate::render::volume::composite`]); a ray that misses the
-//!    bounding sphere sees the background;
+//!    background ([`crate::render::volume::composite`]): the learned constant colour, or
+//!    NeRF++'s field composited at each ray's samples beyond the sphere
+//!    ([`crate::render::volume::background_colour`]); a ray that misses the bounding sphere
+//!    sees the background;
 //! 4. the loss: L1 rgb over all rays (as [`super::loss::rgb_loss`]) + w_eik · the Eikonal term
 //!    over the samples and the uniform points. No mask term: the volume renderer is what runs
 //!    without masks.
@@ -30,7 +32,9 @@ use super::step::{
 use crate::config::RunConfig;
 use crate::field::model::IdrModel;
 use crate::field::tensor::{rows_of, tensor_from};
-use crate::render::volume::{composite, sample_rays, RaySamples};
+use crate::render::volume::{
+    background_colour, composite, outside_ray_samples, sample_rays, RaySamples,
+};
 
 /// The forward pass, loss and gradients of one volume-rendered step on `batch` (drawn from view
 /// `cameras.view` when cameras are refined), at NeuS's cos-anneal ratio `cos_anneal_ratio`.
@@ -57,6 +61,16 @@ pub fn volume_step_gradients(
         &config.volume,
         rng,
     );
+    let outside = model.background.as_ref().map(|_| {
+        outside_ray_samples(
+            &batch.origins,
+            &batch.dirs,
+            radius,
+            config.volume.background_field.samples,
+            config.volume.perturb,
+            rng,
+        )
+    });
     let trace_seconds = sample_start.elapsed().as_secs_f64();
     let (r, k) = (samples.rays.len(), samples.per_ray);
     let uniform = eikonal_uniform_points(n, config, switches, rng);
@@ -76,6 +90,7 @@ pub fn volume_step_gradients(
         |p, model, cameras| {
             let share = VolumeShare {
                 samples: &samples,
+                outside: outside.as_ref(),
                 crossing: shares[p].rays.clone(),
                 missing: if p == 0 { &missing } else { &[] },
                 uniform: shares[p].coordinates(&uniform),
@@ -103,9 +118,11 @@ pub fn volume_step_gradients(
 }
 
 /// A part of a volume-rendered batch: the crossing rays `samples.rays[crossing]` with their
-/// samples, the rays that miss the sphere, the uniform Eikonal points, and the batch's counts.
+/// samples, the rays that miss the sphere, the uniform Eikonal points, and the batch's counts;
+/// with the background field, every ray's samples beyond the sphere (`outside`).
 struct VolumeShare<'a> {
     samples: &'a RaySamples,
+    outside: Option<&'a RaySamples>,
     crossing: std::ops::Range<usize>,
     missing: &'a [usize],
     uniform: &'a [f32],
@@ -151,6 +168,11 @@ fn volume_loss(
         parts.push(tensor_from(share.uniform.to_vec(), 3, device));
     }
     let mut terms = Vec::new();
+    // The backgrounds of the crossing rays, then of the missing ones.
+    let order: Vec<usize> = crossing_rays.iter().chain(share.missing).copied().collect();
+    let background = (switches.rgb && !order.is_empty())
+        .then(|| ray_backgrounds(model, config, &rays, share.outside, &order, device));
+    let mut crossing_colour = None;
     if !parts.is_empty() {
         let out = model.sdf.forward_with_gradient(Tensor::cat(parts, 0));
         let gradient = out.gradient.expect("∇f");
@@ -160,7 +182,7 @@ fn volume_loss(
                 eikonal_loss(gradient.clone(), share.totals.eikonal_points),
             ));
         }
-        if let (Some((x, v)), true) = (crossing, switches.rgb) {
+        if let (Some((x, v)), Some(background)) = (crossing, &background) {
             let normals = gradient.narrow(0, 0, r * k);
             let cos = normals.clone().mul(v.clone()).sum_dim(1).reshape([r, k]);
             let feature = out.feature.narrow(0, 0, r * k);
@@ -168,7 +190,6 @@ fn volume_loss(
                 .appearance
                 .forward(x, normals, feature, v.neg())
                 .reshape([r, k, 3]);
-            let background = model.volume.background(config.volume.learn_background);
             let rendered = composite(
                 out.sdf.narrow(0, 0, r * k).reshape([r, k]),
                 cos,
@@ -176,21 +197,27 @@ fn volume_loss(
                 model.volume.sharpness(config.volume.variance_scale),
                 cos_anneal_ratio,
                 colours,
-                background.clone(),
+                background.clone().narrow(0, 0, r),
             );
-            terms.push((
-                LossTerm::Rgb,
-                rgb_of_rays(
-                    rendered.colour,
-                    background,
-                    crossing_rays,
-                    share.missing,
-                    batch,
-                    share.totals.pixels,
-                    device,
-                ),
-            ));
+            crossing_colour = Some(rendered.colour);
         }
+    }
+    if let Some(background) = background {
+        // The crossing rays' composites, then the missing rays' backgrounds.
+        let mut rendered: Vec<Tensor<2>> = crossing_colour.into_iter().collect();
+        if !share.missing.is_empty() {
+            rendered.push(background.narrow(0, r, share.missing.len()));
+        }
+        let gt: Vec<f32> = order.iter().flat_map(|&i| batch.rgb[i]).collect();
+        terms.push((
+            LossTerm::Rgb,
+            rgb_loss(
+                Tensor::cat(rendered, 0),
+                tensor_from(gt, 3, device),
+                batch_weights(batch, &order, device),
+                share.totals.pixels,
+            ),
+        ));
     }
     StepLoss {
         total: weighted_total(&terms, config, device),
@@ -199,28 +226,48 @@ fn volume_loss(
     }
 }
 
-/// L_rgb's share of the rays `crossing` the sphere, with their composited colours `colour`,
-/// and of the rays `missing` it, with the background colour, in a batch of `n_pixels`.
-fn rgb_of_rays(
-    colour: Tensor<2>,
-    background: Tensor<2>,
-    crossing: &[usize],
-    missing: &[usize],
-    batch: &PixelBatch,
-    n_pixels: usize,
+/// The background colours (|order| × 3) of the rays `order` of the batch (their tensors
+/// `rays`): the learned constant colour, or with the background field its composite at each
+/// ray's samples `outside` (x = c + t v, functions of the poses when cameras are refined).
+fn ray_backgrounds(
+    model: &IdrModel,
+    config: &RunConfig,
+    rays: &RayTensors,
+    outside: Option<&RaySamples>,
+    order: &[usize],
     device: &Device,
-) -> Tensor<1> {
-    let order: Vec<usize> = crossing.iter().chain(missing).copied().collect();
-    let gt: Vec<f32> = order.iter().flat_map(|&i| batch.rgb[i]).collect();
-    let mut rendered = vec![colour];
-    if !missing.is_empty() {
-        rendered.push(background.repeat_dim(0, missing.len()));
-    }
-    let weights = batch_weights(batch, &order, device);
-    rgb_loss(
-        Tensor::cat(rendered, 0),
-        tensor_from(gt, 3, device),
-        weights,
-        n_pixels,
+) -> Tensor<2> {
+    let n = order.len();
+    let (Some(field), Some(outside)) = (&model.background, outside) else {
+        return model
+            .volume
+            .background(config.volume.learn_background)
+            .repeat_dim(0, n);
+    };
+    let k = outside.per_ray;
+    let c = rows_of(&rays.origins, order, device);
+    let v = rows_of(&rays.dirs, order, device);
+    let t: Vec<f64> = order
+        .iter()
+        .flat_map(|&i| outside.depths[i * k..(i + 1) * k].iter().copied())
+        .collect();
+    let dists: Vec<f64> = order
+        .iter()
+        .flat_map(|&i| outside.dists[i * k..(i + 1) * k].iter().copied())
+        .collect();
+    let x = c
+        .unsqueeze_dim::<3>(1)
+        .add(
+            tensor_from(t, k, device)
+                .unsqueeze_dim::<3>(2)
+                .mul(v.clone().unsqueeze_dim::<3>(1)),
+        )
+        .reshape([n * k, 3]);
+    let dirs = v.unsqueeze_dim::<3>(1).repeat_dim(1, k).reshape([n * k, 3]);
+    let samples = field.forward(x, dirs, config.ray_tracer.bounding_sphere);
+    background_colour(
+        samples.density.reshape([n, k]),
+        samples.rgb.reshape([n, k, 3]),
+        tensor_from(dists, k, device),
     )
 }

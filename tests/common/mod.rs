@@ -10,7 +10,8 @@ pub use idr::stability::scratch::{tempdir, TempDir};
 
 use std::path::PathBuf;
 
-use glam::{DMat3, DQuat, DVec3};
+use glam::{DMat3, DQuat, DVec2, DVec3};
+use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
 
 /// Runs the `idr` binary: (success, stdout, stderr).
 pub fn idr(args: &[&str]) -> (bool, String, String) {
@@ -237,4 +238,44 @@ pub fn tiny_config() -> idr::config::RunConfig {
     config.appearance.hidden = vec![16];
     config.validate().unwrap();
     config
+}
+
+pub fn sky_torus_scene() -> idr::data::Scene {
+    raycast_scene(
+        AnalyticShape::Torus {
+            major: 0.5,
+            minor: 0.2,
+        },
+        &RaycastSettings {
+            views: 16,
+            width: 32,
+            height: 24,
+            ..RaycastSettings::default()
+        },
+    )
+}
+
+/// A sky: a colour that varies with the direction of the ray.
+pub fn sky(dir: DVec3) -> [f32; 3] {
+    let c = DVec3::splat(0.5) + 0.4 * dir;
+    [c.x as f32, c.y as f32, c.z as f32]
+}
+
+/// The scene with the sky behind the object (outside its masks), then its masks removed.
+pub fn torus_under_a_sky() -> idr::data::Scene {
+    let mut scene = sky_torus_scene();
+    for view in &mut scene.views {
+        let mask = view.mask.take().expect("ray-cast scenes have masks");
+        let w = view.image.width;
+        for (p, rgb) in view.image.data.iter_mut().enumerate() {
+            let (col, row) = (p as u32 % w, p as u32 / w);
+            if !mask.get(col, row) {
+                let dir = view
+                    .camera
+                    .ray_direction(DVec2::new(col as f64, row as f64));
+                *rgb = sky(dir);
+            }
+        }
+    }
+    scene
 }
