@@ -368,8 +368,18 @@ pub fn bench_step(
     let (tracing, surface_rays) = match switches.renderer {
         crate::config::RendererKind::Volume => (
             format!(
-                "sampling ({} + {} samples per ray, {} up-sampling rounds)",
-                config.volume.n_samples, config.volume.n_importance, config.volume.up_sample_steps
+                "sampling ({} + {} samples per ray, {} up-sampling rounds, background: {})",
+                config.volume.n_samples,
+                config.volume.n_importance,
+                config.volume.up_sample_steps,
+                match learned.model.background {
+                    Some(_) => format!(
+                        "field {:?}, {} samples per ray",
+                        config.volume.background_field.hidden,
+                        config.volume.background_field.samples
+                    ),
+                    None => "constant".into(),
+                }
             ),
             "rays in the sphere",
         ),

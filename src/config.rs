@@ -532,6 +532,11 @@ impl Default for InitConfig {
 /// - `background`: black, white or another colour, from the pixels outside the masks (without
 ///   masks, the image border), recorded in run.json (nothing reads it yet: the volume renderer
 ///   starts its background colour from the image borders itself).
+/// - `camera_file`: a new run of a scene in IDR's layout with no mask folder, read without
+///   `--cameras`, takes NeuS's `cameras_sphere.npz` when the folder has one: its normalisation
+///   bounds the object alone by the unit sphere, where IDR's `cameras.npz` puts the table and
+///   the backdrop inside it too, which the volume renderer must then explain inside the sphere
+///   (see [`crate::train::decisions::camera_file_for`]).
 ///
 /// At most `check_pixels` object pixels per view (strided) go into the camera check and
 /// `colour_points` hull points into the colour comparison.
@@ -551,6 +556,7 @@ pub struct AdaptConfig {
     pub min_extraction: usize,
     pub max_extraction: usize,
     pub background: bool,
+    pub camera_file: bool,
     pub hull_resolution: usize,
     pub check_pixels: usize,
     pub colour_points: usize,
@@ -566,6 +572,7 @@ impl AdaptConfig {
             sampling: false,
             extraction: false,
             background: false,
+            camera_file: false,
             ..AdaptConfig::default()
         }
     }
@@ -587,6 +594,7 @@ impl Default for AdaptConfig {
             min_extraction: 256,
             max_extraction: 1024,
             background: true,
+            camera_file: true,
             hull_resolution: 64,
             check_pixels: 500,
             colour_points: 8000,

@@ -246,3 +246,39 @@ fn a_scene_where_every_decision_goes_the_other_way_still_trains() {
     assert_eq!(info.decisions, decisions.records);
     assert_eq!(info.background_colour, Some([1.0; 3]));
 }
+
+#[test]
+fn a_mask_free_idr_folder_with_neus_cameras_takes_them_and_nothing_else_does() {
+    use idr::config::RendererKind;
+    use idr::train::decisions::camera_file_for;
+    let dir = common::tempdir().unwrap();
+    let root = dir.path();
+    std::fs::create_dir(root.join("image")).unwrap();
+    std::fs::write(root.join("cameras.npz"), b"").unwrap();
+    let config = RunConfig::default();
+    // Only IDR's camera file: nothing to choose.
+    assert_eq!(camera_file_for(root, &config), None);
+    std::fs::write(root.join("cameras_sphere.npz"), b"").unwrap();
+    let (file, why) = camera_file_for(root, &config).expect("no masks: NeuS's cameras");
+    assert_eq!(file, std::path::PathBuf::from("cameras_sphere.npz"));
+    assert!(why.contains("no masks"), "{why}");
+    // The switch off, a surface renderer asked for, or a mask folder: the layout's default.
+    let mut off = RunConfig::default();
+    off.adapt.camera_file = false;
+    assert_eq!(camera_file_for(root, &off), None);
+    assert_eq!(
+        camera_file_for(
+            root,
+            &RunConfig {
+                adapt: AdaptConfig::none(),
+                ..RunConfig::default()
+            }
+        ),
+        None
+    );
+    let mut surface = RunConfig::default();
+    surface.renderer.kind = RendererKind::Surface;
+    assert_eq!(camera_file_for(root, &surface), None);
+    std::fs::create_dir(root.join("mask")).unwrap();
+    assert_eq!(camera_file_for(root, &config), None);
+}

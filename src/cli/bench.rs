@@ -155,6 +155,9 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             }
             let scene = load_scene(&scene.dataset, &scene.options())?;
             idr::train::trainer::fit_grid_to_images(&mut config, &scene);
+            // As a new run resolves it (a run's checkpoint was written with the same choice).
+            config.volume.background_model =
+                idr::train::decisions::background_model_for(&config, &scene).0;
             let device = training_device()?;
             let start = match run {
                 Some(run) => {

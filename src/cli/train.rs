@@ -15,9 +15,9 @@ use idr::data::{load_scene, Background, LoadOptions, Scene};
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::DEFAULT_DILATION;
 use idr::eval::periodic::PeriodicEval;
-use idr::run::folder::{read_run_config, CameraReference, RunStart};
+use idr::run::folder::{read_run_config, CameraReference, RunInfo, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
-use idr::train::decisions::decide;
+use idr::train::decisions::{camera_file_for, decide};
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
 use idr::train::step::{loss_switches, renderer_for};
@@ -45,7 +45,9 @@ pub struct TrainArgs {
     #[arg(long)]
     pub data: PathBuf,
     /// Camera file, relative to the scene folder or absolute. With camera refinement: the
-    /// reference the pose errors are measured against.
+    /// reference the pose errors are measured against. Without it: the layout's default, but
+    /// cameras_sphere.npz for a new volume-rendered run of a folder without masks that holds
+    /// one (adapt.camera_file), and a resumed run's own.
     #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// Refine the cameras (train.train_cameras = true) starting from this camera file's poses
@@ -122,9 +124,20 @@ pub struct TrainArgs {
 }
 
 pub fn run(args: TrainArgs) -> idr::Result<()> {
+    let mut config = run_config(&args)?;
+    let given = args.init_cameras.clone().or(args.cameras.clone());
+    // The camera file: the given one; a resumed run's own; or, for a new run, the decision.
+    let camera_choice = (given.is_none() && !args.resume)
+        .then(|| camera_file_for(&args.data, &config))
+        .flatten();
+    let cameras = match (given, args.resume) {
+        (Some(file), _) => Some(file),
+        (None, true) => RunInfo::read(&args.out).ok().and_then(|info| info.cameras),
+        (None, false) => camera_choice.as_ref().map(|(file, _)| file.clone()),
+    };
     let load = LoadOptions {
         format: None,
-        cameras: args.init_cameras.clone().or(args.cameras.clone()),
+        cameras,
         downscale: args.downscale,
         background: args.background,
     };
@@ -135,7 +148,6 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     } else {
         RunStart::Fresh
     };
-    let mut config = run_config(&args)?;
     let mut scene = load_scene(&args.data, &load)?;
     for w in &scene.warnings {
         eprintln!("warning: {w}");
@@ -145,7 +157,10 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         None
     } else {
         let began = std::time::Instant::now();
-        let decisions = decide(&scene, &mut config)?;
+        let mut decisions = decide(&scene, &mut config)?;
+        if let Some((file, why)) = camera_choice {
+            decisions.record("camera file", file.display().to_string(), why);
+        }
         for line in decisions.lines() {
             println!("adapt: {line}");
         }

@@ -18,6 +18,8 @@ use crate::error::{Error, Result};
 pub const IDR_CAMERAS: &str = "cameras.npz";
 /// Default camera file of the NeuS layout.
 pub const NEUS_CAMERAS: &str = "cameras_sphere.npz";
+/// The mask folder of both layouts, beside `image/`.
+pub const MASK_DIR: &str = "mask";
 
 /// The `*.png` files of `dir`, sorted by name.
 pub fn list_pngs(dir: &Path) -> Result<Vec<PathBuf>> {
@@ -108,7 +110,7 @@ fn pair_images_and_masks(
     if image_paths.is_empty() {
         return Err(Error::data(&image_dir, "no .png images in this folder"));
     }
-    let mask_dir = dir.join("mask");
+    let mask_dir = dir.join(MASK_DIR);
     if !mask_dir.is_dir() {
         warnings.push(format!(
             "no mask folder ({}): the mask loss will be off",

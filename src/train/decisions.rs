@@ -3,8 +3,11 @@
 //! reason it is printed with and recorded under in RUN/run.json. A switch off, or a config
 //! value that already differs from IDR's, keeps the config's choice and says so.
 
+use std::path::{Path, PathBuf};
+
 use crate::config::{AppearanceMode, BackgroundModel, RendererKind, RunConfig};
-use crate::data::Scene;
+use crate::data::idr::{IDR_CAMERAS, MASK_DIR, NEUS_CAMERAS};
+use crate::data::{detect_format, Format, Scene};
 use crate::error::Result;
 use crate::fit::hull::{visual_hull, VisualHull};
 use crate::run::folder::DecisionRecord;
@@ -28,7 +31,7 @@ pub struct Decisions {
 }
 
 impl Decisions {
-    fn record(&mut self, setting: &str, choice: impl Into<String>, reason: impl Into<String>) {
+    pub fn record(&mut self, setting: &str, choice: impl Into<String>, reason: impl Into<String>) {
         self.records.push(DecisionRecord {
             setting: setting.into(),
             choice: choice.into(),
@@ -87,6 +90,32 @@ pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     decide_extraction(scene, config, &mut decisions);
     decide_background(scene, config, &mut decisions);
     Ok(decisions)
+}
+
+/// The camera file of a new run of the scene folder `dir` read without `--cameras`, decided
+/// before the scene is read (`adapt.camera_file`): NeuS's `cameras_sphere.npz` for a folder in
+/// IDR's layout with no mask folder and that file beside `cameras.npz`, when the run renders
+/// volumes; else `None` (the layout's default). Both files image the same photographs, but
+/// NeuS normalised its scenes so that the unit sphere holds the object alone (DTU 65: the
+/// cameras 4.1 radii from the centre, against 2.8 with IDR's `cameras.npz`, whose sphere also
+/// holds the table and parts of the backdrop). With masks the sphere's size does not matter
+/// (the mask loss carves what lies outside them); without masks everything inside the sphere
+/// is the SDF's to explain, and what lies outside it the background model's.
+pub fn camera_file_for(dir: &Path, config: &RunConfig) -> Option<(PathBuf, String)> {
+    let applies = config.adapt.camera_file
+        && detect_format(dir).ok() == Some(Format::Idr)
+        && !dir.join(MASK_DIR).is_dir()
+        && dir.join(NEUS_CAMERAS).is_file()
+        && config.renderer.kind.resolve(false, dir).0 == RendererKind::Volume;
+    applies.then(|| {
+        (
+            PathBuf::from(NEUS_CAMERAS),
+            format!(
+                "no masks: NeuS's normalisation puts the object alone in the bounding sphere, \
+                 {IDR_CAMERAS}'s the table and backdrop too; --cameras {IDR_CAMERAS} overrides"
+            ),
+        )
+    })
 }
 
 /// The background model of a volume-rendered run: `volume.background_model`, `auto` resolved
