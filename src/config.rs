@@ -532,6 +532,10 @@ impl Default for InitConfig {
 /// - `background`: black, white or another colour, from the pixels outside the masks (without
 ///   masks, the image border), recorded in run.json (nothing reads it yet: the volume renderer
 ///   starts its background colour from the image borders itself).
+/// - `background_spread`: a background (outside the masks, else the image border) whose RMS
+///   colour spread is at most this counts as one colour (`background`'s uniform/black/white,
+///   and the volume renderer's `auto` background model: the constant colour, else NeRF++'s
+///   field).
 /// - `camera_file`: a new run of a scene in IDR's layout with no mask folder, read without
 ///   `--cameras`, takes NeuS's `cameras_sphere.npz` when the folder has one: its normalisation
 ///   bounds the object alone by the unit sphere, where IDR's `cameras.npz` puts the table and
@@ -556,6 +560,7 @@ pub struct AdaptConfig {
     pub min_extraction: usize,
     pub max_extraction: usize,
     pub background: bool,
+    pub background_spread: f64,
     pub camera_file: bool,
     pub hull_resolution: usize,
     pub check_pixels: usize,
@@ -594,6 +599,7 @@ impl Default for AdaptConfig {
             min_extraction: 256,
             max_extraction: 1024,
             background: true,
+            background_spread: 0.05,
             camera_file: true,
             hull_resolution: 64,
             check_pixels: 500,
@@ -1069,6 +1075,7 @@ impl RunConfig {
                 a.camera_coverage, a.colour_spread
             ));
         }
+        non_negative("adapt.background_spread", a.background_spread)?;
         if a.hull_resolution < 8
             || a.check_pixels == 0
             || a.colour_points == 0

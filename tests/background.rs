@@ -1,9 +1,10 @@
 //! NeRF++'s background field for the volume renderer (src/field/background.rs and the outside
 //! samples and compositing of src/render/volume.rs): the inverted-sphere coordinates and the
 //! outside depths against their formulas, the compositing against the plain sum and its
-//! gradients against central differences (f64), and the choice of the model from the views'
-//! background. In f32 (tests/train.rs): the near samples' weights beside an opaque last
-//! section, and a mask-free scene whose sky is learned by the field.
+//! gradients against central differences (f64), the choice of the model from the views'
+//! background, and a resumed run's model from its run.json. In f32 (tests/train.rs): the near
+//! samples' weights beside an opaque last section, and a mask-free scene whose sky is learned
+//! by the field.
 
 mod common;
 
@@ -16,7 +17,7 @@ use idr::render::volume::{
     background_colour, outside_ray_samples, outside_samples, outside_start, sphere_chord,
     LAST_SECTION, OUTSIDE_MIN_DISPARITY,
 };
-use idr::train::decisions::background_model_for;
+use idr::train::decisions::{background_model_for, resumed_background_model};
 use rand::SeedableRng;
 
 fn device(dtype: burn::tensor::FloatDType) -> Device {
@@ -86,6 +87,13 @@ fn outside_samples_are_uniform_in_disparity_beyond_the_sphere() {
     // (h = max(start, r) guards the zero start).
     let past = DVec3::new(2.0, 0.0, -3.0);
     assert!((outside_start(past, DVec3::Z, r) - 3.0).abs() < 1e-12);
+    // Its samples lie outside the sphere, farther and farther along the ray.
+    let (t, _) = outside_samples(3.0, r, n, true, &mut rng);
+    assert!(t.windows(2).all(|w| w[1] > w[0]), "{t:?}");
+    assert!(
+        t.iter().all(|&t| (past + t * DVec3::Z).length() >= r),
+        "{t:?}"
+    );
     assert_eq!(outside_start(o, -DVec3::Z, r), 0.0);
     let (t, _) = outside_samples(0.0, r, n, false, &mut rng);
     assert!(t[0] > 0.0 && t.windows(2).all(|w| w[1] > w[0]), "{t:?}");
@@ -129,13 +137,10 @@ fn background_compositing_matches_the_plain_sum_and_its_gradients_finite_differe
             "ray {ray}: {} vs {plain}",
             c[3 * ray]
         );
-        // With an opaque last section the weights sum to 1: a constant colour comes back.
-        let ones = vec![1.0; 3];
-        let total = plain_background(
-            &density[3 * ray..3 * ray + 3],
-            &ones,
-            &dist[3 * ray..3 * ray + 3],
-        );
+    }
+    // With an opaque last section the weights sum to 1: a colour of 1 everywhere comes back.
+    let white = colour_of(t2(density.clone(), 3, &d), t2(vec![1.0; 6], 3, &d));
+    for total in values(white) {
         assert!((total - 1.0).abs() < 1e-12, "weights sum {total}");
     }
     let grads = out.sum().backward();
@@ -212,6 +217,14 @@ fn the_background_model_follows_the_views_background() {
         BackgroundModel::Constant
     );
     config.volume.background_model = BackgroundModel::Field;
+    let (model, why) = background_model_for(&config, &common::sky_torus_scene());
+    assert_eq!(
+        model,
+        BackgroundModel::Constant,
+        "a field nothing renders: {why}"
+    );
+    assert!(why.contains("left out"), "{why}");
+    config.renderer.kind = RendererKind::Volume;
     assert_eq!(
         background_model_for(&config, &common::sky_torus_scene()).0,
         BackgroundModel::Field
@@ -229,4 +242,36 @@ fn the_background_model_follows_the_views_background() {
     );
     let bad = RunConfig::from_toml("[volume.background_field]\nsamples = 0").unwrap_err();
     assert!(bad.contains("volume.background_field"), "{bad}");
+}
+
+#[test]
+fn a_resumed_run_keeps_the_background_model_its_start_recorded() {
+    let run = common::tempdir().unwrap();
+    // No run.json, or one without the decision (a run from before the field): the constant.
+    assert_eq!(
+        resumed_background_model(BackgroundModel::Auto, run.path()),
+        BackgroundModel::Constant
+    );
+    let info = |decisions: &str| {
+        format!(
+            r#"{{"data": "/x", "cameras": null, "downscale": 1, "background": "black",
+                "scale_mat": [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1], "decisions": [{decisions}]}}"#
+        )
+    };
+    std::fs::write(run.path().join("run.json"), info("")).unwrap();
+    assert_eq!(
+        resumed_background_model(BackgroundModel::Auto, run.path()),
+        BackgroundModel::Constant
+    );
+    let field = r#"{"setting": "background model", "choice": "field", "reason": "sky"}"#;
+    std::fs::write(run.path().join("run.json"), info(field)).unwrap();
+    assert_eq!(
+        resumed_background_model(BackgroundModel::Auto, run.path()),
+        BackgroundModel::Field
+    );
+    // An explicit model in the run's config is what its checkpoint was written with.
+    assert_eq!(
+        resumed_background_model(BackgroundModel::Constant, run.path()),
+        BackgroundModel::Constant
+    );
 }

@@ -5,7 +5,8 @@
 mod common;
 
 use common::idr;
-use std::path::Path;
+use idr::run::folder::RunInfo;
+use std::path::{Path, PathBuf};
 
 #[test]
 fn help_shows_examples() {
@@ -177,6 +178,60 @@ fn dtu_train_args(config: &Path, steps: usize, run: &Path, extra: &[&str]) -> Ve
     args.extend(["--out".into(), run.display().to_string()]);
     args.extend(extra.iter().map(|s| s.to_string()));
     args
+}
+
+#[test]
+fn a_mask_free_dtu_run_takes_neus_cameras_and_its_resume_keeps_them() {
+    let dir = common::tempdir().unwrap();
+    // The shared scan without its mask folder.
+    let scene = dir.path().join("dtu_nomask");
+    std::fs::create_dir(&scene).unwrap();
+    for entry in ["image", "cameras.npz", "cameras_sphere.npz"] {
+        std::os::unix::fs::symlink(common::dtu().join(entry), scene.join(entry)).unwrap();
+    }
+    let config = dir.path().join("tiny.toml");
+    let volume = "[volume]\nrays = 32\nn_samples = 8\nn_importance = 8\nup_sample_steps = 1\n\
+        [volume.background_field]\nhidden = [16]\nsamples = 4\n";
+    std::fs::write(&config, format!("{TINY_CONFIG}{volume}")).unwrap();
+    let run = dir.path().join("run");
+    let train = |steps: &str, extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            scene.to_str().unwrap(),
+            "--downscale",
+            "8",
+        ];
+        args.extend([
+            "--config",
+            config.to_str().unwrap(),
+            "--steps",
+            steps,
+            "--quiet",
+        ]);
+        args.extend(["--out", run.to_str().unwrap()]);
+        args.extend(extra);
+        idr(&args)
+    };
+    let (ok, out, err) = train("1", &[]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("adapt: camera file: cameras_sphere.npz (no masks"),
+        "{out}"
+    );
+    assert!(out.contains("cameras_sphere.npz): sdf"), "{out}");
+    let info = RunInfo::read(&run).unwrap();
+    assert_eq!(info.cameras, Some(PathBuf::from("cameras_sphere.npz")));
+    assert!(info.decisions.iter().any(|d| d.setting == "camera file"));
+    // Resumed without --cameras: the run's own file, not the layout's default.
+    let (ok, out, err) = train("2", &["--resume"]);
+    assert!(ok, "{err}");
+    assert!(out.contains("cameras_sphere.npz): sdf"), "{out}");
+    // Asked for, IDR's file is used.
+    let (ok, out, err) = train("1", &["--overwrite", "--cameras", "cameras.npz"]);
+    assert!(ok, "{err}");
+    assert!(!out.contains("adapt: camera file"), "{out}");
+    assert!(out.contains("cameras.npz): sdf"), "{out}");
 }
 
 #[test]

@@ -187,3 +187,45 @@ fn banded_extraction_of_a_distance_gives_the_dense_mesh() {
     assert_eq!(dense.faces, banded.faces, "same triangles");
     assert_eq!(dense.positions, banded.positions, "same vertices");
 }
+
+#[test]
+fn a_level_set_that_leaves_the_sphere_is_closed_by_it() {
+    use idr::mesh::extract::{closed_by_sphere, extract_isosurface, ExtractOptions};
+    use idr::mesh::measure::surface_area;
+    // A half-space z < 0.3 reaches the cube's faces: its level set alone is an open sheet.
+    let plane = |pts: &[DVec3]| pts.iter().map(|p| p.z - 0.3).collect::<Vec<f64>>();
+    let options = ExtractOptions {
+        resolution: 64,
+        min: DVec3::splat(-1.0),
+        max: DVec3::splat(1.0),
+        iso: 0.0,
+        largest_component: true,
+        lipschitz: Some(1.0),
+    };
+    let identity = glam::DMat4::IDENTITY;
+    let open = extract_isosurface(plane, &options, &identity);
+    assert!(!is_closed(&open), "the plane's sheet ends on the cube");
+    // Closed by the unit sphere: the disc z = 0.3 and the sphere below it, one closed genus-0
+    // surface, every vertex on the plane or on the sphere.
+    let closed = extract_isosurface(closed_by_sphere(plane, 1.0), &options, &identity);
+    assert!(is_closed(&closed) && face_components(&closed).1 == 1);
+    assert_eq!(euler_characteristic(&closed), 2);
+    let h = 2.0 / 63.0;
+    assert!(closed
+        .positions
+        .iter()
+        .all(|p| (p.z - 0.3).abs() < h || (p.length() - 1.0).abs() < h));
+    // Area: the disc π(1 − 0.3²) plus the cap below it, 2π(1 + 0.3), within a few percent.
+    let exact = std::f64::consts::PI * (1.0 - 0.09) + 2.0 * std::f64::consts::PI * 1.3;
+    let area = surface_area(&closed);
+    assert!((area - exact).abs() < 0.03 * exact, "{area} vs {exact}");
+    // Inside the sphere where f ≥ 0 the function is f itself.
+    let p = [DVec3::new(0.1, 0.2, 0.5), DVec3::new(0.0, 0.0, 2.0)];
+    let values = closed_by_sphere(plane, 1.0)(&p);
+    assert!((values[0] - 0.2).abs() < 1e-15 && (values[1] - 1.7).abs() < 1e-15);
+    let below = closed_by_sphere(plane, 1.0)(&[DVec3::new(0.0, 0.0, -1.5)]);
+    assert!(
+        (below[0] - 0.5).abs() < 1e-15,
+        "outside the sphere: its distance"
+    );
+}

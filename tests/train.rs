@@ -15,7 +15,9 @@ use idr::eval::eval_csv::read_eval_csv;
 use idr::eval::periodic::PeriodicEval;
 use idr::eval::view_metrics::view_metrics;
 use idr::field::inference::SdfInference;
-use idr::render::volume::{background_colour, outside_ray_samples, sphere_chord, LAST_SECTION};
+use idr::render::volume::{
+    background_colour, field_background, outside_ray_samples, sphere_chord, LAST_SECTION,
+};
 use idr::run::checkpoint::{latest_checkpoint, load_model};
 use idr::run::folder::RunStart;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
@@ -919,29 +921,23 @@ fn a_mask_free_scene_learns_its_sky_with_the_background_field() {
     let mut rng = <rand::rngs::StdRng as rand::SeedableRng>::seed_from_u64(0);
     let k = config.volume.background_field.samples;
     let samples = outside_ray_samples(&origins, &dirs, radius, k, false, &mut rng);
-    let points: Vec<f32> = samples
-        .rays
-        .iter()
-        .enumerate()
-        .flat_map(|(s, &i)| {
-            let (o, v) = (origins[i], dirs[i]);
-            let row = &samples.depths[s * k..(s + 1) * k];
-            row.iter()
-                .flat_map(move |&t| (o + t * v).as_vec3().to_array())
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    let ray_dirs: Vec<f32> = dirs
-        .iter()
-        .flat_map(|d| std::iter::repeat_n(d.as_vec3().to_array(), k).flatten())
-        .collect();
     let n = dirs.len();
-    let out = field.forward(t2(points, 3, &dev), t2(ray_dirs, 3, &dev), radius);
-    let dists: Vec<f32> = samples.dists.iter().map(|&d| d as f32).collect();
-    let colour = to_f64(background_colour(
-        out.density.reshape([n, k]),
-        out.rgb.reshape([n, k, 3]),
-        t2(dists, k, &dev),
+    assert_eq!(samples.rays, (0..n).collect::<Vec<_>>());
+    let rows = |v: &[DVec3]| {
+        t2(
+            v.iter().flat_map(|p| p.as_vec3().to_array()).collect(),
+            3,
+            &dev,
+        )
+    };
+    let row_major = |v: &[f64]| t2(v.iter().map(|&x| x as f32).collect(), k, &dev);
+    let colour = to_f64(field_background(
+        field,
+        rows(&origins),
+        rows(&dirs),
+        row_major(&samples.depths),
+        row_major(&samples.dists),
+        radius,
     ));
     let truth: Vec<[f32; 3]> = dirs.iter().map(|&d| common::sky(d)).collect();
     let mean: [f64; 3] =

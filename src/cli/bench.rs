@@ -5,6 +5,8 @@ use std::path::PathBuf;
 use clap::Subcommand;
 use idr::config::{RendererKind, RunConfig};
 use idr::data::load_scene;
+use idr::run::folder::{read_run_config, RunInfo};
+use idr::train::decisions::{background_model_for, camera_file_for, resumed_background_model};
 use idr::Error;
 
 use super::{refuse_existing_file, training_device, SceneArgs};
@@ -153,11 +155,26 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             if let Some(kind) = renderer {
                 config.renderer.kind = kind;
             }
-            let scene = load_scene(&scene.dataset, &scene.options())?;
+            // The camera file and background model as `idr train` takes them: a new run's
+            // decisions, or with --run the run's own (its checkpoint holds that model).
+            let mut options = scene.options();
+            if options.cameras.is_none() && options.format.is_none() {
+                options.cameras = match &run {
+                    Some(run) => RunInfo::read(run)?.cameras,
+                    None => camera_file_for(&scene.dataset, &config).map(|(file, why)| {
+                        println!("adapt: camera file: {} ({why})", file.display());
+                        file
+                    }),
+                };
+            }
+            let scene = load_scene(&scene.dataset, &options)?;
             idr::train::trainer::fit_grid_to_images(&mut config, &scene);
-            // As a new run resolves it (a run's checkpoint was written with the same choice).
-            config.volume.background_model =
-                idr::train::decisions::background_model_for(&config, &scene).0;
+            config.volume.background_model = match &run {
+                Some(run) => {
+                    resumed_background_model(read_run_config(run)?.volume.background_model, run)
+                }
+                None => background_model_for(&config, &scene).0,
+            };
             let device = training_device()?;
             let start = match run {
                 Some(run) => {

@@ -132,7 +132,9 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         .flatten();
     let cameras = match (given, args.resume) {
         (Some(file), _) => Some(file),
-        (None, true) => RunInfo::read(&args.out).ok().and_then(|info| info.cameras),
+        // A run folder without run.json is refused by the resume itself.
+        (None, true) if args.out.join("run.json").is_file() => RunInfo::read(&args.out)?.cameras,
+        (None, true) => None,
         (None, false) => camera_choice.as_ref().map(|(file, _)| file.clone()),
     };
     let load = LoadOptions {
@@ -323,9 +325,10 @@ fn describe(args: &TrainArgs, config: &RunConfig, scene: &Scene) {
     }
     let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);
     println!(
-        "training {} views of {w}x{h} from {}: sdf {:?}, appearance {:?} ({:?}), {} px/step, {} steps; losses: {}",
+        "training {} views of {w}x{h} from {} ({}): sdf {:?}, appearance {:?} ({:?}), {} px/step, {} steps; losses: {}",
         scene.views.len(),
         args.data.display(),
+        scene.camera_file.display(),
         config.sdf.hidden,
         config.appearance.hidden,
         config.appearance.mode,

@@ -42,9 +42,15 @@ pub struct BackgroundSamples {
     pub rgb: Tensor<2>,
 }
 
-/// x′ = (x/‖x‖, r/‖x‖) of N × 3 points, ‖x‖ clamped to ≥ r (N × 4).
+/// x′ = (x/‖x‖, r/‖x‖) of N × 3 points, ‖x‖ clamped to ≥ r (N × 4). The clamp acts on ‖x‖²
+/// before the square root, whose derivative 1/(2√s) is then never taken at s = 0.
 pub fn inverted_sphere_coordinates(x: Tensor<2>, radius: f64) -> Tensor<2> {
-    let norm = x.clone().powi_scalar(2).sum_dim(1).sqrt().clamp_min(radius);
+    let norm = x
+        .clone()
+        .powi_scalar(2)
+        .sum_dim(1)
+        .clamp_min(radius * radius)
+        .sqrt();
     let inverse = norm.recip();
     Tensor::cat(vec![x.mul(inverse.clone()), inverse.mul_scalar(radius)], 1)
 }

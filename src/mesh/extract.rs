@@ -154,6 +154,25 @@ fn banded_values(
     values
 }
 
+/// `f` intersected with the ball of `radius` at the origin: max(f(x), ‖x‖ − radius) — a level
+/// set of f ≤ 0 that reaches the sphere is closed by the sphere's part inside it, so that
+/// every extraction of it is watertight. For a function defined only inside a bounding sphere
+/// (IDR's SDF: the tracer clips every ray to it) nothing outside the sphere is surface. The
+/// result is as Lipschitz as f (‖x‖ − r is 1-Lipschitz) and equals f wherever f ≥ ‖x‖ − r,
+/// i.e. everywhere inside the sphere where f ≥ 0 and outside it where f ≥ its distance.
+pub fn closed_by_sphere(
+    f: impl Fn(&[DVec3]) -> Vec<f64> + Sync,
+    radius: f64,
+) -> impl Fn(&[DVec3]) -> Vec<f64> + Sync {
+    move |points: &[DVec3]| {
+        f(points)
+            .into_iter()
+            .zip(points)
+            .map(|(value, p)| value.max(p.length() - radius))
+            .collect()
+    }
+}
+
 /// Samples `f` (called with batches of points, returning one value per point) on the grid
 /// and extracts `f = iso`; vertices are mapped by `to_world`.
 pub fn extract_isosurface(

@@ -1,7 +1,7 @@
 //! A trained model's surface as a mesh: the zero level set of its SDF on a grid over the
-//! bounding sphere's cube (marching cubes with shared vertices, the largest component), mapped
-//! to world coordinates by the scene's `scale_mat`, and vertex colours from its appearance
-//! network.
+//! bounding sphere's cube, closed by the sphere (marching cubes with shared vertices, the
+//! largest component), mapped to world coordinates by the scene's `scale_mat`, and vertex
+//! colours from its appearance network.
 
 use burn::module::Module;
 use glam::{DMat4, DVec3};
@@ -11,12 +11,13 @@ use crate::config::RunConfig;
 use crate::field::appearance::AppearanceNetwork;
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
-use crate::mesh::extract::{extract_isosurface, ExtractOptions};
+use crate::mesh::extract::{closed_by_sphere, extract_isosurface, ExtractOptions};
 use crate::mesh::TriMesh;
 use crate::trace::occupancy::occupancy_grid;
 
 /// The zero level set of `model`'s SDF on a `resolution`³ grid over [−r, r]³ (r: the ray
-/// tracer's bounding sphere), in world coordinates. With `ray_tracer.occupancy` the network is
+/// tracer's bounding sphere), closed by the sphere ([`closed_by_sphere`]), in world
+/// coordinates. With `ray_tracer.occupancy` the network is
 /// evaluated only at the grid points in occupied cells of an occupancy grid built first
 /// ([`crate::trace::occupancy::OccupancyGrid::sdf_where_occupied`]).
 pub fn extract_surface(
@@ -29,11 +30,14 @@ pub fn extract_surface(
     let sdf = SdfInference::from_network(&model.sdf);
     let r = config.ray_tracer.bounding_sphere;
     let occupancy = occupancy_grid(&|p| sdf.sdf(p), &config.ray_tracer, None);
+    // What the SDF puts inside the sphere, closed by the sphere where it reaches it (a scene
+    // without masks can leave its surface open on the sphere: part of the backdrop).
+    let inside = |p: &[DVec3]| match &occupancy {
+        Some(grid) => grid.sdf_where_occupied(&|q| sdf.sdf(q), p),
+        None => sdf.sdf(p),
+    };
     extract_isosurface(
-        |p: &[DVec3]| match &occupancy {
-            Some(grid) => grid.sdf_where_occupied(&|q| sdf.sdf(q), p),
-            None => sdf.sdf(p),
-        },
+        closed_by_sphere(inside, r),
         &ExtractOptions {
             resolution,
             min: DVec3::splat(-r),

@@ -27,6 +27,7 @@ use rand::rngs::StdRng;
 use rand::Rng;
 
 use crate::config::VolumeConfig;
+use crate::field::background::BackgroundField;
 
 /// NeuS's ε in αᵢ's numerator and denominator (keeps Φ_s(f_prev) → 0 finite).
 pub const ALPHA_EPSILON: f64 = 1e-5;
@@ -80,7 +81,10 @@ pub fn sphere_chord(o: DVec3, d: DVec3, r: f64) -> Option<(f64, f64)> {
 /// of the depth where the ray leaves the sphere.
 pub const OUTSIDE_MIN_DISPARITY: f64 = 1e-3;
 /// NeRF's (and NeRF++'s) length of the last outside section: the rest of the ray, so that what
-/// the ray has left at its last sample is taken by that sample's colour.
+/// the ray has left at its last sample is taken by that sample's colour. Its alpha
+/// 1 − e^{−σ·10¹⁰} is 1 for any density above ~10⁻⁸; its derivative by σ, 10¹⁰·e^{−σ·10¹⁰}, is
+/// large only for densities that small (10⁵ at σ = 10⁻⁹, times what the ray has left), as in
+/// NeRF.
 pub const LAST_SECTION: f64 = 1e10;
 
 /// Where the ray o + t d is outside the sphere of radius r for good: the far end of its chord,
@@ -95,8 +99,11 @@ pub fn outside_start(o: DVec3, d: DVec3, r: f64) -> f64 {
 /// The depths and section lengths of `n` samples of a ray beyond depth `start` (NeRF++'s
 /// inverted sphere, NeuS's `z_vals_outside`), uniform in disparity:
 ///   t_k = start + h (1/u_k − 1),   u_k = 1 − (k + ξ_k)(1 − ε)/n,   h = max(start, r),
-/// ξ_k = ½, or uniform in [0, 1) with `perturb`; for a ray through the sphere (start = far ≥ r)
-/// this is NeuS's t = far/u. δ_k = t_{k+1} − t_k, the last δ = [`LAST_SECTION`].
+/// ξ_k = ½, or uniform in [0, 1) with `perturb`. Where start ≥ r (the ray leaves the sphere at
+/// least r from its origin) this is NeuS's t = far/u; nearer (a camera within r√2 of the
+/// centre, or a ray that misses the sphere: start is then its point nearest the centre) h = r
+/// still spreads the samples over the same disparities. δ_k = t_{k+1} − t_k, the last
+/// δ = [`LAST_SECTION`].
 pub fn outside_samples(
     start: f64,
     radius: f64,
@@ -168,6 +175,39 @@ pub fn background_colour(density: Tensor<2>, colours: Tensor<3>, dists: Tensor<2
         .mul(weights.unsqueeze_dim::<3>(2))
         .sum_dim(1)
         .reshape([r, 3])
+}
+
+/// The points x = c + t v of R rays' K samples (origins c and unit directions v: R × 3, depths
+/// t: R × K) and each sample's direction, both RK × 3 (ray-major).
+pub fn sample_points(c: Tensor<2>, v: Tensor<2>, t: Tensor<2>) -> (Tensor<2>, Tensor<2>) {
+    let [r, k] = t.dims();
+    let x = c
+        .unsqueeze_dim::<3>(1)
+        .add(t.unsqueeze_dim::<3>(2).mul(v.clone().unsqueeze_dim::<3>(1)))
+        .reshape([r * k, 3]);
+    let dirs = v.unsqueeze_dim::<3>(1).repeat_dim(1, k).reshape([r * k, 3]);
+    (x, dirs)
+}
+
+/// c_bg of R rays (origins c, directions v: R × 3) from NeRF++'s background field at their
+/// outside samples (depths t and section lengths δ: R × K, [`outside_samples`]), composited
+/// by [`background_colour`]: R × 3.
+pub fn field_background(
+    field: &BackgroundField,
+    c: Tensor<2>,
+    v: Tensor<2>,
+    t: Tensor<2>,
+    dists: Tensor<2>,
+    radius: f64,
+) -> Tensor<2> {
+    let [r, k] = t.dims();
+    let (x, dirs) = sample_points(c, v, t);
+    let samples = field.forward(x, dirs, radius);
+    background_colour(
+        samples.density.reshape([r, k]),
+        samples.rgb.reshape([r, k, 3]),
+        dists,
+    )
 }
 
 /// The up-sampler's αᵢ of the sections between consecutive samples at depths `z` (sorted)

@@ -10,15 +10,15 @@ use crate::data::idr::{IDR_CAMERAS, MASK_DIR, NEUS_CAMERAS};
 use crate::data::{detect_format, Format, Scene};
 use crate::error::Result;
 use crate::fit::hull::{visual_hull, VisualHull};
-use crate::run::folder::DecisionRecord;
+use crate::run::folder::{DecisionRecord, RunInfo};
 
 use super::scene_measures::{
     background_colour, colour_spread, mask_agreement, object_coverage, pixel_footprint,
 };
 use super::step::{loss_switches, renderer_for};
 
-/// A background whose RMS colour spread is at most this counts as one colour.
-const UNIFORM_BACKGROUND: f64 = 0.05;
+/// The name of the background model's decision in RUN/run.json.
+const BACKGROUND_MODEL: &str = "background model";
 
 /// What [`decide`] chose.
 #[derive(Clone, Debug, Default)]
@@ -59,7 +59,7 @@ pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     if volume {
         let (model, why) = background_model_for(config, scene);
         config.volume.background_model = model;
-        decisions.record("background model", model.name(), why);
+        decisions.record(BACKGROUND_MODEL, model.name(), why);
     }
     decisions.record(
         "mask loss",
@@ -120,10 +120,12 @@ pub fn camera_file_for(dir: &Path, config: &RunConfig) -> Option<(PathBuf, Strin
 
 /// The background model of a volume-rendered run: `volume.background_model`, `auto` resolved
 /// to NeRF++'s field when the views' background (outside the masks, else the image border) is
-/// not one colour (RMS spread above 0.05) and to the constant colour otherwise, with the reason.
-/// A surface-rendered run needs none: `auto` is then `constant` (the colour rides along unused).
+/// not one colour (RMS spread above `adapt.background_spread`, 0.05) and to the constant
+/// colour otherwise, with the reason. A surface-rendered run needs none: `auto` or `field` is
+/// then `constant` (the colour rides along unused).
 pub fn background_model_for(config: &RunConfig, scene: &Scene) -> (BackgroundModel, String) {
     let model = config.volume.background_model;
+    let uniform = config.adapt.background_spread;
     let volume = config
         .renderer
         .kind
@@ -136,21 +138,47 @@ pub fn background_model_for(config: &RunConfig, scene: &Scene) -> (BackgroundMod
             "surface rendering uses no background".into(),
         ),
         (BackgroundModel::Auto, true) => match background_colour(scene) {
-            Some((_, spread)) if spread > UNIFORM_BACKGROUND => (
+            Some((_, spread)) if spread > uniform => (
                 BackgroundModel::Field,
-                format!("NeRF++'s inverted-sphere field: the background is not one colour (RMS spread {spread:.3} > {UNIFORM_BACKGROUND})"),
+                format!("NeRF++'s inverted-sphere field: the background is not one colour (RMS spread {spread:.3} > {uniform})"),
             ),
             Some((_, spread)) => (
                 BackgroundModel::Constant,
-                format!("one learned colour: the background is one colour (RMS spread {spread:.3} ≤ {UNIFORM_BACKGROUND})"),
+                format!("one learned colour: the background is one colour (RMS spread {spread:.3} ≤ {uniform})"),
             ),
             None => (
                 BackgroundModel::Constant,
                 "one learned colour: no background pixel to measure".into(),
             ),
         },
+        (BackgroundModel::Field, false) => (
+            BackgroundModel::Constant,
+            "surface rendering uses no background: volume.background_model = field left out"
+                .into(),
+        ),
         (model, _) => (model, "set by volume.background_model".into()),
     }
+}
+
+/// The background model of a run continued from its checkpoint (`--resume`, `idr bench step
+/// --run`) whose config says `model`: an explicit model as it is; `auto` — a RUN/config.toml
+/// written before the field existed, or a library caller's config — the model its start
+/// recorded in RUN/run.json, else the constant colour (a run without that record has no field
+/// in its checkpoint).
+pub fn resumed_background_model(model: BackgroundModel, run: &Path) -> BackgroundModel {
+    if model != BackgroundModel::Auto {
+        return model;
+    }
+    let recorded = RunInfo::read(run).ok().and_then(|info| {
+        let record = info
+            .decisions
+            .into_iter()
+            .find(|d| d.setting == BACKGROUND_MODEL)?;
+        [BackgroundModel::Constant, BackgroundModel::Field]
+            .into_iter()
+            .find(|m| m.name() == record.choice)
+    });
+    recorded.unwrap_or(BackgroundModel::Constant)
 }
 
 fn decide_cameras(scene: &Scene, config: &mut RunConfig, masks: bool, decisions: &mut Decisions) {
@@ -355,7 +383,8 @@ fn decide_background(scene: &Scene, config: &RunConfig, decisions: &mut Decision
         return;
     };
     decisions.background_colour = Some(mean.to_array());
-    let kind = if spread > UNIFORM_BACKGROUND {
+    let uniform = config.adapt.background_spread;
+    let kind = if spread > uniform {
         "varied"
     } else if mean.max_element() <= 0.05 {
         "black"
@@ -368,7 +397,7 @@ fn decide_background(scene: &Scene, config: &RunConfig, decisions: &mut Decision
         "background",
         kind,
         format!(
-            "{source}: mean colour ({:.2}, {:.2}, {:.2}), RMS spread {spread:.3} (one colour at ≤ {UNIFORM_BACKGROUND})",
+            "{source}: mean colour ({:.2}, {:.2}, {:.2}), RMS spread {spread:.3} (one colour at ≤ {uniform})",
             mean.x, mean.y, mean.z
         ),
     );

@@ -27,7 +27,7 @@ use burn::tensor::Device;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::cameras::{load_cameras, CameraRefinement};
-use super::decisions::{background_model_for, Decisions};
+use super::decisions::{background_model_for, resumed_background_model, Decisions};
 use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
@@ -38,7 +38,7 @@ use super::step::{loss_switches, renderer_for, LossSwitches};
 use super::update::{network_optimizer, train_step, Learned, Schedule, StepScene, StepValues};
 use crate::camera::alignment::{pose_errors, PoseErrors};
 use crate::camera::Pose;
-use crate::config::{BackgroundModel, RendererKind, RunConfig};
+use crate::config::{RendererKind, RunConfig};
 use crate::data::image::{write_mask_png, write_rgb_png};
 use crate::data::{LoadOptions, Scene};
 use crate::error::{Error, Result};
@@ -134,9 +134,9 @@ pub fn train(
     // The renderer resolved for the scene, so that RUN/config.toml records the one that ran.
     let mut resolved = config.clone();
     resolved.renderer.kind = renderer_for(config, scene).0;
-    // A run resumed with `auto` began before the background field existed: it has none.
-    resolved.volume.background_model = match (config.volume.background_model, start) {
-        (BackgroundModel::Auto, RunStart::Resume) => BackgroundModel::Constant,
+    // A resumed run keeps the model its checkpoint was written with.
+    resolved.volume.background_model = match start {
+        RunStart::Resume => resumed_background_model(config.volume.background_model, run),
         _ => background_model_for(config, scene).0,
     };
     let config = &resolved;

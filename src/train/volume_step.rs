@@ -33,7 +33,7 @@ use crate::config::RunConfig;
 use crate::field::model::IdrModel;
 use crate::field::tensor::{rows_of, tensor_from};
 use crate::render::volume::{
-    background_colour, composite, outside_ray_samples, sample_rays, RaySamples,
+    composite, field_background, outside_ray_samples, sample_points, sample_rays, RaySamples,
 };
 
 /// The forward pass, loss and gradients of one volume-rendered step on `batch` (drawn from view
@@ -155,12 +155,7 @@ fn volume_loss(
             k,
             device,
         );
-        // x = c + t v for every sample: R × K × 3, flattened to RK × 3.
-        let x = c
-            .unsqueeze_dim::<3>(1)
-            .add(t.unsqueeze_dim::<3>(2).mul(v.clone().unsqueeze_dim::<3>(1)))
-            .reshape([r * k, 3]);
-        let v_samples = v.unsqueeze_dim::<3>(1).repeat_dim(1, k).reshape([r * k, 3]);
+        let (x, v_samples) = sample_points(c, v, t);
         parts.push(x.clone());
         (x, v_samples)
     });
@@ -255,19 +250,12 @@ fn ray_backgrounds(
         .iter()
         .flat_map(|&i| outside.dists[i * k..(i + 1) * k].iter().copied())
         .collect();
-    let x = c
-        .unsqueeze_dim::<3>(1)
-        .add(
-            tensor_from(t, k, device)
-                .unsqueeze_dim::<3>(2)
-                .mul(v.clone().unsqueeze_dim::<3>(1)),
-        )
-        .reshape([n * k, 3]);
-    let dirs = v.unsqueeze_dim::<3>(1).repeat_dim(1, k).reshape([n * k, 3]);
-    let samples = field.forward(x, dirs, config.ray_tracer.bounding_sphere);
-    background_colour(
-        samples.density.reshape([n, k]),
-        samples.rgb.reshape([n, k, 3]),
+    field_background(
+        field,
+        c,
+        v,
+        tensor_from(t, k, device),
         tensor_from(dists, k, device),
+        config.ray_tracer.bounding_sphere,
     )
 }
