@@ -8,6 +8,8 @@
 
 mod common;
 
+use common::{t2, values};
+
 use burn::tensor::{Device, Tensor, TensorData};
 use glam::DVec3;
 use idr::config::{BackgroundFieldConfig, BackgroundModel, RendererKind, RunConfig};
@@ -26,15 +28,6 @@ fn device(dtype: burn::tensor::FloatDType) -> Device {
 
 fn f64_device() -> Device {
     device(burn::tensor::FloatDType::F64)
-}
-
-fn values<const D: usize>(t: Tensor<D>) -> Vec<f64> {
-    t.into_data().convert::<f64>().try_to_vec().unwrap()
-}
-
-fn t2(v: Vec<f64>, cols: usize, d: &Device) -> Tensor<2> {
-    let n = v.len() / cols;
-    Tensor::<2>::from_data(TensorData::new(v, [n, cols]), d)
 }
 
 #[test]

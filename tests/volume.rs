@@ -5,6 +5,8 @@
 
 mod common;
 
+use common::{t2, values};
+
 use burn::module::{Module, ModuleVisitor, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -24,15 +26,6 @@ use rand::SeedableRng;
 
 fn device() -> Device {
     cpu_device(burn::tensor::FloatDType::F64).expect("f64 CPU device")
-}
-
-fn values<const D: usize>(t: Tensor<D>) -> Vec<f64> {
-    t.into_data().convert::<f64>().try_to_vec().unwrap()
-}
-
-fn t2(v: Vec<f64>, cols: usize, d: &Device) -> Tensor<2> {
-    let n = v.len() / cols;
-    Tensor::<2>::from_data(TensorData::new(v, [n, cols]), d)
 }
 
 #[test]

@@ -279,3 +279,14 @@ pub fn torus_under_a_sky() -> idr::data::Scene {
     }
     scene
 }
+
+/// A tensor's values as f64.
+pub fn values<const D: usize>(t: burn::tensor::Tensor<D>) -> Vec<f64> {
+    t.into_data().convert::<f64>().try_to_vec().unwrap()
+}
+
+/// A rows × `cols` f64 tensor from its values, row-major.
+pub fn t2(v: Vec<f64>, cols: usize, d: &burn::tensor::Device) -> burn::tensor::Tensor<2> {
+    let n = v.len() / cols;
+    burn::tensor::Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [n, cols]), d)
+}
