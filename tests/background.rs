@@ -10,7 +10,7 @@ mod common;
 
 use common::{t2, values};
 
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use glam::DVec3;
 use idr::config::{BackgroundFieldConfig, BackgroundModel, RendererKind, RunConfig};
 use idr::field::background::{inverted_sphere_coordinates, BackgroundField};

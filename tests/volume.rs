@@ -9,7 +9,7 @@ use common::{t2, values};
 
 use burn::module::{Module, ModuleVisitor, ParamId};
 use burn::optim::GradientsParams;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{Device, Tensor};
 use glam::DVec3;
 use idr::config::{RendererKind, RunConfig, VolumeConfig};
 use idr::field::appearance::AppearanceNetwork;
