@@ -696,9 +696,10 @@ impl BackgroundModel {
 /// NeRF++'s background field: `hidden` ReLU layers over the Fourier encoding (`multires`
 /// octaves) of the inverted-sphere coordinates, the view direction encoded with
 /// `multires_view` octaves, `samples` samples per ray outside the sphere. NeuS's DTU setting
-/// without masks: 8 × 256 (with a skip), 10 and 4 octaves, 32 samples; the defaults here are a
-/// quarter of its width and half its depth for a CPU (a background is smooth next to the
-/// object).
+/// without masks: 8 × 256 (with a skip), 10 and 4 octaves, 32 samples; the defaults here are
+/// half its width and half its depth for a CPU. 4 × 128 rather than 4 × 64: on DTU 65 ÷2
+/// without masks (fast.toml, 900 s, the same 4103 against 4119 steps) mask IoU 0.855 against
+/// 0.826, higher in each of the 7 views, PSNR 22.16 against 22.38 dB.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BackgroundFieldConfig {
@@ -711,7 +712,7 @@ pub struct BackgroundFieldConfig {
 impl Default for BackgroundFieldConfig {
     fn default() -> Self {
         BackgroundFieldConfig {
-            hidden: vec![64; 4],
+            hidden: vec![128; 4],
             multires: 10,
             multires_view: 4,
             samples: 32,
