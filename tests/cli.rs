@@ -227,6 +227,12 @@ fn a_mask_free_dtu_run_takes_neus_cameras_and_its_resume_keeps_them() {
     let (ok, out, err) = train("2", &["--resume"]);
     assert!(ok, "{err}");
     assert!(out.contains("cameras_sphere.npz): sdf"), "{out}");
+    // Resumed with another camera file: refused, naming both.
+    let (ok, _, err) = train("3", &["--resume", "--cameras", "cameras.npz"]);
+    assert!(
+        !ok && err.contains("trained with camera file cameras_sphere.npz, not cameras.npz"),
+        "{err}"
+    );
     // Asked for, IDR's file is used.
     let (ok, out, err) = train("1", &["--overwrite", "--cameras", "cameras.npz"]);
     assert!(ok, "{err}");

@@ -130,12 +130,27 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     let camera_choice = (given.is_none() && !args.resume)
         .then(|| camera_file_for(&args.data, &config))
         .flatten();
-    let cameras = match (given, args.resume) {
+    // A run folder without run.json is refused by the resume itself.
+    let recorded = (args.resume && args.out.join("run.json").is_file())
+        .then(|| RunInfo::read(&args.out).map(|info| info.cameras))
+        .transpose()?;
+    let cameras = match (given, recorded) {
+        (Some(file), Some(own))
+            if own.as_ref().map(|f| args.data.join(f)) != Some(args.data.join(&file)) =>
+        {
+            return Err(Error::data(
+                &args.out,
+                format!(
+                    "the run was trained with camera file {}, not {}: resume it without \
+                     --cameras/--init-cameras (a camera file is part of the scene's normalisation)",
+                    own.map_or("(the layout's default)".into(), |f| f.display().to_string()),
+                    file.display()
+                ),
+            ))
+        }
         (Some(file), _) => Some(file),
-        // A run folder without run.json is refused by the resume itself.
-        (None, true) if args.out.join("run.json").is_file() => RunInfo::read(&args.out)?.cameras,
-        (None, true) => None,
-        (None, false) => camera_choice.as_ref().map(|(file, _)| file.clone()),
+        (None, Some(own)) => own,
+        (None, None) => camera_choice.as_ref().map(|(file, _)| file.clone()),
     };
     let load = LoadOptions {
         format: None,
