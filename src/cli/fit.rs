@@ -28,7 +28,7 @@ use idr::mesh::subdivision::SemiRegularMesh;
 use idr::mesh::{read_mesh, TriMesh};
 use idr::plot::plot_panels;
 use idr::raster::{render_albedo, Light, LightFrame};
-use idr::train::trainer::progress_bar;
+use idr::run::progress::progress_bar;
 
 #[derive(Args)]
 pub struct FitArgs {

@@ -24,7 +24,6 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use burn::tensor::Device;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use super::cameras::{load_cameras, CameraRefinement};
 use super::decisions::{background_model_for, resumed_background_model, Decisions};
@@ -54,10 +53,10 @@ use crate::run::checkpoint::{
     save_checkpoint, CameraCheckpoint, TrainState,
 };
 use crate::run::csv_log::CsvLog;
-
 use crate::run::folder::{
     prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart,
 };
+use crate::run::progress::progress_bar;
 
 /// How a training session runs.
 #[derive(Default)]
@@ -553,26 +552,6 @@ impl Session<'_> {
             state.seconds,
         )
     }
-}
-
-/// The progress bar (step, losses, α, steps/s, ETA; also `idr fit`'s, over its iterations),
-/// hidden unless `visible`.
-pub fn progress_bar(visible: bool, steps: usize, position: usize) -> ProgressBar {
-    let bar = if visible {
-        let bar = ProgressBar::new(steps as u64);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} {per_sec} ETA {eta} {msg}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
-        );
-        bar
-    } else {
-        ProgressBar::hidden()
-    };
-    bar.set_position(position as u64);
-    bar
 }
 
 /// The progress bar's message after a step.
