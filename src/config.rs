@@ -285,6 +285,13 @@ pub struct LossConfig {
     /// Uniform Eikonal samples in [−r, r]³ per step, as a fraction of the sampled pixels (IDR:
     /// half); the rays' own points are added to them.
     pub eikonal_uniform_fraction: f64,
+    /// w_sp of SparseNeuS's sparseness term (1/|Q|) Σ_q exp(−|f(q)| / (σ r)) over the uniform
+    /// points Q of [−r, r]³ ([`crate::train::loss::sparseness_loss`]); volume rendering only
+    /// (with masks, the mask loss carves free space). 0 = off.
+    pub sparseness_weight: f64,
+    /// σ of the sparseness term, as a fraction of the bounding radius r (SparseNeuS: τ = 100 in
+    /// its unit cube, σ = 0.01).
+    pub sparseness_scale: f64,
     /// Initial α of the mask loss's sigmoid σ(−α · min f).
     pub alpha: f64,
     pub alpha_factor: f64,
@@ -302,6 +309,8 @@ impl Default for LossConfig {
             eikonal: true,
             eikonal_weight: 0.1,
             eikonal_uniform_fraction: 0.5,
+            sparseness_weight: 0.0,
+            sparseness_scale: 0.01,
             alpha: 50.0,
             alpha_factor: 2.0,
             alpha_milestones: vec![0.125, 0.25, 0.375, 0.5, 0.625],
@@ -541,6 +550,11 @@ impl Default for InitConfig {
 ///   bounds the object alone by the unit sphere, where IDR's `cameras.npz` puts the table and
 ///   the backdrop inside it too, which the volume renderer must then explain inside the sphere
 ///   (see [`crate::train::decisions::camera_file_for`]).
+/// - `sparseness`: a volume-rendered run with NeRF++'s background field (a background that is
+///   not one colour: the sphere holds more than the object — a table, a backdrop) and
+///   `loss.sparseness_weight` at its default 0 gets SparseNeuS's sparseness term at
+///   `sparseness_weight`; with one background colour (nothing but the object in the sphere) it
+///   stays off (README, "Free space without masks").
 ///
 /// At most `check_pixels` object pixels per view (strided) go into the camera check and
 /// `colour_points` hull points into the colour comparison.
@@ -562,6 +576,8 @@ pub struct AdaptConfig {
     pub background: bool,
     pub background_spread: f64,
     pub camera_file: bool,
+    pub sparseness: bool,
+    pub sparseness_weight: f64,
     pub hull_resolution: usize,
     pub check_pixels: usize,
     pub colour_points: usize,
@@ -578,6 +594,7 @@ impl AdaptConfig {
             extraction: false,
             background: false,
             camera_file: false,
+            sparseness: false,
             ..AdaptConfig::default()
         }
     }
@@ -601,6 +618,8 @@ impl Default for AdaptConfig {
             background: true,
             background_spread: 0.05,
             camera_file: true,
+            sparseness: true,
+            sparseness_weight: 0.3,
             hull_resolution: 64,
             check_pixels: 500,
             colour_points: 8000,
@@ -1064,6 +1083,8 @@ impl RunConfig {
             );
         }
         non_negative("loss.eikonal_uniform_fraction", l.eikonal_uniform_fraction)?;
+        non_negative("loss.sparseness_weight", l.sparseness_weight)?;
+        positive("loss.sparseness_scale", l.sparseness_scale)?;
         fractions("train.lr_milestones", &t.lr_milestones)?;
         let i = &self.init;
         let a = &self.adapt;
@@ -1077,6 +1098,7 @@ impl RunConfig {
             ));
         }
         non_negative("adapt.background_spread", a.background_spread)?;
+        non_negative("adapt.sparseness_weight", a.sparseness_weight)?;
         if a.hull_resolution < 8
             || a.check_pixels == 0
             || a.colour_points == 0

@@ -190,6 +190,51 @@ fn the_field_is_finite_from_the_sphere_to_infinity() {
 }
 
 #[test]
+fn the_sparseness_term_is_decided_by_the_background_model() {
+    use idr::train::decisions::decide;
+    let sparseness = |scene: &idr::data::Scene, config: &mut RunConfig| {
+        let decisions = decide(scene, config).unwrap();
+        let record = decisions
+            .records
+            .iter()
+            .find(|d| d.setting == "sparseness")
+            .cloned();
+        (record, config.loss.sparseness_weight)
+    };
+    // A sky behind the torus, no masks: the field, and with it the term at adapt's weight.
+    let mut config = RunConfig::default();
+    let (record, weight) = sparseness(&common::torus_under_a_sky(), &mut config);
+    let record = record.expect("a volume run decides it");
+    assert_eq!(weight, config.adapt.sparseness_weight);
+    assert_eq!(record.choice, "0.3");
+    assert!(
+        record.reason.contains("not one colour"),
+        "{}",
+        record.reason
+    );
+    // One background colour (the black torus without masks): off.
+    let mut plain = common::sky_torus_scene();
+    plain.views.iter_mut().for_each(|v| v.mask = None);
+    let mut config = RunConfig::default();
+    let (record, weight) = sparseness(&plain, &mut config);
+    assert_eq!((record.unwrap().choice.as_str(), weight), ("off", 0.0));
+    // A weight set in the config is kept; the switch off leaves the term off.
+    let mut config = RunConfig::default();
+    config.loss.sparseness_weight = 0.02;
+    let (record, weight) = sparseness(&common::torus_under_a_sky(), &mut config);
+    assert_eq!(weight, 0.02);
+    assert!(record.unwrap().reason.contains("set"));
+    let mut config = RunConfig::default();
+    config.adapt.sparseness = false;
+    let (record, weight) = sparseness(&common::torus_under_a_sky(), &mut config);
+    assert_eq!((record.unwrap().choice.as_str(), weight), ("off", 0.0));
+    // Surface rendering (the torus with its masks): no decision, no term.
+    let mut config = RunConfig::default();
+    let (record, weight) = sparseness(&common::sky_torus_scene(), &mut config);
+    assert_eq!((record, weight), (None, 0.0));
+}
+
+#[test]
 fn the_background_model_follows_the_views_background() {
     let mut config = RunConfig::default();
     // The ray-cast torus has a black background: one colour.

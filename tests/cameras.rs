@@ -20,7 +20,7 @@ use idr::trace::ray_points::{ray_points, RayPoint};
 use idr::train::cameras::{corrected_pose, CameraRefinement};
 use idr::train::sampling::PixelBatch;
 use idr::train::step::{
-    eikonal_uniform_points, loss_at_points, LossSwitches, LossTotals, RayTensors, StepLoss,
+    loss_at_points, uniform_points, LossSwitches, LossTotals, RayTensors, StepLoss,
 };
 use rand::SeedableRng;
 
@@ -264,10 +264,11 @@ fn seeded_loss(
 ) -> StepLoss {
     let n = batch.origins.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(0);
-    let uniform = eikonal_uniform_points(n, config, switches, &mut rng);
+    let uniform = uniform_points(n, config, switches, &mut rng);
     let totals = LossTotals {
         pixels: n,
         eikonal_points: n + uniform.len() / 3,
+        uniform_points: uniform.len() / 3,
     };
     loss_at_points(
         model,
@@ -336,6 +337,7 @@ fn rgb_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss<
             rgb: true,
             mask: false,
             eikonal: false,
+            sparseness: false,
             renderer: idr::config::RendererKind::Surface,
         },
         device,
@@ -411,6 +413,7 @@ fn mask_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss
             rgb: false,
             mask: true,
             eikonal: false,
+            sparseness: false,
             renderer: idr::config::RendererKind::Surface,
         },
         device,

@@ -220,6 +220,12 @@ fn a_mask_free_dtu_run_takes_neus_cameras_and_its_resume_keeps_them() {
         "{out}"
     );
     assert!(out.contains("cameras_sphere.npz): sdf"), "{out}");
+    // The table and backdrop need the background field, and with it the sparseness term.
+    assert!(
+        out.contains("adapt: sparseness: 0.3 (the background is not one colour"),
+        "{out}"
+    );
+    assert!(out.contains("losses: rgb + eikonal + sparseness"), "{out}");
     let info = RunInfo::read(&run).unwrap();
     assert_eq!(info.cameras, Some(PathBuf::from("cameras_sphere.npz")));
     assert!(info.decisions.iter().any(|d| d.setting == "camera file"));
@@ -229,6 +235,26 @@ fn a_mask_free_dtu_run_takes_neus_cameras_and_its_resume_keeps_them() {
     assert!(out.contains("cameras_sphere.npz): sdf"), "{out}");
     // Resumed with another camera file: refused, naming both.
     let (ok, _, err) = train("3", &["--resume", "--cameras", "cameras.npz"]);
+    assert!(
+        !ok && err.contains("trained with camera file cameras_sphere.npz, not cameras.npz"),
+        "{err}"
+    );
+    // So is a bench of its checkpoint on another camera file (the same rule, one function).
+    let (ok, _, err) = idr(&[
+        "bench",
+        "step",
+        scene.to_str().unwrap(),
+        "--downscale",
+        "8",
+        "--cameras",
+        "cameras.npz",
+        "--config",
+        config.to_str().unwrap(),
+        "--steps",
+        "1",
+        "--run",
+        run.to_str().unwrap(),
+    ]);
     assert!(
         !ok && err.contains("trained with camera file cameras_sphere.npz, not cameras.npz"),
         "{err}"

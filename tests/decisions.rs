@@ -262,6 +262,17 @@ fn a_mask_free_idr_folder_with_neus_cameras_takes_them_and_nothing_else_does() {
     let (file, why) = camera_file_for(root, &config).expect("no masks: NeuS's cameras");
     assert_eq!(file, std::path::PathBuf::from("cameras_sphere.npz"));
     assert!(why.contains("no masks"), "{why}");
+    // A new run: the decision with its reason; a given file as it is, with none.
+    use idr::train::decisions::run_camera_file;
+    assert_eq!(
+        run_camera_file(root, None, None, &config).unwrap(),
+        (Some(file.clone()), Some(why.clone()))
+    );
+    let idr_file = std::path::PathBuf::from("cameras.npz");
+    assert_eq!(
+        run_camera_file(root, Some(idr_file.clone()), None, &config).unwrap(),
+        (Some(idr_file), None)
+    );
     // The switch off, a surface renderer asked for, or a mask folder: the layout's default.
     let mut off = RunConfig::default();
     off.adapt.camera_file = false;

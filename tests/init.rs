@@ -9,7 +9,7 @@ mod common;
 
 use std::sync::atomic::AtomicBool;
 
-use common::training::{device, small_config};
+use common::training::{device, log_column, small_config};
 use glam::{DMat4, DVec3};
 use idr::camera::{Camera, Pose};
 use idr::config::RunConfig;
@@ -385,16 +385,7 @@ fn a_run_from_a_mesh_starts_far_closer_than_from_the_sphere_and_resumes_without_
         "{from_mesh} against {from_sphere}"
     );
     // The learning rate warmed up: (step + 1)/100 of the config's at step 10.
-    let log = std::fs::read_to_string(mesh_run.join("log.csv")).unwrap();
-    let lr: f64 = log
-        .lines()
-        .nth(1)
-        .unwrap()
-        .split(',')
-        .nth(7)
-        .unwrap()
-        .parse()
-        .unwrap();
+    let lr: f64 = log_column(&mesh_run, "learning_rate")[0].parse().unwrap();
     assert!((lr - 1e-3 * 10.0 / 100.0).abs() < 1e-12, "{lr}");
 
     // Resume: no second pre-fit, run.json keeps the first.

@@ -106,6 +106,7 @@ fn step_with(parts: usize, case: Case) -> Step {
         rgb: true,
         mask: renderer == RendererKind::Surface,
         eikonal: true,
+        sparseness: false,
         renderer,
     };
     (case.tweak)(&mut config, &mut switches);
@@ -292,6 +293,22 @@ fn a_volume_step_with_the_background_field_in_parts_has_the_gradients_of_one_gra
         },
     };
     check_parts_add_up(case, 2);
+}
+
+#[test]
+fn a_volume_step_with_the_sparseness_term_in_parts_has_the_gradients_of_one_graph() {
+    // The term is a mean over the whole batch's uniform points: each part divides its share
+    // by that count, not by its own.
+    let case = Case {
+        renderer: RendererKind::Volume,
+        refine: false,
+        tweak: |config, switches| {
+            config.loss.sparseness_weight = 0.5;
+            config.loss.sparseness_scale = 0.2;
+            switches.sparseness = true;
+        },
+    };
+    check_parts_add_up(case, 3);
 }
 
 #[test]

@@ -5,7 +5,7 @@
 
 mod common;
 
-use common::training::{all_weights, device, run_training, small_config};
+use common::training::{all_weights, device, log_column, run_training, small_config};
 use idr::field::params::edit_params;
 
 use burn::tensor::{Device, Tensor, TensorData};
@@ -21,7 +21,7 @@ use idr::render::volume::{
 use idr::run::checkpoint::{latest_checkpoint, load_model};
 use idr::run::folder::RunStart;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
-use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss};
+use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss, sparseness_loss};
 
 fn t2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
     let n = v.len() / cols;
@@ -30,6 +30,39 @@ fn t2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
 
 fn scalar(t: Tensor<1>) -> f64 {
     t.into_scalar::<f64>()
+}
+
+#[test]
+fn the_sparseness_term_and_its_gradient_match_the_closed_form() {
+    let d = device();
+    // f = (0, 0.05, −0.1, 1), σ r = 0.1: e^0 + e^−0.5 + e^−1 + e^−10, over a batch of 8 points
+    // (this part holds 4 of them).
+    let f = [0.0f32, 0.05, -0.1, 1.0];
+    let scale = 0.1;
+    let sdf = t2(f.to_vec(), 1, &d).require_grad();
+    let loss = sparseness_loss(sdf.clone(), scale, 8);
+    let expected: f64 = f.iter().map(|&v| (-(v as f64).abs() / scale).exp()).sum();
+    assert!((scalar(loss.clone()) - expected / 8.0).abs() < 1e-6);
+    // ∂/∂f = −sign(f) e^{−|f|/(σ r)} / (σ r · 8): away from 0 on both sides, nothing at 0.
+    let grads = loss.backward();
+    let df: Vec<f32> = sdf
+        .grad(&grads)
+        .unwrap()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .unwrap();
+    for (&v, &g) in f.iter().zip(&df) {
+        let v = v as f64;
+        let expected =
+            -v.signum() * (v != 0.0) as u8 as f64 * (-v.abs() / scale).exp() / (scale * 8.0);
+        assert!(
+            (g as f64 - expected).abs() < 1e-5,
+            "f = {v}: {g} vs {expected}"
+        );
+    }
+    // No point: 0, not 0/0.
+    assert_eq!(scalar(sparseness_loss(t2(vec![], 1, &d), scale, 0)), 0.0);
 }
 
 #[test]
@@ -139,10 +172,16 @@ fn training_on_a_ray_cast_torus_converges() {
     let scene = raycast_scene(torus(), &RaycastSettings::default());
     let mut config = small_config(700);
     config.train.eval_seconds = 5.0;
+    // Asked for, but the sparseness term is for volume rendering: off with masks.
+    config.loss.sparseness_weight = 0.1;
     let run = common::tempdir().unwrap();
     let summary = run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
     assert_eq!(summary.end_step, 700);
     assert_eq!(summary.bad_steps, 0);
+    assert!(!summary.switches.sparseness);
+    assert!(log_column(run.path(), "sparseness_loss")
+        .iter()
+        .all(|v| v.is_empty()));
     let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
     let sdf = SdfInference::from_network(&model.sdf);
     let at_surface = sdf.sdf(&torus_points(0.5, 0.2));
@@ -647,18 +686,13 @@ fn an_unwritable_run_folder_fails_at_once_naming_it() {
 
 /// Reads RUN/log.csv's (step, seconds, learning rate) rows.
 fn logged_learning_rates(run: &std::path::Path) -> Vec<(usize, f64, f64)> {
-    std::fs::read_to_string(run.join("log.csv"))
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            (
-                f[0].parse().unwrap(),
-                f[1].parse().unwrap(),
-                f[7].parse().unwrap(),
-            )
-        })
+    let column = |name| log_column(run, name);
+    let (steps, seconds, rates) = (column("step"), column("seconds"), column("learning_rate"));
+    steps
+        .iter()
+        .zip(&seconds)
+        .zip(&rates)
+        .map(|((s, t), lr)| (s.parse().unwrap(), t.parse().unwrap(), lr.parse().unwrap()))
         .collect()
 }
 
@@ -745,10 +779,22 @@ fn volume_rendering_trains_a_torus_without_its_masks() {
     config.volume.cos_anneal = 0.2;
     config.volume.lr_warmup_steps = 50;
     config.train.learning_rate = 2e-3;
+    config.loss.sparseness_weight = 0.05;
     let run = common::tempdir().unwrap();
     let summary = run_training(&scene, &config, run.path(), RunStart::Fresh).unwrap();
     assert_eq!(summary.switches.renderer, idr::config::RendererKind::Volume);
     assert!(!summary.switches.mask);
+    // The sparseness term is on and logged: in (0, 1] per point, so its mean in [0, 1] (0 to
+    // the log's 6 decimals when no point of a step lies near the surface), and not always 0.
+    assert!(summary.switches.sparseness);
+    let sparseness: Vec<f64> = log_column(run.path(), "sparseness_loss")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    assert!(
+        sparseness.iter().all(|&v| (0.0..=1.0).contains(&v)) && sparseness.iter().any(|&v| v > 0.0),
+        "{sparseness:?}"
+    );
     assert_eq!(summary.bad_steps, 0);
     let recorded = idr::run::folder::read_run_config(run.path()).unwrap();
     assert_eq!(

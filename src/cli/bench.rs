@@ -5,8 +5,8 @@ use std::path::PathBuf;
 use clap::Subcommand;
 use idr::config::{RendererKind, RunConfig};
 use idr::data::load_scene;
-use idr::run::folder::{read_run_config, RunInfo};
-use idr::train::decisions::{background_model_for, camera_file_for, resumed_background_model};
+use idr::run::folder::read_run_config;
+use idr::train::decisions::{background_model_for, resumed_background_model, run_camera_file};
 use idr::Error;
 
 use super::{refuse_existing_file, training_device, SceneArgs};
@@ -158,14 +158,13 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             // The camera file and background model as `idr train` takes them: a new run's
             // decisions, or with --run the run's own (its checkpoint holds that model).
             let mut options = scene.options();
-            if options.cameras.is_none() && options.format.is_none() {
-                options.cameras = match &run {
-                    Some(run) => RunInfo::read(run)?.cameras,
-                    None => camera_file_for(&scene.dataset, &config).map(|(file, why)| {
-                        println!("adapt: camera file: {} ({why})", file.display());
-                        file
-                    }),
-                };
+            if options.format.is_none() {
+                let (cameras, why) =
+                    run_camera_file(&scene.dataset, options.cameras, run.as_deref(), &config)?;
+                if let (Some(file), Some(why)) = (&cameras, why) {
+                    println!("adapt: camera file: {} ({why})", file.display());
+                }
+                options.cameras = cameras;
             }
             let scene = load_scene(&scene.dataset, &options)?;
             idr::train::trainer::fit_grid_to_images(&mut config, &scene);

@@ -15,9 +15,9 @@ use idr::data::{load_scene, Background, LoadOptions, Scene};
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::DEFAULT_DILATION;
 use idr::eval::periodic::PeriodicEval;
-use idr::run::folder::{read_run_config, CameraReference, RunInfo, RunStart};
+use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
-use idr::train::decisions::{camera_file_for, decide};
+use idr::train::decisions::{decide, run_camera_file, CAMERA_FILE};
 use idr::train::init::SurfaceInit;
 use idr::train::loss::LossTerm;
 use idr::train::step::{loss_switches, renderer_for};
@@ -125,36 +125,18 @@ pub struct TrainArgs {
 
 pub fn run(args: TrainArgs) -> idr::Result<()> {
     let mut config = run_config(&args)?;
-    let given = args.init_cameras.clone().or(args.cameras.clone());
     // The camera file: the given one; a resumed run's own; or, for a new run, the decision.
-    let camera_choice = (given.is_none() && !args.resume)
-        .then(|| camera_file_for(&args.data, &config))
-        .flatten();
     // A run folder without run.json is refused by the resume itself.
-    let recorded = (args.resume && args.out.join("run.json").is_file())
-        .then(|| RunInfo::read(&args.out).map(|info| info.cameras))
-        .transpose()?;
-    let cameras = match (given, recorded) {
-        (Some(file), Some(own))
-            if own.as_ref().map(|f| args.data.join(f)) != Some(args.data.join(&file)) =>
-        {
-            return Err(Error::data(
-                &args.out,
-                format!(
-                    "the run was trained with camera file {}, not {}: resume it without \
-                     --cameras/--init-cameras (a camera file is part of the scene's normalisation)",
-                    own.map_or("(the layout's default)".into(), |f| f.display().to_string()),
-                    file.display()
-                ),
-            ))
-        }
-        (Some(file), _) => Some(file),
-        (None, Some(own)) => own,
-        (None, None) => camera_choice.as_ref().map(|(file, _)| file.clone()),
-    };
+    let resumed = (args.resume && args.out.join("run.json").is_file()).then_some(&*args.out);
+    let (cameras, camera_reason) = run_camera_file(
+        &args.data,
+        args.init_cameras.clone().or(args.cameras.clone()),
+        resumed,
+        &config,
+    )?;
     let load = LoadOptions {
         format: None,
-        cameras,
+        cameras: cameras.clone(),
         downscale: args.downscale,
         background: args.background,
     };
@@ -175,8 +157,8 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     } else {
         let began = std::time::Instant::now();
         let mut decisions = decide(&scene, &mut config)?;
-        if let Some((file, why)) = camera_choice {
-            decisions.record("camera file", file.display().to_string(), why);
+        if let (Some(file), Some(why)) = (&cameras, camera_reason) {
+            decisions.record(CAMERA_FILE, file.display().to_string(), why);
         }
         for line in decisions.lines() {
             println!("adapt: {line}");
@@ -340,14 +322,14 @@ fn describe(args: &TrainArgs, config: &RunConfig, scene: &Scene) {
     }
     let (w, h) = (scene.views[0].image.width, scene.views[0].image.height);
     println!(
-        "training {} views of {w}x{h} from {} ({}): sdf {:?}, appearance {:?} ({:?}), {} px/step, {} steps; losses: {}",
+        "training {} views of {w}x{h} from {} ({}): sdf {:?}, appearance {:?} ({:?}), {} rays/step, {} steps; losses: {}",
         scene.views.len(),
         args.data.display(),
         scene.camera_file.display(),
         config.sdf.hidden,
         config.appearance.hidden,
         config.appearance.mode,
-        config.train.pixels_per_step,
+        switches.rays_per_step(config),
         config.train.steps,
         LossTerm::ALL
             .iter()

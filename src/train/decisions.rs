@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::config::{AppearanceMode, BackgroundModel, RendererKind, RunConfig};
 use crate::data::idr::{IDR_CAMERAS, MASK_DIR, NEUS_CAMERAS};
 use crate::data::{detect_format, Format, Scene};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::fit::hull::{visual_hull, VisualHull};
 use crate::run::folder::{DecisionRecord, RunInfo};
 
@@ -19,6 +19,8 @@ use super::step::{loss_switches, renderer_for};
 
 /// The name of the background model's decision in RUN/run.json.
 const BACKGROUND_MODEL: &str = "background model";
+/// The name of the camera file's decision in RUN/run.json.
+pub const CAMERA_FILE: &str = "camera file";
 
 /// What [`decide`] chose.
 #[derive(Clone, Debug, Default)]
@@ -60,6 +62,7 @@ pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
         let (model, why) = background_model_for(config, scene);
         config.volume.background_model = model;
         decisions.record(BACKGROUND_MODEL, model.name(), why);
+        decide_sparseness(config, &mut decisions);
     }
     decisions.record(
         "mask loss",
@@ -116,6 +119,44 @@ pub fn camera_file_for(dir: &Path, config: &RunConfig) -> Option<(PathBuf, Strin
             ),
         )
     })
+}
+
+/// The camera file a run reads `dir` with (`None`: the layout's default), and the reason when
+/// [`camera_file_for`] decided it: the `given` one (`--cameras`/`--init-cameras`); for a run
+/// that goes on from `resumed` (its folder), the camera file of its run.json — a different
+/// given one is refused, naming both, because a camera file is part of the scene's
+/// normalisation and the checkpoint was trained in the recorded one; for a new run, the
+/// decision.
+pub fn run_camera_file(
+    dir: &Path,
+    given: Option<PathBuf>,
+    resumed: Option<&Path>,
+    config: &RunConfig,
+) -> Result<(Option<PathBuf>, Option<String>)> {
+    let Some(run) = resumed else {
+        return Ok(match given {
+            Some(file) => (Some(file), None),
+            None => match camera_file_for(dir, config) {
+                Some((file, why)) => (Some(file), Some(why)),
+                None => (None, None),
+            },
+        });
+    };
+    let own = RunInfo::read(run)?.cameras;
+    match given {
+        Some(file) if own.as_ref().map(|f| dir.join(f)) != Some(dir.join(&file)) => {
+            Err(Error::data(
+                run,
+                format!(
+                    "the run was trained with camera file {}, not {}: leave out \
+                     --cameras/--init-cameras (a camera file is part of the scene's normalisation)",
+                    own.map_or("(the layout's default)".into(), |f| f.display().to_string()),
+                    file.display()
+                ),
+            ))
+        }
+        _ => Ok((own, None)),
+    }
 }
 
 /// The background model of a volume-rendered run: `volume.background_model`, `auto` resolved
@@ -366,6 +407,33 @@ fn decide_extraction(scene: &Scene, config: &RunConfig, decisions: &mut Decision
             a.min_extraction, a.max_extraction
         ),
     );
+}
+
+/// SparseNeuS's sparseness term for a volume-rendered run (`adapt.sparseness`): on at
+/// `adapt.sparseness_weight` with the background field, off with the constant background; a
+/// weight set in the config is kept.
+fn decide_sparseness(config: &mut RunConfig, decisions: &mut Decisions) {
+    let set = config.loss.sparseness_weight;
+    let (choice, why) = if set > 0.0 {
+        (format!("{set}"), "loss.sparseness_weight set".to_string())
+    } else if !config.adapt.sparseness {
+        ("off".into(), "adapt.sparseness = false".into())
+    } else if config.volume.background_model == BackgroundModel::Field {
+        let w = config.adapt.sparseness_weight;
+        config.loss.sparseness_weight = w;
+        (
+            format!("{w}"),
+            "the background is not one colour: the sphere holds more than the object, and \
+             without masks nothing else empties what the colours leave open"
+                .into(),
+        )
+    } else {
+        (
+            "off".into(),
+            "one background colour: nothing but the object in the sphere".into(),
+        )
+    };
+    decisions.record("sparseness", choice, why);
 }
 
 fn decide_background(scene: &Scene, config: &RunConfig, decisions: &mut Decisions) {

@@ -1,11 +1,16 @@
 //! IDR's loss (its `IDRLoss`), for a batch of N sampled pixels:
-//!   L = w_rgb · L_rgb + w_mask · L_mask + w_eik · L_eik,
+//!   L = w_rgb · L_rgb + w_mask · L_mask + w_eik · L_eik (+ w_sp · L_sp),
 //! - L_rgb = (1/N) Σ_{p ∈ S} ‖c_p − ĉ_p‖₁ over the pixels S that are object in both the
 //!   network's and the GT mask, colours on IDR's [−1, 1] scale (so 2 × the difference of
 //!   [0, 1] values, and IDR's weights keep their balance);
 //! - L_mask = (1/(α N)) Σ_{p ∉ S} BCE(σ(−α f_p), m_p), f_p the SDF at the ray's loss point
 //!   (its minimum along the ray), as binary cross-entropy with logits −α f_p;
-//! - L_eik = mean over the Eikonal points of (‖∇ₓf‖ − 1)².
+//! - L_eik = mean over the Eikonal points of (‖∇ₓf‖ − 1)²;
+//! - L_sp = (1/|Q|) Σ_{q ∈ Q} exp(−|f(q)| / (σ r)) over uniform points Q of [−r, r]³
+//!   (SparseNeuS's sparseness term, volume rendering only): without masks nothing tells an
+//!   unseen region (behind the object, under it) to be empty, and a surface there that takes
+//!   the background's colour costs the colour term nothing; this term charges every point
+//!   near a zero level set, so a surface stays only where the colours need it.
 //!
 //! Each is a sum over pixels or points divided by a count of the whole batch, so a batch shared
 //! out among parts ([`super::parallel`]) passes the whole batch's N and number of Eikonal points
@@ -23,11 +28,17 @@ pub enum LossTerm {
     Rgb,
     Mask,
     Eikonal,
+    Sparseness,
 }
 
 impl LossTerm {
     /// Every term, in the order of RUN/log.csv's columns.
-    pub const ALL: [LossTerm; 3] = [LossTerm::Rgb, LossTerm::Mask, LossTerm::Eikonal];
+    pub const ALL: [LossTerm; 4] = [
+        LossTerm::Rgb,
+        LossTerm::Mask,
+        LossTerm::Eikonal,
+        LossTerm::Sparseness,
+    ];
 
     /// The term's name in logs and messages.
     pub fn name(self) -> &'static str {
@@ -35,6 +46,7 @@ impl LossTerm {
             LossTerm::Rgb => "rgb",
             LossTerm::Mask => "mask",
             LossTerm::Eikonal => "eikonal",
+            LossTerm::Sparseness => "sparseness",
         }
     }
 
@@ -44,6 +56,7 @@ impl LossTerm {
             LossTerm::Rgb => loss.rgb_weight,
             LossTerm::Mask => loss.mask_weight,
             LossTerm::Eikonal => loss.eikonal_weight,
+            LossTerm::Sparseness => loss.sparseness_weight,
         }
     }
 }
@@ -116,6 +129,19 @@ pub fn eikonal_loss(gradient: Tensor<2>, points: usize) -> Tensor<1> {
         .sqrt()
         .sub_scalar(1.0)
         .powi_scalar(2)
+        .sum()
+        .div_scalar(points.max(1) as f64)
+}
+
+/// L_sp for SDF values f (Q × 1) of a batch of `points` uniform points (Q here, or more when
+/// this is a part of the batch), σ r = `scale`: (1/points) Σ exp(−|f| / (σ r)). In (0, 1]
+/// per point, 1 on the surface; ∂/∂f = −sign(f) e^{−|f|/(σ r)} / (σ r): pushes f away from 0
+/// (autodiff's sign(0) = 0 leaves a point exactly on the surface alone). `scale` > 0 (the
+/// config's check).
+pub fn sparseness_loss(sdf: Tensor<2>, scale: f64, points: usize) -> Tensor<1> {
+    sdf.abs()
+        .div_scalar(-scale)
+        .exp()
         .sum()
         .div_scalar(points.max(1) as f64)
 }

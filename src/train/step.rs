@@ -47,6 +47,8 @@ pub struct LossSwitches {
     pub rgb: bool,
     pub mask: bool,
     pub eikonal: bool,
+    /// SparseNeuS's sparseness term: `loss.sparseness_weight` > 0 and volume rendering.
+    pub sparseness: bool,
     /// `Surface` or `Volume` (never `Auto`: resolved for the scene).
     pub renderer: RendererKind,
 }
@@ -59,6 +61,7 @@ pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
         rgb: config.loss.rgb,
         mask: config.loss.mask && scene.has_masks() && renderer == RendererKind::Surface,
         eikonal: config.loss.eikonal,
+        sparseness: config.loss.sparseness_weight > 0.0 && renderer == RendererKind::Volume,
         renderer,
     }
 }
@@ -84,6 +87,7 @@ impl LossSwitches {
             LossTerm::Rgb => self.rgb,
             LossTerm::Mask => self.mask,
             LossTerm::Eikonal => self.eikonal,
+            LossTerm::Sparseness => self.sparseness,
         }
     }
 }
@@ -98,11 +102,12 @@ pub struct StepLoss {
 }
 
 /// The counts of the whole batch that every part's terms are divided by: N, the sampled pixels
-/// (L_rgb, L_mask), and the Eikonal points.
+/// (L_rgb, L_mask), the Eikonal points, and the uniform points of [−r, r]³ among them (L_sp).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LossTotals {
     pub pixels: usize,
     pub eikonal_points: usize,
+    pub uniform_points: usize,
 }
 
 /// One step's loss values and gradients, and what its gradient-free tracing did.
@@ -253,10 +258,11 @@ fn surface_step_gradients(
     );
     let trace_seconds = trace_start.elapsed().as_secs_f64();
     let n = batch.origins.len();
-    let uniform = eikonal_uniform_points(n, config, switches, rng);
+    let uniform = uniform_points(n, config, switches, rng);
     let totals = LossTotals {
         pixels: n,
         eikonal_points: n + uniform.len() / 3,
+        uniform_points: uniform.len() / 3,
     };
     let shares = shares(n, uniform.len() / 3, config.train.parallel_parts);
     let inference = &counted.inference;
@@ -291,15 +297,16 @@ fn surface_step_gradients(
     }
 }
 
-/// The uniform Eikonal points of a batch of `n` rays, 3 coordinates each:
-/// `loss.eikonal_uniform_fraction` · n samples of [−r, r]³ (none without the Eikonal term).
-pub fn eikonal_uniform_points(
+/// The uniform points of a batch of `n` rays, 3 coordinates each:
+/// `loss.eikonal_uniform_fraction` · n samples of [−r, r]³ (none without the Eikonal and the
+/// sparseness term).
+pub fn uniform_points(
     n: usize,
     config: &RunConfig,
     switches: LossSwitches,
     rng: &mut StdRng,
 ) -> Vec<f32> {
-    let count = if switches.eikonal {
+    let count = if switches.eikonal || switches.sparseness {
         ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
     } else {
         0

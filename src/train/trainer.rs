@@ -422,12 +422,7 @@ impl Session<'_> {
         evaluation: &mut Option<Box<dyn Evaluation>>,
     ) -> Result<(StopReason, usize, usize)> {
         let t = &self.config.train;
-        let mut log = CsvLog::open_after_step(
-            &self.run.join("log.csv"),
-            "step,seconds,loss,rgb_loss,mask_loss,eikonal_loss,alpha,learning_rate,surface_rays",
-            0,
-            step,
-        )?;
+        let mut log = CsvLog::open_after_step(&self.run.join("log.csv"), &log_header(), 0, step)?;
         let bar = progress_bar(self.progress_bar, t.steps, step);
         let mut last_checkpoint = Instant::now();
         let (mut bad_steps, mut bad_in_a_row) = (0, 0);
@@ -563,6 +558,19 @@ fn progress_message(values: &StepValues, alpha: f64) -> String {
         term(LossTerm::Rgb),
         term(LossTerm::Mask),
         term(LossTerm::Eikonal)
+    )
+}
+
+/// RUN/log.csv's header: step, seconds, the total, each term of [`LossTerm::ALL`] as
+/// `NAME_loss`, α, the learning rate and the surface rays.
+fn log_header() -> String {
+    let terms: Vec<String> = LossTerm::ALL
+        .iter()
+        .map(|t| format!("{}_loss", t.name()))
+        .collect();
+    format!(
+        "step,seconds,loss,{},alpha,learning_rate,surface_rays",
+        terms.join(",")
     )
 }
 

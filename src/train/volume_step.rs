@@ -12,8 +12,9 @@
 //!    ([`crate::render::volume::background_colour`]); a ray that misses the bounding sphere
 //!    sees the background;
 //! 4. the loss: L1 rgb over all rays (as [`super::loss::rgb_loss`]) + w_eik · the Eikonal term
-//!    over the samples and the uniform points. No mask term: the volume renderer is what runs
-//!    without masks.
+//!    over the samples and the uniform points (+ w_sp · SparseNeuS's sparseness term over the
+//!    uniform points, [`super::loss::sparseness_loss`]). No mask term: the volume renderer is
+//!    what runs without masks.
 //!
 //! Steps 2–4 and the backward pass run in `train.parallel_parts` parts ([`super::parallel`]),
 //! each on a share of the rays that cross the sphere (the first part also on those that miss
@@ -22,11 +23,11 @@
 use burn::tensor::{Device, Tensor};
 use rand::rngs::StdRng;
 
-use super::loss::{eikonal_loss, rgb_loss, LossTerm};
+use super::loss::{eikonal_loss, rgb_loss, sparseness_loss, LossTerm};
 use super::parallel::{parts_gradients, shares};
 use super::sampling::PixelBatch;
 use super::step::{
-    batch_weights, eikonal_uniform_points, ray_tensors, weighted_total, CountedSdf, LossSwitches,
+    batch_weights, ray_tensors, uniform_points, weighted_total, CountedSdf, LossSwitches,
     LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
 };
 use crate::config::RunConfig;
@@ -73,10 +74,11 @@ pub fn volume_step_gradients(
     });
     let trace_seconds = sample_start.elapsed().as_secs_f64();
     let (r, k) = (samples.rays.len(), samples.per_ray);
-    let uniform = eikonal_uniform_points(n, config, switches, rng);
+    let uniform = uniform_points(n, config, switches, rng);
     let totals = LossTotals {
         pixels: n,
         eikonal_points: r * k + uniform.len() / 3,
+        uniform_points: uniform.len() / 3,
     };
     let mut inside = vec![false; n];
     samples.rays.iter().for_each(|&i| inside[i] = true);
@@ -175,6 +177,17 @@ fn volume_loss(
             terms.push((
                 LossTerm::Eikonal,
                 eikonal_loss(gradient.clone(), share.totals.eikonal_points),
+            ));
+        }
+        if switches.sparseness && !share.uniform.is_empty() {
+            let rows = out.sdf.dims()[0];
+            terms.push((
+                LossTerm::Sparseness,
+                sparseness_loss(
+                    out.sdf.clone().narrow(0, r * k, rows - r * k),
+                    config.loss.sparseness_scale * config.ray_tracer.bounding_sphere,
+                    share.totals.uniform_points,
+                ),
             ));
         }
         if let (Some((x, v)), Some(background)) = (crossing, &background) {

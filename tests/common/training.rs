@@ -67,3 +67,18 @@ pub fn all_weights(model: &idr::field::model::IdrModel) -> Vec<f64> {
     }
     all
 }
+
+/// The column `name` of RUN/log.csv, one entry per row (empty where the row leaves it empty),
+/// found by the header.
+pub fn log_column(run: &std::path::Path, name: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(run.join("log.csv")).expect("RUN/log.csv");
+    let mut lines = text.lines();
+    let header = lines.next().expect("a header");
+    let column = header
+        .split(',')
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("no column {name} in {header}"));
+    lines
+        .map(|l| l.split(',').nth(column).unwrap_or("").to_string())
+        .collect()
+}
