@@ -239,6 +239,19 @@ fn a_mask_free_dtu_run_takes_neus_cameras_and_its_resume_keeps_them() {
         !ok && err.contains("trained with camera file cameras_sphere.npz, not cameras.npz"),
         "{err}"
     );
+    // A bench of its checkpoint takes the run's own config (its networks) and camera file.
+    let (ok, out, err) = idr(&[
+        "bench",
+        "step",
+        scene.to_str().unwrap(),
+        "--downscale",
+        "8",
+        "--steps",
+        "1",
+        "--run",
+        run.to_str().unwrap(),
+    ]);
+    assert!(ok && out.contains("step (Volume renderer)"), "{out}{err}");
     // So is a bench of its checkpoint on another camera file (the same rule, one function).
     let (ok, _, err) = idr(&[
         "bench",

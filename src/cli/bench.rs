@@ -45,7 +45,8 @@ pub enum BenchCommand {
     Step {
         #[command(flatten)]
         scene: SceneArgs,
-        /// Run configuration (default: IDR's settings).
+        /// Run configuration (default: with --run the run's own RUN/config.toml, else IDR's
+        /// settings).
         #[arg(long)]
         config: Option<PathBuf>,
         /// Timed steps (after one warm-up step).
@@ -141,9 +142,10 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             run,
             renderer,
         } => {
-            let mut config = match config {
-                Some(path) => RunConfig::load(&path)?,
-                None => RunConfig::default(),
+            let mut config = match (config, &run) {
+                (Some(path), _) => RunConfig::load(&path)?,
+                (None, Some(run)) => read_run_config(run)?,
+                (None, None) => RunConfig::default(),
             };
             if let Some(p) = pixels {
                 config.train.pixels_per_step = p;
