@@ -239,35 +239,17 @@ fn a_mask_free_dtu_run_takes_neus_cameras_and_its_resume_keeps_them() {
         !ok && err.contains("trained with camera file cameras_sphere.npz, not cameras.npz"),
         "{err}"
     );
-    // A bench of its checkpoint takes the run's own config (its networks) and camera file.
-    let (ok, out, err) = idr(&[
-        "bench",
-        "step",
-        scene.to_str().unwrap(),
-        "--downscale",
-        "8",
-        "--steps",
-        "1",
-        "--run",
-        run.to_str().unwrap(),
-    ]);
+    // A bench of its checkpoint takes the run's own config (its networks) and camera file;
+    // on another camera file it is refused like the resume (the same rule, one function).
+    let bench = |extra: &[&str]| {
+        let mut args = vec!["bench", "step", scene.to_str().unwrap(), "--downscale", "8"];
+        args.extend(["--steps", "1", "--run", run.to_str().unwrap()]);
+        args.extend(extra);
+        idr(&args)
+    };
+    let (ok, out, err) = bench(&[]);
     assert!(ok && out.contains("step (Volume renderer)"), "{out}{err}");
-    // So is a bench of its checkpoint on another camera file (the same rule, one function).
-    let (ok, _, err) = idr(&[
-        "bench",
-        "step",
-        scene.to_str().unwrap(),
-        "--downscale",
-        "8",
-        "--cameras",
-        "cameras.npz",
-        "--config",
-        config.to_str().unwrap(),
-        "--steps",
-        "1",
-        "--run",
-        run.to_str().unwrap(),
-    ]);
+    let (ok, _, err) = bench(&["--cameras", "cameras.npz"]);
     assert!(
         !ok && err.contains("trained with camera file cameras_sphere.npz, not cameras.npz"),
         "{err}"

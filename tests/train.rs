@@ -32,6 +32,16 @@ fn scalar(t: Tensor<1>) -> f64 {
     t.into_scalar::<f64>()
 }
 
+/// ∂L/∂t for the gradients `grads` of a loss L, as f32 values.
+fn gradient_values(t: &Tensor<2>, grads: &burn::tensor::Gradients) -> Vec<f32> {
+    t.grad(grads)
+        .unwrap()
+        .into_data()
+        .convert::<f32>()
+        .try_to_vec()
+        .unwrap()
+}
+
 #[test]
 fn the_sparseness_term_and_its_gradient_match_the_closed_form() {
     let d = device();
@@ -45,13 +55,7 @@ fn the_sparseness_term_and_its_gradient_match_the_closed_form() {
     assert!((scalar(loss.clone()) - expected / 8.0).abs() < 1e-6);
     // ∂/∂f = −sign(f) e^{−|f|/(σ r)} / (σ r · 8): away from 0 on both sides, nothing at 0.
     let grads = loss.backward();
-    let df: Vec<f32> = sdf
-        .grad(&grads)
-        .unwrap()
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .unwrap();
+    let df = gradient_values(&sdf, &grads);
     for (&v, &g) in f.iter().zip(&df) {
         let v = v as f64;
         let expected =
@@ -121,13 +125,7 @@ fn loss_terms_on_hand_computed_inputs() {
     // The floor keeps d(eikonal)/d∇f finite at ∇f = 0.
     let g = g.require_grad();
     let grads = eikonal_loss(g.clone(), 3).backward();
-    let dg: Vec<f32> = g
-        .grad(&grads)
-        .unwrap()
-        .into_data()
-        .convert::<f32>()
-        .try_to_vec()
-        .unwrap();
+    let dg = gradient_values(&g, &grads);
     assert!(dg.iter().all(|v| v.is_finite()), "{dg:?}");
 }
 
