@@ -218,6 +218,17 @@ fn the_sparseness_term_is_decided_by_the_background_model() {
     let mut config = RunConfig::default();
     let (record, weight) = sparseness(&plain, &mut config);
     assert_eq!((record.unwrap().choice.as_str(), weight), ("off", 0.0));
+    // The field set in the config (not measured): on, and the reason says where it came from.
+    let mut config = RunConfig::default();
+    config.volume.background_model = BackgroundModel::Field;
+    let (record, weight) = sparseness(&plain, &mut config);
+    let record = record.unwrap();
+    assert_eq!((record.choice.as_str(), weight), ("0.3", 0.3));
+    assert!(
+        record.reason.starts_with("volume.background_model = field"),
+        "{}",
+        record.reason
+    );
     // A weight set in the config is kept; the switch off leaves the term off.
     let mut config = RunConfig::default();
     config.loss.sparseness_weight = 0.02;

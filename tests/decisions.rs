@@ -273,6 +273,13 @@ fn a_mask_free_idr_folder_with_neus_cameras_takes_them_and_nothing_else_does() {
         run_camera_file(root, Some(idr_file.clone()), None, &config).unwrap(),
         (Some(idr_file), None)
     );
+    // Resumed, a run folder without run.json (an older version's): the layout's default or the
+    // given file, never the decision (its checkpoint was trained in the layout's default).
+    let old_run = common::tempdir().unwrap();
+    assert_eq!(
+        run_camera_file(root, None, Some(old_run.path()), &config).unwrap(),
+        (None, None)
+    );
     // The switch off, a surface renderer asked for, or a mask folder: the layout's default.
     let mut off = RunConfig::default();
     off.adapt.camera_file = false;

@@ -309,6 +309,18 @@ fn a_volume_step_with_the_sparseness_term_in_parts_has_the_gradients_of_one_grap
         },
     };
     check_parts_add_up(case, 3);
+    // Without uniform points the term has no rows: the ray samples' rows are never taken.
+    let no_uniform = Case {
+        renderer: RendererKind::Volume,
+        refine: false,
+        tweak: |config, switches| {
+            config.loss.sparseness_weight = 0.5;
+            config.loss.sparseness_scale = 0.2;
+            config.loss.eikonal_uniform_fraction = 0.0;
+            switches.sparseness = true;
+        },
+    };
+    check_parts_add_up(no_uniform, 2);
 }
 
 #[test]

@@ -126,12 +126,10 @@ pub struct TrainArgs {
 pub fn run(args: TrainArgs) -> idr::Result<()> {
     let mut config = run_config(&args)?;
     // The camera file: the given one; a resumed run's own; or, for a new run, the decision.
-    // A run folder without run.json is refused by the resume itself.
-    let resumed = (args.resume && args.out.join("run.json").is_file()).then_some(&*args.out);
     let (cameras, camera_reason) = run_camera_file(
         &args.data,
         args.init_cameras.clone().or(args.cameras.clone()),
-        resumed,
+        args.resume.then_some(&*args.out),
         &config,
     )?;
     let load = LoadOptions {

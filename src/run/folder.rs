@@ -91,10 +91,13 @@ pub struct CameraReference {
     pub cameras: Option<PathBuf>,
 }
 
+/// RUN/run.json: the run's data, camera file, decisions and start ([`RunInfo`]).
+pub const RUN_INFO: &str = "run.json";
+
 /// Files and folders a run writes (what `--overwrite` removes).
 const RUN_ENTRIES: &[&str] = &[
     "config.toml",
-    "run.json",
+    RUN_INFO,
     "log.csv",
     "eval.csv",
     "eval.png",
@@ -164,7 +167,7 @@ impl RunInfo {
     }
 
     pub fn read(run: &Path) -> Result<Self> {
-        let path = run.join("run.json");
+        let path = run.join(RUN_INFO);
         let text = std::fs::read_to_string(&path).map_err(|e| {
             if e.kind() == std::io::ErrorKind::NotFound {
                 Error::data(run, "not a run folder of `idr train` (no run.json)")
@@ -176,7 +179,7 @@ impl RunInfo {
     }
 
     pub fn write(&self, run: &Path) -> Result<()> {
-        let path = run.join("run.json");
+        let path = run.join(RUN_INFO);
         let json = serde_json::to_string_pretty(self).expect("run info serialises");
         write_atomic(&path, json.as_bytes())
     }

@@ -10,7 +10,7 @@ use crate::data::idr::{IDR_CAMERAS, MASK_DIR, NEUS_CAMERAS};
 use crate::data::{detect_format, Format, Scene};
 use crate::error::{Error, Result};
 use crate::fit::hull::{visual_hull, VisualHull};
-use crate::run::folder::{DecisionRecord, RunInfo};
+use crate::run::folder::{DecisionRecord, RunInfo, RUN_INFO};
 
 use super::scene_measures::{
     background_colour, colour_spread, mask_agreement, object_coverage, pixel_footprint,
@@ -59,10 +59,11 @@ pub fn decide(scene: &Scene, config: &mut RunConfig) -> Result<Decisions> {
     decisions.record("renderer", renderer.name(), why);
     let volume = renderer == RendererKind::Volume;
     if volume {
+        let measured = config.volume.background_model == BackgroundModel::Auto;
         let (model, why) = background_model_for(config, scene);
         config.volume.background_model = model;
         decisions.record(BACKGROUND_MODEL, model.name(), why);
-        decide_sparseness(config, &mut decisions);
+        decide_sparseness(config, measured, &mut decisions);
     }
     decisions.record(
         "mask loss",
@@ -125,22 +126,27 @@ pub fn camera_file_for(dir: &Path, config: &RunConfig) -> Option<(PathBuf, Strin
 /// [`camera_file_for`] decided it: the `given` one (`--cameras`/`--init-cameras`); for a run
 /// that goes on from `resumed` (its folder), the camera file of its run.json — a different
 /// given one is refused, naming both, because a camera file is part of the scene's
-/// normalisation and the checkpoint was trained in the recorded one; for a new run, the
-/// decision.
+/// normalisation and the checkpoint was trained in the recorded one — or, for a run folder
+/// without run.json (an older version's), the given one or the layout's default, never a
+/// decision; for a new run, the decision.
 pub fn run_camera_file(
     dir: &Path,
     given: Option<PathBuf>,
     resumed: Option<&Path>,
     config: &RunConfig,
 ) -> Result<(Option<PathBuf>, Option<String>)> {
-    let Some(run) = resumed else {
-        return Ok(match given {
-            Some(file) => (Some(file), None),
-            None => match camera_file_for(dir, config) {
-                Some((file, why)) => (Some(file), Some(why)),
-                None => (None, None),
-            },
-        });
+    let run = match resumed {
+        Some(run) if run.join(RUN_INFO).is_file() => run,
+        Some(_) => return Ok((given, None)),
+        None => {
+            return Ok(match given {
+                Some(file) => (Some(file), None),
+                None => match camera_file_for(dir, config) {
+                    Some((file, why)) => (Some(file), Some(why)),
+                    None => (None, None),
+                },
+            })
+        }
     };
     let own = RunInfo::read(run)?.cameras;
     match given {
@@ -410,28 +416,39 @@ fn decide_extraction(scene: &Scene, config: &RunConfig, decisions: &mut Decision
 }
 
 /// SparseNeuS's sparseness term for a volume-rendered run (`adapt.sparseness`): on at
-/// `adapt.sparseness_weight` with the background field, off with the constant background; a
-/// weight set in the config is kept.
-fn decide_sparseness(config: &mut RunConfig, decisions: &mut Decisions) {
+/// `adapt.sparseness_weight` with the background field, off with the constant background (the
+/// model `measured` from the views' background by `auto`, or set in the config); a weight set
+/// in the config is kept.
+fn decide_sparseness(config: &mut RunConfig, measured: bool, decisions: &mut Decisions) {
     let set = config.loss.sparseness_weight;
+    let field = config.volume.background_model == BackgroundModel::Field;
     let (choice, why) = if set > 0.0 {
         (format!("{set}"), "loss.sparseness_weight set".to_string())
     } else if !config.adapt.sparseness {
         ("off".into(), "adapt.sparseness = false".into())
-    } else if config.volume.background_model == BackgroundModel::Field {
-        let w = config.adapt.sparseness_weight;
-        config.loss.sparseness_weight = w;
-        (
-            format!("{w}"),
-            "the background is not one colour: the sphere holds more than the object, and \
-             without masks nothing else empties what the colours leave open"
-                .into(),
-        )
     } else {
-        (
-            "off".into(),
-            "one background colour: nothing but the object in the sphere".into(),
-        )
+        let model = match (measured, field) {
+            (true, true) => "the background is not one colour",
+            (true, false) => "one background colour",
+            (false, true) => "volume.background_model = field",
+            (false, false) => "volume.background_model = constant",
+        };
+        if field {
+            let w = config.adapt.sparseness_weight;
+            config.loss.sparseness_weight = w;
+            (
+                format!("{w}"),
+                format!(
+                    "{model}: the sphere holds more than the object, and without masks nothing \
+                     else empties what the colours leave open"
+                ),
+            )
+        } else {
+            (
+                "off".into(),
+                format!("{model}: nothing but the object in the sphere"),
+            )
+        }
     };
     decisions.record("sparseness", choice, why);
 }

@@ -13,8 +13,8 @@
 //!   near a zero level set, so a surface stays only where the colours need it.
 //!
 //! Each is a sum over pixels or points divided by a count of the whole batch, so a batch shared
-//! out among parts ([`super::parallel`]) passes the whole batch's N and number of Eikonal points
-//! to each part.
+//! out among parts ([`super::parallel`]) passes the whole batch's N, number of Eikonal points
+//! and number of uniform points (|Q|) to each part.
 //!
 //! A term over an empty set is absent (IDR counts it as 0).
 

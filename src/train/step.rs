@@ -47,7 +47,8 @@ pub struct LossSwitches {
     pub rgb: bool,
     pub mask: bool,
     pub eikonal: bool,
-    /// SparseNeuS's sparseness term: `loss.sparseness_weight` > 0 and volume rendering.
+    /// SparseNeuS's sparseness term: `loss.sparseness_weight` > 0, volume rendering, and
+    /// uniform points to take it over (`loss.eikonal_uniform_fraction` > 0).
     pub sparseness: bool,
     /// `Surface` or `Volume` (never `Auto`: resolved for the scene).
     pub renderer: RendererKind,
@@ -61,7 +62,9 @@ pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
         rgb: config.loss.rgb,
         mask: config.loss.mask && scene.has_masks() && renderer == RendererKind::Surface,
         eikonal: config.loss.eikonal,
-        sparseness: config.loss.sparseness_weight > 0.0 && renderer == RendererKind::Volume,
+        sparseness: config.loss.sparseness_weight > 0.0
+            && config.loss.eikonal_uniform_fraction > 0.0
+            && renderer == RendererKind::Volume,
         renderer,
     }
 }
