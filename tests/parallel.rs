@@ -295,6 +295,13 @@ fn a_volume_step_with_the_background_field_in_parts_has_the_gradients_of_one_gra
     check_parts_add_up(case, 2);
 }
 
+/// The sparseness term on (weight 0.5, σ = 0.2 r: most points near enough to count).
+fn with_sparseness(config: &mut RunConfig, switches: &mut LossSwitches) {
+    config.loss.sparseness_weight = 0.5;
+    config.loss.sparseness_scale = 0.2;
+    switches.sparseness = true;
+}
+
 #[test]
 fn a_volume_step_with_the_sparseness_term_in_parts_has_the_gradients_of_one_graph() {
     // The term is a mean over the whole batch's uniform points: each part divides its share
@@ -302,11 +309,7 @@ fn a_volume_step_with_the_sparseness_term_in_parts_has_the_gradients_of_one_grap
     let case = Case {
         renderer: RendererKind::Volume,
         refine: false,
-        tweak: |config, switches| {
-            config.loss.sparseness_weight = 0.5;
-            config.loss.sparseness_scale = 0.2;
-            switches.sparseness = true;
-        },
+        tweak: with_sparseness,
     };
     check_parts_add_up(case, 3);
     // Without uniform points the term has no rows: the ray samples' rows are never taken.
@@ -314,10 +317,8 @@ fn a_volume_step_with_the_sparseness_term_in_parts_has_the_gradients_of_one_grap
         renderer: RendererKind::Volume,
         refine: false,
         tweak: |config, switches| {
-            config.loss.sparseness_weight = 0.5;
-            config.loss.sparseness_scale = 0.2;
+            with_sparseness(config, switches);
             config.loss.eikonal_uniform_fraction = 0.0;
-            switches.sparseness = true;
         },
     };
     check_parts_add_up(no_uniform, 2);

@@ -103,7 +103,7 @@ pub fn run(args: EvalArgs) -> idr::Result<()> {
         .as_ref()
         .map(|gt| read_reference(gt, &args))
         .transpose()?;
-    let is_run = input.join("run.json").is_file();
+    let is_run = input.join(idr::run::folder::RUN_INFO).is_file();
     let out = args.out.clone().unwrap_or_else(|| {
         if is_run {
             input.join("eval.json")

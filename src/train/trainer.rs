@@ -54,7 +54,7 @@ use crate::run::checkpoint::{
 };
 use crate::run::csv_log::CsvLog;
 use crate::run::folder::{
-    prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart,
+    prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart, RUN_INFO,
 };
 use crate::run::progress::progress_bar;
 
@@ -178,7 +178,7 @@ pub fn train(
     };
     // On resume too when run.json is missing (a run killed between the two writes, or an
     // older version's folder): this session's scene is the run's.
-    if start != RunStart::Resume || !run.join("run.json").is_file() {
+    if start != RunStart::Resume || !run.join(RUN_INFO).is_file() {
         let mut info = RunInfo::new(scene, load);
         info.camera_reference = options.camera_reference.clone();
         info.init = init.clone();
