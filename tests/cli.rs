@@ -486,6 +486,74 @@ fn training_chamfer_is_culled_like_eval_data() {
         points(chamfer),
         points(&uncut["chamfer"])
     );
+    // --observed: only what the views saw of the GT (DTU's observation masks), the same figure
+    // in eval.csv with `idr train --gt-observed`; it needs --data (the cameras).
+    let (out, observed) = eval(
+        &["--data", scene.to_str().unwrap(), "--observed"],
+        "obs.json",
+    );
+    assert!(out.contains("Chamfer: observed parts only"), "{out}");
+    assert_eq!(observed["observed_only"], true);
+    let seen = observed["chamfer"]["reference_points"].as_u64().unwrap();
+    assert!(seen > 0 && seen <= observed["reference_points_sampled"].as_u64().unwrap());
+    let (ok, _, err) = idr(&[
+        "eval",
+        run.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--observed",
+    ]);
+    assert!(!ok && err.contains("--data"), "{err}");
+    let observed_run = dir.path().join("observed_run");
+    let (ok, out, err) = idr(&[
+        "train",
+        "--data",
+        scene.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--gt-density",
+        "0.01",
+        "--gt-observed",
+        "--config",
+        config.to_str().unwrap(),
+        "--steps",
+        "2",
+        "--quiet",
+        "--out",
+        observed_run.to_str().unwrap(),
+    ]);
+    assert!(
+        ok && out.contains("Chamfer: observed parts only"),
+        "{out}{err}"
+    );
+    let rows = idr::eval::eval_csv::read_eval_csv(&observed_run.join("eval.csv")).unwrap();
+    let periodic = rows.last().unwrap().chamfer.expect("a Chamfer distance");
+    let json = dir.path().join("observed_run.json");
+    let (ok, _, err) = idr(&[
+        "eval",
+        observed_run.to_str().unwrap(),
+        "--gt",
+        gt.to_str().unwrap(),
+        "--density",
+        "0.01",
+        "--resolution",
+        "32",
+        "--views",
+        "0",
+        "--data",
+        scene.to_str().unwrap(),
+        "--observed",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let value: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let figure = value["chamfer"]["overall"].as_f64().unwrap();
+    assert!(
+        (periodic - figure).abs() <= 1e-5 + 1e-4 * figure,
+        "eval.csv {periodic} against idr eval --data --observed {figure}"
+    );
     // The multiscale comparison is reported, in eval.json and in eval.csv.
     assert_eq!(value["multiscale"]["available"], true, "{value}");
     assert!(last.resolved_scale.is_some());

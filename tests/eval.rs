@@ -7,8 +7,8 @@ use common::Rng;
 use glam::DVec3;
 use idr::data::Grid;
 use idr::eval::chamfer::{
-    chamfer, evaluation_points, sample_mesh_dtu, ChamferOptions, DENSITY_PER_RADIUS,
-    MAX_DIST_PER_RADIUS,
+    chamfer, evaluation_points, mesh_chamfer, observed_reference, sample_mesh_dtu, ChamferOptions,
+    Culling, DENSITY_PER_RADIUS, MAX_DIST_PER_RADIUS,
 };
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::{dilate, MaskCulling};
@@ -84,7 +84,7 @@ fn default_chamfer_settings_follow_the_reference_size() {
             "{}",
             derived.summary
         );
-        let gt = GroundTruth::new(&reference, derived.options, None);
+        let gt = GroundTruth::new(&reference, derived.options, None, None);
         let percent = 100.0 * gt.chamfer(&folded_strip(scale, h)).unwrap() / derived.radius;
         assert!(
             (percent - expected).abs() < 0.02 * expected,
@@ -427,4 +427,91 @@ fn eval_csv_of_the_older_header_is_read_and_upgraded() {
     std::fs::write(&path, format!("{EVAL_HEADER}\n1.0,2,3\n")).unwrap();
     let err = read_eval_csv(&path).unwrap_err().to_string();
     assert!(err.contains("line 2"), "{err}");
+}
+
+/// `idr synth`'s DTU layout sees one side of a sphere: a prediction that is wrong only where no
+/// camera looks scores (nearly) as the true surface with `--observed`, and much worse without.
+#[test]
+fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
+    use idr::eval::observed::Observation;
+    let truth = sphere(1.0, 4);
+    let settings = idr::synth::SynthSettings {
+        views: 8,
+        layout: idr::synth::CameraLayout::Dtu,
+        width: 80,
+        height: 60,
+        albedo: idr::synth::AlbedoPattern::Constant,
+        light: idr::raster::Light {
+            direction: DVec3::Z,
+            ambient: 0.5,
+            direct: 0.5,
+        },
+        light_frame: idr::raster::LightFrame::World,
+        shadows: false,
+        psf: 0.0,
+        noise: 0.0,
+        seed: 0,
+    };
+    let synth = idr::synth::synthesize(&truth, &settings).unwrap();
+    let views = synth
+        .views
+        .iter()
+        .map(|v| (v.camera, v.image.width, v.image.height))
+        .collect();
+    let observed = Observation::new(views, synth.scale_mat, &truth).unwrap();
+    let options = ChamferOptions {
+        density: 0.02,
+        max_dist: 0.2,
+        seed: 0,
+    };
+    // The prediction: the sphere with every vertex that no view sees pushed 10% inwards.
+    let mut wrong_back = truth.clone();
+    let mut unseen = 0;
+    for p in &mut wrong_back.positions {
+        if !observed.sees(*p, 1e-9) {
+            *p *= 0.9;
+            unseen += 1;
+        }
+    }
+    let n = truth.positions.len();
+    assert!(
+        unseen > n / 10 && unseen < n * 9 / 10,
+        "{unseen} of {n} vertices unseen"
+    );
+    let all = evaluation_points(&truth, &options);
+    let seen = observed_reference(&all, &observed, &options);
+    assert!(seen.len() > all.len() / 10 && seen.len() < all.len() * 9 / 10);
+    let score = |culling: Culling, reference: &[DVec3]| {
+        mesh_chamfer(&wrong_back, reference, &options, culling)
+            .result
+            .overall
+            .unwrap()
+    };
+    let full = score(Culling::default(), &all);
+    let only_observed = score(
+        Culling {
+            masks: None,
+            observed: Some(&observed),
+        },
+        &seen,
+    );
+    assert!(full > 0.01, "the wrong back counts: {full}");
+    assert!(
+        only_observed < 0.2 * full,
+        "observed {only_observed} against {full}"
+    );
+    // The true surface against its own observed points: only its unseen points within the
+    // cut-off behind the front count (the same samples elsewhere).
+    let exact = mesh_chamfer(
+        &truth,
+        &seen,
+        &options,
+        Culling {
+            masks: None,
+            observed: Some(&observed),
+        },
+    );
+    let exact = exact.result.overall.unwrap();
+    println!("full {full}, observed {only_observed}, true surface observed {exact}");
+    assert!(exact < 0.1 * full, "{exact}");
 }

@@ -66,7 +66,7 @@ pub fn run(args: DemoArgs) -> idr::Result<()> {
         max_dist: 0.5,
         seed: 0,
     };
-    let gt = GroundTruth::new(&gt_mesh, chamfer_options, None);
+    let gt = GroundTruth::new(&gt_mesh, chamfer_options, None, None);
     let summary = train_demo(&args, &scene, &config, &run_dir, gt.clone())?;
     let run = load_run(&run_dir, &training_device()?)?;
     let mut mesh = extract_surface(&run.model, &run.config, &scene.scale_mat, 128, true);

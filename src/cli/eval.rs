@@ -8,10 +8,13 @@ use std::time::Instant;
 use clap::Args;
 use idr::camera::alignment::{pose_errors, PoseErrors};
 use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
-use idr::eval::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions};
+use idr::eval::chamfer::{
+    evaluation_points, mesh_chamfer, observed_reference, ChamferOptions, Culling,
+};
 use idr::eval::curves::plot_eval_curves;
 use idr::eval::eval_csv::read_eval_csv;
-use idr::eval::mask_culling::DEFAULT_DILATION;
+use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
+use idr::eval::observed::Observation;
 use idr::eval::resolved_scale::{multiscale, reference_spectrum, Multiscale};
 use idr::eval::view_metrics::{exact_view_metrics, mean_of, view_metrics};
 use idr::mesh::mesh_spectrum::MeshSpectrum;
@@ -23,7 +26,9 @@ use idr::run::loaded::{load_run, LoadedRun};
 use idr::Error;
 use serde_json::Value;
 
-use super::{mask_culling, read_gt, refuse_existing_file, training_device, view_indices};
+use super::{
+    culling_scene, observed_summary, read_gt, refuse_existing_file, training_device, view_indices,
+};
 
 #[derive(Args)]
 pub struct EvalArgs {
@@ -56,6 +61,11 @@ pub struct EvalArgs {
     /// Camera file of --data.
     #[arg(long)]
     pub cameras: Option<PathBuf>,
+    /// Score only what the views of --data observed (DTU's observation masks): GT points no
+    /// camera sees, and predicted points hidden behind the GT by more than --max-dist from
+    /// every view, are left out; needs a GT mesh.
+    #[arg(long, requires_all = ["gt", "data"])]
+    pub observed: bool,
     /// Mask dilation for culling, pixels.
     #[arg(long, default_value_t = DEFAULT_DILATION)]
     pub dilation: u32,
@@ -298,6 +308,8 @@ fn exact_report(mesh: &TriMesh, scene: &Scene, views: &[usize]) -> idr::Result<V
 /// derived from its size), said in one line.
 struct Reference {
     path: PathBuf,
+    /// The GT as read (its faces hide what is behind them for --observed).
+    mesh: TriMesh,
     points: Vec<glam::DVec3>,
     options: ChamferOptions,
     /// Bounding radius r of the GT.
@@ -320,6 +332,7 @@ fn read_reference(path: &Path, args: &EvalArgs) -> idr::Result<Reference> {
         options: derived.options,
         radius: derived.radius,
         spectrum: reference_spectrum(&mesh, args.levels),
+        mesh,
     })
 }
 
@@ -330,13 +343,35 @@ fn chamfer_report(
     reference: &Reference,
     args: &EvalArgs,
 ) -> idr::Result<Value> {
-    let culling = args
+    let scene = args
         .data
         .as_ref()
-        .map(|dir| mask_culling(dir, args.cameras.clone(), args.dilation))
+        .map(|dir| culling_scene(dir, args.cameras.clone()))
         .transpose()?;
+    let culling = scene.as_ref().map(|s| MaskCulling::new(s, args.dilation));
     let options = reference.options;
-    let measured = mesh_chamfer(predicted, &reference.points, &options, culling.as_ref());
+    let observed = match &scene {
+        Some(scene) if args.observed => Some(
+            Observation::of_scene(scene, &reference.mesh)
+                .map_err(|msg| Error::data(&reference.path, msg))?,
+        ),
+        _ => None,
+    };
+    let observed_points = observed
+        .as_ref()
+        .map(|o| observed_reference(&reference.points, o, &options));
+    if let Some(points) = &observed_points {
+        println!("{}", observed_summary(points.len(), reference.points.len()));
+    }
+    let measured = mesh_chamfer(
+        predicted,
+        observed_points.as_deref().unwrap_or(&reference.points),
+        &options,
+        Culling {
+            masks: culling.as_ref(),
+            observed: observed.as_ref(),
+        },
+    );
     let result = measured.result;
     let radius = reference.radius;
     let percent = |v: Option<f64>| v.filter(|_| radius > 0.0).map(|v| 100.0 * v / radius);
@@ -369,6 +404,8 @@ fn chamfer_report(
         "density": options.density,
         "max_dist": options.max_dist,
         "culled_by": args.data.as_ref().map(|d| d.display().to_string()),
+        "observed_only": observed.is_some(),
+        "reference_points_sampled": reference.points.len(),
         "chamfer": result,
         "overall_percent_of_radius": percent(result.overall),
         "multiscale": multiscale_report(predicted, reference, args.levels),

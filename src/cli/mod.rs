@@ -70,13 +70,9 @@ pub fn read_gt(
     Ok((mesh, derived))
 }
 
-/// The masks of the scene in `dir` (with `cameras`, at full resolution) dilated by `dilation`
-/// pixels for culling; warns when the scene has none.
-pub fn mask_culling(
-    dir: &Path,
-    cameras: Option<PathBuf>,
-    dilation: u32,
-) -> idr::Result<idr::eval::mask_culling::MaskCulling> {
+/// The scene in `dir` (with `cameras`, at full resolution) whose masks and views cull the
+/// points of a Chamfer evaluation; warns when it has no masks.
+pub fn culling_scene(dir: &Path, cameras: Option<PathBuf>) -> idr::Result<idr::data::Scene> {
     let scene = idr::data::load_scene(
         dir,
         &LoadOptions {
@@ -87,7 +83,15 @@ pub fn mask_culling(
     if !scene.has_masks() {
         eprintln!("warning: {} has no masks: no culling", dir.display());
     }
-    Ok(idr::eval::mask_culling::MaskCulling::new(&scene, dilation))
+    Ok(scene)
+}
+
+/// The line that says how much of the reference the views observed.
+pub fn observed_summary(seen: usize, sampled: usize) -> String {
+    format!(
+        "Chamfer: observed parts only: {seen} of {sampled} reference points ({:.1}%) seen by a view; predicted points hidden behind the reference by more than the cut-off from every view are left out",
+        100.0 * seen as f64 / sampled.max(1) as f64
+    )
 }
 
 pub fn training_device() -> idr::Result<burn::tensor::Device> {

@@ -13,7 +13,8 @@ use idr::camera::Pose;
 use idr::config::{AdaptConfig, RendererKind, RunConfig};
 use idr::data::{load_scene, Background, LoadOptions, Scene};
 use idr::eval::ground_truth::GroundTruth;
-use idr::eval::mask_culling::DEFAULT_DILATION;
+use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
+use idr::eval::observed::Observation;
 use idr::eval::periodic::PeriodicEval;
 use idr::run::folder::{read_run_config, CameraReference, RunStart};
 use idr::train::cameras::{perturb_views, reference_poses};
@@ -24,7 +25,7 @@ use idr::train::step::{loss_switches, renderer_for};
 use idr::train::trainer::{fit_grid_to_images, train, TrainOptions};
 use idr::Error;
 
-use super::{mask_culling, read_gt, training_device};
+use super::{culling_scene, observed_summary, read_gt, training_device};
 
 /// `ROT_DEG,TRANS` of --camera-noise.
 fn parse_camera_noise(text: &str) -> Result<(f64, f64), String> {
@@ -104,6 +105,11 @@ pub struct TrainArgs {
     /// radius (DTU: 20 mm).
     #[arg(long)]
     pub gt_max_dist: Option<f64>,
+    /// Score only what the views observed (DTU's observation masks): GT points no camera sees
+    /// and predicted points hidden behind the GT by more than the cut-off from every view are
+    /// left out; needs a GT mesh (README "Chamfer of the observed parts").
+    #[arg(long, requires = "gt")]
+    pub gt_observed: bool,
     /// What the SDF network starts from: `sphere` (IDR's geometric initialisation), `hull`
     /// (the masks' visual hull), `fit` (a MAP fit from the hull, run first: [init] fit_* of the
     /// config) or a closed mesh file in world coordinates (e.g. FIT_DIR or FIT_DIR/mesh.ply of
@@ -232,8 +238,21 @@ fn ground_truth(path: &std::path::Path, args: &TrainArgs) -> idr::Result<GroundT
         args.gt_max_dist,
         ["--gt-density", "--gt-max-dist"],
     )?;
-    let culling = mask_culling(&args.data, args.cameras.clone(), DEFAULT_DILATION)?;
-    Ok(GroundTruth::new(&mesh, derived.options, Some(culling)))
+    let scene = culling_scene(&args.data, args.cameras.clone())?;
+    let observed = args
+        .gt_observed
+        .then(|| Observation::of_scene(&scene, &mesh).map_err(|msg| Error::data(path, msg)))
+        .transpose()?;
+    let gt = GroundTruth::new(
+        &mesh,
+        derived.options,
+        Some(MaskCulling::new(&scene, DEFAULT_DILATION)),
+        observed,
+    );
+    if gt.observed.is_some() {
+        println!("{}", observed_summary(gt.points.len(), gt.sampled_points));
+    }
+    Ok(gt)
 }
 
 /// The run's configuration: RUN/config.toml on resume, else --config or IDR's settings; with

@@ -21,8 +21,9 @@
 //! √(A / 10⁶) for a reference of area A (at most ~10⁶ points); both scale with the object, so
 //! the same surface at any world scale scores the same fraction of r.
 //!
-//! Without DTU's observation masks and ground-plane cut (not available here), optional culling
-//! by the scene's masks plays their part ([`super::mask_culling`]).
+//! DTU's observation masks and ground-plane cut are not available here: optional culling by
+//! the scene's masks plays their part ([`super::mask_culling`]), and for a reference mesh the
+//! parts no camera observed can be left out of both sets ([`super::observed`]).
 
 use glam::DVec3;
 use rand::seq::SliceRandom;
@@ -30,6 +31,7 @@ use rand::SeedableRng;
 
 use super::mask_culling::MaskCulling;
 use super::nearest::PointIndex;
+use super::observed::Observation;
 use crate::mesh::measure::{bounding_sphere, surface_area};
 use crate::mesh::TriMesh;
 
@@ -315,19 +317,44 @@ pub struct MeshChamfer {
     pub sampled: usize,
 }
 
+/// What a Chamfer evaluation leaves out of the predicted points: those a scene's masks
+/// exclude ([`MaskCulling`]), and with an [`Observation`] those in parts of the scene no camera
+/// saw (the reference points are restricted to the observed parts once, by the caller:
+/// [`observed_reference`]).
+#[derive(Clone, Copy, Default)]
+pub struct Culling<'a> {
+    pub masks: Option<&'a MaskCulling>,
+    pub observed: Option<&'a Observation>,
+}
+
+/// The `reference` points that some view of `observed` sees, with the sampling density as the
+/// slack (they lie on the reference surface).
+pub fn observed_reference(
+    reference: &[DVec3],
+    observed: &Observation,
+    options: &ChamferOptions,
+) -> Vec<DVec3> {
+    observed.seen(reference, options.density)
+}
+
 /// Steps 1–3 for a predicted mesh against `reference` points (already sampled): the mesh's
-/// evaluation points, culled by `culling` when given, against the reference. The one path of
-/// `idr eval` and of the Chamfer column of RUN/eval.csv.
+/// evaluation points, culled by `culling`, against the reference. The one path of `idr eval`
+/// and of the Chamfer column of RUN/eval.csv.
 pub fn mesh_chamfer(
     predicted: &TriMesh,
     reference: &[DVec3],
     options: &ChamferOptions,
-    culling: Option<&MaskCulling>,
+    culling: Culling,
 ) -> MeshChamfer {
     let points = evaluation_points(predicted, options);
     let sampled = points.len();
-    let points = match culling {
+    let points = match culling.masks {
         Some(c) => c.cull(&points),
+        None => points,
+    };
+    // Hidden behind the reference by more than the cut-off from every view: unobserved.
+    let points = match culling.observed {
+        Some(o) => o.seen(&points, options.max_dist),
         None => points,
     };
     MeshChamfer {

@@ -6,8 +6,11 @@
 
 use glam::DVec3;
 
-use super::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions};
+use super::chamfer::{
+    evaluation_points, mesh_chamfer, observed_reference, ChamferOptions, Culling,
+};
 use super::mask_culling::MaskCulling;
+use super::observed::Observation;
 use super::resolved_scale::{multiscale, reference_spectrum, Multiscale, PERIODIC_LEVELS};
 use crate::mesh::mesh_spectrum::MeshSpectrum;
 use crate::mesh::TriMesh;
@@ -20,17 +23,35 @@ pub struct GroundTruth {
     pub options: ChamferOptions,
     /// The masks that cull the predicted points, when the scene has them.
     pub culling: Option<MaskCulling>,
+    /// With it, both point sets are restricted to the parts the scene's views observed (the
+    /// reference's points already are).
+    pub observed: Option<Observation>,
+    /// Reference points before that restriction.
+    pub sampled_points: usize,
     /// The reference's spectrum, or why it has none.
     pub spectrum: Result<MeshSpectrum, String>,
 }
 
 impl GroundTruth {
-    /// `reference` (mesh or point cloud, world) sampled with `options`, its spectrum taken.
-    pub fn new(reference: &TriMesh, options: ChamferOptions, culling: Option<MaskCulling>) -> Self {
+    /// `reference` (mesh or point cloud, world) sampled with `options` (its points restricted
+    /// to what `observed` sees, when given), its spectrum taken.
+    pub fn new(
+        reference: &TriMesh,
+        options: ChamferOptions,
+        culling: Option<MaskCulling>,
+        observed: Option<Observation>,
+    ) -> Self {
+        let sampled = evaluation_points(reference, &options);
+        let sampled_points = sampled.len();
         GroundTruth {
-            points: evaluation_points(reference, &options),
+            points: match &observed {
+                Some(o) => observed_reference(&sampled, o, &options),
+                None => sampled,
+            },
+            sampled_points,
             options,
             culling: culling.filter(|c| !c.is_empty()),
+            observed,
             spectrum: reference_spectrum(reference, PERIODIC_LEVELS),
         }
     }
@@ -49,7 +70,10 @@ impl GroundTruth {
             predicted,
             &self.points,
             &self.options,
-            self.culling.as_ref(),
+            Culling {
+                masks: self.culling.as_ref(),
+                observed: self.observed.as_ref(),
+            },
         )
         .result
         .overall

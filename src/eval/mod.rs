@@ -10,6 +10,7 @@ pub mod ground_truth;
 pub mod mask_culling;
 pub mod metrics;
 pub mod nearest;
+pub mod observed;
 pub mod periodic;
 pub mod resolved_scale;
 pub mod view_metrics;

@@ -75,6 +75,7 @@ pub struct ClosestPoint {
 }
 
 /// BVH over a mesh's faces (holds a copy of the triangles).
+#[derive(Clone, Debug)]
 pub struct Bvh {
     triangles: Vec<[DVec3; 3]>,
     order: Vec<u32>,
