@@ -222,9 +222,61 @@ fn minimal_sdf_search_finds_the_minimum_at_fine_resolution() {
 }
 
 #[test]
+fn minimum_refinement_is_exact_on_a_parabola_and_golden_on_a_kink() {
+    use idr::trace::sphere_tracing::{refine_minima, MinimumSearch};
+    // Ray k from (0, 0, t*_k) along x: f = (t − t*)² + 0.1 (smooth) or |t − t*| + 0.1 (a kink)
+    // along it, sampled at t = 0, 0.25, …, 2 (the interval's ends among them).
+    let stars = [0.0, 0.37, 0.5, 0.81, 1.3, 1.9];
+    let origins: Vec<DVec3> = stars.iter().map(|&s| DVec3::new(0.0, 0.0, s)).collect();
+    let ray = |r: usize| (origins[r], DVec3::X);
+    let smooth =
+        |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| (x.x - x.z).powi(2) + 0.1).collect() };
+    let kink = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| (x.x - x.z).abs() + 0.1).collect() };
+    let samples = |f: &dyn Fn(&[DVec3]) -> Vec<f64>| -> Vec<Vec<(f64, f64)>> {
+        origins
+            .iter()
+            .map(|&o| {
+                let ts: Vec<f64> = (0..=8).map(|k| 0.25 * k as f64).collect();
+                let values = f(&ts.iter().map(|&t| o + t * DVec3::X).collect::<Vec<_>>());
+                ts.into_iter().zip(values).collect()
+            })
+            .collect()
+    };
+    let intervals = vec![(0.0, 2.0); stars.len()];
+    let found = refine_minima(
+        &smooth,
+        ray,
+        samples(&smooth),
+        &intervals,
+        MinimumSearch::Parabolic(2),
+    );
+    for ((t, v), s) in found.iter().zip(&stars) {
+        // A parabolic step lands on the vertex; where the best sample is an end of the
+        // interval (t* = 1.9: the sample at 2) a golden step first makes a bracket.
+        assert!((t - s).abs() < 1e-9, "t {t} vs t* {s}");
+        assert!((v - 0.1).abs() < 1e-12, "f {v}");
+    }
+    for k in [1, 3, 6] {
+        let found = refine_minima(
+            &kink,
+            ray,
+            samples(&kink),
+            &intervals,
+            MinimumSearch::Golden(k),
+        );
+        // The bracket of two sample spacings (0.5), narrowed to 0.618^(k−1) of it at least.
+        let bound = 0.5 * 0.618f64.powi(k as i32 - 1) + 1e-12;
+        for ((t, v), s) in found.iter().zip(&stars) {
+            assert!((t - s).abs() <= bound, "{k} steps: t {t} vs t* {s}");
+            assert!((v - 0.1 - (t - s).abs()).abs() < 1e-12, "f {v} is f at t");
+        }
+    }
+}
+
+#[test]
 fn rays_that_miss_report_the_minimal_sdf_along_the_chord() {
     // Misses of a torus at various distances: the reported f (from the sphere-traced samples and
-    // 9 refining ones) against 20 000 even samples of the chord. Enough iterations that the
+    // 3 refining ones) against 20 000 even samples of the chord. Enough iterations that the
     // two ends meet (rays that run out of iterations keep IDR's sampler minimum between the
     // ends, which is a different search).
     let f = torus_sdf(0.5, 0.2);

@@ -23,12 +23,12 @@
 //! 5. rays whose two ends crossed (nothing in between) report the point of minimal f along the
 //!    chord (what the mask loss uses), unless that minimum is negative — a step jumped the
 //!    surface — when the chord is sampled at n_steps points as IDR does. The search reuses the
-//!    points sphere tracing visited: their smallest f, then 9 samples between its two neighbours
-//!    ([`refine_minima`]). Sphere-tracing steps are as long as f, so the samples are dense
+//!    points sphere tracing visited: their smallest f, then 3 steps of Brent's parabolic
+//!    minimisation in the bracket of its two neighbours ([`refine_minima`]). Sphere-tracing steps are as long as f, so the samples are dense
 //!    where f is small — near the surface, where the mask loss's σ(−αf) has its gradient — and
 //!    if f is 1-Lipschitz the minimum over a step from tᵢ to tᵢ₊₁ is at least fᵢ₊₁/2, so the
 //!    visited minimum bounds where the true one can be. (IDR takes 100 even samples of the
-//!    chord; this costs 9 evaluations per ray instead.) A network steeper than a distance can
+//!    chord; this costs 3 evaluations per ray instead.) A network steeper than a distance can
 //!    hide a dip inside a step that neither search would see reliably.
 //!    [`trace_surface`] (rendering) skips this search.
 //!
@@ -488,7 +488,13 @@ impl<'a> Tracer<'a> {
             .map(|&s| std::mem::take(&mut self.rays[s].visited))
             .collect();
         let chords: Vec<(f64, f64)> = ends_met.iter().map(|&s| self.rays[s].chord).collect();
-        let minima = refine_minima(self.sdf, |r| self.rays[ends_met[r]].ray(), samples, &chords);
+        let minima = refine_minima(
+            self.sdf,
+            |r| self.rays[ends_met[r]].ray(),
+            samples,
+            &chords,
+            MISS_MINIMUM,
+        );
         let mut jumped = Vec::new();
         for (&s, (t, f)) in ends_met.iter().zip(minima) {
             let ray = &mut self.rays[s];
@@ -601,8 +607,10 @@ fn minimum_of(ts: &[f64], fs: &[f64], r: usize, count: usize) -> (usize, f64, f6
 /// The point of minimal f on each ray's sorted disjoint intervals (at least one; e.g. a single
 /// [a, b], or its occupied parts) as (t, f), searched at the resolution of `n` even samples
 /// (IDR's minimal-SDF sampling) with fewer evaluations: n/4 even samples of their length, then
-/// 9 samples across the two coarse intervals around the best one (spacing (b − a)/(n − 4),
-/// about IDR's); a dip narrower than the coarse spacing can be missed.
+/// 6 golden-section steps in the two coarse intervals around the best one (to within
+/// 0.618⁵ · 2 (b − a)/(n/4 − 1) ≈ 0.72 (b − a)/(n − 4), under IDR's spacing, of the minimum of
+/// a unimodal f there, kinks included: the minimum inside a solid); a dip narrower than the
+/// coarse spacing can be missed.
 pub fn minimal_sdf_points(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     origins: &[DVec3],
@@ -627,42 +635,107 @@ pub fn minimal_sdf_points(
         .iter()
         .map(|p| (p[0].0, p[p.len() - 1].1))
         .collect();
-    refine_minima(sdf, ray, samples, &spans)
+    refine_minima(sdf, ray, samples, &spans, MinimumSearch::Golden(6))
 }
 
+/// How [`refine_minima`] searches a bracket, and for how many evaluations per ray.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum MinimumSearch {
+    /// Brent's parabolic steps (golden-section where the parabola is refused): for the minimum
+    /// of f along a ray that passes a surface, smooth (f ≈ f* + c (t − t*)²) and found to
+    /// second order in the first step.
+    Parabolic(usize),
+    /// Golden-section steps only: for the minimum inside a solid (at its medial axis f has a
+    /// kink, where parabolas converge only linearly); k steps narrow the bracket to at most
+    /// 0.618^(k−1) of its width (the first step can leave it whole when the best sample is an
+    /// end; from then on the best point sits at the golden section).
+    Golden(usize),
+}
+
+/// The search of a miss's minimum ([`Tracer::minimal_sdf_misses`]): 3 evaluations per ray.
+pub const MISS_MINIMUM: MinimumSearch = MinimumSearch::Parabolic(3);
+
 /// For each ray r: the sample of `samples[r]` ((t, f) pairs; those outside `intervals[r]` are
-/// dropped, and the interval's two ends must be among them) with the smallest f, improved by 9
-/// even samples between its two neighbours in t (the interval's ends at the ends); returns
-/// (t, f) of the smallest value seen.
+/// dropped, and the interval's two ends must be among them) with the smallest f, improved by
+/// the steps of `search` (Brent's minimisation without derivatives), all rays in one batch per
+/// step: with a < x < b the bracket of the best sample x and its two neighbours (f(x) ≤ f(a),
+/// f(b)), the next point is the vertex of the parabola through the three,
+///   u = x − ½ [(x − a)² (f(x) − f(b)) − (x − b)² (f(x) − f(a))]
+///           / [(x − a) (f(x) − f(b)) − (x − b) (f(x) − f(a))],
+/// where that is a minimum strictly inside the bracket and not within 10⁻³ (b − a) of x
+/// ([`MinimumSearch::Parabolic`]), else the golden-section point 0.382 into the longer of
+/// [a, x] and [x, b] (also when x is an end of the interval); u replaces x or the end on its
+/// side so that the bracket keeps its least f in the middle. Returns (t, f) of the smallest
+/// value seen.
 pub fn refine_minima(
     sdf: &dyn Fn(&[DVec3]) -> Vec<f64>,
     ray: impl Fn(usize) -> (DVec3, DVec3),
     samples: Vec<Vec<(f64, f64)>>,
     intervals: &[(f64, f64)],
+    search: MinimumSearch,
 ) -> Vec<(f64, f64)> {
-    const FINE: usize = 9;
-    let mut result: Vec<(f64, f64)> = Vec::with_capacity(samples.len());
-    let mut around: Vec<Vec<(f64, f64)>> = Vec::with_capacity(samples.len());
-    for (mut s, &(a, b)) in samples.into_iter().zip(intervals) {
-        // A last sphere-tracing step can pass the interval's end.
-        s.retain(|x| x.0 >= a && x.0 <= b);
-        s.sort_by(|x, y| x.0.total_cmp(&y.0));
-        let j = (0..s.len())
-            .min_by(|&x, &y| s[x].1.total_cmp(&s[y].1))
-            .expect("at least one sample per ray");
-        let lo = if j > 0 { s[j - 1].0 } else { a };
-        let hi = s.get(j + 1).map_or(b, |x| x.0);
-        result.push(s[j]);
-        around.push(vec![(lo, hi.max(lo))]);
-    }
-    let (ts, fs) = sample_intervals(sdf, ray, &around, FINE);
-    for (r, best_so_far) in result.iter_mut().enumerate() {
-        let (_, t, f) = minimum_of(&ts, &fs, r, FINE);
-        if f < best_so_far.1 {
-            *best_so_far = (t, f);
+    let (steps, parabolic) = match search {
+        MinimumSearch::Parabolic(k) => (k, true),
+        MinimumSearch::Golden(k) => (k, false),
+    };
+    // (a, x, b) per ray, each (t, f).
+    let mut brackets: Vec<[(f64, f64); 3]> = samples
+        .into_iter()
+        .zip(intervals)
+        .map(|(mut s, &(a, b))| {
+            // A last sphere-tracing step can pass the interval's end.
+            s.retain(|x| x.0 >= a && x.0 <= b);
+            s.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let j = (0..s.len())
+                .min_by(|&x, &y| s[x].1.total_cmp(&s[y].1))
+                .expect("at least one sample per ray");
+            let lo = if j > 0 { s[j - 1] } else { s[j] };
+            [lo, s[j], s.get(j + 1).copied().unwrap_or(s[j])]
+        })
+        .collect();
+    for _ in 0..steps {
+        let ts: Vec<f64> = brackets.iter().map(|b| brent_point(b, parabolic)).collect();
+        let points: Vec<DVec3> = ts
+            .iter()
+            .enumerate()
+            .map(|(r, &t)| {
+                let (o, d) = ray(r);
+                o + t * d
+            })
+            .collect();
+        let values = sdf(&points);
+        for ((bracket, &t), &f) in brackets.iter_mut().zip(&ts).zip(&values) {
+            let [a, x, b] = *bracket;
+            let u = (t, f);
+            *bracket = match (f < x.1, t > x.0) {
+                (true, true) => [x, u, b],
+                (true, false) => [a, u, x],
+                (false, true) => [a, x, u],
+                (false, false) => [u, x, b],
+            };
         }
     }
-    result
+    brackets.into_iter().map(|[_, x, _]| x).collect()
+}
+
+/// The next point of [`refine_minima`] for the bracket (a, x, b): the parabola's vertex (if
+/// `parabolic`), or the golden-section point.
+fn brent_point(&[a, x, b]: &[(f64, f64); 3], parabolic: bool) -> f64 {
+    const GOLDEN: f64 = 0.381_966_011_250_105;
+    let (p, q) = (
+        (x.0 - a.0).powi(2) * (x.1 - b.1) - (x.0 - b.0).powi(2) * (x.1 - a.1),
+        (x.0 - a.0) * (x.1 - b.1) - (x.0 - b.0) * (x.1 - a.1),
+    );
+    let width = b.0 - a.0;
+    // q < 0: the parabola opens upwards (f(x) below the chord of a and b).
+    let u = x.0 - 0.5 * p / q;
+    if parabolic && q < 0.0 && u > a.0 && u < b.0 && (u - x.0).abs() > 1e-3 * width {
+        u
+    } else if b.0 - x.0 >= x.0 - a.0 {
+        x.0 + GOLDEN * (b.0 - x.0)
+    } else {
+        x.0 - GOLDEN * (x.0 - a.0)
+    }
 }
 
 /// Each bracket (i, lo, hi) on its ray `ray(i)` = (origin, direction) narrowed to the first sign
