@@ -180,6 +180,20 @@ fn training_on_a_ray_cast_torus_converges() {
     assert!(log_column(run.path(), "sparseness_loss")
         .iter()
         .all(|v| v.is_empty()));
+    // The tracing's SDF evaluations per ray, logged each step: at least the two ends of the
+    // rays that enter the sphere on average, at most what every phase can spend on each.
+    let per_ray: Vec<f64> = log_column(run.path(), "sdf_evaluations_per_ray")
+        .iter()
+        .map(|v| v.parse().unwrap())
+        .collect();
+    let rt = &config.ray_tracer;
+    let most =
+        (2 * (rt.sphere_tracing_iters + rt.n_steps + 1) + rt.n_steps + rt.n_secant_steps + 16)
+            as f64;
+    assert!(
+        !per_ray.is_empty() && per_ray.iter().all(|&e| e > 1.0 && e < most),
+        "{per_ray:?}"
+    );
     let model = load_model(&summary.final_checkpoint, &config, &d).unwrap();
     let sdf = SdfInference::from_network(&model.sdf);
     let at_surface = sdf.sdf(&torus_points(0.5, 0.2));

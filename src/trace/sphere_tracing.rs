@@ -727,9 +727,13 @@ fn brent_point(&[a, x, b]: &[(f64, f64); 3], parabolic: bool) -> f64 {
         (x.0 - a.0) * (x.1 - b.1) - (x.0 - b.0) * (x.1 - a.1),
     );
     let width = b.0 - a.0;
-    // q < 0: the parabola opens upwards (f(x) below the chord of a and b).
+    // Both ends above x by more than f32 rounding (the networks' f has ~7 digits): else the
+    // parabola is rounding noise, and a bracket shifted by 10⁻¹⁵ (a scene at another scale)
+    // would step elsewhere. q < 0: the parabola opens upwards.
+    let noise = 1e-6 * (1.0 + x.1.abs());
+    let curved = a.1 - x.1 > noise && b.1 - x.1 > noise && q < 0.0;
     let u = x.0 - 0.5 * p / q;
-    if parabolic && q < 0.0 && u > a.0 && u < b.0 && (u - x.0).abs() > 1e-3 * width {
+    if parabolic && curved && u > a.0 && u < b.0 && (u - x.0).abs() > 1e-3 * width {
         u
     } else if b.0 - x.0 >= x.0 - a.0 {
         x.0 + GOLDEN * (b.0 - x.0)

@@ -422,12 +422,15 @@ impl Session<'_> {
         evaluation: &mut Option<Box<dyn Evaluation>>,
     ) -> Result<(StopReason, usize, usize)> {
         let t = &self.config.train;
+        let first_step = step;
         let mut log = CsvLog::open_after_step(&self.run.join("log.csv"), &log_header(), 0, step)?;
         let bar = progress_bar(self.progress_bar, t.steps, step);
         let mut last_checkpoint = Instant::now();
         let (mut bad_steps, mut bad_in_a_row) = (0, 0);
         let mut latest_eval = None;
         let mut occupancy = OccupancySchedule::new(self.hull.clone());
+        // SDF evaluations and rays of this session's tracing (or sampling).
+        let (mut evaluations, mut rays) = (0usize, 0usize);
         let reason = loop {
             if let Some(reason) = self.stop_reason(step) {
                 break reason;
@@ -467,6 +470,8 @@ impl Session<'_> {
             };
             bad_in_a_row = 0;
             occupancy.record(values.drifted_points);
+            evaluations += values.trace_points;
+            rays += values.rays;
             step += 1;
             bar.set_position(step as u64);
             if step.is_multiple_of(t.log_every) || step == t.steps {
@@ -502,6 +507,17 @@ impl Session<'_> {
         bar.finish_and_clear();
         if self.config.ray_tracer.occupancy {
             println!("{}", occupancy.summary());
+        }
+        if rays > 0 {
+            println!(
+                "{}: {:.1} SDF evaluations per ray on average over this session's {} steps",
+                match self.switches.renderer {
+                    RendererKind::Volume => "sampling",
+                    _ => "tracing",
+                },
+                evaluations as f64 / rays as f64,
+                step - first_step
+            );
         }
         Ok((reason, step, bad_steps))
     }
@@ -562,14 +578,15 @@ fn progress_message(values: &StepValues, alpha: f64) -> String {
 }
 
 /// RUN/log.csv's header: step, seconds, the total, each term of [`LossTerm::ALL`] as
-/// `NAME_loss`, α, the learning rate and the surface rays.
+/// `NAME_loss`, α, the learning rate, the surface rays and the SDF evaluations per ray of the
+/// step's tracing (sampling, for volume rendering; the occupancy grid's builds not counted).
 fn log_header() -> String {
     let terms: Vec<String> = LossTerm::ALL
         .iter()
         .map(|t| format!("{}_loss", t.name()))
         .collect();
     format!(
-        "step,seconds,loss,{},alpha,learning_rate,surface_rays",
+        "step,seconds,loss,{},alpha,learning_rate,surface_rays,sdf_evaluations_per_ray",
         terms.join(",")
     )
 }
@@ -590,6 +607,7 @@ fn log_row(step: usize, seconds: f64, values: &StepValues, schedule: Schedule) -
         schedule.alpha.to_string(),
         schedule.learning_rate.to_string(),
         values.surface_rays.to_string(),
+        format!("{:.2}", values.evaluations_per_ray()),
     ]);
     row
 }

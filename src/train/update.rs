@@ -165,9 +165,16 @@ pub struct StepValues {
     /// evaluated f at.
     pub trace_seconds: f64,
     pub trace_points: usize,
+    /// The rays of the step's batch.
+    pub rays: usize,
 }
 
 impl StepValues {
+    /// SDF evaluations per ray of the step's tracing or sampling (0 for an empty batch).
+    pub fn evaluations_per_ray(&self) -> f64 {
+        self.trace_points as f64 / self.rays.max(1) as f64
+    }
+
     /// The value of `term`, if present.
     pub fn term(&self, term: LossTerm) -> Option<f64> {
         self.terms.iter().find(|(t, _)| *t == term).map(|(_, v)| *v)
@@ -259,6 +266,7 @@ pub fn train_step(
         drifted_points,
         trace_seconds,
         trace_points,
+        rays: batch.origins.len(),
     };
     if let Some((term, v)) = values.terms.iter().find(|(_, v)| !v.is_finite()) {
         return Err(BadStep {
