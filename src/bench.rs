@@ -278,7 +278,7 @@ pub fn bench_step(
     start: Option<StepStart>,
     steps: usize,
     device: &burn::tensor::Device,
-) -> String {
+) -> crate::Result<String> {
     use crate::field::model::IdrModel;
     use crate::train::sampling::PixelSampler;
     use crate::train::step::loss_switches;
@@ -309,7 +309,10 @@ pub fn bench_step(
     let rays = switches.rays_per_step(config);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
     let (mut rejected, mut accepted) = (0, 0usize);
-    let mut occupancy = crate::train::occupancy::OccupancySchedule::new(None);
+    // The trainer's grids: the masks' visual hull carved first.
+    let mut occupancy = crate::train::occupancy::OccupancySchedule::new(
+        crate::train::occupancy::session_hull(scene, &config.ray_tracer)?,
+    );
     let mut cpu_start = None;
     for s in 0..=steps {
         if s == 1 {
@@ -385,7 +388,7 @@ pub fn bench_step(
         ),
         _ => ("tracing".to_string(), "surface rays"),
     };
-    format!(
+    Ok(format!(
         "step ({:?} renderer): sdf {:?} ({}) + appearance {:?}, feature {}, {} px/step, {} threads: {:.3} s/step \
          ({cpu:.2} CPU s/step, {:.2} cores busy; {} parts; {tracing} {:.3} s of it, {:.1} SDF evaluations per ray{grid}), {:.0} {surface_rays}/step, peak \
          memory {:.0} MiB{}",
@@ -416,7 +419,7 @@ pub fn bench_step(
             0 => String::new(),
             r => format!("; {r} steps rejected by the NaN guard"),
         }
-    )
+    ))
 }
 
 /// One Gauss-Newton iteration of `idr fit` on a fractal asteroid at subdivision `level`

@@ -450,3 +450,31 @@ fn tracing_a_trained_network_through_its_grid_finds_the_same_hits() {
         "{with} evaluations per ray with the grid, {without} without"
     );
 }
+
+#[test]
+fn a_hull_only_grid_never_drifts_and_traces_the_same_hits() {
+    // After a drift, training traces with the visual hull's cells alone
+    // (`OccupancyGrid::only_allowed`): its empty cells come from the masks, not from f, so any
+    // f — here a network grid built from a ball of the wrong radius — is traced as without a
+    // grid wherever its surface lies inside the hull, and no value counts as a drift.
+    use idr::fit::hull::hull_cells;
+    use idr::stability::harness::sphere_scene;
+    use idr::synth_sdf::RaycastSettings;
+    let (scene, _) = sphere_scene(0.5, &RaycastSettings::default());
+    let n = 32;
+    let kept = hull_cells(&scene, 1.0, n).unwrap();
+    let stale = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| x.length() - 0.2).collect() };
+    let ball = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| x.length() - 0.5).collect() };
+    let hull = OccupancyGrid::build(&stale, 1.0, n, 1.0, 0.0, None).only_allowed(&kept);
+    assert!((0..kept.len()).all(|k| hull.is_occupied(k) == kept[k]));
+    let mut rng = Rng::new(29);
+    for _ in 0..1000 {
+        let p = in_cube(&mut rng, 1.0);
+        assert!(!hull.drifted(p, 10.0) && !hull.drifted(p, -10.0));
+    }
+    let (without, with) = compare_traces("ball", &ball, &hull, &RayTracerConfig::default(), 1e-4);
+    assert!(
+        with < without,
+        "{with} evaluations per ray with the hull, {without} without"
+    );
+}

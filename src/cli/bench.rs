@@ -196,7 +196,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
                 }
                 None => None,
             };
-            idr::bench::bench_step(&scene, &config, start, steps, &device)
+            idr::bench::bench_step(&scene, &config, start, steps, &device)?
         }
         BenchCommand::Stability {
             out,

@@ -38,6 +38,9 @@ pub struct OccupancyGrid {
     /// f at each cell's centre.
     values: Vec<f32>,
     occupied: Vec<bool>,
+    /// Whether the empty cells were ruled out without f (a visual hull's grid,
+    /// [`OccupancyGrid::only_allowed`]), so that no drift of f can invalidate them.
+    fixed: bool,
 }
 
 /// One cell a ray crosses: its index and the ray's t-interval inside it.
@@ -102,6 +105,20 @@ impl OccupancyGrid {
             margin,
             values: values.iter().map(|&v| v as f32).collect(),
             occupied,
+            fixed: false,
+        }
+    }
+
+    /// The grid whose occupied cells are exactly `allowed` (e.g. those inside the masks' visual
+    /// hull), with this grid's centre values for the minimal-f estimates of the rays that
+    /// cross none: its empty cells do not depend on f, so [`Self::drifted`] never reports a
+    /// drift against it.
+    pub fn only_allowed(&self, allowed: &[bool]) -> OccupancyGrid {
+        assert_eq!(allowed.len(), self.occupied.len(), "one flag per cell");
+        OccupancyGrid {
+            occupied: allowed.to_vec(),
+            fixed: true,
+            ..self.clone()
         }
     }
 
@@ -185,8 +202,11 @@ impl OccupancyGrid {
     /// its value `f_now` there shows: with c the centre of p's cell and f₀ the build's f,
     /// |f_now(p) − f₀(c)| ≤ |f_now(p) − f₀(p)| + L ‖p − c‖, so a difference above L ‖p − c‖ + m
     /// means a drift |f_now(p) − f₀(p)| > m, more than the test allows for (points outside the
-    /// cube, or NaN, never count).
+    /// cube, or NaN, never count; nor any point of an [`Self::only_allowed`] grid).
     pub fn drifted(&self, p: DVec3, f_now: f64) -> bool {
+        if self.fixed {
+            return false;
+        }
         let Some(cell) = self.cell_at(p) else {
             return false;
         };

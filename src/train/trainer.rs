@@ -30,7 +30,7 @@ use super::decisions::{background_model_for, resumed_background_model, Decisions
 use super::evaluation::Evaluation;
 use super::init::{initial_surface, start_from_surface, InitSurface, SurfaceInit};
 use super::loss::LossTerm;
-use super::occupancy::OccupancySchedule;
+use super::occupancy::{session_hull, OccupancySchedule};
 use super::sampling::PixelSampler;
 use super::scene_measures::pixel_footprint;
 use super::step::{loss_switches, renderer_for, LossSwitches};
@@ -44,7 +44,6 @@ use crate::error::{Error, Result};
 use crate::field::inference::SdfInference;
 use crate::field::model::IdrModel;
 use crate::field::volume_params::VolumeParams;
-use crate::fit::hull::hull_cells;
 use crate::mesh::ply::{write_ply, PlyEncoding};
 use crate::render::render_view;
 use crate::render::surface::extract_surface;
@@ -189,21 +188,7 @@ pub fn train(
         }
         info.write(run)?;
     }
-    let rt = &config.ray_tracer;
-    let hull = if rt.occupancy && scene.has_masks() {
-        let cells = hull_cells(scene, rt.bounding_sphere, rt.occupancy_resolution)?;
-        let kept = cells.iter().filter(|&&k| k).count();
-        println!(
-            "occupancy grid: {n}³ cells, refreshed every {} steps ({} SDF evaluations each); {:.1}% of the cells inside the masks' visual hull",
-            rt.occupancy_refresh_steps,
-            cells.len(),
-            100.0 * kept as f64 / cells.len() as f64,
-            n = rt.occupancy_resolution
-        );
-        Some(cells)
-    } else {
-        None
-    };
+    let hull = session_hull(scene, &config.ray_tracer)?;
     let session = Session {
         scene,
         config,
