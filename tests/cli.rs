@@ -417,25 +417,32 @@ fn training_chamfer_is_culled_like_eval_data() {
         ),
     )
     .unwrap();
-    let run = dir.path().join("run");
     let gt = scene.join("gt_mesh.ply");
-    let (ok, out, err) = idr(&[
-        "train",
-        "--data",
-        scene.to_str().unwrap(),
-        "--gt",
-        gt.to_str().unwrap(),
-        "--gt-density",
-        "0.01",
-        "--config",
-        config.to_str().unwrap(),
-        "--steps",
-        "2",
-        "--quiet",
-        "--out",
-        run.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
+    // `idr train` of 2 steps with `--gt` into `run`, with `extra` flags: its stdout.
+    let train = |run: &std::path::Path, extra: &[&str]| -> String {
+        let mut args = vec![
+            "train",
+            "--data",
+            scene.to_str().unwrap(),
+            "--gt",
+            gt.to_str().unwrap(),
+            "--gt-density",
+            "0.01",
+            "--config",
+            config.to_str().unwrap(),
+            "--steps",
+            "2",
+            "--quiet",
+            "--out",
+            run.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        let (ok, out, err) = idr(&args);
+        assert!(ok, "{err}");
+        out
+    };
+    let run = dir.path().join("run");
+    let out = train(&run, &[]);
     // The density is given (the default, 0.1% of r, would sample millions of points); the
     // cut-off is derived.
     assert!(
@@ -446,29 +453,32 @@ fn training_chamfer_is_culled_like_eval_data() {
     let last = rows.last().unwrap();
     assert_eq!(last.step, 2);
     let periodic = last.chamfer.expect("a Chamfer distance");
-    // `idr eval RUN --gt GT` at the periodic grid, with `extra` flags: its stdout and JSON.
-    let eval = |extra: &[&str], name: &str| -> (String, serde_json::Value) {
-        let json = dir.path().join(name);
-        let mut args = vec![
-            "eval",
-            run.to_str().unwrap(),
-            "--gt",
-            gt.to_str().unwrap(),
-            "--density",
-            "0.01",
-            "--resolution",
-            "32",
-            "--views",
-            "0",
-            "--out",
-            json.to_str().unwrap(),
-        ];
-        args.extend(extra);
-        let (ok, out, err) = idr(&args);
-        assert!(ok, "{err}");
-        let value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-        (out, value)
-    };
+    // `idr eval RUN --gt GT` of `run` at the periodic grid, with `extra` flags: its stdout and
+    // JSON.
+    let eval_of =
+        |run: &std::path::Path, extra: &[&str], name: &str| -> (String, serde_json::Value) {
+            let json = dir.path().join(name);
+            let mut args = vec![
+                "eval",
+                run.to_str().unwrap(),
+                "--gt",
+                gt.to_str().unwrap(),
+                "--density",
+                "0.01",
+                "--resolution",
+                "32",
+                "--views",
+                "0",
+                "--out",
+                json.to_str().unwrap(),
+            ];
+            args.extend(extra);
+            let (ok, out, err) = idr(&args);
+            assert!(ok, "{err}");
+            let value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+            (out, value)
+        };
+    let eval = |extra: &[&str], name: &str| eval_of(&run, extra, name);
     let (out, value) = eval(&["--data", scene.to_str().unwrap()], "eval.json");
     assert!(out.contains("after thinning and culling"), "{out}");
     let chamfer = &value["chamfer"];
@@ -505,50 +515,15 @@ fn training_chamfer_is_culled_like_eval_data() {
     ]);
     assert!(!ok && err.contains("--data"), "{err}");
     let observed_run = dir.path().join("observed_run");
-    let (ok, out, err) = idr(&[
-        "train",
-        "--data",
-        scene.to_str().unwrap(),
-        "--gt",
-        gt.to_str().unwrap(),
-        "--gt-density",
-        "0.01",
-        "--gt-observed",
-        "--config",
-        config.to_str().unwrap(),
-        "--steps",
-        "2",
-        "--quiet",
-        "--out",
-        observed_run.to_str().unwrap(),
-    ]);
-    assert!(
-        ok && out.contains("Chamfer: observed parts only"),
-        "{out}{err}"
-    );
+    let out = train(&observed_run, &["--gt-observed"]);
+    assert!(out.contains("Chamfer: observed parts only"), "{out}");
     let rows = idr::eval::eval_csv::read_eval_csv(&observed_run.join("eval.csv")).unwrap();
     let periodic = rows.last().unwrap().chamfer.expect("a Chamfer distance");
-    let json = dir.path().join("observed_run.json");
-    let (ok, _, err) = idr(&[
-        "eval",
-        observed_run.to_str().unwrap(),
-        "--gt",
-        gt.to_str().unwrap(),
-        "--density",
-        "0.01",
-        "--resolution",
-        "32",
-        "--views",
-        "0",
-        "--data",
-        scene.to_str().unwrap(),
-        "--observed",
-        "--out",
-        json.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
-    let value: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let (_, value) = eval_of(
+        &observed_run,
+        &["--data", scene.to_str().unwrap(), "--observed"],
+        "observed_run.json",
+    );
     let figure = value["chamfer"]["overall"].as_f64().unwrap();
     assert!(
         (periodic - figure).abs() <= 1e-5 + 1e-4 * figure,

@@ -249,12 +249,15 @@ fn psnr_of_known_noise_and_iou_of_known_masks() {
     );
 }
 
-#[test]
-fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
-    let mesh = sphere(1.0, 4);
-    let settings = idr::synth::SynthSettings {
-        views: 6,
-        layout: idr::synth::CameraLayout::Full,
+/// `idr synth`'s settings for `views` views of 80×60 in `layout`: constant albedo, light from
+/// +z, no shadows, blur or noise.
+fn plain_synth_settings(
+    views: usize,
+    layout: idr::synth::CameraLayout,
+) -> idr::synth::SynthSettings {
+    idr::synth::SynthSettings {
+        views,
+        layout,
         width: 80,
         height: 60,
         albedo: idr::synth::AlbedoPattern::Constant,
@@ -268,8 +271,17 @@ fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
         psf: 0.0,
         noise: 0.0,
         seed: 0,
-    };
-    let synth = idr::synth::synthesize(&mesh, &settings).unwrap();
+    }
+}
+
+#[test]
+fn mask_culling_keeps_the_object_and_drops_what_the_masks_exclude() {
+    let mesh = sphere(1.0, 4);
+    let synth = idr::synth::synthesize(
+        &mesh,
+        &plain_synth_settings(6, idr::synth::CameraLayout::Full),
+    )
+    .unwrap();
     let scene = idr::data::Scene {
         format: idr::data::Format::Idr,
         root: ".".into(),
@@ -435,24 +447,11 @@ fn eval_csv_of_the_older_header_is_read_and_upgraded() {
 fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
     use idr::eval::observed::Observation;
     let truth = sphere(1.0, 4);
-    let settings = idr::synth::SynthSettings {
-        views: 8,
-        layout: idr::synth::CameraLayout::Dtu,
-        width: 80,
-        height: 60,
-        albedo: idr::synth::AlbedoPattern::Constant,
-        light: idr::raster::Light {
-            direction: DVec3::Z,
-            ambient: 0.5,
-            direct: 0.5,
-        },
-        light_frame: idr::raster::LightFrame::World,
-        shadows: false,
-        psf: 0.0,
-        noise: 0.0,
-        seed: 0,
-    };
-    let synth = idr::synth::synthesize(&truth, &settings).unwrap();
+    let synth = idr::synth::synthesize(
+        &truth,
+        &plain_synth_settings(8, idr::synth::CameraLayout::Dtu),
+    )
+    .unwrap();
     let views = synth
         .views
         .iter()
