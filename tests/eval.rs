@@ -7,8 +7,8 @@ use common::Rng;
 use glam::DVec3;
 use idr::data::Grid;
 use idr::eval::chamfer::{
-    chamfer, evaluation_points, mesh_chamfer, observed_reference, sample_mesh_dtu, ChamferOptions,
-    Culling, DENSITY_PER_RADIUS, MAX_DIST_PER_RADIUS,
+    chamfer, evaluation_points, mesh_chamfer, sample_mesh_dtu, ChamferOptions, Culling,
+    DENSITY_PER_RADIUS, MAX_DIST_PER_RADIUS,
 };
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::{dilate, MaskCulling};
@@ -445,7 +445,7 @@ fn eval_csv_of_the_older_header_is_read_and_upgraded() {
 /// camera looks scores (nearly) as the true surface with `--observed`, and much worse without.
 #[test]
 fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
-    use idr::eval::observed::Observation;
+    use idr::eval::observed::{Observation, ObservedReference};
     let truth = sphere(1.0, 4);
     let synth = idr::synth::synthesize(
         &truth,
@@ -457,7 +457,7 @@ fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
         .iter()
         .map(|v| (v.camera, v.image.width, v.image.height))
         .collect();
-    let observed = Observation::new(views, synth.scale_mat, &truth).unwrap();
+    let observation = Observation::new(views, synth.scale_mat, &truth).unwrap();
     let options = ChamferOptions {
         density: 0.02,
         max_dist: 0.2,
@@ -467,7 +467,7 @@ fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
     let mut wrong_back = truth.clone();
     let mut unseen = 0;
     for p in &mut wrong_back.positions {
-        if !observed.sees(*p, 1e-9) {
+        if !observation.sees(*p, 1e-9) {
             *p *= 0.9;
             unseen += 1;
         }
@@ -478,39 +478,27 @@ fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
         "{unseen} of {n} vertices unseen"
     );
     let all = evaluation_points(&truth, &options);
-    let seen = observed_reference(&all, &observed, &options);
+    let observed = ObservedReference::new(&observation, &all, options.density).unwrap();
+    let seen = observed.points();
     assert!(seen.len() > all.len() / 10 && seen.len() < all.len() * 9 / 10);
-    let score = |culling: Culling, reference: &[DVec3]| {
-        mesh_chamfer(&wrong_back, reference, &options, culling)
+    let only_observed = Culling {
+        masks: None,
+        observed: Some(&observed),
+    };
+    let score = |mesh: &TriMesh, culling: Culling, reference: &[DVec3]| {
+        mesh_chamfer(mesh, reference, &options, culling)
             .result
             .overall
             .unwrap()
     };
-    let full = score(Culling::default(), &all);
-    let only_observed = score(
-        Culling {
-            masks: None,
-            observed: Some(&observed),
-        },
-        &seen,
-    );
+    let full = score(&wrong_back, Culling::default(), &all);
+    let observed_score = score(&wrong_back, only_observed, seen);
     assert!(full > 0.01, "the wrong back counts: {full}");
     assert!(
-        only_observed < 0.2 * full,
-        "observed {only_observed} against {full}"
+        observed_score < 0.2 * full,
+        "observed {observed_score} against {full}"
     );
-    // The true surface against its own observed points: only its unseen points within the
-    // cut-off behind the front count (the same samples elsewhere).
-    let exact = mesh_chamfer(
-        &truth,
-        &seen,
-        &options,
-        Culling {
-            masks: None,
-            observed: Some(&observed),
-        },
-    );
-    let exact = exact.result.overall.unwrap();
-    println!("full {full}, observed {only_observed}, true surface observed {exact}");
-    assert!(exact < 0.1 * full, "{exact}");
+    // One rule for both sets: the true surface keeps exactly the observed reference points
+    // (the same samples) and scores 0, no worse than the wrong back.
+    assert_eq!(score(&truth, only_observed, seen), 0.0);
 }

@@ -180,8 +180,9 @@ fn training_on_a_ray_cast_torus_converges() {
     assert!(log_column(run.path(), "sparseness_loss")
         .iter()
         .all(|v| v.is_empty()));
-    // The tracing's SDF evaluations per ray, logged each step: at least the two ends of the
-    // rays that enter the sphere on average, at most what every phase can spend on each.
+    // The tracing's SDF evaluations per ray of the batch, logged each step: above 1 here,
+    // where most rays enter the sphere (2 evaluations at its two ends at least; rays that miss
+    // it cost none), and below what every phase can spend on each.
     let per_ray: Vec<f64> = log_column(run.path(), "sdf_evaluations_per_ray")
         .iter()
         .map(|v| v.parse().unwrap())

@@ -8,13 +8,11 @@ use std::time::Instant;
 use clap::Args;
 use idr::camera::alignment::{pose_errors, PoseErrors};
 use idr::data::{load_scene, matching_poses, LoadOptions, Scene};
-use idr::eval::chamfer::{
-    evaluation_points, mesh_chamfer, observed_reference, ChamferOptions, Culling,
-};
+use idr::eval::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions, Culling};
 use idr::eval::curves::plot_eval_curves;
 use idr::eval::eval_csv::read_eval_csv;
 use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
-use idr::eval::observed::Observation;
+use idr::eval::observed::{Observation, ObservedReference};
 use idr::eval::resolved_scale::{multiscale, reference_spectrum, Multiscale};
 use idr::eval::view_metrics::{exact_view_metrics, mean_of, view_metrics};
 use idr::mesh::mesh_spectrum::MeshSpectrum;
@@ -351,21 +349,21 @@ fn chamfer_report(
     let culling = scene.as_ref().map(|s| MaskCulling::new(s, args.dilation));
     let options = reference.options;
     let observed = match &scene {
-        Some(scene) if args.observed => Some(
-            Observation::of_scene(scene, &reference.mesh)
-                .map_err(|msg| Error::data(&reference.path, msg))?,
-        ),
+        Some(scene) if args.observed => {
+            let observation = Observation::of_scene(scene, &reference.mesh)
+                .map_err(|msg| Error::data(&reference.path, msg))?;
+            ObservedReference::new(&observation, &reference.points, options.density)
+        }
         _ => None,
     };
-    let observed_points = observed
-        .as_ref()
-        .map(|o| observed_reference(&reference.points, o, &options));
-    if let Some(points) = &observed_points {
-        println!("{}", observed_summary(points.len(), reference.points.len()));
+    if let Some(o) = &observed {
+        println!("{}", observed_summary(o.points().len(), o.sampled()));
     }
     let measured = mesh_chamfer(
         predicted,
-        observed_points.as_deref().unwrap_or(&reference.points),
+        observed
+            .as_ref()
+            .map_or(&reference.points[..], |o| o.points()),
         &options,
         Culling {
             masks: culling.as_ref(),

@@ -31,7 +31,7 @@ use rand::SeedableRng;
 
 use super::mask_culling::MaskCulling;
 use super::nearest::PointIndex;
-use super::observed::Observation;
+use super::observed::ObservedReference;
 use crate::mesh::measure::{bounding_sphere, surface_area};
 use crate::mesh::TriMesh;
 
@@ -318,23 +318,12 @@ pub struct MeshChamfer {
 }
 
 /// What a Chamfer evaluation leaves out of the predicted points: those a scene's masks
-/// exclude ([`MaskCulling`]), and with an [`Observation`] those in parts of the scene no camera
-/// saw (the reference points are restricted to the observed parts once, by the caller:
-/// [`observed_reference`]).
+/// exclude ([`MaskCulling`]), and with an [`ObservedReference`] those in parts of the scene no
+/// camera saw (the caller then passes its observed points as the reference).
 #[derive(Clone, Copy, Default)]
 pub struct Culling<'a> {
     pub masks: Option<&'a MaskCulling>,
-    pub observed: Option<&'a Observation>,
-}
-
-/// The `reference` points that some view of `observed` sees, with the sampling density as the
-/// slack (they lie on the reference surface).
-pub fn observed_reference(
-    reference: &[DVec3],
-    observed: &Observation,
-    options: &ChamferOptions,
-) -> Vec<DVec3> {
-    observed.seen(reference, options.density)
+    pub observed: Option<&'a ObservedReference>,
 }
 
 /// Steps 1–3 for a predicted mesh against `reference` points (already sampled): the mesh's
@@ -352,9 +341,9 @@ pub fn mesh_chamfer(
         Some(c) => c.cull(&points),
         None => points,
     };
-    // Hidden behind the reference by more than the cut-off from every view: unobserved.
+    // Nearest to a reference point no view observes: in an unobserved part.
     let points = match culling.observed {
-        Some(o) => o.seen(&points, options.max_dist),
+        Some(o) => o.cull(&points),
         None => points,
     };
     MeshChamfer {

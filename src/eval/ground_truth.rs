@@ -6,11 +6,9 @@
 
 use glam::DVec3;
 
-use super::chamfer::{
-    evaluation_points, mesh_chamfer, observed_reference, ChamferOptions, Culling,
-};
+use super::chamfer::{evaluation_points, mesh_chamfer, ChamferOptions, Culling};
 use super::mask_culling::MaskCulling;
-use super::observed::Observation;
+use super::observed::{Observation, ObservedReference};
 use super::resolved_scale::{multiscale, reference_spectrum, Multiscale, PERIODIC_LEVELS};
 use crate::mesh::mesh_spectrum::MeshSpectrum;
 use crate::mesh::TriMesh;
@@ -25,7 +23,7 @@ pub struct GroundTruth {
     pub culling: Option<MaskCulling>,
     /// With it, both point sets are restricted to the parts the scene's views observed (the
     /// reference's points already are).
-    pub observed: Option<Observation>,
+    pub observed: Option<ObservedReference>,
     /// Reference points before that restriction.
     pub sampled_points: usize,
     /// The reference's spectrum, or why it has none.
@@ -43,9 +41,10 @@ impl GroundTruth {
     ) -> Self {
         let sampled = evaluation_points(reference, &options);
         let sampled_points = sampled.len();
+        let observed = observed.and_then(|o| ObservedReference::new(&o, &sampled, options.density));
         GroundTruth {
             points: match &observed {
-                Some(o) => observed_reference(&sampled, o, &options),
+                Some(o) => o.points().to_vec(),
                 None => sampled,
             },
             sampled_points,

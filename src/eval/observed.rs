@@ -2,20 +2,22 @@
 //! DTU scores only what its structured-light scans saw from the camera positions, so the back
 //! of an object that no camera sees counts neither way. For a scene with a reference *mesh*
 //! (e.g. `idr synth`'s gt_mesh.ply, whose `--layout dtu` cameras see one side) the same rule
-//! is applied by ray casting against the reference:
+//! is applied by ray casting against the reference ([`Observation`]):
 //! - a point p is **seen** by a view when it projects into the view's image in front of the
 //!   camera c and the reference surface crosses the segment from c to p nowhere nearer to c
-//!   than ‖p − c‖ − s, for a slack s;
-//! - reference points count when some view sees them with s = the sampling density d (they lie
-//!   on the surface; the slack absorbs the hit on their own triangle);
-//! - predicted points count when some view sees them with s = max_dist: a point hidden behind
-//!   the reference surface by more than the Chamfer cut-off from every view is in a part no
-//!   camera observed (a wrong back is dropped), while a point in front of the reference — a
-//!   floater — or just behind it — a surface too deep — is seen and scored.
+//!   than ‖p − c‖ − s, for a slack s; a reference point (on the surface) is observed when some
+//!   view sees it with s = the sampling density d;
+//! - a predicted point counts when the reference point nearest to it is observed
+//!   ([`ObservedReference`]): the observed region of space is the observed surface dilated, as
+//!   DTU's ObsMask is, so both sets are cut by one rule — the exact surface keeps exactly the
+//!   observed reference points and scores 0, a wrong back next to unobserved reference points
+//!   is left out, and a floater nearer to an observed part is scored (beyond the cut-off it
+//!   leaves the means anyway).
 
 use glam::{DMat4, DVec3};
 use rayon::prelude::*;
 
+use super::nearest::PointIndex;
 use crate::camera::Camera;
 use crate::data::Scene;
 use crate::mesh::bvh::Bvh;
@@ -36,8 +38,8 @@ pub struct Observation {
 
 impl Observation {
     /// The `views` (cameras in normalised space, image sizes), `scale_mat` (normalised →
-    /// world) and the `reference` mesh (world); an error when the reference has no faces (a
-    /// point cloud hides nothing) or there are no views.
+    /// world, a similarity) and the `reference` mesh (world); an error when the reference has
+    /// no faces (a point cloud hides nothing), there are no views, or `scale_mat` is singular.
     pub fn new(
         views: Vec<(Camera, u32, u32)>,
         scale_mat: DMat4,
@@ -52,8 +54,14 @@ impl Observation {
         if views.is_empty() {
             return Err("the observed parts need at least one view".into());
         }
+        // World units per normalised unit: |det|^(1/3) of the linear part.
+        let scale = scale_mat.determinant().abs().cbrt();
+        if !(scale.is_finite() && scale > 0.0) {
+            return Err(format!(
+                "the scene's scale_mat is singular (scale {scale}): nothing is in front of a camera"
+            ));
+        }
         let to_normalised = scale_mat.inverse();
-        let scale = scale_mat.transform_vector3(DVec3::X).length();
         Ok(Observation {
             to_normalised,
             scale,
@@ -93,12 +101,70 @@ impl Observation {
         })
     }
 
-    /// The `points` (world) that some view sees with `slack` ([`Observation::sees`]).
-    pub fn seen(&self, points: &[DVec3], slack: f64) -> Vec<DVec3> {
-        points
+    /// Whether some view sees each of `points` (world) with `slack`, in parallel.
+    pub fn seen(&self, points: &[DVec3], slack: f64) -> Vec<bool> {
+        points.par_iter().map(|&p| self.sees(p, slack)).collect()
+    }
+}
+
+/// A reference's evaluation points with, for each, whether it is observed: the points a
+/// Chamfer evaluation keeps of the reference, and the rule for the predicted points (module
+/// doc).
+#[derive(Clone)]
+pub struct ObservedReference {
+    /// All the reference's points (world), and which are observed.
+    index: std::sync::Arc<PointIndex>,
+    observed: Vec<bool>,
+    /// The observed ones.
+    points: Vec<DVec3>,
+}
+
+impl std::fmt::Debug for ObservedReference {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "ObservedReference({} of {} points observed)",
+            self.points.len(),
+            self.observed.len()
+        )
+    }
+}
+
+impl ObservedReference {
+    /// The `reference` points (world, sampled at `density`, which is the slack of the test)
+    /// that `observation` observes; `None` for no points.
+    pub fn new(observation: &Observation, reference: &[DVec3], density: f64) -> Option<Self> {
+        let index = PointIndex::new(reference)?;
+        let observed = observation.seen(reference, density);
+        let points = reference
+            .iter()
+            .zip(&observed)
+            .filter(|(_, &o)| o)
+            .map(|(&p, _)| p)
+            .collect();
+        Some(ObservedReference {
+            index: std::sync::Arc::new(index),
+            observed,
+            points,
+        })
+    }
+
+    /// The observed reference points.
+    pub fn points(&self) -> &[DVec3] {
+        &self.points
+    }
+
+    /// How many reference points there were before the cut.
+    pub fn sampled(&self) -> usize {
+        self.observed.len()
+    }
+
+    /// The `predicted` points (world) whose nearest reference point is observed.
+    pub fn cull(&self, predicted: &[DVec3]) -> Vec<DVec3> {
+        predicted
             .par_iter()
             .copied()
-            .filter(|&p| self.sees(p, slack))
+            .filter(|&p| self.observed[self.index.nearest(p).0])
             .collect()
     }
 }
@@ -147,12 +213,27 @@ mod tests {
         assert!(!o.sees(DVec3::new(0.0, 0.0, 8.0), 10.0));
         assert_eq!(
             o.seen(&[on, behind, DVec3::new(5.0, 0.0, 2.0)], 0.05),
-            vec![on]
+            vec![true, false, false]
         );
+        // The reference's points: on the wall (observed) and on a hidden plane 0.5 behind it.
+        // A predicted point keeps the flag of its nearest reference point: near the wall it
+        // counts, near the hidden plane not.
+        let reference: Vec<DVec3> = (0..5)
+            .flat_map(|i| {
+                let x = 0.2 * i as f64 - 0.4;
+                [DVec3::new(x, 0.2, 0.0), DVec3::new(x, 0.2, -0.5)]
+            })
+            .collect();
+        let observed = ObservedReference::new(&o, &reference, 1e-3).unwrap();
+        assert_eq!((observed.points().len(), observed.sampled()), (5, 10));
+        assert!(observed.points().iter().all(|p| p.z == 0.0));
+        let predicted = [DVec3::new(0.1, 0.2, -0.05), DVec3::new(0.1, 0.2, -0.45)];
+        assert_eq!(observed.cull(&predicted), vec![predicted[0]]);
+        assert!(ObservedReference::new(&o, &[], 1e-3).is_none());
     }
 
     #[test]
-    fn a_point_cloud_or_no_view_is_refused() {
+    fn a_point_cloud_no_view_or_a_singular_scale_is_refused() {
         let (wall, camera) = wall_and_camera();
         let cloud = TriMesh {
             faces: Vec::new(),
@@ -166,5 +247,8 @@ mod tests {
         assert!(Observation::new(Vec::new(), DMat4::IDENTITY, &wall)
             .unwrap_err()
             .contains("view"));
+        assert!(Observation::new(vec![(camera, 10, 10)], DMat4::ZERO, &wall)
+            .unwrap_err()
+            .contains("singular"));
     }
 }

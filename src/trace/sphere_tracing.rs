@@ -24,10 +24,11 @@
 //!    chord (what the mask loss uses), unless that minimum is negative — a step jumped the
 //!    surface — when the chord is sampled at n_steps points as IDR does. The search reuses the
 //!    points sphere tracing visited: their smallest f, then 3 steps of Brent's parabolic
-//!    minimisation in the bracket of its two neighbours ([`refine_minima`]). Sphere-tracing steps are as long as f, so the samples are dense
-//!    where f is small — near the surface, where the mask loss's σ(−αf) has its gradient — and
-//!    if f is 1-Lipschitz the minimum over a step from tᵢ to tᵢ₊₁ is at least fᵢ₊₁/2, so the
-//!    visited minimum bounds where the true one can be. (IDR takes 100 even samples of the
+//!    minimisation in the bracket of its two neighbours ([`refine_minima`]). Sphere-tracing
+//!    steps are as long as f, so the samples are dense where f is small — near the surface,
+//!    where the mask loss's σ(−αf) has its gradient — and if f is 1-Lipschitz the minimum over
+//!    a step from tᵢ to tᵢ₊₁ is at least fᵢ₊₁/2, so the visited minimum bounds where the true
+//!    one can be. (IDR takes 100 even samples of the
 //!    chord; this costs 3 evaluations per ray instead.) A network steeper than a distance can
 //!    hide a dip inside a step that neither search would see reliably.
 //!    [`trace_surface`] (rendering) skips this search.
@@ -655,8 +656,9 @@ pub enum MinimumSearch {
 /// The search of a miss's minimum ([`Tracer::minimal_sdf_misses`]): 3 evaluations per ray.
 pub const MISS_MINIMUM: MinimumSearch = MinimumSearch::Parabolic(3);
 
-/// For each ray r: the sample of `samples[r]` ((t, f) pairs; those outside `intervals[r]` are
-/// dropped, and the interval's two ends must be among them) with the smallest f, improved by
+/// For each ray r: the sample of `samples[r]` ((t, f) pairs, at least one inside
+/// `intervals[r]`; those outside are dropped, and samples at the same t merged) with the
+/// smallest f, improved by
 /// the steps of `search` (Brent's minimisation without derivatives), all rays in one batch per
 /// step: with a < x < b the bracket of the best sample x and its two neighbours (f(x) ≤ f(a),
 /// f(b)), the next point is the vertex of the parabola through the three,
@@ -686,6 +688,9 @@ pub fn refine_minima(
             // A last sphere-tracing step can pass the interval's end.
             s.retain(|x| x.0 >= a && x.0 <= b);
             s.sort_by(|x, y| x.0.total_cmp(&y.0));
+            // Both ends can visit the same t (the ends meeting): a copy of the best sample as
+            // its own neighbour would hide the side beyond it.
+            s.dedup_by(|x, y| x.0 == y.0);
             let j = (0..s.len())
                 .min_by(|&x, &y| s[x].1.total_cmp(&s[y].1))
                 .expect("at least one sample per ray");
