@@ -308,6 +308,8 @@ pub fn bench_step(
     );
     let rays = switches.rays_per_step(config);
     let (mut trace_s, mut step_s, mut surface, mut traced) = (0.0, 0.0, 0usize, 0usize);
+    // The rays the accepted steps traced (a small image can give fewer than `rays`).
+    let mut traced_rays = 0usize;
     let (mut rejected, mut accepted) = (0, 0usize);
     // The trainer's grids: the masks' visual hull carved first.
     let mut occupancy = crate::train::occupancy::OccupancySchedule::new(
@@ -350,6 +352,7 @@ pub fn bench_step(
             trace_s += values.trace_seconds;
             surface += values.surface_rays;
             traced += values.trace_points;
+            traced_rays += values.rays;
         }
     }
     // Wall and CPU time per timed step; the tracing's figures per accepted step.
@@ -358,7 +361,7 @@ pub fn bench_step(
         .zip(cpu_start)
         .map_or(f64::NAN, |(b, a)| (b - a) / n);
     let accepted = accepted.max(1) as f64;
-    let all_rays = accepted * rays as f64;
+    let all_rays = traced_rays.max(1) as f64;
     let grid = if config.ray_tracer.occupancy {
         format!(
             "; {}: {:.1} per ray (the build before the first step included)",

@@ -60,8 +60,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub cameras: Option<PathBuf>,
     /// Score only what the views of --data observed (DTU's observation masks): GT points no
-    /// camera sees, and predicted points hidden behind the GT by more than --max-dist from
-    /// every view, are left out; needs a GT mesh.
+    /// camera sees are left out, and so are predicted points whose nearest GT point is one of
+    /// them; needs a GT mesh.
     #[arg(long, requires_all = ["gt", "data"])]
     pub observed: bool,
     /// Mask dilation for culling, pixels.
@@ -357,7 +357,7 @@ fn chamfer_report(
         _ => None,
     };
     if let Some(o) = &observed {
-        println!("{}", observed_summary(o.points().len(), o.sampled()));
+        println!("{}", observed_summary(o));
     }
     let measured = mesh_chamfer(
         predicted,

@@ -87,9 +87,10 @@ pub fn culling_scene(dir: &Path, cameras: Option<PathBuf>) -> idr::Result<idr::d
 }
 
 /// The line that says how much of the reference the views observed.
-pub fn observed_summary(seen: usize, sampled: usize) -> String {
+pub fn observed_summary(observed: &idr::eval::observed::ObservedReference) -> String {
+    let (seen, sampled) = (observed.points().len(), observed.sampled());
     format!(
-        "Chamfer: observed parts only: {seen} of {sampled} reference points ({:.1}%) seen by a view; predicted points hidden behind the reference by more than the cut-off from every view are left out",
+        "Chamfer: observed parts only: {seen} of {sampled} reference points ({:.1}%) seen by a view; predicted points nearest to an unseen one are left out",
         100.0 * seen as f64 / sampled.max(1) as f64
     )
 }

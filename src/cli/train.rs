@@ -106,8 +106,8 @@ pub struct TrainArgs {
     #[arg(long)]
     pub gt_max_dist: Option<f64>,
     /// Score only what the views observed (DTU's observation masks): GT points no camera sees
-    /// and predicted points hidden behind the GT by more than the cut-off from every view are
-    /// left out; needs a GT mesh (README "Chamfer of the observed parts").
+    /// are left out, and so are predicted points whose nearest GT point is one of them; needs a
+    /// GT mesh (README "Chamfer of the observed parts").
     #[arg(long, requires = "gt")]
     pub gt_observed: bool,
     /// What the SDF network starts from: `sphere` (IDR's geometric initialisation), `hull`
@@ -249,8 +249,8 @@ fn ground_truth(path: &std::path::Path, args: &TrainArgs) -> idr::Result<GroundT
         Some(MaskCulling::new(&scene, DEFAULT_DILATION)),
         observed,
     );
-    if gt.observed.is_some() {
-        println!("{}", observed_summary(gt.points.len(), gt.sampled_points));
+    if let Some(o) = &gt.observed {
+        println!("{}", observed_summary(o));
     }
     Ok(gt)
 }

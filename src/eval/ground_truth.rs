@@ -24,8 +24,6 @@ pub struct GroundTruth {
     /// With it, both point sets are restricted to the parts the scene's views observed (the
     /// reference's points already are).
     pub observed: Option<ObservedReference>,
-    /// Reference points before that restriction.
-    pub sampled_points: usize,
     /// The reference's spectrum, or why it has none.
     pub spectrum: Result<MeshSpectrum, String>,
 }
@@ -40,14 +38,12 @@ impl GroundTruth {
         observed: Option<Observation>,
     ) -> Self {
         let sampled = evaluation_points(reference, &options);
-        let sampled_points = sampled.len();
         let observed = observed.and_then(|o| ObservedReference::new(&o, &sampled, options.density));
         GroundTruth {
             points: match &observed {
                 Some(o) => o.points().to_vec(),
                 None => sampled,
             },
-            sampled_points,
             options,
             culling: culling.filter(|c| !c.is_empty()),
             observed,

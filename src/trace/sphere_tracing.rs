@@ -28,9 +28,9 @@
 //!    steps are as long as f, so the samples are dense where f is small — near the surface,
 //!    where the mask loss's σ(−αf) has its gradient — and if f is 1-Lipschitz the minimum over
 //!    a step from tᵢ to tᵢ₊₁ is at least fᵢ₊₁/2, so the visited minimum bounds where the true
-//!    one can be. (IDR takes 100 even samples of the
-//!    chord; this costs 3 evaluations per ray instead.) A network steeper than a distance can
-//!    hide a dip inside a step that neither search would see reliably.
+//!    one can be. (IDR takes 100 even samples of the chord; this costs 3 evaluations per ray
+//!    instead.) A network steeper than a distance can hide a dip inside a step that neither
+//!    search would see reliably.
 //!    [`trace_surface`] (rendering) skips this search.
 //!
 //! A ray whose entry point already has f < 0 starts inside the surface; it is reported as a hit
@@ -658,9 +658,8 @@ pub const MISS_MINIMUM: MinimumSearch = MinimumSearch::Parabolic(3);
 
 /// For each ray r: the sample of `samples[r]` ((t, f) pairs, at least one inside
 /// `intervals[r]`; those outside are dropped, and samples at the same t merged) with the
-/// smallest f, improved by
-/// the steps of `search` (Brent's minimisation without derivatives), all rays in one batch per
-/// step: with a < x < b the bracket of the best sample x and its two neighbours (f(x) ≤ f(a),
+/// smallest f, improved by the steps of `search` (Brent's minimisation without derivatives),
+/// all rays in one batch per step: with a < x < b the bracket of the best sample x and its two neighbours (f(x) ≤ f(a),
 /// f(b)), the next point is the vertex of the parabola through the three,
 ///   u = x − ½ [(x − a)² (f(x) − f(b)) − (x − b)² (f(x) − f(a))]
 ///           / [(x − a) (f(x) − f(b)) − (x − b) (f(x) − f(a))],
