@@ -529,6 +529,39 @@ fn training_chamfer_is_culled_like_eval_data() {
         (periodic - figure).abs() <= 1e-5 + 1e-4 * figure,
         "eval.csv {periodic} against idr eval --data --observed {figure}"
     );
+    // A resume without --gt measures against what the run started with (run.json); other
+    // settings are refused before anything is written.
+    let resume = |extra: &[&str]| {
+        let mut args = vec![
+            "train",
+            "--data",
+            scene.to_str().unwrap(),
+            "--config",
+            config.to_str().unwrap(),
+            "--steps",
+            "3",
+            "--quiet",
+            "--resume",
+            "--out",
+            observed_run.to_str().unwrap(),
+        ];
+        args.extend(extra);
+        idr(&args)
+    };
+    let (ok, _, err) = resume(&["--gt", gt.to_str().unwrap(), "--gt-density", "0.02"]);
+    assert!(
+        !ok && err.contains("run.json") && err.contains("density 2.0000e-2 instead of 1.0000e-2"),
+        "{err}"
+    );
+    let (ok, out, err) = resume(&[]);
+    assert!(ok, "{err}");
+    assert!(
+        out.contains("as the run started (run.json)") && out.contains("observed parts only"),
+        "{out}"
+    );
+    let rows = idr::eval::eval_csv::read_eval_csv(&observed_run.join("eval.csv")).unwrap();
+    let resumed = rows.last().unwrap();
+    assert!(resumed.step == 3 && resumed.chamfer.is_some(), "{rows:?}");
     // The multiscale comparison is reported, in eval.json and in eval.csv.
     assert_eq!(value["multiscale"]["available"], true, "{value}");
     assert!(last.resolved_scale.is_some());

@@ -16,7 +16,9 @@ use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
 use idr::eval::observed::Observation;
 use idr::eval::periodic::PeriodicEval;
-use idr::run::folder::{read_run_config, CameraReference, RunStart};
+use idr::run::folder::{
+    read_run_config, CameraReference, GroundTruthRecord, RunInfo, RunStart, RUN_INFO,
+};
 use idr::train::cameras::{perturb_views, reference_poses};
 use idr::train::decisions::{decide, run_camera_file, CAMERA_FILE};
 use idr::train::init::SurfaceInit;
@@ -94,7 +96,8 @@ pub struct TrainArgs {
     pub quiet: bool,
     /// Ground truth (mesh or point cloud, world coordinates) for the Chamfer column of
     /// RUN/eval.csv; the predicted points are culled by the scene's masks (full resolution,
-    /// dilated 12 pixels) as `idr eval RUN --gt GT --data DATA` does.
+    /// dilated 12 pixels) as `idr eval RUN --gt GT --data DATA` does. A resumed run keeps
+    /// the GT settings it started with (run.json) when --gt is left out, and refuses others.
     #[arg(long)]
     pub gt: Option<PathBuf>,
     /// Chamfer sampling density for --gt (world units); default 0.1% of the GT's bounding
@@ -186,11 +189,13 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         println!("note: --init is ignored on resume: the run continues from its checkpoint (run.json records how it started)");
     }
     let stop = stop_on_ctrl_c();
-    let gt = args
-        .gt
-        .as_ref()
-        .map(|path| ground_truth(path, &args))
-        .transpose()?;
+    let (gt, gt_record) = match ground_truth_settings(&args)? {
+        Some(settings) => {
+            let (gt, record) = ground_truth(&settings, &args)?;
+            (Some(gt), Some(record))
+        }
+        None => (None, None),
+    };
     let mut options = TrainOptions {
         time_limit: args.time_limit,
         stop,
@@ -200,6 +205,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         camera_reference,
         init: args.init.clone(),
         decisions,
+        ground_truth: gt_record,
     };
     let device = training_device()?;
     let summary = train(
@@ -228,19 +234,78 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
     Ok(())
 }
 
-/// The ground truth of `--gt`: the Chamfer settings (the flags, or derived from its size, said
+/// The `--gt` flags: the GT file, density, cut-off and `--gt-observed`.
+struct GroundTruthSettings {
+    path: PathBuf,
+    density: Option<f64>,
+    max_dist: Option<f64>,
+    observed: bool,
+}
+
+/// The ground truth of this session: the flags, or on `--resume` without `--gt` the settings
+/// the run started with (RUN/run.json), said in one line.
+fn ground_truth_settings(args: &TrainArgs) -> idr::Result<Option<GroundTruthSettings>> {
+    let recorded = match args.resume {
+        true => RunInfo::read(&args.out).ok().and_then(|i| i.ground_truth),
+        false => None,
+    };
+    Ok(match (&args.gt, recorded) {
+        (Some(path), _) => Some(GroundTruthSettings {
+            path: path.clone(),
+            density: args.gt_density,
+            max_dist: args.gt_max_dist,
+            observed: args.gt_observed,
+        }),
+        (None, Some(r)) => {
+            println!(
+                "Chamfer: against {} as the run started (run.json)",
+                r.path.display()
+            );
+            Some(GroundTruthSettings {
+                path: r.path,
+                density: Some(r.density),
+                max_dist: Some(r.max_dist),
+                observed: r.observed,
+            })
+        }
+        (None, None) => None,
+    })
+}
+
+/// The ground truth of `settings`: the Chamfer settings (given, or derived from its size, said
 /// in one line) and the culling by the masks of `--data` with its reference `--cameras`, at
-/// full resolution, as `idr eval --data` culls.
-fn ground_truth(path: &std::path::Path, args: &TrainArgs) -> idr::Result<GroundTruth> {
+/// full resolution, as `idr eval --data` culls; with the record for run.json. A resumed run
+/// that recorded other settings is refused: RUN/eval.csv's column would change its meaning.
+fn ground_truth(
+    settings: &GroundTruthSettings,
+    args: &TrainArgs,
+) -> idr::Result<(GroundTruth, GroundTruthRecord)> {
+    let path = &settings.path;
     let (mesh, derived) = read_gt(
         path,
-        args.gt_density,
-        args.gt_max_dist,
+        settings.density,
+        settings.max_dist,
         ["--gt-density", "--gt-max-dist"],
     )?;
+    let record = GroundTruthRecord {
+        path: std::fs::canonicalize(path).unwrap_or_else(|_| path.clone()),
+        density: derived.options.density,
+        max_dist: derived.options.max_dist,
+        observed: settings.observed,
+    };
+    if args.resume {
+        let info = args.out.join(RUN_INFO);
+        let recorded = RunInfo::read(&args.out).ok().and_then(|i| i.ground_truth);
+        if let Some(changes) = recorded.and_then(|r| r.changes(&record)) {
+            return Err(Error::data(
+                &info,
+                format!("the run's eval.csv measures its Chamfer with other settings; this --gt gives {changes}: resume with the same flags (or none, to keep them), or start a new run"),
+            ));
+        }
+    }
     let scene = culling_scene(&args.data, args.cameras.clone())?;
-    let observed = args
-        .gt_observed
+    let observed = settings
+        .observed
         .then(|| Observation::of_scene(&scene, &mesh).map_err(|msg| Error::data(path, msg)))
         .transpose()?;
     let gt = GroundTruth::new(
@@ -252,7 +317,7 @@ fn ground_truth(path: &std::path::Path, args: &TrainArgs) -> idr::Result<GroundT
     if let Some(o) = &gt.observed {
         println!("{}", observed_summary(o));
     }
-    Ok(gt)
+    Ok((gt, record))
 }
 
 /// The run's configuration: RUN/config.toml on resume, else --config or IDR's settings; with

@@ -48,6 +48,9 @@ pub struct RunInfo {
     /// The colour outside the object, in [0, 1] (None: not measured).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub background_colour: Option<[f64; 3]>,
+    /// What RUN/eval.csv's Chamfer column is measured against (`idr train --gt`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_truth: Option<GroundTruthRecord>,
 }
 
 /// One setting taken from the data at the start of a run, as printed.
@@ -82,6 +85,49 @@ pub struct InitRecord {
     pub tolerance: f64,
     /// Whether mean_error_near fell below the tolerance (the pre-fit then stopped there).
     pub reached: bool,
+}
+
+/// The ground truth of a run's periodic Chamfer (`idr train --gt`) as it started: a resumed
+/// run measures against the same, so that RUN/eval.csv's column keeps one meaning.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct GroundTruthRecord {
+    /// The GT file, absolute.
+    pub path: PathBuf,
+    /// Sampling density and distance cut-off (world units), as given or derived.
+    pub density: f64,
+    pub max_dist: f64,
+    /// Only the observed parts (`--gt-observed`).
+    pub observed: bool,
+}
+
+impl GroundTruthRecord {
+    /// What `other` changes of these settings, in words (None: nothing).
+    pub fn changes(&self, other: &GroundTruthRecord) -> Option<String> {
+        let mut changes = Vec::new();
+        if self.path != other.path {
+            changes.push(format!(
+                "the file {} instead of {}",
+                other.path.display(),
+                self.path.display()
+            ));
+        }
+        for (name, was, is) in [
+            ("density", self.density, other.density),
+            ("cut-off", self.max_dist, other.max_dist),
+        ] {
+            // Within JSON's round trip (serde_json's default parse may be 1 ulp off).
+            if (was - is).abs() > 1e-12 * was.abs().max(is.abs()) {
+                changes.push(format!("{name} {is:.4e} instead of {was:.4e}"));
+            }
+        }
+        if self.observed != other.observed {
+            changes.push(format!(
+                "observed parts only: {} instead of {}",
+                other.observed, self.observed
+            ));
+        }
+        (!changes.is_empty()).then(|| changes.join(", "))
+    }
 }
 
 /// The reference cameras of a run that refines its cameras.
@@ -123,6 +169,7 @@ impl RunInfo {
             decisions: Vec::new(),
             extraction_resolution: None,
             background_colour: None,
+            ground_truth: None,
         }
     }
 

@@ -53,7 +53,8 @@ use crate::run::checkpoint::{
 };
 use crate::run::csv_log::CsvLog;
 use crate::run::folder::{
-    prepare_run_dir, write_run_config, CameraReference, InitRecord, RunInfo, RunStart, RUN_INFO,
+    prepare_run_dir, write_run_config, CameraReference, GroundTruthRecord, InitRecord, RunInfo,
+    RunStart, RUN_INFO,
 };
 use crate::run::progress::progress_bar;
 
@@ -76,6 +77,8 @@ pub struct TrainOptions {
     pub init: SurfaceInit,
     /// The settings a new run took from its data ([`super::decisions::decide`]), for run.json.
     pub decisions: Option<Decisions>,
+    /// What the evaluation's Chamfer is measured against, for a new run's run.json.
+    pub ground_truth: Option<GroundTruthRecord>,
 }
 
 /// Why training ended.
@@ -181,6 +184,7 @@ pub fn train(
         let mut info = RunInfo::new(scene, load);
         info.camera_reference = options.camera_reference.clone();
         info.init = init.clone();
+        info.ground_truth = options.ground_truth.clone();
         if let Some(d) = &options.decisions {
             info.decisions = d.records.clone();
             info.extraction_resolution = d.extraction_resolution;
