@@ -48,6 +48,10 @@ pub enum SdfEncoding {
     Hashgrid,
 }
 
+/// Adam's β₁ and β₂ (IDR's, PyTorch's defaults) for every parameter.
+pub const ADAM_BETA_1: f64 = 0.9;
+pub const ADAM_BETA_2: f64 = 0.999;
+
 /// The multiresolution hash grid (Müller et al. 2022): L levels of resolution
 /// N_l = ⌊N_min · b^l⌋, b = exp((ln N_max − ln N_min)/(L − 1)), each a table of
 /// min(T, (N_l + 1)³) entries × F features over [−r, r]³,
@@ -75,9 +79,14 @@ pub struct HashGridConfig {
     /// Adam's ε for the table (instant-ngp: 1e-15; most entries see a gradient rarely, and a
     /// large ε would shrink their steps).
     pub adam_epsilon: f64,
+    /// Adam for the table leaves the entries no sample touched this step as they are, moments
+    /// included, each entry debiased by its own step count (tiny-cuda-nn's Adam for encoding
+    /// parameters, [`crate::train::sparse_adam`]); false: burn's dense Adam, which keeps
+    /// moving an entry for tens of steps after one touch.
+    pub sparse_adam: bool,
     /// Initial entries ~ U(−a, a) (instant-ngp: 1e-4).
     pub init_range: f64,
-    /// The tables with Adam's two moments (3 · Σ_l T_l · F · 4 bytes) must fit in this.
+    /// The tables with Adam's state (`memory_bytes`) must fit in this.
     pub memory_limit_mb: f64,
     /// r: the grid spans [−r, r]³ (at least `ray_tracer.bounding_sphere`, so that every
     /// traced point is inside).
@@ -96,6 +105,7 @@ impl Default for HashGridConfig {
             level_steps: 100,
             learning_rate_factor: 10.0,
             adam_epsilon: 1e-15,
+            sparse_adam: false,
             init_range: 1e-4,
             memory_limit_mb: 1024.0,
             radius: 1.0,
@@ -135,10 +145,12 @@ impl HashGridConfig {
             .collect()
     }
 
-    /// Bytes of the tables with Adam's two moments, in f32: 3 · Σ_l T_l · F · 4.
+    /// Bytes of the tables with Adam's two moments (and the sparse Adam's step counts), in
+    /// f32: (3 or 4) · Σ_l T_l · F · 4.
     pub fn memory_bytes(&self) -> f64 {
         let rows: f64 = self.table_sizes().iter().map(|&t| t as f64).sum();
-        3.0 * 4.0 * self.features as f64 * rows
+        let copies = if self.sparse_adam { 4.0 } else { 3.0 };
+        copies * 4.0 * self.features as f64 * rows
     }
 
     /// Levels active after `step` steps: min(L, start + ⌊step / k⌋), all with k = 0.
@@ -392,7 +404,10 @@ impl TrainConfig {
     /// Adam with IDR's settings (β₁ 0.9, β₂ 0.999, ε = `adam_epsilon`), for the networks and
     /// the poses.
     pub fn adam(&self) -> AdamConfig {
-        AdamConfig::new().with_epsilon(self.adam_epsilon as f32)
+        AdamConfig::new()
+            .with_beta_1(ADAM_BETA_1 as f32)
+            .with_beta_2(ADAM_BETA_2 as f32)
+            .with_epsilon(self.adam_epsilon as f32)
     }
 }
 
@@ -447,6 +462,12 @@ impl Default for TrainConfig {
 /// network's weights are restored after each update) while the appearance network, which
 /// starts from random weights, learns the colours: until then its rgb-loss gradients move the
 /// pre-fitted surface at random.
+/// The mask loss's α is at least `alpha` in a run from a surface (0: IDR's schedule alone).
+/// On a pixel outside the mask the loss's gradient is |dL/df| = (w/N) σ(−α f): rays that pass
+/// within ~1/α of the surface push it away, so IDR's first α = 50 — a band of 0.02, made to
+/// pull a sphere towards silhouettes from afar — erodes a surface that already has them (the
+/// visual hull's own error is half a cell, 0.01 at 96³). 400 puts the band at 0.0025, below the
+/// pre-fit's tolerance; the schedule's later milestones raise α above it as usual.
 /// `--init fit` first fits a mesh by MAP ([`crate::fit::map`]) from the visual hull: levels
 /// `fit_levels` of the subdivided icosahedron, on the views downscaled by the smallest integer
 /// factor that brings their width to at most `fit_width` pixels, at most `fit_iterations`
@@ -472,6 +493,7 @@ pub struct InitConfig {
     pub check_every: usize,
     pub lr_warmup_steps: usize,
     pub appearance_steps: usize,
+    pub alpha: f64,
     pub fit_levels: [usize; 2],
     pub fit_width: u32,
     pub fit_iterations: usize,
@@ -495,6 +517,11 @@ impl InitConfig {
     pub fn geometry_frozen(&self, step: usize) -> bool {
         step < self.appearance_steps
     }
+
+    /// The mask loss's α after a pre-fit, from the schedule's `scheduled`: max(α, `alpha`).
+    pub fn alpha(&self, scheduled: f64) -> f64 {
+        scheduled.max(self.alpha)
+    }
 }
 
 impl Default for InitConfig {
@@ -514,6 +541,7 @@ impl Default for InitConfig {
             check_every: 50,
             lr_warmup_steps: 100,
             appearance_steps: 0,
+            alpha: 400.0,
             fit_levels: [2, 4],
             fit_width: 96,
             fit_iterations: 6,
@@ -1119,6 +1147,7 @@ impl RunConfig {
         positive("init.learning_rate", i.learning_rate)?;
         positive("init.tolerance", i.tolerance)?;
         non_negative("init.eikonal_weight", i.eikonal_weight)?;
+        non_negative("init.alpha", i.alpha)?;
         if !(0.0..=1.0).contains(&i.surface_fraction) {
             return Err(format!(
                 "init.surface_fraction must be in [0, 1], got {}",
@@ -1198,7 +1227,7 @@ impl RunConfig {
         let mib = h.memory_bytes() / (1024.0 * 1024.0);
         if mib > h.memory_limit_mb {
             return Err(format!(
-                "sdf.hashgrid: the tables need {mib:.0} MiB ({} levels × up to 2^{} entries × {} features × 4 bytes, with Adam's two moments), over sdf.hashgrid.memory_limit_mb = {}; lower log2_table_size, levels or features",
+                "sdf.hashgrid: the tables need {mib:.0} MiB ({} levels × up to 2^{} entries × {} features × 4 bytes, with Adam's state), over sdf.hashgrid.memory_limit_mb = {}; lower log2_table_size, levels or features",
                 h.levels, h.log2_table_size, h.features, h.memory_limit_mb
             ));
         }

@@ -529,9 +529,18 @@ fn training_chamfer_is_culled_like_eval_data() {
         (periodic - figure).abs() <= 1e-5 + 1e-4 * figure,
         "eval.csv {periodic} against idr eval --data --observed {figure}"
     );
-    // A resume without --gt measures against what the run started with (run.json); other
-    // settings are refused before anything is written.
-    let resume = |extra: &[&str]| {
+    // run.json records the GT (absolute path, checksum, the settings used); a resume without
+    // --gt measures against it, one with other settings is refused before anything is written.
+    let record = idr::run::folder::RunInfo::read(&observed_run)
+        .unwrap()
+        .ground_truth
+        .expect("run.json records the ground truth");
+    assert!(record.path.is_absolute() && record.observed, "{record:?}");
+    assert_eq!(
+        (record.density, record.bytes),
+        (0.01, gt.metadata().unwrap().len())
+    );
+    let resume = |steps: &str, extra: &[&str]| {
         let mut args = vec![
             "train",
             "--data",
@@ -539,7 +548,7 @@ fn training_chamfer_is_culled_like_eval_data() {
             "--config",
             config.to_str().unwrap(),
             "--steps",
-            "3",
+            steps,
             "--quiet",
             "--resume",
             "--out",
@@ -548,20 +557,78 @@ fn training_chamfer_is_culled_like_eval_data() {
         args.extend(extra);
         idr(&args)
     };
-    let (ok, _, err) = resume(&["--gt", gt.to_str().unwrap(), "--gt-density", "0.02"]);
-    assert!(
-        !ok && err.contains("run.json") && err.contains("density 2.0000e-2 instead of 1.0000e-2"),
-        "{err}"
+    // Every file of the run folder with its content.
+    let snapshot = || {
+        let mut files: Vec<(std::path::PathBuf, Vec<u8>)> = files_under(&observed_run)
+            .into_iter()
+            .map(|p| {
+                let bytes = std::fs::read(&p).unwrap();
+                (p, bytes)
+            })
+            .collect();
+        files.sort();
+        files
+    };
+    let before = snapshot();
+    for (flags, change) in [
+        (
+            vec!["--gt-density", "0.02", "--gt-observed"],
+            "density 0.02 instead of 0.01",
+        ),
+        (
+            vec!["--gt-density", "0.01"],
+            "observed parts only: false instead of true",
+        ),
+    ] {
+        let mut args = vec!["--gt", gt.to_str().unwrap()];
+        args.extend(flags);
+        let (ok, _, err) = resume("3", &args);
+        assert!(
+            !ok && err.contains("run.json") && err.contains(change),
+            "{err}"
+        );
+    }
+    let other = dir.path().join("other_gt.ply");
+    let moved = dir.path().join("moved_gt.ply");
+    std::fs::copy(&gt, &moved).unwrap();
+    std::fs::write(&other, std::fs::read(scene.join("gt_points.ply")).unwrap()).unwrap();
+    let (ok, _, err) = resume(
+        "3",
+        &[
+            "--gt",
+            other.to_str().unwrap(),
+            "--gt-density",
+            "0.01",
+            "--gt-observed",
+        ],
     );
-    let (ok, out, err) = resume(&[]);
+    assert!(!ok && err.contains("another file"), "{err}");
+    assert!(
+        snapshot() == before,
+        "a refused resume changed the run folder"
+    );
+    // The same file elsewhere is the same ground truth.
+    let (ok, _, err) = resume(
+        "3",
+        &[
+            "--gt",
+            moved.to_str().unwrap(),
+            "--gt-density",
+            "0.01",
+            "--gt-observed",
+        ],
+    );
+    assert!(ok, "{err}");
+    let (ok, out, err) = resume("4", &[]);
     assert!(ok, "{err}");
     assert!(
-        out.contains("as the run started (run.json)") && out.contains("observed parts only"),
+        out.contains("as the run started (run.json): density 0.01")
+            && out.contains("observed parts only"),
         "{out}"
     );
     let rows = idr::eval::eval_csv::read_eval_csv(&observed_run.join("eval.csv")).unwrap();
     let resumed = rows.last().unwrap();
-    assert!(resumed.step == 3 && resumed.chamfer.is_some(), "{rows:?}");
+    assert!(resumed.step == 4 && resumed.chamfer.is_some(), "{rows:?}");
     // The multiscale comparison is reported, in eval.json and in eval.csv.
     assert_eq!(value["multiscale"]["available"], true, "{value}");
     assert!(last.resolved_scale.is_some());
@@ -660,4 +727,18 @@ fn train_takes_its_settings_from_the_data_and_says_why() {
         "{out}"
     );
     assert!(!out.contains("camera refinement"), "{out}");
+}
+
+/// The files under `dir`, recursively.
+fn files_under(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            files.extend(files_under(&path));
+        } else {
+            files.push(path);
+        }
+    }
+    files
 }

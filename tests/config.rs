@@ -93,6 +93,7 @@ fn unknown_keys_and_impossible_values_are_refused() {
             "ray_tracer.sdf_threshold",
         ),
         ("[init]\ntolerance = 0.0\n", "init.tolerance"),
+        ("[init]\nalpha = -1.0\n", "init.alpha"),
         ("[init]\nsurface_sigmas = []\n", "init.surface_sigmas"),
         ("[init]\nsurface_fraction = 1.5\n", "init.surface_fraction"),
         ("[init]\nhull_resolution = 4\n", "init.hull_resolution"),

@@ -34,6 +34,7 @@ use idr::synth_sdf::{raycast_views, AnalyticShape, RaycastSettings};
 use idr::train::init::{fitted_surface, initial_surface, SurfaceInit};
 use idr::train::prefit::prefit;
 use idr::train::trainer::{train, TrainOptions};
+use idr::train::update::Schedule;
 
 /// Exact signed distance of the box [−h, h] (Quílez).
 fn box_sdf(p: DVec3, h: DVec3) -> f64 {
@@ -394,6 +395,16 @@ fn a_run_from_a_mesh_starts_far_closer_than_from_the_sphere_and_resumes_without_
     assert_eq!((summary.start_step, summary.end_step), (20, 25));
     assert!(summary.init.is_none());
     assert_eq!(RunInfo::read(&mesh_run).unwrap().init, Some(record));
+    // The mask loss's α on resume: at least init.alpha for the run from a surface (run.json
+    // says so), IDR's schedule alone (1600 at the end) for the run from the sphere.
+    config.train.steps = 30;
+    config.init.alpha = 5000.0;
+    let sphere_run = dir.path().join("sphere");
+    for (run, alpha) in [(&mesh_run, "5000"), (&sphere_run, "1600")] {
+        train_from(&scene, &config, run, RunStart::Resume, SurfaceInit::Sphere);
+        let last = log_column(run, "alpha").pop();
+        assert_eq!(last.as_deref(), Some(alpha), "{}", run.display());
+    }
 }
 
 #[test]
@@ -437,6 +448,22 @@ fn the_warmup_factor_rises_linearly_to_one() {
     assert_eq!(frozen, [true, true, false]);
     init.lr_warmup_steps = 0;
     assert_eq!(init.warmup_factor(0), 1.0);
+}
+
+#[test]
+fn a_run_from_a_surface_keeps_the_mask_alpha_at_least_init_alpha() {
+    let mut config = RunConfig::default();
+    let alpha = |config: &RunConfig, progress: f64, warm_up: bool| {
+        Schedule::at(config, progress, 0, 0, warm_up).alpha
+    };
+    // IDR's schedule: 50 at the start, ×2 at each of the five milestones.
+    assert_eq!(alpha(&config, 0.0, false), 50.0);
+    assert_eq!(alpha(&config, 0.3, false), 200.0);
+    assert_eq!(alpha(&config, 0.0, true), 400.0);
+    assert_eq!(alpha(&config, 0.3, true), 400.0);
+    assert_eq!(alpha(&config, 0.9, true), 1600.0);
+    config.init.alpha = 0.0;
+    assert_eq!(alpha(&config, 0.0, true), 50.0);
 }
 
 #[test]

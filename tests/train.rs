@@ -258,8 +258,11 @@ fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupt
     (h.levels, h.log2_table_size, h.max_resolution) = (6, 10, 64);
     // One level at the start, one more every 3 steps: 4 at the split (step 10), all 6 at 20.
     (h.start_levels, h.level_steps) = (1, 3);
-    config.validate().unwrap();
-    resumed_run_matches_an_uninterrupted_one(&config);
+    for sparse_adam in [false, true] {
+        config.sdf.hashgrid.sparse_adam = sparse_adam;
+        config.validate().unwrap();
+        resumed_run_matches_an_uninterrupted_one(&config);
+    }
 }
 
 /// `config` trained 20 steps at once and as 10 + 10 with a resume: the same weights (with the
@@ -380,6 +383,34 @@ fn the_weight_average_blends_by_id_and_is_what_a_run_returns() {
     let loaded = idr::run::loaded::load_run(run.path(), &device()).unwrap();
     let last = load_model(&summary.final_checkpoint, &config, &device()).unwrap();
     assert!(all_weights(&loaded.model) != all_weights(&last));
+}
+
+#[test]
+fn a_ground_truth_record_sees_a_changed_setting_not_a_json_round_trip() {
+    let record = idr::run::folder::GroundTruthRecord {
+        path: "/data/gt.ply".into(),
+        bytes: 1000,
+        crc32: 7,
+        density: 0.1 + 0.2,
+        max_dist: 1.0,
+        observed: false,
+    };
+    // The same file elsewhere, the density one ulp off (serde_json's parse may round so).
+    let mut same = record.clone();
+    same.path = "/moved/gt.ply".into();
+    same.density = f64::from_bits(record.density.to_bits() + 1);
+    assert_eq!(record.changes(&same), None);
+    let json = serde_json::to_string(&record).unwrap();
+    let back: idr::run::folder::GroundTruthRecord = serde_json::from_str(&json).unwrap();
+    assert_eq!(record.changes(&back), None);
+    let mut other = same.clone();
+    other.max_dist = 2.0;
+    other.crc32 = 8;
+    let changes = record.changes(&other).expect("two changes");
+    assert!(
+        changes.contains("another file") && changes.contains("cut-off 2 instead of 1"),
+        "{changes}"
+    );
 }
 
 #[test]

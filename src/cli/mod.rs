@@ -53,7 +53,6 @@ impl SceneArgs {
     }
 }
 
-/// The f32 CPU training device.
 /// Reads a ground-truth file and settles its Chamfer settings (`density` and `max_dist` where
 /// given, else from its size; `flags` names them), printing the line that says which.
 pub fn read_gt(
@@ -95,6 +94,7 @@ pub fn observed_summary(observed: &idr::eval::observed::ObservedReference) -> St
     )
 }
 
+/// The f32 CPU training device.
 pub fn training_device() -> idr::Result<burn::tensor::Device> {
     cpu_device(burn::tensor::FloatDType::F32).map_err(Error::Invalid)
 }

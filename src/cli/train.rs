@@ -12,10 +12,12 @@ use clap::Args;
 use idr::camera::Pose;
 use idr::config::{AdaptConfig, RendererKind, RunConfig};
 use idr::data::{load_scene, Background, LoadOptions, Scene};
+use idr::eval::chamfer::ChamferOptions;
 use idr::eval::ground_truth::GroundTruth;
 use idr::eval::mask_culling::{MaskCulling, DEFAULT_DILATION};
 use idr::eval::observed::Observation;
 use idr::eval::periodic::PeriodicEval;
+use idr::mesh::TriMesh;
 use idr::run::folder::{
     read_run_config, CameraReference, GroundTruthRecord, RunInfo, RunStart, RUN_INFO,
 };
@@ -102,11 +104,11 @@ pub struct TrainArgs {
     pub gt: Option<PathBuf>,
     /// Chamfer sampling density for --gt (world units); default 0.1% of the GT's bounding
     /// radius (DTU: 0.2 mm).
-    #[arg(long)]
+    #[arg(long, requires = "gt")]
     pub gt_density: Option<f64>,
     /// Chamfer distance cut-off for --gt (world units); default 10% of the GT's bounding
     /// radius (DTU: 20 mm).
-    #[arg(long)]
+    #[arg(long, requires = "gt")]
     pub gt_max_dist: Option<f64>,
     /// Score only what the views observed (DTU's observation masks): GT points no camera sees
     /// are left out, and so are predicted points whose nearest GT point is one of them; needs a
@@ -189,13 +191,7 @@ pub fn run(args: TrainArgs) -> idr::Result<()> {
         println!("note: --init is ignored on resume: the run continues from its checkpoint (run.json records how it started)");
     }
     let stop = stop_on_ctrl_c();
-    let (gt, gt_record) = match ground_truth_settings(&args)? {
-        Some(settings) => {
-            let (gt, record) = ground_truth(&settings, &args)?;
-            (Some(gt), Some(record))
-        }
-        None => (None, None),
-    };
+    let (gt, gt_record) = session_ground_truth(&args)?.unzip();
     let mut options = TrainOptions {
         time_limit: args.time_limit,
         stop,
@@ -242,82 +238,108 @@ struct GroundTruthSettings {
     observed: bool,
 }
 
-/// The ground truth of this session: the flags, or on `--resume` without `--gt` the settings
-/// the run started with (RUN/run.json), said in one line.
-fn ground_truth_settings(args: &TrainArgs) -> idr::Result<Option<GroundTruthSettings>> {
-    let recorded = match args.resume {
-        true => RunInfo::read(&args.out).ok().and_then(|i| i.ground_truth),
-        false => None,
+/// The ground truth of this session and its record for run.json: `--gt` with its flags, or
+/// on `--resume` without `--gt` the settings the run started with (RUN/run.json), said in one
+/// line. A resume whose run.json recorded other settings is refused, before anything is
+/// written (RUN/eval.csv's column would change its meaning); one whose run.json recorded none
+/// (an older version's run, or one started without `--gt`) records this session's.
+fn session_ground_truth(args: &TrainArgs) -> idr::Result<Option<(GroundTruth, GroundTruthRecord)>> {
+    let info = if args.resume {
+        RunInfo::read(&args.out).ok()
+    } else {
+        None
     };
-    Ok(match (&args.gt, recorded) {
-        (Some(path), _) => Some(GroundTruthSettings {
+    let recorded = info.as_ref().and_then(|i| i.ground_truth.clone());
+    let settings = match (&args.gt, &recorded) {
+        (Some(path), _) => GroundTruthSettings {
             path: path.clone(),
             density: args.gt_density,
             max_dist: args.gt_max_dist,
             observed: args.gt_observed,
-        }),
+        },
+        (None, Some(r)) if !r.path.is_file() => {
+            eprintln!(
+                "warning: {} (the ground truth in {}) is missing: no Chamfer this session; give --gt with its new place (the same file and settings) to keep the column",
+                r.path.display(),
+                args.out.join(RUN_INFO).display()
+            );
+            return Ok(None);
+        }
         (None, Some(r)) => {
             println!(
-                "Chamfer: against {} as the run started (run.json)",
-                r.path.display()
+                "Chamfer: against {} as the run started (run.json): density {}, cut-off {}{}",
+                r.path.display(),
+                r.density,
+                r.max_dist,
+                if r.observed {
+                    ", observed parts only"
+                } else {
+                    ""
+                }
             );
-            Some(GroundTruthSettings {
-                path: r.path,
+            GroundTruthSettings {
+                path: r.path.clone(),
                 density: Some(r.density),
                 max_dist: Some(r.max_dist),
                 observed: r.observed,
-            })
+            }
         }
-        (None, None) => None,
-    })
-}
-
-/// The ground truth of `settings`: the Chamfer settings (given, or derived from its size, said
-/// in one line) and the culling by the masks of `--data` with its reference `--cameras`, at
-/// full resolution, as `idr eval --data` culls; with the record for run.json. A resumed run
-/// that recorded other settings is refused: RUN/eval.csv's column would change its meaning.
-fn ground_truth(
-    settings: &GroundTruthSettings,
-    args: &TrainArgs,
-) -> idr::Result<(GroundTruth, GroundTruthRecord)> {
-    let path = &settings.path;
+        (None, None) => return Ok(None),
+    };
     let (mesh, derived) = read_gt(
-        path,
+        &settings.path,
         settings.density,
         settings.max_dist,
         ["--gt-density", "--gt-max-dist"],
     )?;
-    let record = GroundTruthRecord {
-        path: std::fs::canonicalize(path).unwrap_or_else(|_| path.clone()),
-        density: derived.options.density,
-        max_dist: derived.options.max_dist,
-        observed: settings.observed,
-    };
-    if args.resume {
-        let info = args.out.join(RUN_INFO);
-        let recorded = RunInfo::read(&args.out).ok().and_then(|i| i.ground_truth);
-        if let Some(changes) = recorded.and_then(|r| r.changes(&record)) {
+    let record = GroundTruthRecord::of_file(
+        &settings.path,
+        derived.options.density,
+        derived.options.max_dist,
+        settings.observed,
+    )?;
+    match (recorded.and_then(|r| r.changes(&record)), info) {
+        (Some(changes), _) => {
             return Err(Error::data(
-                &info,
-                format!("the run's eval.csv measures its Chamfer with other settings; this --gt gives {changes}: resume with the same flags (or none, to keep them), or start a new run"),
-            ));
+                args.out.join(RUN_INFO),
+                format!("the run's eval.csv measures its Chamfer with other settings; this session's would be {changes}: resume with the same --gt flags (or none, to keep them), or start a new run"),
+            ))
         }
+        (None, Some(mut info)) if info.ground_truth.is_none() => {
+            info.ground_truth = Some(record.clone());
+            info.write(&args.out)?;
+        }
+        _ => {}
     }
+    let gt = ground_truth(&settings, mesh, derived.options, args)?;
+    Ok(Some((gt, record)))
+}
+
+/// The ground truth of `settings` with its Chamfer `options`, culled by the masks of `--data`
+/// with its reference `--cameras`, at full resolution, as `idr eval --data` culls.
+fn ground_truth(
+    settings: &GroundTruthSettings,
+    mesh: TriMesh,
+    options: ChamferOptions,
+    args: &TrainArgs,
+) -> idr::Result<GroundTruth> {
     let scene = culling_scene(&args.data, args.cameras.clone())?;
     let observed = settings
         .observed
-        .then(|| Observation::of_scene(&scene, &mesh).map_err(|msg| Error::data(path, msg)))
+        .then(|| {
+            Observation::of_scene(&scene, &mesh).map_err(|msg| Error::data(&settings.path, msg))
+        })
         .transpose()?;
     let gt = GroundTruth::new(
         &mesh,
-        derived.options,
+        options,
         Some(MaskCulling::new(&scene, DEFAULT_DILATION)),
         observed,
     );
     if let Some(o) = &gt.observed {
         println!("{}", observed_summary(o));
     }
-    Ok((gt, record))
+    Ok(gt)
 }
 
 /// The run's configuration: RUN/config.toml on resume, else --config or IDR's settings; with

@@ -91,24 +91,44 @@ pub struct InitRecord {
 /// run measures against the same, so that RUN/eval.csv's column keeps one meaning.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GroundTruthRecord {
-    /// The GT file, absolute.
+    /// The GT file, absolute, where it was.
     pub path: PathBuf,
-    /// Sampling density and distance cut-off (world units), as given or derived.
+    /// Its length in bytes and CRC-32: the same file after a move or a copy.
+    pub bytes: u64,
+    pub crc32: u32,
+    /// Sampling density (world units), as given or derived.
     pub density: f64,
+    /// Distance cut-off (world units), as given or derived.
     pub max_dist: f64,
     /// Only the observed parts (`--gt-observed`).
     pub observed: bool,
 }
 
 impl GroundTruthRecord {
-    /// What `other` changes of these settings, in words (None: nothing).
+    /// The record of GT file `path` (read for its checksum) with these settings.
+    pub fn of_file(path: &Path, density: f64, max_dist: f64, observed: bool) -> Result<Self> {
+        let content = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        Ok(GroundTruthRecord {
+            path: std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf()),
+            bytes: content.len() as u64,
+            crc32: crc32fast::hash(&content),
+            density,
+            max_dist,
+            observed,
+        })
+    }
+
+    /// What `other` changes of these settings, in words (None: nothing; the file may have
+    /// moved).
     pub fn changes(&self, other: &GroundTruthRecord) -> Option<String> {
         let mut changes = Vec::new();
-        if self.path != other.path {
+        if (self.bytes, self.crc32) != (other.bytes, other.crc32) {
             changes.push(format!(
-                "the file {} instead of {}",
+                "another file ({}, {} bytes, against {}, {} bytes)",
                 other.path.display(),
-                self.path.display()
+                other.bytes,
+                self.path.display(),
+                self.bytes
             ));
         }
         for (name, was, is) in [
@@ -117,7 +137,7 @@ impl GroundTruthRecord {
         ] {
             // Within JSON's round trip (serde_json's default parse may be 1 ulp off).
             if (was - is).abs() > 1e-12 * was.abs().max(is.abs()) {
-                changes.push(format!("{name} {is:.4e} instead of {was:.4e}"));
+                changes.push(format!("{name} {is} instead of {was}"));
             }
         }
         if self.observed != other.observed {

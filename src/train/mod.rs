@@ -13,6 +13,7 @@ pub mod parallel;
 pub mod prefit;
 pub mod sampling;
 pub mod scene_measures;
+pub mod sparse_adam;
 pub mod step;
 pub mod trainer;
 pub mod update;

@@ -362,7 +362,8 @@ struct Session<'a> {
     hull: Option<Vec<bool>>,
     switches: LossSwitches,
     sampler: PixelSampler,
-    /// Whether the run started from a pre-fit (its learning rate warms up).
+    /// Whether the run started from a pre-fit (its learning rate warms up, its geometry may be
+    /// frozen first, its mask loss's α is at least `init.alpha`).
     warm_up: bool,
     start: Instant,
     /// Training seconds of the run's earlier sessions.

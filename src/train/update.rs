@@ -17,9 +17,10 @@ use rand::SeedableRng;
 use super::cameras::CameraRefinement;
 use super::loss::LossTerm;
 use super::sampling::{sample_view, PixelSampler};
+use super::sparse_adam::SparseAdam;
 use super::step::{step_gradients, LossSwitches, StepCameras, StepGradients, StepSchedule};
 use crate::camera::{Camera, Pose};
-use crate::config::{RendererKind, RunConfig, SdfEncoding};
+use crate::config::{RendererKind, RunConfig, SdfEncoding, ADAM_BETA_1, ADAM_BETA_2};
 use crate::data::Scene;
 use crate::field::average::{averaged, decay_at};
 use crate::field::model::IdrModel;
@@ -72,18 +73,30 @@ const TABLE_PATH: &str = "hashgrid";
 
 /// Adam for the networks (`train.adam()`); with the hash grid, the table in its own group
 /// with ε = `sdf.hashgrid.adam_epsilon` (instant-ngp: 1e-15 — an entry that a step's points
-/// do not touch gets a zero gradient, and its second moment decays towards ε).
+/// do not touch gets a zero gradient, and its second moment decays towards ε), by
+/// [`SparseAdam`] with `sdf.hashgrid.sparse_adam`.
 pub fn network_optimizer(config: &RunConfig) -> ModuleOptimizer {
     let adam = config.train.adam().init();
-    match config.sdf.encoding {
-        SdfEncoding::Fourier => adam,
-        SdfEncoding::Hashgrid => adam.with_group(
-            ParamGroup::from_predicate(TABLE_PATH),
+    let grid = &config.sdf.hashgrid;
+    let table = ParamGroup::from_predicate(TABLE_PATH);
+    match (config.sdf.encoding, grid.sparse_adam) {
+        (SdfEncoding::Fourier, _) => adam,
+        (SdfEncoding::Hashgrid, false) => adam.with_group(
+            table,
             config
                 .train
                 .adam()
-                .with_epsilon(config.sdf.hashgrid.adam_epsilon as f32)
+                .with_epsilon(grid.adam_epsilon as f32)
                 .build(),
+            None,
+        ),
+        (SdfEncoding::Hashgrid, true) => adam.with_group(
+            table,
+            SparseAdam {
+                beta_1: ADAM_BETA_1,
+                beta_2: ADAM_BETA_2,
+                epsilon: grid.adam_epsilon,
+            },
             None,
         ),
     }
@@ -121,8 +134,9 @@ pub struct Schedule {
 impl Schedule {
     /// IDR's schedule at `progress` ([`RunConfig::progress_at`]), for attempt `attempt` of step
     /// `step`; `warm_up` (a run started from a pre-fit) scales the learning rate by
-    /// `init.warmup_factor` and freezes the geometry for `init.appearance_steps`; the volume
-    /// renderer warms up over `volume.lr_warmup_steps`.
+    /// `init.warmup_factor`, freezes the geometry for `init.appearance_steps` and keeps the mask
+    /// loss's α at least `init.alpha`; the volume renderer warms up over
+    /// `volume.lr_warmup_steps`.
     pub fn at(
         config: &RunConfig,
         progress: f64,
@@ -130,10 +144,14 @@ impl Schedule {
         attempt: usize,
         warm_up: bool,
     ) -> Self {
-        let warmup = if warm_up {
-            config.init.warmup_factor(step)
+        let scheduled_alpha = config.alpha_at(progress);
+        let (warmup, alpha) = if warm_up {
+            (
+                config.init.warmup_factor(step),
+                config.init.alpha(scheduled_alpha),
+            )
         } else {
-            1.0
+            (1.0, scheduled_alpha)
         };
         let volume_warmup = if config.renderer.kind == RendererKind::Volume {
             config.volume.warmup_factor(step)
@@ -143,7 +161,7 @@ impl Schedule {
         Schedule {
             step,
             attempt,
-            alpha: config.alpha_at(progress),
+            alpha,
             cos_anneal_ratio: config.volume.cos_anneal_ratio(progress),
             learning_rate: config.learning_rate_at(progress) * warmup * volume_warmup,
             geometry_frozen: warm_up && config.init.geometry_frozen(step),

@@ -1,0 +1,95 @@
+//! The hash-grid tables' Adam (`sdf.hashgrid.sparse_adam`, `src/train/sparse_adam.rs`) against
+//! closed forms and burn's dense Adam: an entry without a gradient stays where it is (dense
+//! Adam keeps moving it), each entry's first step is lr · sign(g), with every gradient non-zero
+//! it is dense Adam. Its state through a checkpoint: tests/train.rs (a resumed hash-grid run
+//! ends with the table of an uninterrupted one, with either Adam).
+
+use burn::optim::{AdamConfig, Optimizer};
+use burn::tensor::{Device, FloatDType, Tensor, TensorData};
+use idr::field::device::cpu_device;
+use idr::train::sparse_adam::SparseAdam;
+
+fn device() -> Device {
+    cpu_device(FloatDType::F64).expect("f64 CPU device")
+}
+
+fn tensor(values: &[f64]) -> Tensor<1> {
+    Tensor::from_data(TensorData::new(values.to_vec(), [values.len()]), &device())
+}
+
+fn values(t: &Tensor<1>) -> Vec<f64> {
+    t.to_data().convert::<f64>().try_to_vec().unwrap()
+}
+
+const ADAM: SparseAdam = SparseAdam {
+    beta_1: 0.9,
+    beta_2: 0.999,
+    epsilon: 1e-15,
+};
+const LR: f64 = 0.01;
+
+#[test]
+fn an_entry_without_a_gradient_stays_and_each_first_step_is_the_learning_rate() {
+    let x = tensor(&[1.0, 2.0, 3.0]);
+    let (x1, state) = ADAM.step(LR, x, tensor(&[0.5, 0.0, -4.0]), None);
+    // A first step: m̂/√v̂ = g/|g|.
+    let expected = [1.0 - LR, 2.0, 3.0 + LR];
+    for (a, b) in values(&x1).iter().zip(expected) {
+        assert!((a - b).abs() < 1e-12, "{a} against {b}");
+    }
+    let state = state.unwrap();
+    assert_eq!(values(&state.steps), [1.0, 0.0, 1.0]);
+    assert_eq!(values(&state.moment_1)[1], 0.0);
+    // Step 2 touches only the middle entry: its own first step; the others keep their values.
+    let (x2, state) = ADAM.step(LR, x1.clone(), tensor(&[0.0, 2.0, 0.0]), Some(state));
+    let (before, after) = (values(&x1), values(&x2));
+    assert_eq!((after[0], after[2]), (before[0], before[2]));
+    assert!((after[1] - (2.0 - LR)).abs() < 1e-12, "{}", after[1]);
+    assert_eq!(values(&state.unwrap().steps), [1.0, 1.0, 1.0]);
+    // burn's dense Adam moves the untouched first entry on by its momentum (0.9/√0.999 of the
+    // first step, after debiasing).
+    let dense = AdamConfig::new().with_epsilon(1e-15).build();
+    let (d1, s) = dense.step(
+        LR,
+        tensor(&[1.0, 2.0, 3.0]),
+        tensor(&[0.5, 0.0, -4.0]),
+        None,
+    );
+    let (d2, _) = dense.step(LR, d1.clone(), tensor(&[0.0, 2.0, 0.0]), s);
+    let moved = values(&d1)[0] - values(&d2)[0];
+    assert!(
+        moved > 0.4 * LR,
+        "dense Adam moved the untouched entry by {moved}"
+    );
+}
+
+#[test]
+fn with_every_gradient_non_zero_it_is_dense_adam() {
+    // burn keeps β in f32 (the same β here) and debiases in f32: 1 − β₂ᵗ at t = 1 is 0.001
+    // within ~1e-4 relative, so the two agree to ~1e-4 of the distance moved (8 steps of ~lr),
+    // where any difference in the method would be of the order of lr.
+    let sparse = SparseAdam {
+        beta_1: f64::from(0.9f32),
+        beta_2: f64::from(0.999f32),
+        epsilon: 1e-15,
+    };
+    let dense = AdamConfig::new()
+        .with_beta_1(0.9)
+        .with_beta_2(0.999)
+        .with_epsilon(1e-15)
+        .build();
+    let (mut sparse_x, mut dense_x) = (tensor(&[0.3, -1.2, 2.0]), tensor(&[0.3, -1.2, 2.0]));
+    let (mut sparse_state, mut dense_state) = (None, None);
+    for k in 0..8 {
+        let g = [
+            1.0 + k as f64,
+            -0.5 * (k as f64 + 1.0).sin(),
+            0.01 * (k % 3 + 1) as f64,
+        ];
+        (sparse_x, sparse_state) = sparse.step(LR, sparse_x, tensor(&g), sparse_state);
+        (dense_x, dense_state) = dense.step(LR, dense_x, tensor(&g), dense_state);
+    }
+    for (a, b) in values(&sparse_x).iter().zip(values(&dense_x)) {
+        assert!((a - b).abs() < 1e-5, "{a} against {b}");
+    }
+}
