@@ -145,11 +145,11 @@ impl HashGridConfig {
             .collect()
     }
 
-    /// Bytes of the tables with Adam's two moments (and the sparse Adam's step counts), in
-    /// f32: (3 or 4) · Σ_l T_l · F · 4.
+    /// Bytes of the tables with Adam's two moments (and the sparse Adam's two powers), in
+    /// f32: (3 or 5) · Σ_l T_l · F · 4.
     pub fn memory_bytes(&self) -> f64 {
         let rows: f64 = self.table_sizes().iter().map(|&t| t as f64).sum();
-        let copies = if self.sparse_adam { 4.0 } else { 3.0 };
+        let copies = if self.sparse_adam { 5.0 } else { 3.0 };
         copies * 4.0 * self.features as f64 * rows
     }
 

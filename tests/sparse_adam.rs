@@ -32,20 +32,23 @@ const LR: f64 = 0.01;
 fn an_entry_without_a_gradient_stays_and_each_first_step_is_the_learning_rate() {
     let x = tensor(&[1.0, 2.0, 3.0]);
     let (x1, state) = ADAM.step(LR, x, tensor(&[0.5, 0.0, -4.0]), None);
-    // A first step: m̂/√v̂ = g/|g|.
+    // A first step: m̂/√v̂ = g/|g| (the update runs in f32, the training device's type).
     let expected = [1.0 - LR, 2.0, 3.0 + LR];
     for (a, b) in values(&x1).iter().zip(expected) {
-        assert!((a - b).abs() < 1e-12, "{a} against {b}");
+        assert!((a - b).abs() < 1e-6, "{a} against {b}");
     }
     let state = state.unwrap();
-    assert_eq!(values(&state.steps), [1.0, 0.0, 1.0]);
+    assert_eq!(
+        values(&state.beta_1_power),
+        [0.9f32 as f64, 1.0, 0.9f32 as f64]
+    );
     assert_eq!(values(&state.moment_1)[1], 0.0);
     // Step 2 touches only the middle entry: its own first step; the others keep their values.
     let (x2, state) = ADAM.step(LR, x1.clone(), tensor(&[0.0, 2.0, 0.0]), Some(state));
     let (before, after) = (values(&x1), values(&x2));
     assert_eq!((after[0], after[2]), (before[0], before[2]));
-    assert!((after[1] - (2.0 - LR)).abs() < 1e-12, "{}", after[1]);
-    assert_eq!(values(&state.unwrap().steps), [1.0, 1.0, 1.0]);
+    assert!((after[1] - (2.0 - LR)).abs() < 1e-6, "{}", after[1]);
+    assert_eq!(values(&state.unwrap().beta_2_power), [0.999f32 as f64; 3]);
     // burn's dense Adam moves the untouched first entry on by its momentum (0.9/√0.999 of the
     // first step, after debiasing).
     let dense = AdamConfig::new().with_epsilon(1e-15).build();

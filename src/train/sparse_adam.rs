@@ -16,7 +16,7 @@
 //! correction, burn's is). With every gᵢ ≠ 0 at every step this is dense Adam.
 
 use burn::optim::{LearningRate, Optimizer, RecordState, StateSink, StateSource};
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 
 /// Adam with β₁, β₂, ε that skips the entries of zero gradient (module doc).
 #[derive(Clone, Copy, Debug)]
@@ -26,28 +26,43 @@ pub struct SparseAdam {
     pub epsilon: f64,
 }
 
-/// The per-entry moments and step counts (f32 counts: exact to 2²⁴ steps).
+/// The per-entry moments and powers β₁^tᵢ, β₂^tᵢ of each entry's own step count tᵢ (kept as
+/// running products: one multiplication per touched entry and step, no per-entry power).
 #[derive(Clone)]
 pub struct SparseAdamState<const D: usize> {
     pub moment_1: Tensor<D>,
     pub moment_2: Tensor<D>,
-    pub steps: Tensor<D>,
+    pub beta_1_power: Tensor<D>,
+    pub beta_2_power: Tensor<D>,
 }
 
-const LEAVES: [&str; 3] = ["moment_1", "moment_2", "steps"];
+const LEAVES: [&str; 4] = ["moment_1", "moment_2", "beta_1_power", "beta_2_power"];
+
+/// The entries of `t` in f32 (the training device's type: no conversion there).
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec()
+        .expect("float tensor")
+}
 
 impl<const D: usize> SparseAdamState<D> {
-    fn zeros_like(tensor: &Tensor<D>) -> Self {
-        let zeros = tensor.zeros_like();
-        SparseAdamState {
-            moment_1: zeros.clone(),
-            moment_2: zeros.clone(),
-            steps: zeros,
-        }
+    fn tensors(&self) -> [&Tensor<D>; 4] {
+        [
+            &self.moment_1,
+            &self.moment_2,
+            &self.beta_1_power,
+            &self.beta_2_power,
+        ]
     }
 
-    fn tensors(&self) -> [&Tensor<D>; 3] {
-        [&self.moment_1, &self.moment_2, &self.steps]
+    fn into_tensors(self) -> [Tensor<D>; 4] {
+        [
+            self.moment_1,
+            self.moment_2,
+            self.beta_1_power,
+            self.beta_2_power,
+        ]
     }
 }
 
@@ -66,7 +81,8 @@ impl<const D: usize> RecordState for SparseAdamState<D> {
         Some(SparseAdamState {
             moment_1: take(LEAVES[0])?,
             moment_2: take(LEAVES[1])?,
-            steps: take(LEAVES[2])?,
+            beta_1_power: take(LEAVES[2])?,
+            beta_2_power: take(LEAVES[3])?,
         })
     }
 }
@@ -74,6 +90,8 @@ impl<const D: usize> RecordState for SparseAdamState<D> {
 impl Optimizer for SparseAdam {
     type State<const D: usize> = SparseAdamState<D>;
 
+    /// One fused pass over the entries in f32 (the table has ~10⁶: a dozen tensor operations,
+    /// each a pass of its own, cost 30% of a fast.toml step).
     fn step<const D: usize>(
         &self,
         lr: LearningRate,
@@ -81,51 +99,45 @@ impl Optimizer for SparseAdam {
         grad: Tensor<D>,
         state: Option<Self::State<D>>,
     ) -> (Tensor<D>, Option<Self::State<D>>) {
-        let SparseAdamState {
-            moment_1,
-            moment_2,
-            steps,
-        } = state.unwrap_or_else(|| SparseAdamState::zeros_like(&tensor));
-        let touched = grad.clone().not_equal_elem(0.0);
-        let (b1, b2) = (self.beta_1, self.beta_2);
-        let moment_1 = moment_1.clone().mask_where(
-            touched.clone(),
-            moment_1
-                .mul_scalar(b1)
-                .add(grad.clone().mul_scalar(1.0 - b1)),
-        );
-        let moment_2 = moment_2.clone().mask_where(
-            touched.clone(),
-            moment_2
-                .mul_scalar(b2)
-                .add(grad.square().mul_scalar(1.0 - b2)),
-        );
-        let steps = steps.add(touched.clone().float());
-        // √(1 − β₂ᵗ)/(1 − β₁ᵗ) per entry, βᵗ = e^{t ln β}; t ≥ 1 keeps the never-touched entries'
-        // factor finite (their step is masked out below).
-        let t = steps.clone().clamp_min(1.0);
-        let one_minus_power =
-            |beta: f64| t.clone().mul_scalar(beta.ln()).exp().neg().add_scalar(1.0);
-        let correction = one_minus_power(b2).sqrt().div(one_minus_power(b1));
-        let delta = moment_1
-            .clone()
-            .mul(correction)
-            .div(moment_2.clone().sqrt().add_scalar(self.epsilon))
-            .mul_scalar(lr)
-            .mask_fill(touched.bool_not(), 0.0);
-        let state = SparseAdamState {
-            moment_1,
-            moment_2,
-            steps,
+        let (device, shape) = (tensor.device(), tensor.shape());
+        let (mut theta, g) = (values(tensor), values(grad));
+        let n = theta.len();
+        let [mut m, mut v, mut p1, mut p2] = match state {
+            Some(s) => s.into_tensors().map(values),
+            None => [vec![0.0; n], vec![0.0; n], vec![1.0; n], vec![1.0; n]],
         };
-        (tensor.sub(delta), Some(state))
+        let (b1, b2) = (self.beta_1 as f32, self.beta_2 as f32);
+        let (lr, epsilon) = (lr as f32, self.epsilon as f32);
+        for i in 0..n {
+            let gi = g[i];
+            if gi == 0.0 {
+                continue;
+            }
+            m[i] = b1 * m[i] + (1.0 - b1) * gi;
+            v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
+            p1[i] *= b1;
+            p2[i] *= b2;
+            // √(1 − β₂^t)/(1 − β₁^t), t ≥ 1 here: 1 − β₁^t ≥ 1 − β₁ > 0.
+            let correction = (1.0 - p2[i]).sqrt() / (1.0 - p1[i]);
+            theta[i] -= lr * correction * m[i] / (v[i].sqrt() + epsilon);
+        }
+        let tensor_of =
+            |values: Vec<f32>| Tensor::from_data(TensorData::new(values, shape.clone()), &device);
+        let state = SparseAdamState {
+            moment_1: tensor_of(m),
+            moment_2: tensor_of(v),
+            beta_1_power: tensor_of(p1),
+            beta_2_power: tensor_of(p2),
+        };
+        (tensor_of(theta), Some(state))
     }
 
     fn to_device<const D: usize>(state: Self::State<D>, device: &Device) -> Self::State<D> {
         SparseAdamState {
             moment_1: state.moment_1.to_device(device),
             moment_2: state.moment_2.to_device(device),
-            steps: state.steps.to_device(device),
+            beta_1_power: state.beta_1_power.to_device(device),
+            beta_2_power: state.beta_2_power.to_device(device),
         }
     }
 }
