@@ -519,7 +519,7 @@ impl InitConfig {
     }
 
     /// The mask loss's α after a pre-fit, from the schedule's `scheduled`: max(α, `alpha`).
-    pub fn alpha(&self, scheduled: f64) -> f64 {
+    pub fn alpha_floor(&self, scheduled: f64) -> f64 {
         scheduled.max(self.alpha)
     }
 }

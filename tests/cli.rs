@@ -589,8 +589,6 @@ fn training_chamfer_is_culled_like_eval_data() {
         );
     }
     let other = dir.path().join("other_gt.ply");
-    let moved = dir.path().join("moved_gt.ply");
-    std::fs::copy(&gt, &moved).unwrap();
     std::fs::write(&other, std::fs::read(scene.join("gt_points.ply")).unwrap()).unwrap();
     let (ok, _, err) = resume(
         "3",
@@ -607,7 +605,13 @@ fn training_chamfer_is_culled_like_eval_data() {
         snapshot() == before,
         "a refused resume changed the run folder"
     );
-    // The same file elsewhere is the same ground truth.
+    let last_row = || {
+        let rows = idr::eval::eval_csv::read_eval_csv(&observed_run.join("eval.csv")).unwrap();
+        rows.last().map(|r| (r.step, r.chamfer.is_some())).unwrap()
+    };
+    // The same file moved is the same ground truth, and run.json follows it.
+    let moved = dir.path().join("moved_gt.ply");
+    std::fs::rename(&gt, &moved).unwrap();
     let (ok, _, err) = resume(
         "3",
         &[
@@ -619,16 +623,27 @@ fn training_chamfer_is_culled_like_eval_data() {
         ],
     );
     assert!(ok, "{err}");
+    assert_eq!(last_row(), (3, true));
     let (ok, out, err) = resume("4", &[]);
     assert!(ok, "{err}");
     assert!(
         out.contains("as the run started (run.json): density 0.01")
+            && out.contains("moved_gt.ply")
             && out.contains("observed parts only"),
         "{out}"
     );
-    let rows = idr::eval::eval_csv::read_eval_csv(&observed_run.join("eval.csv")).unwrap();
-    let resumed = rows.last().unwrap();
-    assert!(resumed.step == 4 && resumed.chamfer.is_some(), "{rows:?}");
+    assert_eq!(last_row(), (4, true));
+    // A recorded file that is gone: a warning, and a session without the Chamfer.
+    std::fs::rename(&moved, &gt).unwrap();
+    let (ok, _, err) = resume("5", &[]);
+    assert!(
+        ok && err.contains("is missing: no Chamfer this session"),
+        "{err}"
+    );
+    assert_eq!(last_row(), (5, false));
+    // --gt-density needs --gt.
+    let (ok, _, err) = resume("5", &["--gt-density", "0.01"]);
+    assert!(!ok && err.contains("--gt"), "{err}");
     // The multiscale comparison is reported, in eval.json and in eval.csv.
     assert_eq!(value["multiscale"]["available"], true, "{value}");
     assert!(last.resolved_scale.is_some());

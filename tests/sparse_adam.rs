@@ -49,8 +49,8 @@ fn an_entry_without_a_gradient_stays_and_each_first_step_is_the_learning_rate() 
     assert_eq!((after[0], after[2]), (before[0], before[2]));
     assert!((after[1] - (2.0 - LR)).abs() < 1e-6, "{}", after[1]);
     assert_eq!(values(&state.unwrap().beta_2_power), [0.999f32 as f64; 3]);
-    // burn's dense Adam moves the untouched first entry on by its momentum (0.9/√0.999 of the
-    // first step, after debiasing).
+    // burn's dense Adam moves the untouched first entry on by its momentum ((0.9/1.9)/
+    // √(0.999/1.999) ≈ 0.67 of the first step, after debiasing).
     let dense = AdamConfig::new().with_epsilon(1e-15).build();
     let (d1, s) = dense.step(
         LR,
@@ -95,4 +95,34 @@ fn with_every_gradient_non_zero_it_is_dense_adam() {
     for (a, b) in values(&sparse_x).iter().zip(values(&dense_x)) {
         assert!((a - b).abs() < 1e-5, "{a} against {b}");
     }
+}
+
+#[test]
+fn the_hash_grid_table_gets_the_sparse_adam_when_asked() {
+    use burn::optim::GradientsParams;
+    use idr::config::{RunConfig, SdfEncoding};
+    use idr::field::model::IdrModel;
+    use idr::train::update::{learning_rates, network_optimizer};
+    // The optimiser's record after one step: burn's Adam keeps two moments per parameter, the
+    // sparse one four tensors for the table (moments and powers): two more.
+    let counts = [false, true].map(|sparse_adam| {
+        let mut config = RunConfig::default();
+        config.sdf.encoding = SdfEncoding::Hashgrid;
+        (config.sdf.hidden, config.sdf.skip_in) = (vec![32, 32], vec![]);
+        config.sdf.hashgrid.log2_table_size = 10;
+        config.sdf.hashgrid.sparse_adam = sparse_adam;
+        let d = device();
+        let model = IdrModel::new(&config, &d);
+        let x = Tensor::<1>::from_data(
+            TensorData::new(vec![0.1, -0.2, 0.3, 0.5, 0.4, -0.6], [6]),
+            &d,
+        )
+        .reshape([2, 3]);
+        let loss = model.sdf.forward(x).sdf.sum();
+        let grads = GradientsParams::from_grads(loss.backward(), &model);
+        let mut optimizer = network_optimizer(&config);
+        optimizer.step(learning_rates(&config, 1e-3), model, grads);
+        optimizer.to_record().len()
+    });
+    assert_eq!(counts[1], counts[0] + 2, "{counts:?}");
 }

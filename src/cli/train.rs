@@ -241,15 +241,15 @@ struct GroundTruthSettings {
 /// The ground truth of this session and its record for run.json: `--gt` with its flags, or
 /// on `--resume` without `--gt` the settings the run started with (RUN/run.json), said in one
 /// line. A resume whose run.json recorded other settings is refused, before anything is
-/// written (RUN/eval.csv's column would change its meaning); one whose run.json recorded none
-/// (an older version's run, or one started without `--gt`) records this session's.
+/// written (RUN/eval.csv's column would change its meaning); the trainer records this
+/// session's in a run.json that had none (an older version's run, or one started without
+/// `--gt`), or the new path of the same file.
 fn session_ground_truth(args: &TrainArgs) -> idr::Result<Option<(GroundTruth, GroundTruthRecord)>> {
-    let info = if args.resume {
-        RunInfo::read(&args.out).ok()
+    let recorded = if args.resume {
+        RunInfo::read(&args.out).ok().and_then(|i| i.ground_truth)
     } else {
         None
     };
-    let recorded = info.as_ref().and_then(|i| i.ground_truth.clone());
     let settings = match (&args.gt, &recorded) {
         (Some(path), _) => GroundTruthSettings {
             path: path.clone(),
@@ -298,18 +298,11 @@ fn session_ground_truth(args: &TrainArgs) -> idr::Result<Option<(GroundTruth, Gr
         derived.options.max_dist,
         settings.observed,
     )?;
-    match (recorded.and_then(|r| r.changes(&record)), info) {
-        (Some(changes), _) => {
-            return Err(Error::data(
-                args.out.join(RUN_INFO),
-                format!("the run's eval.csv measures its Chamfer with other settings; this session's would be {changes}: resume with the same --gt flags (or none, to keep them), or start a new run"),
-            ))
-        }
-        (None, Some(mut info)) if info.ground_truth.is_none() => {
-            info.ground_truth = Some(record.clone());
-            info.write(&args.out)?;
-        }
-        _ => {}
+    if let Some(changes) = recorded.and_then(|r| r.changes(&record)) {
+        return Err(Error::data(
+            args.out.join(RUN_INFO),
+            format!("the run's eval.csv measures its Chamfer with other settings; this session's would be {changes}: resume with the run's --gt file and flags (or without --gt while its file is where it was), or start a new run"),
+        ));
     }
     let gt = ground_truth(&settings, mesh, derived.options, args)?;
     Ok(Some((gt, record)))

@@ -38,7 +38,17 @@ pub struct SparseAdamState<const D: usize> {
 
 const LEAVES: [&str; 4] = ["moment_1", "moment_2", "beta_1_power", "beta_2_power"];
 
-/// The entries of `t` in f32 (the training device's type: no conversion there).
+/// 0 for a power below f32's normal range.
+fn flush(power: f32) -> f32 {
+    if power < f32::MIN_POSITIVE {
+        0.0
+    } else {
+        power
+    }
+}
+
+/// The entries of `t` in f32 (the training device's type: no conversion there; on an f64
+/// device every entry, touched or not, is rounded to f32 by a step).
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()
         .convert::<f32>()
@@ -99,7 +109,7 @@ impl Optimizer for SparseAdam {
         grad: Tensor<D>,
         state: Option<Self::State<D>>,
     ) -> (Tensor<D>, Option<Self::State<D>>) {
-        let (device, shape) = (tensor.device(), tensor.shape());
+        let (device, shape, dtype) = (tensor.device(), tensor.shape(), tensor.dtype());
         let (mut theta, g) = (values(tensor), values(grad));
         let n = theta.len();
         let [mut m, mut v, mut p1, mut p2] = match state {
@@ -115,14 +125,17 @@ impl Optimizer for SparseAdam {
             }
             m[i] = b1 * m[i] + (1.0 - b1) * gi;
             v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
-            p1[i] *= b1;
-            p2[i] *= b2;
+            // Flushed to 0 where f32 would go subnormal (β₁ᵗ after ~830 touches): 1 − 0 = 1 is
+            // the correction's limit anyway, and subnormal arithmetic is slow on x86.
+            p1[i] = flush(p1[i] * b1);
+            p2[i] = flush(p2[i] * b2);
             // √(1 − β₂^t)/(1 − β₁^t), t ≥ 1 here: 1 − β₁^t ≥ 1 − β₁ > 0.
             let correction = (1.0 - p2[i]).sqrt() / (1.0 - p1[i]);
             theta[i] -= lr * correction * m[i] / (v[i].sqrt() + epsilon);
         }
-        let tensor_of =
-            |values: Vec<f32>| Tensor::from_data(TensorData::new(values, shape.clone()), &device);
+        let tensor_of = |values: Vec<f32>| {
+            Tensor::from_data(TensorData::new(values, shape.clone()), (&device, dtype))
+        };
         let state = SparseAdamState {
             moment_1: tensor_of(m),
             moment_2: tensor_of(v),

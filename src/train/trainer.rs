@@ -77,7 +77,8 @@ pub struct TrainOptions {
     pub init: SurfaceInit,
     /// The settings a new run took from its data ([`super::decisions::decide`]), for run.json.
     pub decisions: Option<Decisions>,
-    /// What the evaluation's Chamfer is measured against, for a new run's run.json.
+    /// What the evaluation's Chamfer is measured against, for run.json (a resumed run's is
+    /// written when it had none or the same file has moved).
     pub ground_truth: Option<GroundTruthRecord>,
 }
 
@@ -191,6 +192,14 @@ pub fn train(
             info.background_colour = d.background_colour;
         }
         info.write(run)?;
+    } else if let (Some(record), Ok(mut info)) = (&options.ground_truth, RunInfo::read(run)) {
+        // A resumed run's ground truth (the caller refused other settings): recorded when the
+        // run had none (an older version's, or started without one), its path brought up to
+        // date when the same file has moved.
+        if info.ground_truth.as_ref().map(|r| &r.path) != Some(&record.path) {
+            info.ground_truth = Some(record.clone());
+            info.write(run)?;
+        }
     }
     let hull = session_hull(scene, &config.ray_tracer)?;
     let session = Session {

@@ -148,7 +148,7 @@ impl Schedule {
         let (warmup, alpha) = if warm_up {
             (
                 config.init.warmup_factor(step),
-                config.init.alpha(scheduled_alpha),
+                config.init.alpha_floor(scheduled_alpha),
             )
         } else {
             (1.0, scheduled_alpha)
