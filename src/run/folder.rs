@@ -105,13 +105,26 @@ pub struct GroundTruthRecord {
 }
 
 impl GroundTruthRecord {
-    /// The record of GT file `path` (read for its checksum) with these settings.
+    /// The record of GT file `path` (streamed through CRC-32: DTU's point clouds are large)
+    /// with these settings.
     pub fn of_file(path: &Path, density: f64, max_dist: f64, observed: bool) -> Result<Self> {
-        let content = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+        use std::io::Read;
+        let io = |e| Error::io(path, e);
+        let mut file = std::fs::File::open(path).map_err(io)?;
+        let (mut hasher, mut bytes, mut buffer) =
+            (crc32fast::Hasher::new(), 0u64, vec![0u8; 1 << 16]);
+        loop {
+            let n = file.read(&mut buffer).map_err(io)?;
+            if n == 0 {
+                break;
+            }
+            hasher.update(&buffer[..n]);
+            bytes += n as u64;
+        }
         Ok(GroundTruthRecord {
             path: std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf()),
-            bytes: content.len() as u64,
-            crc32: crc32fast::hash(&content),
+            bytes,
+            crc32: hasher.finalize(),
             density,
             max_dist,
             observed,
