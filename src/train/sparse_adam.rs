@@ -57,6 +57,16 @@ fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 }
 
 impl<const D: usize> SparseAdamState<D> {
+    /// The state of the tensors in [`LEAVES`]'s order.
+    fn from_tensors([moment_1, moment_2, beta_1_power, beta_2_power]: [Tensor<D>; 4]) -> Self {
+        SparseAdamState {
+            moment_1,
+            moment_2,
+            beta_1_power,
+            beta_2_power,
+        }
+    }
+
     fn tensors(&self) -> [&Tensor<D>; 4] {
         [
             &self.moment_1,
@@ -88,12 +98,8 @@ impl<const D: usize> RecordState for SparseAdamState<D> {
             src.take_tensor(prefix, leaf)
                 .map(|data| Tensor::from_data(data, device))
         };
-        Some(SparseAdamState {
-            moment_1: take(LEAVES[0])?,
-            moment_2: take(LEAVES[1])?,
-            beta_1_power: take(LEAVES[2])?,
-            beta_2_power: take(LEAVES[3])?,
-        })
+        let [m, v, p1, p2] = LEAVES.map(&mut take);
+        Some(Self::from_tensors([m?, v?, p1?, p2?]))
     }
 }
 
@@ -136,21 +142,11 @@ impl Optimizer for SparseAdam {
         let tensor_of = |values: Vec<f32>| {
             Tensor::from_data(TensorData::new(values, shape.clone()), (&device, dtype))
         };
-        let state = SparseAdamState {
-            moment_1: tensor_of(m),
-            moment_2: tensor_of(v),
-            beta_1_power: tensor_of(p1),
-            beta_2_power: tensor_of(p2),
-        };
+        let state = SparseAdamState::from_tensors([m, v, p1, p2].map(&tensor_of));
         (tensor_of(theta), Some(state))
     }
 
     fn to_device<const D: usize>(state: Self::State<D>, device: &Device) -> Self::State<D> {
-        SparseAdamState {
-            moment_1: state.moment_1.to_device(device),
-            moment_2: state.moment_2.to_device(device),
-            beta_1_power: state.beta_1_power.to_device(device),
-            beta_2_power: state.beta_2_power.to_device(device),
-        }
+        Self::State::from_tensors(state.into_tensors().map(|t| t.to_device(device)))
     }
 }

@@ -173,10 +173,14 @@ pub fn train(
     }
     // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
     write_run_config(run, config)?;
-    // A resumed run warms up as it started (a run folder of an older version may lack run.json:
-    // it started from the sphere).
+    // A resumed run's run.json, read once: it warms up as it started (a run folder of an older
+    // version may lack run.json: it started from the sphere).
+    let resumed_info = match start {
+        RunStart::Resume => RunInfo::read(run).ok(),
+        _ => None,
+    };
     let warm_up = match start {
-        RunStart::Resume => RunInfo::read(run).ok().and_then(|i| i.init).is_some(),
+        RunStart::Resume => resumed_info.as_ref().is_some_and(|i| i.init.is_some()),
         _ => init.is_some(),
     };
     // On resume too when run.json is missing (a run killed between the two writes, or an
@@ -192,7 +196,7 @@ pub fn train(
             info.background_colour = d.background_colour;
         }
         info.write(run)?;
-    } else if let (Some(record), Ok(mut info)) = (&options.ground_truth, RunInfo::read(run)) {
+    } else if let (Some(record), Some(mut info)) = (&options.ground_truth, resumed_info) {
         // A resumed run's ground truth (the caller refused other settings): recorded when the
         // run had none (an older version's, or started without one), its path brought up to
         // date when the same file has moved.
