@@ -298,7 +298,7 @@ fn a_resumed_run_keeps_the_background_model_its_start_recorded() {
     let run = common::tempdir().unwrap();
     // No run.json, or one without the decision (a run from before the field): the constant.
     assert_eq!(
-        resumed_background_model(BackgroundModel::Auto, run.path()),
+        resumed_background_model(BackgroundModel::Auto, run.path()).unwrap(),
         BackgroundModel::Constant
     );
     let info = |decisions: &str| {
@@ -309,18 +309,24 @@ fn a_resumed_run_keeps_the_background_model_its_start_recorded() {
     };
     std::fs::write(run.path().join("run.json"), info("")).unwrap();
     assert_eq!(
-        resumed_background_model(BackgroundModel::Auto, run.path()),
+        resumed_background_model(BackgroundModel::Auto, run.path()).unwrap(),
         BackgroundModel::Constant
     );
     let field = r#"{"setting": "background model", "choice": "field", "reason": "sky"}"#;
     std::fs::write(run.path().join("run.json"), info(field)).unwrap();
     assert_eq!(
-        resumed_background_model(BackgroundModel::Auto, run.path()),
+        resumed_background_model(BackgroundModel::Auto, run.path()).unwrap(),
         BackgroundModel::Field
     );
+    // A run.json that does not parse is an error naming it, not a run without the record.
+    std::fs::write(run.path().join("run.json"), "{\"data\": ").unwrap();
+    let err = resumed_background_model(BackgroundModel::Auto, run.path())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("run.json"), "{err}");
     // An explicit model in the run's config is what its checkpoint was written with.
     assert_eq!(
-        resumed_background_model(BackgroundModel::Constant, run.path()),
+        resumed_background_model(BackgroundModel::Constant, run.path()).unwrap(),
         BackgroundModel::Constant
     );
 }

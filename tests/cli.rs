@@ -446,7 +446,7 @@ fn training_chamfer_is_culled_like_eval_data() {
     // The density is given (the default, 0.1% of r, would sample millions of points); the
     // cut-off is derived.
     assert!(
-        out.contains("Chamfer: density 1.0000e-2 (given)") && out.contains("(10% of r)"),
+        out.contains("Chamfer: density 1.0000e-2 (--gt-density)") && out.contains("(10% of r)"),
         "{out}"
     );
     let rows = idr::eval::eval_csv::read_eval_csv(&run.join("eval.csv")).unwrap();
@@ -601,6 +601,13 @@ fn training_chamfer_is_culled_like_eval_data() {
         ],
     );
     assert!(!ok && err.contains("another file"), "{err}");
+    // A run.json that does not parse is named, never taken for a run without a record.
+    let info_path = observed_run.join("run.json");
+    let info = std::fs::read(&info_path).unwrap();
+    std::fs::write(&info_path, &info[..info.len() / 2]).unwrap();
+    let (ok, _, err) = resume("3", &[]);
+    assert!(!ok && err.contains("run.json"), "{err}");
+    std::fs::write(&info_path, &info).unwrap();
     assert!(
         snapshot() == before,
         "a refused resume changed the run folder"
@@ -628,6 +635,7 @@ fn training_chamfer_is_culled_like_eval_data() {
     assert!(ok, "{err}");
     assert!(
         out.contains("as the run started (run.json): density 0.01")
+            && out.contains("(run.json's density)")
             && out.contains("moved_gt.ply")
             && out.contains("observed parts only"),
         "{out}"

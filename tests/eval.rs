@@ -95,7 +95,11 @@ fn default_chamfer_settings_follow_the_reference_size() {
     let strip = folded_strip(1.0, 0.0);
     let given = ChamferOptions::for_reference(&strip, Some(0.5), Some(2.0), flags).unwrap();
     assert_eq!((given.options.density, given.options.max_dist), (0.5, 2.0));
-    assert!(given.summary.contains("given"));
+    assert!(
+        given.summary.contains("(--density)") && given.summary.contains("(--max-dist)"),
+        "{}",
+        given.summary
+    );
     let point = TriMesh::new(vec![DVec3::ONE], Vec::new());
     let err = ChamferOptions::for_reference(&point, None, None, flags).unwrap_err();
     assert!(err.contains("give --density"), "{err}");

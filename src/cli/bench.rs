@@ -172,7 +172,7 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             idr::train::trainer::fit_grid_to_images(&mut config, &scene);
             config.volume.background_model = match &run {
                 Some(run) => {
-                    resumed_background_model(read_run_config(run)?.volume.background_model, run)
+                    resumed_background_model(read_run_config(run)?.volume.background_model, run)?
                 }
                 None => background_model_for(&config, &scene).0,
             };

@@ -246,7 +246,7 @@ struct GroundTruthSettings {
 /// `--gt`), or the new path of the same file.
 fn session_ground_truth(args: &TrainArgs) -> idr::Result<Option<(GroundTruth, GroundTruthRecord)>> {
     let recorded = if args.resume {
-        RunInfo::read(&args.out).ok().and_then(|i| i.ground_truth)
+        RunInfo::read_if_present(&args.out)?.and_then(|i| i.ground_truth)
     } else {
         None
     };
@@ -286,12 +286,11 @@ fn session_ground_truth(args: &TrainArgs) -> idr::Result<Option<(GroundTruth, Gr
         }
         (None, None) => return Ok(None),
     };
-    let (mesh, derived) = read_gt(
-        &settings.path,
-        settings.density,
-        settings.max_dist,
-        ["--gt-density", "--gt-max-dist"],
-    )?;
+    let flags = match args.gt {
+        Some(_) => ["--gt-density", "--gt-max-dist"],
+        None => ["run.json's density", "run.json's cut-off"],
+    };
+    let (mesh, derived) = read_gt(&settings.path, settings.density, settings.max_dist, flags)?;
     let record = GroundTruthRecord::of_file(
         &settings.path,
         derived.options.density,

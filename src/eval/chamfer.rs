@@ -61,7 +61,7 @@ impl ChamferOptions {
     /// else [`DENSITY_PER_RADIUS`] and [`MAX_DIST_PER_RADIUS`] times its bounding radius r —
     /// the density no finer than √(A / [`MAX_DEFAULT_POINTS`]) for a reference of area A, so
     /// that a default never samples more than about that many points; validated (`what` names
-    /// the two flags). A reference of radius 0 (one point, or none) has no defaults.
+    /// the two flags, or wherever the given values came from: the summary says so). A reference of radius 0 (one point, or none) has no defaults.
     pub fn for_reference(
         reference: &TriMesh,
         density: Option<f64>,
@@ -78,7 +78,7 @@ impl ChamferOptions {
         // About area / d² points sample a surface of that area at density d.
         let cap = (surface_area(reference) / MAX_DEFAULT_POINTS).sqrt();
         let (density, density_source) = match density {
-            Some(d) => (d, "given".to_string()),
+            Some(d) => (d, what[0].to_string()),
             None if cap > DENSITY_PER_RADIUS * radius => (
                 cap,
                 format!(
@@ -93,7 +93,7 @@ impl ChamferOptions {
             ),
         };
         let (max_dist, max_dist_source) = match max_dist {
-            Some(m) => (m, "given".to_string()),
+            Some(m) => (m, what[1].to_string()),
             None => (
                 MAX_DIST_PER_RADIUS * radius,
                 format!("{}% of r", 100.0 * MAX_DIST_PER_RADIUS),

@@ -258,6 +258,17 @@ impl RunInfo {
         serde_json::from_str(&text).map_err(|e| Error::data(&path, e.to_string()))
     }
 
+    /// RUN/run.json if there is one (`None`: a run folder of an older version, or a run killed
+    /// between its first two writes); one that cannot be read or parsed is an error naming it,
+    /// never taken for absent (a resume would then forget how the run started).
+    pub fn read_if_present(run: &Path) -> Result<Option<Self>> {
+        if run.join(RUN_INFO).exists() {
+            Self::read(run).map(Some)
+        } else {
+            Ok(None)
+        }
+    }
+
     pub fn write(&self, run: &Path) -> Result<()> {
         let path = run.join(RUN_INFO);
         let json = serde_json::to_string_pretty(self).expect("run info serialises");

@@ -211,12 +211,12 @@ pub fn background_model_for(config: &RunConfig, scene: &Scene) -> (BackgroundMod
 /// --run`) whose config says `model`: an explicit model as it is; `auto` — a RUN/config.toml
 /// written before the field existed, or a library caller's config — the model its start
 /// recorded in RUN/run.json, else the constant colour (a run without that record has no field
-/// in its checkpoint).
-pub fn resumed_background_model(model: BackgroundModel, run: &Path) -> BackgroundModel {
+/// in its checkpoint). A run.json that cannot be read is an error naming it.
+pub fn resumed_background_model(model: BackgroundModel, run: &Path) -> Result<BackgroundModel> {
     if model != BackgroundModel::Auto {
-        return model;
+        return Ok(model);
     }
-    let recorded = RunInfo::read(run).ok().and_then(|info| {
+    let recorded = RunInfo::read_if_present(run)?.and_then(|info| {
         let record = info
             .decisions
             .into_iter()
@@ -225,7 +225,7 @@ pub fn resumed_background_model(model: BackgroundModel, run: &Path) -> Backgroun
             .into_iter()
             .find(|m| m.name() == record.choice)
     });
-    recorded.unwrap_or(BackgroundModel::Constant)
+    Ok(recorded.unwrap_or(BackgroundModel::Constant))
 }
 
 fn decide_cameras(scene: &Scene, config: &mut RunConfig, masks: bool, decisions: &mut Decisions) {

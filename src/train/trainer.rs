@@ -138,7 +138,7 @@ pub fn train(
     resolved.renderer.kind = renderer_for(config, scene).0;
     // A resumed run keeps the model its checkpoint was written with.
     resolved.volume.background_model = match start {
-        RunStart::Resume => resumed_background_model(config.volume.background_model, run),
+        RunStart::Resume => resumed_background_model(config.volume.background_model, run)?,
         _ => background_model_for(config, scene).0,
     };
     let config = &resolved;
@@ -176,7 +176,7 @@ pub fn train(
     // A resumed run's run.json, read once: it warms up as it started (a run folder of an older
     // version may lack run.json: it started from the sphere).
     let resumed_info = match start {
-        RunStart::Resume => RunInfo::read(run).ok(),
+        RunStart::Resume => RunInfo::read_if_present(run)?,
         _ => None,
     };
     let warm_up = match start {
