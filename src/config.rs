@@ -86,6 +86,12 @@ pub struct HashGridConfig {
     pub sparse_adam: bool,
     /// Initial entries ~ U(−a, a) (instant-ngp: 1e-4).
     pub init_range: f64,
+    /// The Eikonal term's ∇ₓf by central differences with a step ε of the finest active
+    /// level's cell, 2r/N_{a−1} (Neuralangelo, Li et al. 2023, eq. 8), so that its gradient
+    /// reaches the entries of the neighbouring cells; false: the analytic trilinear ∇ₓf, which
+    /// reaches only the 8 corners of the sample's own cell per level. The normals of the
+    /// appearance network and of x̂ stay analytic.
+    pub numerical_eikonal: bool,
     /// The tables with Adam's state (`memory_bytes`) must fit in this.
     pub memory_limit_mb: f64,
     /// r: the grid spans [−r, r]³ (at least `ray_tracer.bounding_sphere`, so that every
@@ -107,6 +113,7 @@ impl Default for HashGridConfig {
             adam_epsilon: 1e-15,
             sparse_adam: false,
             init_range: 1e-4,
+            numerical_eikonal: false,
             memory_limit_mb: 1024.0,
             radius: 1.0,
         }

@@ -1,7 +1,9 @@
 //! The hash-grid SDF (`[sdf] encoding = "hashgrid"`) in f64: the layout (resolutions, dense and
 //! hashed rows), ∇ₓf against central finite differences of f, d(Eikonal)/d(table entry)
 //! against finite differences, the f32 inference copy against the burn forward, progressive
-//! activation (masked levels give nothing and learn nothing), the geometric initialisation
+//! activation (masked levels give nothing and learn nothing), the numerical ∇ₓf of the Eikonal
+//! term (the analytic one in the limit, neighbouring cells reached at a cell's step), the
+//! geometric initialisation
 //! (f ≈ ‖x‖ − r, the sphere tracer hits it at step 0), the config checks, and checkpoints
 //! (a hash-grid one loads back with its active level count).
 
@@ -195,15 +197,19 @@ fn spatial_gradient_matches_central_finite_differences() {
     }
 }
 
-/// The Eikonal loss mean (‖∇f‖ − 1)² of `net` at `x`.
-fn eikonal(net: &SdfNetwork, x: Tensor<2>) -> Tensor<1> {
-    let g = net.forward_with_gradient(x).gradient.unwrap();
+/// The Eikonal loss mean (‖∇f‖ − 1)² of the gradients `g` (N × 3).
+fn eikonal_of(g: Tensor<2>) -> Tensor<1> {
     g.powi_scalar(2)
         .sum_dim(1)
         .sqrt()
         .sub_scalar(1.0)
         .powi_scalar(2)
         .mean()
+}
+
+/// The Eikonal loss of `net` at `x`, with the analytic ∇ₓf.
+fn eikonal(net: &SdfNetwork, x: Tensor<2>) -> Tensor<1> {
+    eikonal_of(net.forward_with_gradient(x).gradient.unwrap())
 }
 
 #[test]
@@ -243,6 +249,68 @@ fn eikonal_gradient_by_the_table_matches_finite_differences() {
             "entry {e} is used: its derivative is not 0"
         );
     }
+}
+
+/// The table rows whose gradient of `loss` is not 0.
+fn touched_rows(net: &SdfNetwork, loss: Tensor<1>) -> std::collections::BTreeSet<usize> {
+    let table = net.hashgrid().unwrap().table();
+    let g = flat(
+        table
+            .val()
+            .grad(&loss.backward())
+            .expect("a table gradient"),
+    );
+    let f = net.hashgrid().unwrap().layout().features;
+    (0..g.len() / f)
+        .filter(|&row| g[row * f..(row + 1) * f].iter().any(|v| *v != 0.0))
+        .collect()
+}
+
+#[test]
+fn the_numerical_gradient_is_the_analytic_one_in_the_limit_and_reaches_neighbouring_cells() {
+    let device = device();
+    let mut rng = Rng::new(17);
+    let (_, x) = points(&mut rng, 30, &device);
+    // Central differences: within O(ε²) of ∇ₓf, on the Fourier network and inside the grid's
+    // cells (ε far below a cell).
+    let fourier = SdfNetwork::new(&SdfNetworkConfig::default(), 3, 5, &device);
+    let grid = SdfNetwork::new(&grid_config(false), 3, 7, &device);
+    for (name, net, eps) in [("fourier", &fourier, 1e-4), ("hash grid", &grid, 1e-7)] {
+        let analytic = flat(net.forward_with_gradient(x.clone()).gradient.unwrap());
+        let numerical = flat(net.numerical_gradient(x.clone(), eps));
+        let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(scale > 0.1, "{name}: |∇f| up to {scale}");
+        for (a, n) in analytic.iter().zip(&numerical) {
+            assert!(
+                (a - n).abs() < 1e-5 * scale,
+                "{name}: analytic {a}, numerical {n}"
+            );
+        }
+    }
+    // The step of training is the finest active level's cell: 2r/N_{a−1}.
+    let layout = grid.hashgrid().unwrap().layout().clone();
+    assert_eq!(
+        grid.hashgrid().unwrap().finest_active_cell(),
+        2.0 * layout.radius / layout.resolutions[3] as f64
+    );
+    let two_levels = grid.clone().with_active_levels(2);
+    assert_eq!(
+        two_levels.hashgrid().unwrap().finest_active_cell(),
+        2.0 * layout.radius / layout.resolutions[1] as f64
+    );
+    // At that step the Eikonal term's gradient reaches the table rows of the neighbouring
+    // cells, which the analytic ∇ₓf (a point's own 8 corners per level) never touches.
+    let (_, one) = points(&mut rng, 1, &device);
+    let eps = grid.hashgrid().unwrap().finest_active_cell();
+    let analytic = touched_rows(&grid, eikonal(&grid, one.clone()));
+    let numerical = touched_rows(&grid, eikonal_of(grid.numerical_gradient(one, eps)));
+    assert!(analytic.len() <= 8 * layout.levels(), "{}", analytic.len());
+    assert!(
+        numerical.difference(&analytic).count() >= 8,
+        "numerical {} rows, analytic {}",
+        numerical.len(),
+        analytic.len()
+    );
 }
 
 #[test]

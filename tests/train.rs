@@ -248,7 +248,7 @@ fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
 
 #[test]
 fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupted_one() {
-    use idr::config::SdfEncoding;
+    use idr::config::{RendererKind, SdfEncoding};
     let mut config = small_config(20);
     config.train.weight_average = 0.9;
     config.sdf.encoding = SdfEncoding::Hashgrid;
@@ -258,16 +258,37 @@ fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupt
     (h.levels, h.log2_table_size, h.max_resolution) = (6, 10, 64);
     // One level at the start, one more every 3 steps: 4 at the split (step 10), all 6 at 20.
     (h.start_levels, h.level_steps) = (1, 3);
-    for sparse_adam in [false, true] {
+    // Both Adams; the numerical Eikonal ∇ₓf with both renderers (each renderer's weights then
+    // differ from the analytic ∇ₓf's: the key reaches the step).
+    let mut analytic = std::collections::HashMap::new();
+    for (sparse_adam, numerical_eikonal, renderer) in [
+        (false, false, RendererKind::Surface),
+        (true, false, RendererKind::Surface),
+        (false, true, RendererKind::Surface),
+        (false, false, RendererKind::Volume),
+        (false, true, RendererKind::Volume),
+    ] {
         config.sdf.hashgrid.sparse_adam = sparse_adam;
+        config.sdf.hashgrid.numerical_eikonal = numerical_eikonal;
+        config.renderer.kind = renderer;
         config.validate().unwrap();
-        resumed_run_matches_an_uninterrupted_one(&config);
+        let weights = resumed_run_matches_an_uninterrupted_one(&config);
+        match (sparse_adam, numerical_eikonal) {
+            (false, false) => {
+                analytic.insert(format!("{renderer:?}"), weights);
+            }
+            (false, true) => assert!(
+                analytic[&format!("{renderer:?}")] != weights,
+                "{renderer:?}: the numerical Eikonal gradient changed nothing"
+            ),
+            _ => {}
+        }
     }
 }
 
 /// `config` trained 20 steps at once and as 10 + 10 with a resume: the same weights (with the
-/// hash grid: table and active level count) and average.
-fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) {
+/// hash grid: table and active level count) and average; returns the weights.
+fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) -> Vec<f64> {
     use idr::run::checkpoint::load_average;
     let d = device();
     let scene = small_scene(4);
@@ -341,6 +362,7 @@ fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) {
         average != weights,
         "the average is not the last step's weights"
     );
+    weights
 }
 
 #[test]

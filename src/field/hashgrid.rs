@@ -219,6 +219,12 @@ impl HashGrid {
         self.active.val().into_scalar::<i64>().max(0) as usize
     }
 
+    /// The cell size of the finest active level, 2r/N_{a−1} (of the coarsest with none active).
+    pub fn finest_active_cell(&self) -> f64 {
+        let l = self.active_levels().clamp(1, self.layout.levels()) - 1;
+        2.0 * self.layout.radius / self.layout.resolutions[l] as f64
+    }
+
     /// The grid with the first `levels` levels switched on (the parameter keeps its id).
     pub fn with_active_levels(mut self, levels: usize) -> Self {
         let device = self.table.val().device();

@@ -17,7 +17,7 @@
 //! zeroed, the table entries starting at ~U(−1e-4, 1e-4).
 
 use burn::module::Module;
-use burn::tensor::{Device, Tensor};
+use burn::tensor::{Device, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal, Uniform};
 
@@ -267,6 +267,31 @@ impl SdfNetwork {
             }
         }
         self.split(h, None)
+    }
+
+    /// ∇ₓf at N × 3 points by central differences with step ε:
+    /// ∂f/∂xᵢ ≈ (f(x + ε eᵢ) − f(x − ε eᵢ)) / 2ε (Neuralangelo, Li et al. 2023, eq. 8), from 6N
+    /// evaluations of f, differentiable with respect to the parameters and x (N × 3).
+    pub fn numerical_gradient(&self, x: Tensor<2>, eps: f64) -> Tensor<2> {
+        let n = x.dims()[0];
+        let device = x.device();
+        let shifted: Vec<Tensor<2>> = (0..6)
+            .map(|k| {
+                let mut offset = [0.0f64; 3];
+                offset[k / 2] = if k % 2 == 0 { eps } else { -eps };
+                let offset =
+                    Tensor::<2>::from_data(TensorData::new(offset.to_vec(), [1, 3]), &device);
+                x.clone().add(offset)
+            })
+            .collect();
+        let f = self.forward(Tensor::cat(shifted, 0)).sdf;
+        let columns: Vec<Tensor<2>> = (0..3)
+            .map(|i| {
+                let up = f.clone().narrow(0, 2 * i * n, n);
+                up.sub(f.clone().narrow(0, (2 * i + 1) * n, n))
+            })
+            .collect();
+        Tensor::cat(columns, 1).div_scalar(2.0 * eps)
     }
 
     /// f, z and ∇ₓf, all differentiable with respect to the parameters and x.

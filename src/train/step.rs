@@ -401,7 +401,10 @@ pub fn loss_at_points(
     // evaluates the same points when the Eikonal term is on, and they are constants unless the
     // rays depend on the poses (IDR's Eikonal points carry no pose gradient).
     let use_mask = switches.mask && k > 0;
-    let mask_from_gradient_pass = switches.eikonal && !rays.pose_dependent;
+    // The Eikonal rows join the ∇ₓf pass unless ∇ₓf is numerical for them.
+    let numerical_step = eikonal_step(model, config);
+    let eikonal_rows = switches.eikonal && numerical_step.is_none();
+    let mask_from_gradient_pass = eikonal_rows && !rays.pose_dependent;
     // x̂ (and its normals in the ∇ₓf pass) only for the rgb term.
     let with_normals = switches.rgb && m > 0;
     let surface_rays = with_normals.then(|| rays.rows(&split.surface, points, device));
@@ -422,8 +425,18 @@ pub fn loss_at_points(
         )
     });
     let normal_rows = if with_normals { m } else { 0 };
-    let out = gradient_pass(model, x_hat.clone(), uniform, &split, switches, device);
+    let out = gradient_pass(model, x_hat.clone(), uniform, &split, eikonal_rows, device);
     let mut terms = Vec::new();
+    if let (true, Some(eps)) = (switches.eikonal, numerical_step) {
+        let points = eikonal_points(uniform, &split, device);
+        if !points.is_empty() {
+            let gradient = model.sdf.numerical_gradient(Tensor::cat(points, 0), eps);
+            terms.push((
+                LossTerm::Eikonal,
+                eikonal_loss(gradient, totals.eikonal_points),
+            ));
+        }
+    }
     if use_mask {
         // The other rays' points are the last k rows of either pass.
         let f = if mask_from_gradient_pass {
@@ -446,7 +459,7 @@ pub fn loss_at_points(
     }
     if let Some(out) = out {
         let gradient = out.gradient.expect("∇f");
-        if switches.eikonal {
+        if eikonal_rows {
             let rows = gradient.dims()[0];
             let at_constants = gradient.clone().narrow(0, normal_rows, rows - normal_rows);
             terms.push((
@@ -506,28 +519,46 @@ fn surface_points(
     )
 }
 
-/// f and ∇ₓf (step 4) at [x̂, and with the Eikonal term its constant points: the surface rays'
-/// x₀ (x̂'s value, detached), the `uniform` samples of [−r, r]³, the other rays' points];
-/// `None` when there is no point.
+/// ε of the Eikonal term's numerical ∇ₓf: the finest active level's cell with
+/// `sdf.hashgrid.numerical_eikonal` and a hash grid; `None`: the analytic ∇ₓf.
+pub(super) fn eikonal_step(model: &IdrModel, config: &RunConfig) -> Option<f64> {
+    let grid = model.sdf.hashgrid()?;
+    config
+        .sdf
+        .hashgrid
+        .numerical_eikonal
+        .then(|| grid.finest_active_cell())
+}
+
+/// The Eikonal term's constant points: the surface rays' x₀ (x̂'s value, detached), the
+/// `uniform` samples of [−r, r]³, the other rays' points (the non-empty parts, in that order).
+fn eikonal_points(uniform: &[f32], split: &RaySplit, device: &Device) -> Vec<Tensor<2>> {
+    let mut parts = Vec::new();
+    if !split.surface.is_empty() {
+        parts.push(tensor_from(point_values(&split.x_surface), 3, device));
+    }
+    if !uniform.is_empty() {
+        parts.push(tensor_from(uniform.to_vec(), 3, device));
+    }
+    if !split.rest.is_empty() {
+        parts.push(tensor_from(point_values(&split.x_rest), 3, device));
+    }
+    parts
+}
+
+/// f and ∇ₓf (step 4) at [x̂, and with `eikonal_rows` the Eikonal term's constant points
+/// ([`eikonal_points`])]; `None` when there is no point.
 fn gradient_pass(
     model: &IdrModel,
     x_hat: Option<Tensor<2>>,
     uniform: &[f32],
     split: &RaySplit,
-    switches: LossSwitches,
+    eikonal_rows: bool,
     device: &Device,
 ) -> Option<SdfOutput> {
     let mut parts: Vec<Tensor<2>> = x_hat.into_iter().collect();
-    if switches.eikonal {
-        if !split.surface.is_empty() {
-            parts.push(tensor_from(point_values(&split.x_surface), 3, device));
-        }
-        if !uniform.is_empty() {
-            parts.push(tensor_from(uniform.to_vec(), 3, device));
-        }
-        if !split.rest.is_empty() {
-            parts.push(tensor_from(point_values(&split.x_rest), 3, device));
-        }
+    if eikonal_rows {
+        parts.extend(eikonal_points(uniform, split, device));
     }
     let rows: usize = parts.iter().map(|p| p.dims()[0]).sum();
     (rows > 0).then(|| model.sdf.forward_with_gradient(Tensor::cat(parts, 0)))

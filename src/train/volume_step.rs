@@ -27,8 +27,8 @@ use super::loss::{eikonal_loss, rgb_loss, sparseness_loss, LossTerm};
 use super::parallel::{parts_gradients, shares};
 use super::sampling::PixelBatch;
 use super::step::{
-    batch_weights, ray_tensors, uniform_points, weighted_total, CountedSdf, LossSwitches,
-    LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
+    batch_weights, eikonal_step, ray_tensors, uniform_points, weighted_total, CountedSdf,
+    LossSwitches, LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
 };
 use crate::config::RunConfig;
 use crate::field::model::IdrModel;
@@ -171,12 +171,18 @@ fn volume_loss(
         .then(|| ray_backgrounds(model, config, &rays, share.outside, &order, device));
     let mut crossing_colour = None;
     if !parts.is_empty() {
-        let out = model.sdf.forward_with_gradient(Tensor::cat(parts, 0));
+        let x_all = Tensor::cat(parts, 0);
+        let out = model.sdf.forward_with_gradient(x_all.clone());
         let gradient = out.gradient.expect("∇f");
         if switches.eikonal {
+            // The analytic ∇ₓf of the pass, or the numerical one (`sdf.hashgrid.numerical_eikonal`).
+            let eikonal_gradient = match eikonal_step(model, config) {
+                Some(eps) => model.sdf.numerical_gradient(x_all, eps),
+                None => gradient.clone(),
+            };
             terms.push((
                 LossTerm::Eikonal,
-                eikonal_loss(gradient.clone(), share.totals.eikonal_points),
+                eikonal_loss(eikonal_gradient, share.totals.eikonal_points),
             ));
         }
         if switches.sparseness && !share.uniform.is_empty() {
