@@ -248,7 +248,7 @@ fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
 
 #[test]
 fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupted_one() {
-    use idr::config::{RendererKind, SdfEncoding};
+    use idr::config::SdfEncoding;
     let mut config = small_config(20);
     config.train.weight_average = 0.9;
     config.sdf.encoding = SdfEncoding::Hashgrid;

@@ -286,9 +286,10 @@ fn session_ground_truth(args: &TrainArgs) -> idr::Result<Option<(GroundTruth, Gr
         }
         (None, None) => return Ok(None),
     };
-    let flags = match args.gt {
-        Some(_) => ["--gt-density", "--gt-max-dist"],
-        None => ["run.json's density", "run.json's cut-off"],
+    let flags = if args.gt.is_some() {
+        ["--gt-density", "--gt-max-dist"]
+    } else {
+        ["run.json's density", "run.json's cut-off"]
     };
     let (mesh, derived) = read_gt(&settings.path, settings.density, settings.max_dist, flags)?;
     let record = GroundTruthRecord::of_file(

@@ -61,7 +61,8 @@ impl ChamferOptions {
     /// else [`DENSITY_PER_RADIUS`] and [`MAX_DIST_PER_RADIUS`] times its bounding radius r —
     /// the density no finer than √(A / [`MAX_DEFAULT_POINTS`]) for a reference of area A, so
     /// that a default never samples more than about that many points; validated (`what` names
-    /// the two flags, or wherever the given values came from: the summary says so). A reference of radius 0 (one point, or none) has no defaults.
+    /// the two flags, or wherever the given values came from: the summary says so). A
+    /// reference of radius 0 (one point, or none) has no defaults.
     pub fn for_reference(
         reference: &TriMesh,
         density: Option<f64>,

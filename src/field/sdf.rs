@@ -273,6 +273,11 @@ impl SdfNetwork {
     /// ∂f/∂xᵢ ≈ (f(x + ε eᵢ) − f(x − ε eᵢ)) / 2ε (Neuralangelo, Li et al. 2023, eq. 8), from 6N
     /// evaluations of f, differentiable with respect to the parameters and x (N × 3).
     pub fn numerical_gradient(&self, x: Tensor<2>, eps: f64) -> Tensor<2> {
+        // The callers' ε is a grid cell, 2r/N with r > 0 validated: never 0.
+        assert!(
+            eps > 0.0 && eps.is_finite(),
+            "central differences need ε > 0, got {eps}"
+        );
         let n = x.dims()[0];
         let device = x.device();
         let shifted: Vec<Tensor<2>> = (0..6)

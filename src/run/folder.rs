@@ -262,10 +262,13 @@ impl RunInfo {
     /// between its first two writes); one that cannot be read or parsed is an error naming it,
     /// never taken for absent (a resume would then forget how the run started).
     pub fn read_if_present(run: &Path) -> Result<Option<Self>> {
-        if run.join(RUN_INFO).exists() {
-            Self::read(run).map(Some)
-        } else {
-            Ok(None)
+        let path = run.join(RUN_INFO);
+        match std::fs::read_to_string(&path) {
+            Ok(text) => serde_json::from_str(&text)
+                .map(Some)
+                .map_err(|e| Error::data(&path, e.to_string())),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(Error::io(&path, e)),
         }
     }
 

@@ -5,7 +5,10 @@
 //! 3. the differentiable surface points x̂ (implicit intersection) on S;
 //! 4. f and ∇ₓf ([`crate::field::sdf::SdfNetwork::forward_with_gradient`]) at x̂, at uniform
 //!    samples of [−r, r]³ and at the other rays' points — the normals n fed to the appearance
-//!    network, the Eikonal points, and f at the mask-loss points;
+//!    network, the Eikonal points, and f at the mask-loss points; with
+//!    `sdf.hashgrid.numerical_eikonal` the Eikonal points leave this pass for central
+//!    differences of f ([`crate::field::sdf::SdfNetwork::numerical_gradient`]) and the mask
+//!    points get f from step 2's pass;
 //! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`].
 //!
 //! Steps 2–5 and the backward pass run in `train.parallel_parts` data-parallel parts, each on
@@ -398,8 +401,9 @@ pub fn loss_at_points(
     let split = RaySplit::new(batch, points);
     let (m, k) = (split.surface.len(), split.rest.len());
     // f(x; θ) at S, and at the mask-loss points unless the ∇ₓf pass below gives it: it
-    // evaluates the same points when the Eikonal term is on, and they are constants unless the
-    // rays depend on the poses (IDR's Eikonal points carry no pose gradient).
+    // evaluates the same points when the Eikonal term takes its analytic ∇ₓf there, and they
+    // are constants unless the rays depend on the poses (IDR's Eikonal points carry no pose
+    // gradient).
     let use_mask = switches.mask && k > 0;
     // The Eikonal rows join the ∇ₓf pass unless ∇ₓf is numerical for them.
     let numerical_step = eikonal_step(model, config);

@@ -171,14 +171,15 @@ pub fn train(
     if let Some(e) = &start_errors {
         println!("camera poses at the start: {}", e.summary());
     }
-    // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
-    write_run_config(run, config)?;
-    // A resumed run's run.json, read once: it warms up as it started (a run folder of an older
-    // version may lack run.json: it started from the sphere).
+    // A resumed run's run.json, read once (before anything is written, so a corrupt one stops
+    // the resume with the folder as it was): it warms up as it started (a run folder of an
+    // older version may lack run.json: it started from the sphere).
     let resumed_info = match start {
         RunStart::Resume => RunInfo::read_if_present(run)?,
         _ => None,
     };
+    // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
+    write_run_config(run, config)?;
     let warm_up = match start {
         RunStart::Resume => resumed_info.as_ref().is_some_and(|i| i.init.is_some()),
         _ => init.is_some(),

@@ -5,7 +5,10 @@
 //!    f32 copy of the SDF network (coarse + up-sampled, no gradient);
 //! 2. f, z and ∇ₓf at the final samples x = c + t v (functions of the poses when cameras are
 //!    refined) and at uniform Eikonal points of [−r, r]³, in one
-//!    [`crate::field::sdf::SdfNetwork::forward_with_gradient`] pass;
+//!    [`crate::field::sdf::SdfNetwork::forward_with_gradient`] pass (with
+//!    `sdf.hashgrid.numerical_eikonal` the Eikonal term's ∇ₓf at the same points by central
+//!    differences, [`crate::field::sdf::SdfNetwork::numerical_gradient`]: 6 more evaluations
+//!    of f per point);
 //! 3. the colour of each sample M(x, ∇ₓf, z, −v), composited with NeuS's weights and the
 //!    background ([`crate::render::volume::composite`]): the learned constant colour, or
 //!    NeRF++'s field composited at each ray's samples beyond the sphere
@@ -175,7 +178,7 @@ fn volume_loss(
         let out = model.sdf.forward_with_gradient(x_all.clone());
         let gradient = out.gradient.expect("∇f");
         if switches.eikonal {
-            // The analytic ∇ₓf of the pass, or the numerical one (`sdf.hashgrid.numerical_eikonal`).
+            // The pass's analytic ∇ₓf, or the numerical one (sdf.hashgrid.numerical_eikonal).
             let eikonal_gradient = match eikonal_step(model, config) {
                 Some(eps) => model.sdf.numerical_gradient(x_all, eps),
                 None => gradient.clone(),
