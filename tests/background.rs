@@ -19,6 +19,7 @@ use idr::render::volume::{
     background_colour, outside_ray_samples, outside_samples, outside_start, sphere_chord,
     LAST_SECTION, OUTSIDE_MIN_DISPARITY,
 };
+use idr::run::folder::RunInfo;
 use idr::train::decisions::{background_model_for, resumed_background_model};
 use rand::SeedableRng;
 
@@ -296,11 +297,13 @@ fn the_background_model_follows_the_views_background() {
 #[test]
 fn a_resumed_run_keeps_the_background_model_its_start_recorded() {
     let run = common::tempdir().unwrap();
+    // The model for `model` in the run's config, from its run.json as the trainer reads it.
+    let resumed = |model| {
+        let info = RunInfo::read_if_present(run.path()).unwrap();
+        resumed_background_model(model, info.as_ref())
+    };
     // No run.json, or one without the decision (a run from before the field): the constant.
-    assert_eq!(
-        resumed_background_model(BackgroundModel::Auto, run.path()).unwrap(),
-        BackgroundModel::Constant
-    );
+    assert_eq!(resumed(BackgroundModel::Auto), BackgroundModel::Constant);
     let info = |decisions: &str| {
         format!(
             r#"{{"data": "/x", "cameras": null, "downscale": 1, "background": "black",
@@ -308,25 +311,19 @@ fn a_resumed_run_keeps_the_background_model_its_start_recorded() {
         )
     };
     std::fs::write(run.path().join("run.json"), info("")).unwrap();
-    assert_eq!(
-        resumed_background_model(BackgroundModel::Auto, run.path()).unwrap(),
-        BackgroundModel::Constant
-    );
+    assert_eq!(resumed(BackgroundModel::Auto), BackgroundModel::Constant);
     let field = r#"{"setting": "background model", "choice": "field", "reason": "sky"}"#;
     std::fs::write(run.path().join("run.json"), info(field)).unwrap();
+    assert_eq!(resumed(BackgroundModel::Auto), BackgroundModel::Field);
+    // An explicit model in the run's config is what its checkpoint was written with.
     assert_eq!(
-        resumed_background_model(BackgroundModel::Auto, run.path()).unwrap(),
-        BackgroundModel::Field
+        resumed(BackgroundModel::Constant),
+        BackgroundModel::Constant
     );
     // A run.json that does not parse is an error naming it, not a run without the record.
     std::fs::write(run.path().join("run.json"), "{\"data\": ").unwrap();
-    let err = resumed_background_model(BackgroundModel::Auto, run.path())
+    let err = RunInfo::read_if_present(run.path())
         .unwrap_err()
         .to_string();
     assert!(err.contains("run.json"), "{err}");
-    // An explicit model in the run's config is what its checkpoint was written with.
-    assert_eq!(
-        resumed_background_model(BackgroundModel::Constant, run.path()).unwrap(),
-        BackgroundModel::Constant
-    );
 }

@@ -590,16 +590,15 @@ fn training_chamfer_is_culled_like_eval_data() {
     }
     let other = dir.path().join("other_gt.ply");
     std::fs::write(&other, std::fs::read(scene.join("gt_points.ply")).unwrap()).unwrap();
-    let (ok, _, err) = resume(
-        "3",
-        &[
-            "--gt",
-            other.to_str().unwrap(),
-            "--gt-density",
-            "0.01",
-            "--gt-observed",
-        ],
-    );
+    // A resume with `--gt FILE` and the run's own settings.
+    let resume_with_gt = |steps: &str, file: &std::path::Path| {
+        let file = file.to_str().unwrap();
+        resume(
+            steps,
+            &["--gt", file, "--gt-density", "0.01", "--gt-observed"],
+        )
+    };
+    let (ok, _, err) = resume_with_gt("3", &other);
     assert!(!ok && err.contains("another file"), "{err}");
     // A run.json that does not parse is named, never taken for a run without a record.
     let info_path = observed_run.join("run.json");
@@ -619,16 +618,7 @@ fn training_chamfer_is_culled_like_eval_data() {
     // The same file moved is the same ground truth, and run.json follows it.
     let moved = dir.path().join("moved_gt.ply");
     std::fs::rename(&gt, &moved).unwrap();
-    let (ok, _, err) = resume(
-        "3",
-        &[
-            "--gt",
-            moved.to_str().unwrap(),
-            "--gt-density",
-            "0.01",
-            "--gt-observed",
-        ],
-    );
+    let (ok, _, err) = resume_with_gt("3", &moved);
     assert!(ok, "{err}");
     assert_eq!(last_row(), (3, true));
     let (ok, out, err) = resume("4", &[]);

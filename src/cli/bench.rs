@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::Subcommand;
 use idr::config::{RendererKind, RunConfig};
 use idr::data::load_scene;
-use idr::run::folder::read_run_config;
+use idr::run::folder::{read_run_config, RunInfo};
 use idr::train::decisions::{background_model_for, resumed_background_model, run_camera_file};
 use idr::Error;
 
@@ -171,9 +171,10 @@ pub fn run(command: BenchCommand) -> idr::Result<()> {
             let scene = load_scene(&scene.dataset, &options)?;
             idr::train::trainer::fit_grid_to_images(&mut config, &scene);
             config.volume.background_model = match &run {
-                Some(run) => {
-                    resumed_background_model(read_run_config(run)?.volume.background_model, run)?
-                }
+                Some(run) => resumed_background_model(
+                    read_run_config(run)?.volume.background_model,
+                    RunInfo::read_if_present(run)?.as_ref(),
+                ),
                 None => background_model_for(&config, &scene).0,
             };
             let device = training_device()?;

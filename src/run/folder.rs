@@ -247,15 +247,8 @@ impl RunInfo {
     }
 
     pub fn read(run: &Path) -> Result<Self> {
-        let path = run.join(RUN_INFO);
-        let text = std::fs::read_to_string(&path).map_err(|e| {
-            if e.kind() == std::io::ErrorKind::NotFound {
-                Error::data(run, "not a run folder of `idr train` (no run.json)")
-            } else {
-                Error::io(&path, e)
-            }
-        })?;
-        serde_json::from_str(&text).map_err(|e| Error::data(&path, e.to_string()))
+        Self::read_if_present(run)?
+            .ok_or_else(|| Error::data(run, "not a run folder of `idr train` (no run.json)"))
     }
 
     /// RUN/run.json if there is one (`None`: a run folder of an older version, or a run killed

@@ -211,21 +211,21 @@ pub fn background_model_for(config: &RunConfig, scene: &Scene) -> (BackgroundMod
 /// --run`) whose config says `model`: an explicit model as it is; `auto` — a RUN/config.toml
 /// written before the field existed, or a library caller's config — the model its start
 /// recorded in RUN/run.json, else the constant colour (a run without that record has no field
-/// in its checkpoint). A run.json that cannot be read is an error naming it.
-pub fn resumed_background_model(model: BackgroundModel, run: &Path) -> Result<BackgroundModel> {
+/// in its checkpoint). `info`: the run's RUN/run.json ([`RunInfo::read_if_present`]).
+pub fn resumed_background_model(model: BackgroundModel, info: Option<&RunInfo>) -> BackgroundModel {
     if model != BackgroundModel::Auto {
-        return Ok(model);
+        return model;
     }
-    let recorded = RunInfo::read_if_present(run)?.and_then(|info| {
+    let recorded = info.and_then(|info| {
         let record = info
             .decisions
-            .into_iter()
+            .iter()
             .find(|d| d.setting == BACKGROUND_MODEL)?;
         [BackgroundModel::Constant, BackgroundModel::Field]
             .into_iter()
             .find(|m| m.name() == record.choice)
     });
-    Ok(recorded.unwrap_or(BackgroundModel::Constant))
+    recorded.unwrap_or(BackgroundModel::Constant)
 }
 
 fn decide_cameras(scene: &Scene, config: &mut RunConfig, masks: bool, decisions: &mut Decisions) {

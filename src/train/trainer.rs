@@ -136,9 +136,18 @@ pub fn train(
     // The renderer resolved for the scene, so that RUN/config.toml records the one that ran.
     let mut resolved = config.clone();
     resolved.renderer.kind = renderer_for(config, scene).0;
-    // A resumed run keeps the model its checkpoint was written with.
+    // A resumed run's run.json, read once, before anything is written (a corrupt one stops the
+    // resume with the folder as it was): the run keeps the background model its checkpoint was
+    // written with and warms up as it started (a run folder of an older version may lack
+    // run.json: it started from the sphere).
+    let resumed_info = match start {
+        RunStart::Resume => RunInfo::read_if_present(run)?,
+        _ => None,
+    };
     resolved.volume.background_model = match start {
-        RunStart::Resume => resumed_background_model(config.volume.background_model, run)?,
+        RunStart::Resume => {
+            resumed_background_model(config.volume.background_model, resumed_info.as_ref())
+        }
         _ => background_model_for(config, scene).0,
     };
     let config = &resolved;
@@ -171,13 +180,6 @@ pub fn train(
     if let Some(e) = &start_errors {
         println!("camera poses at the start: {}", e.summary());
     }
-    // A resumed run's run.json, read once (before anything is written, so a corrupt one stops
-    // the resume with the folder as it was): it warms up as it started (a run folder of an
-    // older version may lack run.json: it started from the sphere).
-    let resumed_info = match start {
-        RunStart::Resume => RunInfo::read_if_present(run)?,
-        _ => None,
-    };
     // Written once the checkpoint is known to fit it, so a wrong config never replaces a run's.
     write_run_config(run, config)?;
     let warm_up = match start {
