@@ -311,6 +311,11 @@ pub struct LossConfig {
     /// σ of the sparseness term, as a fraction of the bounding radius r (SparseNeuS: τ = 100 in
     /// its unit cube, σ = 0.01).
     pub sparseness_scale: f64,
+    /// w_curv of Neuralangelo's curvature term (ε/ε₀) · (1/|P|) Σ_p |Δf(p)| over the surface
+    /// points (volume rendering: the Eikonal points), Δf by central differences at the finest
+    /// active level's cell ε, ε₀ the coarsest level's ([`crate::train::loss`]); needs
+    /// `sdf.encoding = "hashgrid"`. 0 = off.
+    pub curvature_weight: f64,
     /// Initial α of the mask loss's sigmoid σ(−α · min f).
     pub alpha: f64,
     pub alpha_factor: f64,
@@ -330,6 +335,7 @@ impl Default for LossConfig {
             eikonal_uniform_fraction: 0.5,
             sparseness_weight: 0.0,
             sparseness_scale: 0.01,
+            curvature_weight: 0.0,
             alpha: 50.0,
             alpha_factor: 2.0,
             alpha_milestones: vec![0.125, 0.25, 0.375, 0.5, 0.625],
@@ -1120,6 +1126,13 @@ impl RunConfig {
         non_negative("loss.eikonal_uniform_fraction", l.eikonal_uniform_fraction)?;
         non_negative("loss.sparseness_weight", l.sparseness_weight)?;
         positive("loss.sparseness_scale", l.sparseness_scale)?;
+        non_negative("loss.curvature_weight", l.curvature_weight)?;
+        if l.curvature_weight > 0.0 && self.sdf.encoding != SdfEncoding::Hashgrid {
+            return Err(format!(
+                "loss.curvature_weight = {} needs sdf.encoding = \"hashgrid\": the curvature term's step is the finest active level's cell",
+                l.curvature_weight
+            ));
+        }
         fractions("train.lr_milestones", &t.lr_milestones)?;
         let i = &self.init;
         let a = &self.adapt;

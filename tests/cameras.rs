@@ -265,11 +265,7 @@ fn seeded_loss(
     let n = batch.origins.len();
     let mut rng = rand::rngs::StdRng::seed_from_u64(0);
     let uniform = uniform_points(n, config, switches, &mut rng);
-    let totals = LossTotals {
-        pixels: n,
-        eikonal_points: n + uniform.len() / 3,
-        uniform_points: uniform.len() / 3,
-    };
+    let totals = LossTotals::of_surface_batch(batch, points, uniform.len() / 3);
     loss_at_points(
         model,
         &SdfInference::from_network(&model.sdf),
@@ -338,6 +334,7 @@ fn rgb_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss<
             mask: false,
             eikonal: false,
             sparseness: false,
+            curvature: false,
             renderer: idr::config::RendererKind::Surface,
         },
         device,
@@ -414,6 +411,7 @@ fn mask_problem(model: &IdrModel, config: RunConfig, device: Device) -> PoseLoss
             mask: true,
             eikonal: false,
             sparseness: false,
+            curvature: false,
             renderer: idr::config::RendererKind::Surface,
         },
         device,

@@ -84,6 +84,14 @@ fn unknown_keys_and_impossible_values_are_refused() {
         ),
         ("[loss]\neikonal_weight = -0.1\n", "loss.eikonal_weight"),
         (
+            "[loss]\ncurvature_weight = -1e-3\n",
+            "loss.curvature_weight",
+        ),
+        (
+            "[loss]\ncurvature_weight = 1e-3\n",
+            "needs sdf.encoding = \"hashgrid\"",
+        ),
+        (
             "[loss]\nrgb = false\nmask = false\neikonal = false\n",
             "nothing to train",
         ),

@@ -506,3 +506,29 @@ fn the_observed_chamfer_leaves_out_what_no_camera_saw() {
     // (the same samples) and scores 0, no worse than the wrong back.
     assert_eq!(score(&truth, only_observed, seen), 0.0);
 }
+
+#[test]
+fn the_spacing_rule_bounds_each_part_of_the_evaluation_by_its_own_duration() {
+    use idr::eval::periodic::Spacing;
+    // A 20-s cadence; the first evaluation (at 3 s) takes 3.5 s, 2.7 of them in the multiscale
+    // comparison: the next is due 20 s after it ends (9 × 0.8 = 7.2 s is less), the
+    // multiscale comparison 9 × 2.7 = 24.3 s after it ends.
+    let mut spacing = Spacing::new(20.0);
+    assert!(spacing.multiscale_due(0.0));
+    spacing.after(3.0, 3.5, Some(2.7));
+    assert!((spacing.next_at - 26.5).abs() < 1e-12, "{spacing:?}");
+    assert!(
+        (spacing.next_multiscale_at - 30.8).abs() < 1e-12,
+        "{spacing:?}"
+    );
+    // So the second evaluation, at 26.5 s, goes without it; the third, at 47.4 s, has it.
+    assert!(!spacing.multiscale_due(26.5));
+    spacing.after(26.5, 0.9, None);
+    assert!((spacing.next_at - 47.4).abs() < 1e-12, "{spacing:?}");
+    assert!((spacing.next_multiscale_at - 30.8).abs() < 1e-12);
+    assert!(spacing.multiscale_due(47.4));
+    // A slow evaluation (5 s without the comparison) waits 9× its duration, not the cadence.
+    spacing.after(47.4, 5.0, Some(0.0));
+    assert!((spacing.next_at - 97.4).abs() < 1e-12, "{spacing:?}");
+    assert!((spacing.next_multiscale_at - 52.4).abs() < 1e-12);
+}

@@ -277,7 +277,7 @@ fn the_numerical_gradient_is_the_analytic_one_in_the_limit_and_reaches_neighbour
     let grid = SdfNetwork::new(&grid_config(false), 3, 7, &device);
     for (name, net, eps) in [("fourier", &fourier, 1e-4), ("hash grid", &grid, 1e-7)] {
         let analytic = flat(net.forward_with_gradient(x.clone()).gradient.unwrap());
-        let numerical = flat(net.numerical_gradient(x.clone(), eps));
+        let numerical = flat(net.central_differences(x.clone(), eps, 0).gradient);
         let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         assert!(scale > 0.1, "{name}: |∇f| up to {scale}");
         for (a, n) in analytic.iter().zip(&numerical) {
@@ -303,7 +303,10 @@ fn the_numerical_gradient_is_the_analytic_one_in_the_limit_and_reaches_neighbour
     let (_, one) = points(&mut rng, 1, &device);
     let eps = grid.hashgrid().unwrap().finest_active_cell();
     let analytic = touched_rows(&grid, eikonal(&grid, one.clone()));
-    let numerical = touched_rows(&grid, eikonal_of(grid.numerical_gradient(one, eps)));
+    let numerical = touched_rows(
+        &grid,
+        eikonal_of(grid.central_differences(one, eps, 0).gradient),
+    );
     assert!(analytic.len() <= 8 * layout.levels(), "{}", analytic.len());
     assert!(
         numerical.difference(&analytic).count() >= 8,
@@ -311,6 +314,61 @@ fn the_numerical_gradient_is_the_analytic_one_in_the_limit_and_reaches_neighbour
         numerical.len(),
         analytic.len()
     );
+}
+
+#[test]
+fn the_central_laplacian_is_the_divergence_of_the_analytic_gradient() {
+    let device = device();
+    let mut rng = Rng::new(23);
+    let (p, x) = points(&mut rng, 20, &device);
+    // IDR's network at its geometric initialisation, f ≈ ‖x‖ − r (Δf ≈ 2/‖x‖, curved enough
+    // to see a wrong stencil): Δf by the 7-point stencil at ε = 1e-3 (O(ε²) off) against the
+    // divergence of the analytic ∇ₓf by central differences at h = 1e-4 (f64: rounding far
+    // below both).
+    let net = SdfNetwork::new(&SdfNetworkConfig::default(), 3, 11, &device);
+    let d = net.central_differences(x.clone(), 1e-3, p.len());
+    let laplacian = flat(d.laplacian.expect("asked for"));
+    // Asked for at the first 5 points only: the same values there.
+    let first = flat(
+        net.central_differences(x.clone(), 1e-3, 5)
+            .laplacian
+            .unwrap(),
+    );
+    for (a, b) in first.iter().zip(&laplacian) {
+        assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{a} vs {b}");
+    }
+    // The same pass gives ∇ₓf: the stencil's first differences.
+    let analytic = flat(net.forward_with_gradient(x).gradient.unwrap());
+    let slope = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    for (a, n) in analytic.iter().zip(flat(d.gradient)) {
+        assert!(
+            (a - n).abs() < 1e-4 * slope,
+            "∇f: analytic {a}, central {n}"
+        );
+    }
+    let h = 1e-4;
+    let mut divergence = vec![0.0; p.len()];
+    for axis in 0..3 {
+        let gradient_at = |sign: f64| {
+            let mut offset = DVec3::ZERO;
+            offset[axis] = sign * h;
+            let q: Vec<DVec3> = p.iter().map(|&q| q + offset).collect();
+            flat(
+                net.forward_with_gradient(tensor_of(&q, &device))
+                    .gradient
+                    .unwrap(),
+            )
+        };
+        let (up, down) = (gradient_at(1.0), gradient_at(-1.0));
+        for (i, d) in divergence.iter_mut().enumerate() {
+            *d += (up[3 * i + axis] - down[3 * i + axis]) / (2.0 * h);
+        }
+    }
+    let scale = divergence.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 1.0, "|Δf| up to {scale}");
+    for (l, d) in laplacian.iter().zip(&divergence) {
+        assert!((l - d).abs() < 1e-4 * scale, "Δf: stencil {l}, div ∇f {d}");
+    }
 }
 
 #[test]

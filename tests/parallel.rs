@@ -107,6 +107,7 @@ fn step_with(parts: usize, case: Case) -> Step {
         mask: renderer == RendererKind::Surface,
         eikonal: true,
         sparseness: false,
+        curvature: false,
         renderer,
     };
     (case.tweak)(&mut config, &mut switches);
@@ -300,6 +301,45 @@ fn with_sparseness(config: &mut RunConfig, switches: &mut LossSwitches) {
     config.loss.sparseness_weight = 0.5;
     config.loss.sparseness_scale = 0.2;
     switches.sparseness = true;
+}
+
+/// A small hash-grid field (4 levels, all active) with the curvature term on (weight 0.1).
+fn with_curvature(config: &mut RunConfig, switches: &mut LossSwitches) {
+    config.sdf.encoding = idr::config::SdfEncoding::Hashgrid;
+    (config.sdf.hidden, config.sdf.skip_in) = (vec![32, 32], vec![]);
+    let h = &mut config.sdf.hashgrid;
+    (
+        h.levels,
+        h.log2_table_size,
+        h.max_resolution,
+        h.start_levels,
+    ) = (4, 10, 32, 4);
+    config.loss.curvature_weight = 0.1;
+    switches.curvature = true;
+}
+
+#[test]
+fn a_step_with_the_curvature_term_in_parts_has_the_gradients_of_one_graph() {
+    // The term is a mean over the whole batch's surface points (volume rendering: its Eikonal
+    // points), alone or sharing its pass with the numerical Eikonal ∇ₓf: each part divides its
+    // share by that count, not by its own.
+    for (renderer, terms) in [(RendererKind::Surface, 4), (RendererKind::Volume, 3)] {
+        let curvature = Case {
+            renderer,
+            refine: false,
+            tweak: with_curvature,
+        };
+        check_parts_add_up(curvature, terms);
+        let numerical = Case {
+            renderer,
+            refine: false,
+            tweak: |config, switches| {
+                with_curvature(config, switches);
+                config.sdf.hashgrid.numerical_eikonal = true;
+            },
+        };
+        check_parts_add_up(numerical, terms);
+    }
 }
 
 #[test]

@@ -21,7 +21,7 @@ use idr::render::volume::{
 use idr::run::checkpoint::{latest_checkpoint, load_model};
 use idr::run::folder::RunStart;
 use idr::synth_sdf::{raycast_scene, AnalyticShape, RaycastSettings};
-use idr::train::loss::{eikonal_loss, mask_loss, rgb_loss, sparseness_loss};
+use idr::train::loss::{curvature_loss, eikonal_loss, mask_loss, rgb_loss, sparseness_loss};
 
 fn t2(v: Vec<f32>, cols: usize, device: &Device) -> Tensor<2> {
     let n = v.len() / cols;
@@ -67,6 +67,27 @@ fn the_sparseness_term_and_its_gradient_match_the_closed_form() {
     }
     // No point: 0, not 0/0.
     assert_eq!(scalar(sparseness_loss(t2(vec![], 1, &d), scale, 0)), 0.0);
+}
+
+#[test]
+fn the_curvature_term_and_its_gradient_match_the_closed_form() {
+    let d = device();
+    // Δf = (2, −3, 0, 0.5), ε/ε₀ = 0.25, over a batch of 8 points (this part holds 4):
+    // 0.25 · 5.5 / 8, and ∂/∂Δf = 0.25 · sign(Δf) / 8 (nothing at 0).
+    let v = [2.0f32, -3.0, 0.0, 0.5];
+    let laplacian = t2(v.to_vec(), 1, &d).require_grad();
+    let loss = curvature_loss(laplacian.clone(), 0.25, 8);
+    assert!((scalar(loss.clone()) - 0.25 * 5.5 / 8.0).abs() < 1e-7);
+    let grads = loss.backward();
+    for (&v, g) in v.iter().zip(gradient_values(&laplacian, &grads)) {
+        let expected = 0.25 * (v as f64).signum() * (v != 0.0) as u8 as f64 / 8.0;
+        assert!(
+            (g as f64 - expected).abs() < 1e-7,
+            "Δf = {v}: {g} vs {expected}"
+        );
+    }
+    // No point: 0, not 0/0.
+    assert_eq!(scalar(curvature_loss(t2(vec![], 1, &d), 0.25, 0)), 0.0);
 }
 
 #[test]
@@ -248,47 +269,96 @@ fn a_resumed_run_ends_with_the_weights_and_average_of_an_uninterrupted_one() {
 
 #[test]
 fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupted_one() {
-    use idr::config::SdfEncoding;
-    let mut config = small_config(20);
-    config.train.weight_average = 0.9;
-    config.sdf.encoding = SdfEncoding::Hashgrid;
-    config.sdf.skip_in = vec![];
-    config.sdf.hidden = vec![32, 32];
-    let h = &mut config.sdf.hashgrid;
-    (h.levels, h.log2_table_size, h.max_resolution) = (6, 10, 64);
-    // One level at the start, one more every 3 steps: 4 at the split (step 10), all 6 at 20.
-    (h.start_levels, h.level_steps) = (1, 3);
-    // Both Adams; the numerical Eikonal ∇ₓf with both renderers (each renderer's weights then
-    // differ from the analytic ∇ₓf's: the key reaches the step).
+    let mut config = small_grid_config(20);
+    // Both Adams; the numerical Eikonal ∇ₓf and the curvature term with both renderers (each
+    // renderer's weights then differ from the analytic ∇ₓf's without it: the key reaches the
+    // step; log.csv has the curvature column filled exactly when the term is on).
     let mut analytic = std::collections::HashMap::new();
-    for (sparse_adam, numerical_eikonal, renderer) in [
-        (false, false, RendererKind::Surface),
-        (true, false, RendererKind::Surface),
-        (false, true, RendererKind::Surface),
-        (false, false, RendererKind::Volume),
-        (false, true, RendererKind::Volume),
+    for (sparse_adam, numerical_eikonal, curvature_weight, renderer) in [
+        (false, false, 0.0, RendererKind::Surface),
+        (true, false, 0.0, RendererKind::Surface),
+        (false, true, 0.0, RendererKind::Surface),
+        (false, false, 0.05, RendererKind::Surface),
+        (false, false, 0.0, RendererKind::Volume),
+        (false, true, 0.05, RendererKind::Volume),
     ] {
         config.sdf.hashgrid.sparse_adam = sparse_adam;
         config.sdf.hashgrid.numerical_eikonal = numerical_eikonal;
+        config.loss.curvature_weight = curvature_weight;
         config.renderer.kind = renderer;
         config.validate().unwrap();
-        let weights = resumed_run_matches_an_uninterrupted_one(&config);
-        match (sparse_adam, numerical_eikonal) {
-            (false, false) => {
-                analytic.insert(format!("{renderer:?}"), weights);
-            }
-            (false, true) => assert!(
-                analytic[&format!("{renderer:?}")] != weights,
-                "{renderer:?}: the numerical Eikonal gradient changed nothing"
-            ),
-            _ => {}
+        let (weights, curvature) = resumed_run_matches_an_uninterrupted_one(&config);
+        assert!(
+            curvature.iter().all(|v| match curvature_weight > 0.0 {
+                true => v.parse::<f64>().is_ok_and(|v| v > 0.0 && v.is_finite()),
+                false => v.is_empty(),
+            }),
+            "{renderer:?}, curvature weight {curvature_weight}: curvature_loss {curvature:?}"
+        );
+        let key = format!("{renderer:?}");
+        if !sparse_adam && !numerical_eikonal && curvature_weight == 0.0 {
+            analytic.insert(key, weights);
+        } else if !sparse_adam {
+            assert!(
+                analytic[&key] != weights,
+                "{renderer:?}: numerical Eikonal {numerical_eikonal}, curvature {curvature_weight} changed nothing"
+            );
         }
     }
 }
 
+/// [`small_config`] with a 6-level hash grid, weight average 0.9; one level at the start, one
+/// more every 3 steps: 4 at step 10, all 6 at 20.
+fn small_grid_config(steps: usize) -> RunConfig {
+    let mut config = small_config(steps);
+    config.train.weight_average = 0.9;
+    config.sdf.encoding = idr::config::SdfEncoding::Hashgrid;
+    config.sdf.skip_in = vec![];
+    config.sdf.hidden = vec![32, 32];
+    let h = &mut config.sdf.hashgrid;
+    (h.levels, h.log2_table_size, h.max_resolution) = (6, 10, 64);
+    (h.start_levels, h.level_steps) = (1, 3);
+    config
+}
+
+#[test]
+fn a_resume_across_the_two_table_adams_says_that_the_table_state_starts_again() {
+    use idr::run::checkpoint::{load_state, TrainState};
+    let scene = small_scene(4);
+    let dense = small_grid_config(10);
+    let run = common::tempdir().unwrap();
+    let first = run_training(&scene, &dense, run.path(), RunStart::Fresh).unwrap();
+    let state = load_state(&first.final_checkpoint).unwrap();
+    assert_eq!(state.sparse_adam, Some(false));
+    // RUN/config.toml edited to the sparse Adam (and a longer schedule): said, and the resume
+    // goes on with it.
+    let mut sparse = small_grid_config(20);
+    sparse.sdf.hashgrid.sparse_adam = true;
+    let note = state
+        .table_adam_change(&sparse)
+        .expect("a changed Adam is said");
+    assert!(note.contains("sdf.hashgrid.sparse_adam is true"), "{note}");
+    assert_eq!(state.table_adam_change(&dense), None);
+    // A checkpoint from before the field, or a Fourier run: nothing to compare.
+    let old = TrainState {
+        sparse_adam: None,
+        ..state
+    };
+    assert_eq!(old.table_adam_change(&sparse), None);
+    let fourier = TrainState::of(10, 1.0, &small_config(10));
+    assert_eq!(fourier.sparse_adam, None);
+    let resumed = run_training(&scene, &sparse, run.path(), RunStart::Resume).unwrap();
+    assert_eq!((resumed.start_step, resumed.end_step), (10, 20));
+    assert_eq!(
+        load_state(&resumed.final_checkpoint).unwrap().sparse_adam,
+        Some(true)
+    );
+}
+
 /// `config` trained 20 steps at once and as 10 + 10 with a resume: the same weights (with the
-/// hash grid: table and active level count) and average; returns the weights.
-fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) -> Vec<f64> {
+/// hash grid: table and active level count) and average; returns the weights and the
+/// uninterrupted run's log.csv column `curvature_loss`.
+fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) -> (Vec<f64>, Vec<String>) {
     use idr::run::checkpoint::load_average;
     let d = device();
     let scene = small_scene(4);
@@ -362,7 +432,7 @@ fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) -> Vec<f64> {
         average != weights,
         "the average is not the last step's weights"
     );
-    weights
+    (weights, log_column(whole.path(), "curvature_loss"))
 }
 
 #[test]

@@ -40,6 +40,47 @@ pub fn summary_of(row: &EvalRow) -> String {
     format!("{} at step {}", parts.join(", "), row.step)
 }
 
+/// When the periodic evaluation runs: every `every` seconds of training, and at least 9× its own
+/// duration (without the multiscale comparison) after one ends, so that it takes at most a tenth
+/// of the time however slow it is; the multiscale comparison (the resolved-scale column, ~3 s
+/// on a genus-0 mesh of the bunny or spot scenes where the rest takes ~0.5–1 s) by the same
+/// rule on its own duration, in the evaluations that fall after that. Each of the two thus
+/// takes at most a tenth of the time; before, one 9× rule over both put ~30 s between the first
+/// evaluations of a 20-s cadence.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Spacing {
+    every: f64,
+    /// Seconds of training at which the next evaluation is due.
+    pub next_at: f64,
+    /// … and from which the next one computes the multiscale comparison.
+    pub next_multiscale_at: f64,
+}
+
+impl Spacing {
+    pub fn new(every: f64) -> Self {
+        Spacing {
+            every,
+            next_at: 0.0,
+            next_multiscale_at: 0.0,
+        }
+    }
+
+    /// Whether an evaluation at `seconds` computes the multiscale comparison.
+    pub fn multiscale_due(&self, seconds: f64) -> bool {
+        seconds >= self.next_multiscale_at
+    }
+
+    /// After an evaluation at `seconds` that took `total` seconds, `multiscale` of them in the
+    /// multiscale comparison (`None`: not computed).
+    pub fn after(&mut self, seconds: f64, total: f64, multiscale: Option<f64>) {
+        let rest = total - multiscale.unwrap_or(0.0);
+        self.next_at = seconds + total + self.every.max(9.0 * rest);
+        if let Some(m) = multiscale {
+            self.next_multiscale_at = seconds + total + 9.0 * m;
+        }
+    }
+}
+
 /// Evenly spread view indices: `count` of `total` (all when count ≥ total).
 fn spread_views(total: usize, count: usize) -> Vec<usize> {
     if count >= total {
@@ -48,15 +89,13 @@ fn spread_views(total: usize, count: usize) -> Vec<usize> {
     (0..count).map(|k| k * total / count).collect()
 }
 
-/// The error-against-time evaluation during training (RUN/eval.csv): every `every_seconds`,
+/// The error-against-time evaluation during training (RUN/eval.csv): every `train.eval_seconds`,
 /// PSNR and mask IoU on a few views at reduced resolution and, with ground-truth points, the
 /// Chamfer distance of a coarse extraction. Kept cheap by (1) few views, downscaled; (2) a
-/// coarse grid; (3) waiting at least 9× the last evaluation's own duration after it ends before
-/// the next, so evaluation takes at most 10% of the wall-clock time however slow it is.
+/// coarse grid; (3) the [`Spacing`] rule.
 pub struct PeriodicEval {
     run: PathBuf,
     config: RunConfig,
-    every_seconds: f64,
     /// The evaluation scene (the training scene, usually downscaled).
     scene: Scene,
     views: Vec<usize>,
@@ -66,7 +105,7 @@ pub struct PeriodicEval {
     /// Reference poses (the training scene's views, in order) for the pose-error columns.
     reference_poses: Option<Vec<Pose>>,
     log: Option<CsvLog>,
-    next_at: f64,
+    spacing: Spacing,
     last_step: Option<usize>,
     /// The latest row written.
     latest: Option<EvalRow>,
@@ -94,27 +133,28 @@ impl PeriodicEval {
         Some(Box::new(PeriodicEval {
             run: run.to_path_buf(),
             config: config.clone(),
-            every_seconds: t.eval_seconds,
             scene,
             views,
             gt,
             resolution: t.eval_resolution,
             reference_poses,
             log: None,
-            next_at: 0.0,
+            spacing: Spacing::new(t.eval_seconds),
             last_step: None,
             latest: None,
         }))
     }
 
-    /// The measurements of one evaluation (its duration included).
+    /// The measurements of one evaluation (its duration included), the resolved scale only with
+    /// `multiscale`; and the seconds its multiscale comparison took (`None`: not computed).
     fn measure(
         &mut self,
         model: &IdrModel,
         poses: Option<&[Pose]>,
         step: usize,
         seconds: f64,
-    ) -> EvalRow {
+        multiscale: bool,
+    ) -> (EvalRow, Option<f64>) {
         let start = Instant::now();
         if let Some(poses) = poses {
             for (view, pose) in self.scene.views.iter_mut().zip(poses) {
@@ -126,6 +166,7 @@ impl PeriodicEval {
             .zip(self.reference_poses.as_deref())
             .and_then(|(p, r)| pose_errors(p, r, &names));
         let metrics = view_metrics(model, &self.config, &self.scene, &self.views);
+        let mut multiscale_seconds = None;
         let (chamfer_distance, resolved_scale) = self.gt.as_ref().map_or((None, None), |gt| {
             let mesh = extract_surface(
                 model,
@@ -137,9 +178,15 @@ impl PeriodicEval {
             if mesh.faces.is_empty() {
                 return (None, None);
             }
-            (gt.chamfer(&mesh), gt.multiscale(&mesh).resolved_scale())
+            let resolved_scale = multiscale.then(|| {
+                let start = Instant::now();
+                let scale = gt.multiscale(&mesh).resolved_scale();
+                multiscale_seconds = Some(start.elapsed().as_secs_f64());
+                scale
+            });
+            (gt.chamfer(&mesh), resolved_scale.flatten())
         });
-        EvalRow {
+        let row = EvalRow {
             seconds,
             step,
             psnr: mean_of(metrics.iter().map(|m| m.psnr)),
@@ -150,7 +197,8 @@ impl PeriodicEval {
             rotation_median_deg: errors.as_ref().map(|e| e.rotation_median_deg),
             centre_mean: errors.as_ref().map(|e| e.centre_mean),
             eval_seconds: start.elapsed().as_secs_f64(),
-        }
+        };
+        (row, multiscale_seconds)
     }
 }
 
@@ -161,7 +209,7 @@ impl Evaluation for PeriodicEval {
         if last {
             self.last_step != Some(step)
         } else {
-            seconds >= self.next_at
+            seconds >= self.spacing.next_at
         }
     }
 
@@ -187,13 +235,14 @@ impl Evaluation for PeriodicEval {
         step: usize,
         seconds: f64,
     ) -> Result<()> {
-        let row = self.measure(model, poses, step, seconds);
+        let multiscale = self.spacing.multiscale_due(seconds);
+        let (row, multiscale_seconds) = self.measure(model, poses, step, seconds, multiscale);
         if self.log.is_none() {
             self.log = Some(CsvLog::open(&self.run.join("eval.csv"), EVAL_HEADER)?);
         }
         self.log.as_mut().expect("opened").row(&format_row(&row))?;
-        // The next one waits until this one is at most a tenth of the time since it started.
-        self.next_at = seconds + row.eval_seconds + self.every_seconds.max(9.0 * row.eval_seconds);
+        self.spacing
+            .after(seconds, row.eval_seconds, multiscale_seconds);
         self.last_step = Some(step);
         self.latest = Some(row);
         Ok(())

@@ -102,6 +102,13 @@ pub struct SdfOutput {
     pub gradient: Option<Tensor<2>>,
 }
 
+/// [`SdfNetwork::central_differences`]: ∇ₓf (N × 3) and, when asked for, Δf at the first
+/// points (K × 1).
+pub struct CentralDifferences {
+    pub gradient: Tensor<2>,
+    pub laplacian: Option<Tensor<2>>,
+}
+
 impl SdfNetwork {
     /// Builds the network for `feature_size` features with seeded initial weights.
     pub fn new(config: &SdfNetworkConfig, feature_size: usize, seed: u64, device: &Device) -> Self {
@@ -269,18 +276,26 @@ impl SdfNetwork {
         self.split(h, None)
     }
 
-    /// ∇ₓf at N × 3 points by central differences with step ε:
-    /// ∂f/∂xᵢ ≈ (f(x + ε eᵢ) − f(x − ε eᵢ)) / 2ε (Neuralangelo, Li et al. 2023, eq. 8), from 6N
-    /// evaluations of f, differentiable with respect to the parameters and x (N × 3).
-    pub fn numerical_gradient(&self, x: Tensor<2>, eps: f64) -> Tensor<2> {
+    /// Central differences of f at N × 3 points with step ε (Neuralangelo, Li et al. 2023):
+    /// ∂f/∂xᵢ ≈ (f(x + ε eᵢ) − f(x − ε eᵢ)) / 2ε (eq. 8), from 6N evaluations of f, and at the
+    /// first `laplacian_rows` points Δf ≈ Σᵢ (f(x + ε eᵢ) + f(x − ε eᵢ) − 2 f(x)) / ε² (the
+    /// trace of the Hessian its curvature term takes, eq. 9) from one more each; differentiable
+    /// with respect to the parameters and x.
+    pub fn central_differences(
+        &self,
+        x: Tensor<2>,
+        eps: f64,
+        laplacian_rows: usize,
+    ) -> CentralDifferences {
         // The callers' ε is a grid cell, 2r/N with r > 0 validated: never 0.
         assert!(
             eps > 0.0 && eps.is_finite(),
             "central differences need ε > 0, got {eps}"
         );
         let n = x.dims()[0];
+        let rows = laplacian_rows.min(n);
         let device = x.device();
-        let shifted: Vec<Tensor<2>> = (0..6)
+        let mut points: Vec<Tensor<2>> = (0..6)
             .map(|k| {
                 let mut offset = [0.0f64; 3];
                 offset[k / 2] = if k % 2 == 0 { eps } else { -eps };
@@ -289,14 +304,26 @@ impl SdfNetwork {
                 x.clone().add(offset)
             })
             .collect();
-        let f = self.forward(Tensor::cat(shifted, 0)).sdf;
+        if rows > 0 {
+            points.push(x.narrow(0, 0, rows));
+        }
+        let f = self.forward(Tensor::cat(points, 0)).sdf;
+        let shifted = |k: usize| f.clone().narrow(0, k * n, n);
         let columns: Vec<Tensor<2>> = (0..3)
-            .map(|i| {
-                let up = f.clone().narrow(0, 2 * i * n, n);
-                up.sub(f.clone().narrow(0, (2 * i + 1) * n, n))
-            })
+            .map(|i| shifted(2 * i).sub(shifted(2 * i + 1)))
             .collect();
-        Tensor::cat(columns, 1).div_scalar(2.0 * eps)
+        let laplacian = (rows > 0).then(|| {
+            let sum = (0..6)
+                .map(|k| shifted(k).narrow(0, 0, rows))
+                .reduce(|a, b| a.add(b))
+                .expect("6 terms");
+            let centre = f.clone().narrow(0, 6 * n, rows);
+            sum.sub(centre.mul_scalar(6.0)).div_scalar(eps * eps)
+        });
+        CentralDifferences {
+            gradient: Tensor::cat(columns, 1).div_scalar(2.0 * eps),
+            laplacian,
+        }
     }
 
     /// f, z and ∇ₓf, all differentiable with respect to the parameters and x.

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 
 use super::atomic::{sync_path, write_atomic};
 use crate::camera::Pose;
-use crate::config::RunConfig;
+use crate::config::{RunConfig, SdfEncoding};
 use crate::error::{Error, Result};
 use crate::field::model::IdrModel;
 
@@ -31,6 +31,36 @@ pub struct TrainState {
     pub step: usize,
     /// Wall-clock seconds of training so far (over all sessions of the run).
     pub seconds: f64,
+    /// `sdf.hashgrid.sparse_adam` of the run that wrote the Adam state: the hash table's state
+    /// is the sparse Adam's or burn's (`None`: no hash grid, or a checkpoint from before the
+    /// field was written).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub sparse_adam: Option<bool>,
+}
+
+impl TrainState {
+    /// The state after `step` steps and `seconds` of training with `config`.
+    pub fn of(step: usize, seconds: f64, config: &RunConfig) -> Self {
+        TrainState {
+            step,
+            seconds,
+            sparse_adam: (config.sdf.encoding == SdfEncoding::Hashgrid)
+                .then_some(config.sdf.hashgrid.sparse_adam),
+        }
+    }
+
+    /// The line that says a resume with `config` starts the hash table's Adam state again:
+    /// `sdf.hashgrid.sparse_adam` was changed (in RUN/config.toml) since the checkpoint, and the
+    /// other Adam does not read the state this one wrote; `None` when nothing changed.
+    pub fn table_adam_change(&self, config: &RunConfig) -> Option<String> {
+        let now = config.sdf.hashgrid.sparse_adam;
+        let saved = self.sparse_adam?;
+        (config.sdf.encoding == SdfEncoding::Hashgrid && saved != now).then(|| {
+            format!(
+                "note: sdf.hashgrid.sparse_adam is {now}, the checkpoint's Adam state was written with {saved}: the hash table's Adam state starts again from zero (the networks' is kept)"
+            )
+        })
+    }
 }
 
 const PREFIX: &str = "step_";

@@ -6,6 +6,16 @@
 //! - L_mask = (1/(α N)) Σ_{p ∉ S} BCE(σ(−α f_p), m_p), f_p the SDF at the ray's loss point
 //!   (its minimum along the ray), as binary cross-entropy with logits −α f_p;
 //! - L_eik = mean over the Eikonal points of (‖∇ₓf‖ − 1)²;
+//! - L_curv = (ε/ε₀) (1/|P|) Σ_{p ∈ P} |Δf(p)| (Neuralangelo's curvature term, eq. 9; hash
+//!   grid only), P the surface points S with surface rendering (the traced x₀, detached: the
+//!   sphere tracer's stand-in for the samples near the surface where Neuralangelo's volume
+//!   rendering puts its weight; 1/7 of the cost of taking all the Eikonal points) and the
+//!   Eikonal points with volume rendering (Neuralangelo's choice): Δf by central differences
+//!   at the finest active level's cell ε, scaled by its ratio to the coarsest level's cell
+//!   ε₀ = 2r/N₀ (Neuralangelo divides its weight by b^(a−1) = ε₀/ε as levels switch on), so
+//!   that the term smooths the coarse shape and leaves the fine levels their detail.
+//!   Neuralangelo also ramps the weight up linearly over its first 1% of steps; left out (the
+//!   coarse-to-fine levels start the term on a smooth field);
 //! - L_sp = (1/|Q|) Σ_{q ∈ Q} exp(−|f(q)| / (σ r)) over uniform points Q of [−r, r]³
 //!   (SparseNeuS's sparseness term, volume rendering only): without masks nothing tells an
 //!   unseen region (behind the object, under it) to be empty, and a surface there that takes
@@ -29,15 +39,17 @@ pub enum LossTerm {
     Mask,
     Eikonal,
     Sparseness,
+    Curvature,
 }
 
 impl LossTerm {
     /// Every term, in the order of RUN/log.csv's columns.
-    pub const ALL: [LossTerm; 4] = [
+    pub const ALL: [LossTerm; 5] = [
         LossTerm::Rgb,
         LossTerm::Mask,
         LossTerm::Eikonal,
         LossTerm::Sparseness,
+        LossTerm::Curvature,
     ];
 
     /// The term's name in logs and messages.
@@ -47,6 +59,7 @@ impl LossTerm {
             LossTerm::Mask => "mask",
             LossTerm::Eikonal => "eikonal",
             LossTerm::Sparseness => "sparseness",
+            LossTerm::Curvature => "curvature",
         }
     }
 
@@ -57,6 +70,7 @@ impl LossTerm {
             LossTerm::Mask => loss.mask_weight,
             LossTerm::Eikonal => loss.eikonal_weight,
             LossTerm::Sparseness => loss.sparseness_weight,
+            LossTerm::Curvature => loss.curvature_weight,
         }
     }
 }
@@ -144,4 +158,13 @@ pub fn sparseness_loss(sdf: Tensor<2>, scale: f64, points: usize) -> Tensor<1> {
         .exp()
         .sum()
         .div_scalar(points.max(1) as f64)
+}
+
+/// L_curv for Δf (P × 1) of a batch of `points` curvature points (P here, or more when this is
+/// a part of the batch), `scale` = ε/ε₀: scale · (1/points) Σ |Δf|.
+pub fn curvature_loss(laplacian: Tensor<2>, scale: f64, points: usize) -> Tensor<1> {
+    laplacian
+        .abs()
+        .sum()
+        .mul_scalar(scale / points.max(1) as f64)
 }

@@ -7,9 +7,11 @@
 //!    samples of [−r, r]³ and at the other rays' points — the normals n fed to the appearance
 //!    network, the Eikonal points, and f at the mask-loss points; with
 //!    `sdf.hashgrid.numerical_eikonal` the Eikonal points leave this pass for central
-//!    differences of f ([`crate::field::sdf::SdfNetwork::numerical_gradient`]) and the mask
+//!    differences of f ([`crate::field::sdf::SdfNetwork::central_differences`]) and the mask
 //!    points get f from step 2's pass;
-//! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`].
+//! 5. rgb = M(x̂, n, z, −v) and the loss terms of [`super::loss`]; with `loss.curvature_weight`
+//!    the curvature term's Δf at the surface points x₀ of S (detached) by the same central
+//!    differences (one pass gives both with the numerical Eikonal ∇ₓf).
 //!
 //! Steps 2–5 and the backward pass run in `train.parallel_parts` data-parallel parts, each on
 //! a share of the rays and of the uniform Eikonal points ([`super::parallel`]); every term is
@@ -29,7 +31,7 @@ use rand::rngs::StdRng;
 use rand::Rng;
 
 use super::cameras::CameraRefinement;
-use super::loss::{eikonal_loss, mask_loss, rgb_loss, LossTerm};
+use super::loss::{curvature_loss, eikonal_loss, mask_loss, rgb_loss, LossTerm};
 use super::parallel::{parts_gradients, shares, PartsGradients};
 use super::sampling::PixelBatch;
 use super::volume_step::volume_step_gradients;
@@ -53,6 +55,8 @@ pub struct LossSwitches {
     /// SparseNeuS's sparseness term: `loss.sparseness_weight` > 0, volume rendering, and
     /// uniform points to take it over (`loss.eikonal_uniform_fraction` > 0).
     pub sparseness: bool,
+    /// Neuralangelo's curvature term: `loss.curvature_weight` > 0 (a hash grid, validated).
+    pub curvature: bool,
     /// `Surface` or `Volume` (never `Auto`: resolved for the scene).
     pub renderer: RendererKind,
 }
@@ -68,6 +72,7 @@ pub fn loss_switches(config: &RunConfig, scene: &Scene) -> LossSwitches {
         sparseness: config.loss.sparseness_weight > 0.0
             && config.loss.eikonal_uniform_fraction > 0.0
             && renderer == RendererKind::Volume,
+        curvature: config.loss.curvature_weight > 0.0,
         renderer,
     }
 }
@@ -94,6 +99,7 @@ impl LossSwitches {
             LossTerm::Mask => self.mask,
             LossTerm::Eikonal => self.eikonal,
             LossTerm::Sparseness => self.sparseness,
+            LossTerm::Curvature => self.curvature,
         }
     }
 }
@@ -108,12 +114,28 @@ pub struct StepLoss {
 }
 
 /// The counts of the whole batch that every part's terms are divided by: N, the sampled pixels
-/// (L_rgb, L_mask), the Eikonal points, and the uniform points of [−r, r]³ among them (L_sp).
+/// (L_rgb, L_mask), the Eikonal points, the uniform points of [−r, r]³ among them (L_sp), and
+/// the curvature term's points (the surface points S with surface rendering, the Eikonal
+/// points with volume rendering).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LossTotals {
     pub pixels: usize,
     pub eikonal_points: usize,
     pub uniform_points: usize,
+    pub curvature_points: usize,
+}
+
+impl LossTotals {
+    /// The counts of a surface-rendered `batch` with its traced `points` and `uniform` points.
+    pub fn of_surface_batch(batch: &PixelBatch, points: &[RayPoint], uniform: usize) -> Self {
+        let n = batch.origins.len();
+        LossTotals {
+            pixels: n,
+            eikonal_points: n + uniform,
+            uniform_points: uniform,
+            curvature_points: RaySplit::new(batch, points).surface.len(),
+        }
+    }
 }
 
 /// One step's loss values and gradients, and what its gradient-free tracing did.
@@ -265,11 +287,7 @@ fn surface_step_gradients(
     let trace_seconds = trace_start.elapsed().as_secs_f64();
     let n = batch.origins.len();
     let uniform = uniform_points(n, config, switches, rng);
-    let totals = LossTotals {
-        pixels: n,
-        eikonal_points: n + uniform.len() / 3,
-        uniform_points: uniform.len() / 3,
-    };
+    let totals = LossTotals::of_surface_batch(batch, &points, uniform.len() / 3);
     let shares = shares(n, uniform.len() / 3, config.train.parallel_parts);
     let inference = &counted.inference;
     let view = cameras.map(|c| c.view);
@@ -312,7 +330,7 @@ pub fn uniform_points(
     switches: LossSwitches,
     rng: &mut StdRng,
 ) -> Vec<f32> {
-    let count = if switches.eikonal || switches.sparseness {
+    let count = if switches.eikonal || switches.sparseness || switches.curvature {
         ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
     } else {
         0
@@ -406,8 +424,8 @@ pub fn loss_at_points(
     // gradient).
     let use_mask = switches.mask && k > 0;
     // The Eikonal rows join the ∇ₓf pass unless ∇ₓf is numerical for them.
-    let numerical_step = eikonal_step(model, config);
-    let eikonal_rows = switches.eikonal && numerical_step.is_none();
+    let differences = central_differences_use(model, config, switches);
+    let eikonal_rows = switches.eikonal && !differences.is_some_and(|d| d.eikonal);
     let mask_from_gradient_pass = eikonal_rows && !rays.pose_dependent;
     // x̂ (and its normals in the ∇ₓf pass) only for the rgb term.
     let with_normals = switches.rgb && m > 0;
@@ -431,14 +449,18 @@ pub fn loss_at_points(
     let normal_rows = if with_normals { m } else { 0 };
     let out = gradient_pass(model, x_hat.clone(), uniform, &split, eikonal_rows, device);
     let mut terms = Vec::new();
-    if let (true, Some(eps)) = (switches.eikonal, numerical_step) {
-        let points = eikonal_points(uniform, &split, device);
+    if let Some(differences) = differences {
+        // All the Eikonal points for its numerical ∇ₓf, or only S for the curvature term; S
+        // comes first either way.
+        let points = match differences.eikonal {
+            true => eikonal_points(uniform, &split, device),
+            false => (m > 0)
+                .then(|| tensor_from(point_values(&split.x_surface), 3, device))
+                .into_iter()
+                .collect(),
+        };
         if !points.is_empty() {
-            let gradient = model.sdf.numerical_gradient(Tensor::cat(points, 0), eps);
-            terms.push((
-                LossTerm::Eikonal,
-                eikonal_loss(gradient, totals.eikonal_points),
-            ));
+            terms.extend(differences.terms(model, Tensor::cat(points, 0), m, totals));
         }
     }
     if use_mask {
@@ -523,15 +545,70 @@ fn surface_points(
     )
 }
 
-/// ε of the Eikonal term's numerical ∇ₓf: the finest active level's cell with
-/// `sdf.hashgrid.numerical_eikonal` and a hash grid; `None`: the analytic ∇ₓf.
-pub(super) fn eikonal_step(model: &IdrModel, config: &RunConfig) -> Option<f64> {
+/// The terms a step takes from central differences of f at its Eikonal points
+/// ([`crate::field::sdf::SdfNetwork::central_differences`]), at the hash grid's finest active
+/// cell ε.
+#[derive(Clone, Copy, Debug)]
+pub(super) struct CentralDifferencesUse {
+    eps: f64,
+    /// The Eikonal term's ∇ₓf (`sdf.hashgrid.numerical_eikonal`; else it is analytic).
+    pub eikonal: bool,
+    /// The curvature term's ε/ε₀ (`loss.curvature_weight` > 0).
+    curvature_scale: Option<f64>,
+}
+
+/// What central differences give this step; `None` when no term takes them (the analytic
+/// Eikonal ∇ₓf and no curvature term, or no hash grid).
+pub(super) fn central_differences_use(
+    model: &IdrModel,
+    config: &RunConfig,
+    switches: LossSwitches,
+) -> Option<CentralDifferencesUse> {
     let grid = model.sdf.hashgrid()?;
-    config
-        .sdf
-        .hashgrid
-        .numerical_eikonal
-        .then(|| grid.finest_active_cell())
+    let eps = grid.finest_active_cell();
+    let layout = grid.layout();
+    let coarsest = 2.0 * layout.radius / layout.resolutions[0] as f64;
+    let eikonal = switches.eikonal && config.sdf.hashgrid.numerical_eikonal;
+    let curvature_scale = switches.curvature.then_some(eps / coarsest);
+    (eikonal || curvature_scale.is_some()).then_some(CentralDifferencesUse {
+        eps,
+        eikonal,
+        curvature_scale,
+    })
+}
+
+impl CentralDifferencesUse {
+    /// The numerical Eikonal term at `points` (P × 3: the part's Eikonal points when it is
+    /// on) and the curvature term at their first `curvature_rows`, divided by the batch's
+    /// `totals`.
+    pub(super) fn terms(
+        &self,
+        model: &IdrModel,
+        points: Tensor<2>,
+        curvature_rows: usize,
+        totals: LossTotals,
+    ) -> Vec<(LossTerm, Tensor<1>)> {
+        let rows = if self.curvature_scale.is_some() {
+            curvature_rows
+        } else {
+            0
+        };
+        let d = model.sdf.central_differences(points, self.eps, rows);
+        let mut terms = Vec::new();
+        if self.eikonal {
+            terms.push((
+                LossTerm::Eikonal,
+                eikonal_loss(d.gradient, totals.eikonal_points),
+            ));
+        }
+        if let (Some(scale), Some(laplacian)) = (self.curvature_scale, d.laplacian) {
+            terms.push((
+                LossTerm::Curvature,
+                curvature_loss(laplacian, scale, totals.curvature_points),
+            ));
+        }
+        terms
+    }
 }
 
 /// The Eikonal term's constant points: the surface rays' x₀ (x̂'s value, detached), the

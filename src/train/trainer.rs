@@ -231,10 +231,7 @@ pub fn train(
     let start_step = state.step;
     let (reason, step, bad_steps) =
         session.run_steps(&mut learned, start_step, &mut options.evaluation)?;
-    let state = TrainState {
-        step,
-        seconds: session.seconds(),
-    };
+    let state = TrainState::of(step, session.seconds(), config);
     let final_checkpoint = session.checkpoint(&learned, &state)?;
     let end_errors = report(&learned);
     if let (Some(start), Some(end), true) = (&start_errors, &end_errors, learned.cameras.is_some())
@@ -296,6 +293,9 @@ fn start_state(
     };
     if let Some(dir) = &checkpoint {
         println!("resuming at step {} from {}", state.step, dir.display());
+        if let Some(note) = state.table_adam_change(config) {
+            println!("{note}");
+        }
     }
     // The average starts from the weights (or continues a checkpoint's).
     let average = (config.train.weight_average > 0.0)
@@ -483,10 +483,7 @@ impl Session<'_> {
             if step.is_multiple_of(t.log_every) || step == t.steps {
                 log.row(&log_row(step, self.seconds(), &values, schedule))?;
             }
-            let state = TrainState {
-                step,
-                seconds: self.seconds(),
-            };
+            let state = TrainState::of(step, self.seconds(), self.config);
             if step.is_multiple_of(t.checkpoint_every)
                 || last_checkpoint.elapsed().as_secs_f64() >= t.checkpoint_seconds
             {

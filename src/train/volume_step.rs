@@ -7,8 +7,8 @@
 //!    refined) and at uniform Eikonal points of [−r, r]³, in one
 //!    [`crate::field::sdf::SdfNetwork::forward_with_gradient`] pass (with
 //!    `sdf.hashgrid.numerical_eikonal` the Eikonal term's ∇ₓf at the same points by central
-//!    differences, [`crate::field::sdf::SdfNetwork::numerical_gradient`]: 6 more evaluations
-//!    of f per point);
+//!    differences, [`crate::field::sdf::SdfNetwork::central_differences`]: 6 more evaluations
+//!    of f per point, 7 with the curvature term's Δf);
 //! 3. the colour of each sample M(x, ∇ₓf, z, −v), composited with NeuS's weights and the
 //!    background ([`crate::render::volume::composite`]): the learned constant colour, or
 //!    NeRF++'s field composited at each ray's samples beyond the sphere
@@ -16,7 +16,8 @@
 //!    sees the background;
 //! 4. the loss: L1 rgb over all rays (as [`super::loss::rgb_loss`]) + w_eik · the Eikonal term
 //!    over the samples and the uniform points (+ w_sp · SparseNeuS's sparseness term over the
-//!    uniform points, [`super::loss::sparseness_loss`]). No mask term: the volume renderer is
+//!    uniform points, [`super::loss::sparseness_loss`]; + w_curv · the curvature term over the
+//!    Eikonal points, [`super::loss::curvature_loss`]). No mask term: the volume renderer is
 //!    what runs without masks.
 //!
 //! Steps 2–4 and the backward pass run in `train.parallel_parts` parts ([`super::parallel`]),
@@ -30,8 +31,8 @@ use super::loss::{eikonal_loss, rgb_loss, sparseness_loss, LossTerm};
 use super::parallel::{parts_gradients, shares};
 use super::sampling::PixelBatch;
 use super::step::{
-    batch_weights, eikonal_step, ray_tensors, uniform_points, weighted_total, CountedSdf,
-    LossSwitches, LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
+    batch_weights, central_differences_use, ray_tensors, uniform_points, weighted_total,
+    CountedSdf, LossSwitches, LossTotals, RayTensors, StepCameras, StepGradients, StepLoss,
 };
 use crate::config::RunConfig;
 use crate::field::model::IdrModel;
@@ -82,6 +83,7 @@ pub fn volume_step_gradients(
         pixels: n,
         eikonal_points: r * k + uniform.len() / 3,
         uniform_points: uniform.len() / 3,
+        curvature_points: r * k + uniform.len() / 3,
     };
     let mut inside = vec![false; n];
     samples.rays.iter().for_each(|&i| inside[i] = true);
@@ -177,16 +179,18 @@ fn volume_loss(
         let x_all = Tensor::cat(parts, 0);
         let out = model.sdf.forward_with_gradient(x_all.clone());
         let gradient = out.gradient.expect("∇f");
-        if switches.eikonal {
-            // The pass's analytic ∇ₓf, or the numerical one (sdf.hashgrid.numerical_eikonal).
-            let eikonal_gradient = match eikonal_step(model, config) {
-                Some(eps) => model.sdf.numerical_gradient(x_all, eps),
-                None => gradient.clone(),
-            };
+        // The pass's analytic ∇ₓf for the Eikonal term, or the numerical one
+        // (sdf.hashgrid.numerical_eikonal), with the curvature term's Δf.
+        let differences = central_differences_use(model, config, switches);
+        if switches.eikonal && !differences.is_some_and(|d| d.eikonal) {
             terms.push((
                 LossTerm::Eikonal,
-                eikonal_loss(eikonal_gradient, share.totals.eikonal_points),
+                eikonal_loss(gradient.clone(), share.totals.eikonal_points),
             ));
+        }
+        if let Some(differences) = differences {
+            let rows = x_all.dims()[0];
+            terms.extend(differences.terms(model, x_all, rows, share.totals));
         }
         if switches.sparseness && !share.uniform.is_empty() {
             let rows = out.sdf.dims()[0];
