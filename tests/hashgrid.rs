@@ -334,6 +334,7 @@ fn the_central_laplacian_is_the_divergence_of_the_analytic_gradient() {
             .laplacian
             .unwrap(),
     );
+    assert_eq!(first.len(), 5);
     for (a, b) in first.iter().zip(&laplacian) {
         assert!((a - b).abs() < 1e-9 * b.abs().max(1.0), "{a} vs {b}");
     }

@@ -280,6 +280,7 @@ fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupt
         (false, true, 0.0, RendererKind::Surface),
         (false, false, 0.05, RendererKind::Surface),
         (false, false, 0.0, RendererKind::Volume),
+        (false, true, 0.0, RendererKind::Volume),
         (false, true, 0.05, RendererKind::Volume),
     ] {
         config.sdf.hashgrid.sparse_adam = sparse_adam;
@@ -289,9 +290,10 @@ fn a_resumed_hash_grid_run_ends_with_the_table_and_level_count_of_an_uninterrupt
         config.validate().unwrap();
         let (weights, curvature) = resumed_run_matches_an_uninterrupted_one(&config);
         assert!(
-            curvature.iter().all(|v| match curvature_weight > 0.0 {
-                true => v.parse::<f64>().is_ok_and(|v| v > 0.0 && v.is_finite()),
-                false => v.is_empty(),
+            curvature.iter().all(|v| if curvature_weight > 0.0 {
+                v.parse::<f64>().is_ok_and(|v| v > 0.0 && v.is_finite())
+            } else {
+                v.is_empty()
             }),
             "{renderer:?}, curvature weight {curvature_weight}: curvature_loss {curvature:?}"
         );
@@ -339,6 +341,15 @@ fn a_resume_across_the_two_table_adams_says_that_the_table_state_starts_again() 
         .expect("a changed Adam is said");
     assert!(note.contains("sdf.hashgrid.sparse_adam is true"), "{note}");
     assert_eq!(state.table_adam_change(&dense), None);
+    let sparse_state = TrainState {
+        sparse_adam: Some(true),
+        ..state
+    };
+    let back = sparse_state.table_adam_change(&dense).expect("and back");
+    assert!(
+        back.contains("is false, the checkpoint's Adam state was written with true"),
+        "{back}"
+    );
     // A checkpoint from before the field, or a Fourier run: nothing to compare.
     let old = TrainState {
         sparse_adam: None,
@@ -378,6 +389,7 @@ fn resumed_run_matches_an_uninterrupted_one(config: &RunConfig) -> (Vec<f64>, Ve
             _: Option<&[idr::camera::Pose]>,
             _: usize,
             _: f64,
+            _: bool,
         ) -> idr::Result<()> {
             self.1.store(true, std::sync::atomic::Ordering::Relaxed);
             Ok(())

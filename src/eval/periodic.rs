@@ -44,9 +44,9 @@ pub fn summary_of(row: &EvalRow) -> String {
 /// duration (without the multiscale comparison) after one ends, so that it takes at most a tenth
 /// of the time however slow it is; the multiscale comparison (the resolved-scale column, ~3 s
 /// on a genus-0 mesh of the bunny or spot scenes where the rest takes ~0.5–1 s) by the same
-/// rule on its own duration, in the evaluations that fall after that. Each of the two thus
-/// takes at most a tenth of the time; before, one 9× rule over both put ~30 s between the first
-/// evaluations of a 20-s cadence.
+/// rule on its own duration, in the evaluations that fall after that (and in the run's last).
+/// Each of the two thus takes at most a tenth of the time; before, one 9× rule over both put
+/// ~35 s between the first evaluations of a 20-s cadence.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Spacing {
     every: f64,
@@ -234,8 +234,9 @@ impl Evaluation for PeriodicEval {
         poses: Option<&[Pose]>,
         step: usize,
         seconds: f64,
+        last: bool,
     ) -> Result<()> {
-        let multiscale = self.spacing.multiscale_due(seconds);
+        let multiscale = last || self.spacing.multiscale_due(seconds);
         let (row, multiscale_seconds) = self.measure(model, poses, step, seconds, multiscale);
         if self.log.is_none() {
             self.log = Some(CsvLog::open(&self.run.join("eval.csv"), EVAL_HEADER)?);

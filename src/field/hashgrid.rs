@@ -219,6 +219,11 @@ impl HashGrid {
         self.active.val().into_scalar::<i64>().max(0) as usize
     }
 
+    /// The cell size of the coarsest level, 2r/N₀.
+    pub fn coarsest_cell(&self) -> f64 {
+        2.0 * self.layout.radius / self.layout.resolutions[0] as f64
+    }
+
     /// The cell size of the finest active level, 2r/N_{a−1} (of the coarsest with none active).
     pub fn finest_active_cell(&self) -> f64 {
         let l = self.active_levels().clamp(1, self.layout.levels()) - 1;

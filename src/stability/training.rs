@@ -275,6 +275,7 @@ impl Evaluation for Tail {
         _: Option<&[Pose]>,
         step: usize,
         _: f64,
+        _: bool,
     ) -> Result<()> {
         let scores = score(
             model,

@@ -22,13 +22,14 @@ pub trait Evaluation {
     }
 
     /// Evaluates `model` after `step` at `seconds`; `poses`: the refined poses of all views when
-    /// cameras are trained.
+    /// cameras are trained; `last`: the run's final evaluation.
     fn evaluate(
         &mut self,
         model: &IdrModel,
         poses: Option<&[Pose]>,
         step: usize,
         seconds: f64,
+        last: bool,
     ) -> Result<()>;
 
     /// The latest figures in a few words, for the progress bar (e.g. `PSNR 24.1 dB, IoU 0.98,

@@ -133,7 +133,7 @@ impl LossTotals {
             pixels: n,
             eikonal_points: n + uniform,
             uniform_points: uniform,
-            curvature_points: RaySplit::new(batch, points).surface.len(),
+            curvature_points: (0..n).filter(|&i| points[i].hit && batch.mask[i]).count(),
         }
     }
 }
@@ -322,15 +322,16 @@ fn surface_step_gradients(
 }
 
 /// The uniform points of a batch of `n` rays, 3 coordinates each:
-/// `loss.eikonal_uniform_fraction` · n samples of [−r, r]³ (none without the Eikonal and the
-/// sparseness term).
+/// `loss.eikonal_uniform_fraction` · n samples of [−r, r]³ (none without the Eikonal term, the
+/// sparseness term and the volume renderer's curvature term: the surface renderer's takes S).
 pub fn uniform_points(
     n: usize,
     config: &RunConfig,
     switches: LossSwitches,
     rng: &mut StdRng,
 ) -> Vec<f32> {
-    let count = if switches.eikonal || switches.sparseness || switches.curvature {
+    let volume_curvature = switches.curvature && switches.renderer == RendererKind::Volume;
+    let count = if switches.eikonal || switches.sparseness || volume_curvature {
         ((n as f64) * config.loss.eikonal_uniform_fraction).round() as usize
     } else {
         0
@@ -452,12 +453,13 @@ pub fn loss_at_points(
     if let Some(differences) = differences {
         // All the Eikonal points for its numerical ∇ₓf, or only S for the curvature term; S
         // comes first either way.
-        let points = match differences.eikonal {
-            true => eikonal_points(uniform, &split, device),
-            false => (m > 0)
+        let points = if differences.eikonal {
+            eikonal_points(uniform, &split, device)
+        } else {
+            (m > 0)
                 .then(|| tensor_from(point_values(&split.x_surface), 3, device))
                 .into_iter()
-                .collect(),
+                .collect()
         };
         if !points.is_empty() {
             terms.extend(differences.terms(model, Tensor::cat(points, 0), m, totals));
@@ -545,9 +547,9 @@ fn surface_points(
     )
 }
 
-/// The terms a step takes from central differences of f at its Eikonal points
-/// ([`crate::field::sdf::SdfNetwork::central_differences`]), at the hash grid's finest active
-/// cell ε.
+/// The terms a step takes from central differences of f
+/// ([`crate::field::sdf::SdfNetwork::central_differences`]) at the hash grid's finest active
+/// cell ε: at its Eikonal points, or for the surface renderer's curvature term alone at S.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct CentralDifferencesUse {
     eps: f64,
@@ -566,8 +568,7 @@ pub(super) fn central_differences_use(
 ) -> Option<CentralDifferencesUse> {
     let grid = model.sdf.hashgrid()?;
     let eps = grid.finest_active_cell();
-    let layout = grid.layout();
-    let coarsest = 2.0 * layout.radius / layout.resolutions[0] as f64;
+    let coarsest = grid.coarsest_cell();
     let eikonal = switches.eikonal && config.sdf.hashgrid.numerical_eikonal;
     let curvature_scale = switches.curvature.then_some(eps / coarsest);
     (eikonal || curvature_scale.is_some()).then_some(CentralDifferencesUse {

@@ -564,6 +564,7 @@ impl Session<'_> {
             poses.as_deref(),
             state.step,
             state.seconds,
+            last,
         )
     }
 }

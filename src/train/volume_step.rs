@@ -8,7 +8,8 @@
 //!    [`crate::field::sdf::SdfNetwork::forward_with_gradient`] pass (with
 //!    `sdf.hashgrid.numerical_eikonal` the Eikonal term's ∇ₓf at the same points by central
 //!    differences, [`crate::field::sdf::SdfNetwork::central_differences`]: 6 more evaluations
-//!    of f per point, 7 with the curvature term's Δf);
+//!    of f per point; with the curvature term its Δf by the same stencil, 7 more per point
+//!    whichever ∇ₓf the Eikonal term takes, one pass for both);
 //! 3. the colour of each sample M(x, ∇ₓf, z, −v), composited with NeuS's weights and the
 //!    background ([`crate::render::volume::composite`]): the learned constant colour, or
 //!    NeRF++'s field composited at each ray's samples beyond the sphere
@@ -83,6 +84,7 @@ pub fn volume_step_gradients(
         pixels: n,
         eikonal_points: r * k + uniform.len() / 3,
         uniform_points: uniform.len() / 3,
+        // The Eikonal points.
         curvature_points: r * k + uniform.len() / 3,
     };
     let mut inside = vec![false; n];
