@@ -1,6 +1,6 @@
 //! The hash-grid SDF (`[sdf] encoding = "hashgrid"`) in f64: the layout (resolutions, dense and
-//! hashed rows), ∇ₓf against central finite differences of f, d(Eikonal)/d(table entry)
-//! against finite differences, the f32 inference copy against the burn forward, progressive
+//! hashed rows), ∇ₓf against central finite differences of f, the derivatives by x of f and
+//! ∇ₓf (through x̂) and d(Eikonal)/d(table entry) against finite differences, the f32 inference copy against the burn forward, progressive
 //! activation (masked levels give nothing and learn nothing), the numerical ∇ₓf of the Eikonal
 //! term (the analytic one in the limit, neighbouring cells reached at a cell's step), the
 //! geometric initialisation
@@ -15,7 +15,7 @@ use common::Rng;
 use glam::DVec3;
 use idr::config::{HashGridConfig, RayTracerConfig, RunConfig, SdfEncoding, SdfNetworkConfig};
 use idr::field::device::cpu_device;
-use idr::field::hashgrid::{trilinear, GridLayout};
+use idr::field::hashgrid::{trilinear, trilinear_second, GridLayout};
 use idr::field::inference::SdfInference;
 use idr::field::params::edit_params;
 use idr::field::sdf::SdfNetwork;
@@ -133,11 +133,12 @@ fn dense_levels_give_each_corner_its_own_row_and_hashed_rows_stay_in_their_table
 }
 
 #[test]
-fn trilinear_weights_sum_to_one_and_their_derivatives_match_finite_differences() {
+fn trilinear_weights_sum_to_one_and_their_first_and_second_derivatives_match_finite_differences() {
     let mut rng = Rng::new(5);
     for _ in 0..20 {
         let d = rng.vec3(0.0, 1.0).to_array();
         let (w, dw) = trilinear(d);
+        let second = trilinear_second(d);
         assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-14);
         // The interpolation of the corners' own positions is d itself.
         for (i, &di) in d.iter().enumerate() {
@@ -151,9 +152,17 @@ fn trilinear_weights_sum_to_one_and_their_derivatives_match_finite_differences()
             up[j] += h;
             down[j] -= h;
             let (wu, wd) = (trilinear(up).0, trilinear(down).0);
+            let (dwu, dwd) = (trilinear(up).1, trilinear(down).1);
             for c in 0..8 {
                 let fd = (wu[c] - wd[c]) / (2.0 * h);
                 assert!((fd - dw[j][c]).abs() < 1e-8, "∂w_{c}/∂d_{j}");
+                // The second derivatives, ∂(∂w_c/∂d_m)/∂d_j (0 for m = j).
+                for m in 0..3 {
+                    let fd = (dwu[m][c] - dwd[m][c]) / (2.0 * h);
+                    let exact = second[m][j][c];
+                    assert!((fd - exact).abs() < 1e-8, "∂²w_{c}/∂d_{m}∂d_{j}");
+                    assert!(m != j || exact == 0.0, "w is linear in each d_j");
+                }
             }
         }
     }
@@ -192,6 +201,61 @@ fn spatial_gradient_matches_central_finite_differences() {
                 (fd - g[3 * i + j]).abs() < 1e-6 * scale,
                 "point {i}, ∂f/∂x_{j}: analytic {} vs finite differences {fd}",
                 g[3 * i + j]
+            );
+        }
+    }
+}
+
+/// The derivatives by x that the surface points' rgb term takes through x̂(θ) (IDR's sample
+/// network): of f and of ∇ₓf (the trilinear weights' first and second derivatives), by
+/// autodiff against central finite differences of L = Σ aᵢ fᵢ + Σ bᵢ·∇ₓfᵢ.
+#[test]
+fn derivatives_by_x_of_f_and_its_gradient_match_finite_differences() {
+    let device = device();
+    let net = SdfNetwork::new(&grid_config(false), 3, 5, &device);
+    let mut rng = Rng::new(17);
+    let (p, _) = points(&mut rng, 30, &device);
+    let a: Vec<f64> = (0..p.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    let b: Vec<f64> = (0..3 * p.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
+    // Lᵢ of each point, and their sum L as a tensor.
+    let terms = |q: &[DVec3]| {
+        let out = net.forward_with_gradient(tensor_of(q, &device));
+        let (f, g) = (flat(out.sdf), flat(out.gradient.unwrap()));
+        (0..q.len())
+            .map(|i| a[i] * f[i] + (0..3).map(|k| b[3 * i + k] * g[3 * i + k]).sum::<f64>())
+            .collect::<Vec<f64>>()
+    };
+    let x = tensor_of(&p, &device).require_grad();
+    let out = net.forward_with_gradient(x.clone());
+    let a_t = Tensor::<2>::from_data(TensorData::new(a.clone(), [p.len(), 1]), &device);
+    let b_t = Tensor::<2>::from_data(TensorData::new(b.clone(), [p.len(), 3]), &device);
+    let loss = out
+        .sdf
+        .mul(a_t)
+        .sum()
+        .add(out.gradient.unwrap().mul(b_t).sum());
+    let exact = flat(x.grad(&loss.backward()).expect("x has a gradient"));
+    let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.1, "L depends on x: |dL/dx| up to {scale}");
+    let h = 1e-6;
+    for j in 0..3 {
+        // Lᵢ depends on point i alone: shifting every point by h e_j at once differences each.
+        let shifted = |s: f64| -> Vec<DVec3> {
+            p.iter()
+                .map(|q| {
+                    let mut v = q.to_array();
+                    v[j] += s;
+                    DVec3::from_array(v)
+                })
+                .collect()
+        };
+        let (up, down) = (terms(&shifted(h)), terms(&shifted(-h)));
+        for i in 0..p.len() {
+            let fd = (up[i] - down[i]) / (2.0 * h);
+            assert!(
+                (fd - exact[3 * i + j]).abs() < 1e-6 * scale,
+                "point {i}, dL/dx_{j}: autodiff {} vs finite differences {fd}",
+                exact[3 * i + j]
             );
         }
     }

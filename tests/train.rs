@@ -641,6 +641,84 @@ fn camera_refinement_halves_the_rotation_error() {
     assert!((first_view - start.views[0].rotation_deg).abs() < 1e-9);
 }
 
+/// The f32 training device's hash-grid encoding (its weights written in f32, not converted)
+/// against the f32 inference copy, another code path: f, z and ∇ₓf (the f64 forms are
+/// checked against finite differences in tests/hashgrid.rs).
+#[test]
+fn the_f32_hash_grid_encoding_matches_the_inference_copy() {
+    use idr::config::{HashGridConfig, SdfEncoding, SdfNetworkConfig};
+    let d = device();
+    let config = SdfNetworkConfig {
+        encoding: SdfEncoding::Hashgrid,
+        hashgrid: HashGridConfig {
+            levels: 4,
+            features: 2,
+            log2_table_size: 8,
+            base_resolution: 4,
+            max_resolution: 32,
+            start_levels: 4,
+            init_range: 0.5,
+            ..HashGridConfig::default()
+        },
+        hidden: vec![32, 32],
+        skip_in: vec![],
+        beta: 10.0,
+        geometric_init: false,
+        ..SdfNetworkConfig::default()
+    };
+    let net = idr::field::sdf::SdfNetwork::new(&config, 4, 21, &d);
+    let mut rng = common::Rng::new(19);
+    let p: Vec<DVec3> = (0..700).map(|_| rng.vec3(-1.1, 1.1)).collect();
+    common::assert_inference_matches(&net, &p, &d);
+}
+
+/// The periodic evaluation's multiscale comparison is spaced by its own duration: an
+/// evaluation between two comparisons still has its Chamfer distance, and the run's last one
+/// always has the comparison (RUN/eval.csv).
+#[test]
+fn an_evaluation_without_the_multiscale_comparison_keeps_its_chamfer() {
+    use idr::eval::chamfer::ChamferOptions;
+    use idr::eval::ground_truth::GroundTruth;
+    use idr::eval::periodic::Spacing;
+    let d = device();
+    let scene = small_scene(4);
+    let mut config = small_config(10);
+    config.train.eval_seconds = 1.0;
+    config.train.eval_resolution = 32;
+    let options = ChamferOptions {
+        density: 0.02,
+        max_dist: 1.0,
+        seed: 0,
+    };
+    // A genus-0 reference, so that the comparison is available.
+    let gt = GroundTruth::new(&idr::mesh::shapes::sphere(0.5, 3), options, None, None);
+    let run = common::tempdir().unwrap();
+    let mut evaluation =
+        PeriodicEval::for_training(run.path(), &scene, &config, Some(gt), None).unwrap();
+    let model = idr::field::model::IdrModel::new(&config, &d);
+    evaluation.start(0, 0.0).unwrap();
+    // The first evaluation computes the comparison; the spacing rule puts the next one at
+    // least 9x its duration later, so an evaluation 1 ms after the first goes without it.
+    assert!(Spacing::new(1.0).multiscale_due(0.0));
+    evaluation.evaluate(&model, None, 1, 0.0, false).unwrap();
+    evaluation.evaluate(&model, None, 2, 0.001, false).unwrap();
+    evaluation.evaluate(&model, None, 3, 0.002, true).unwrap();
+    evaluation.finish().unwrap();
+    let rows = read_eval_csv(&run.path().join("eval.csv")).unwrap();
+    let columns: Vec<_> = rows
+        .iter()
+        .map(|r| (r.step, r.chamfer.is_some(), r.resolved_scale.is_some()))
+        .collect();
+    assert_eq!(
+        columns,
+        [(1, true, true), (2, true, false), (3, true, true)],
+        "{rows:?}"
+    );
+    // The same mesh: the same Chamfer distance with and without the comparison.
+    assert_eq!(rows[0].chamfer, rows[1].chamfer);
+    assert!(rows[0].chamfer.unwrap() > 0.0);
+}
+
 #[test]
 fn refined_cameras_resume_from_the_checkpoint() {
     use idr::train::cameras::load_cameras;

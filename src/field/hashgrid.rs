@@ -18,7 +18,7 @@
 //! Lookups are burn's `select` on the table (its backward is burn's scatter-add).
 
 use burn::module::{Module, Param, ParamId};
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::{DType, Device, Element, Int, Tensor, TensorData};
 use rand::SeedableRng;
 use rand_distr::{Distribution, Uniform};
 
@@ -164,6 +164,25 @@ pub fn trilinear(d: [f64; 3]) -> ([f64; 8], [[f64; 8]; 3]) {
     (w, dw)
 }
 
+/// The trilinear weights' second derivatives ∂²w_c/∂d_j∂d_m: for j ≠ m the product of the two
+/// signs (2c_j − 1)(2c_m − 1) and the third factor; 0 for j = m.
+#[inline]
+pub fn trilinear_second(d: [f64; 3]) -> [[[f64; 8]; 3]; 3] {
+    let mut h = [[[0.0; 8]; 3]; 3];
+    for j in 0..3 {
+        for m in (0..3).filter(|&m| m != j) {
+            let k = 3 - j - m;
+            for (c, h) in h[j][m].iter_mut().enumerate() {
+                // c = 4c₀ + 2c₁ + c₂.
+                let bit = |i: usize| c >> (2 - i) & 1 == 1;
+                let sign = |i: usize| if bit(i) { 1.0 } else { -1.0 };
+                *h = sign(j) * sign(m) * if bit(k) { d[k] } else { 1.0 - d[k] };
+            }
+        }
+    }
+    h
+}
+
 /// The grid's features of N points (N × L·F, level-major) and, when asked, their derivatives
 /// by x₀, x₁, x₂ (each N × L·F).
 pub struct GridEncoding {
@@ -239,71 +258,98 @@ impl HashGrid {
         self
     }
 
-    /// The 0/1 level mask, broadcast as 1 × L × 1 × 1.
-    fn mask(&self, device: &Device) -> Tensor<4> {
-        let active = self.active_levels();
-        let levels = self.layout.levels();
-        let values: Vec<f64> = (0..levels)
-            .map(|l| if l < active { 1.0 } else { 0.0 })
-            .collect();
-        Tensor::<1>::from_data(TensorData::new(values, [levels]), device).reshape([1, levels, 1, 1])
+    /// φ(x) for N × 3 points (and its Jacobian with `jacobian`), differentiable in the table and
+    /// in x. The corner rows and the weights — w_c(d) and, with `jacobian`, (∂w_c/∂d_j)(N_l/2r)
+    /// — are computed here from x's values, the inactive levels' weights 0; the features are
+    /// one gather of the table and one weighted sum over the corners for all K = 1 or 4 weight
+    /// sets. When x is tracked (the surface points x̂(θ) of IDR's sample network), the weights
+    /// carry their derivatives by x to first order, W = W(x₀) + Σ_m (∂W/∂x_m)(x₀)(x_m − x₀,m)
+    /// with x − x₀ = 0 in value (x minus its detached copy): autodiff needs only first
+    /// derivatives at the point, which these are — ∂w_c/∂x_m for the features, and for the
+    /// Jacobian's weights (∂²w_c/∂d_j∂d_m)(N_l/2r)², which is 0 for j = m (w is linear in each
+    /// d_j). A constant x (Eikonal and mask points) skips that term.
+    pub fn encode(&self, x: Tensor<2>, jacobian: bool) -> GridEncoding {
+        // The weights are written in the device's float type (no conversion pass).
+        match x.dtype() {
+            DType::F32 => self.encode_as::<f32>(x, jacobian),
+            _ => self.encode_as::<f64>(x, jacobian),
+        }
     }
 
-    /// φ(x) for N × 3 points (and its Jacobian with `jacobian`), differentiable in the table and
-    /// in x: the corner rows and lower corners p are read from x's values, the fractions
-    /// d = N_l (x + r)/(2r) − p and the weights are tensor expressions of x.
-    pub fn encode(&self, x: Tensor<2>, jacobian: bool) -> GridEncoding {
+    fn encode_as<E: Element>(&self, x: Tensor<2>, jacobian: bool) -> GridEncoding {
         let [n, _] = x.dims();
         let device = x.device();
         let layout = &self.layout;
         let (levels, features) = (layout.levels(), layout.features);
+        let active = self.active_levels().min(levels);
+        let sets = if jacobian { 4 } else { 1 };
+        let tracked = x.is_tracked();
         let points: Vec<f64> = x
             .clone()
             .into_data()
             .convert::<f64>()
             .try_to_vec()
             .expect("float tensor");
+        // W (N × L × K × 8): set 0 the weights w_c, set 1 + j those of ∂φ/∂x_j.
+        let size = n * levels * sets * 8;
         let mut rows = Vec::with_capacity(n * levels * 8);
-        let mut corners = Vec::with_capacity(n * levels * 3);
-        let mut slopes = Vec::with_capacity(if jacobian { n * levels * 3 } else { 0 });
-        for p in points.chunks(3) {
+        let mut weights = vec![E::from_elem(0.0); size];
+        let mut by_x: [Vec<E>; 3] = std::array::from_fn(|_| {
+            if tracked {
+                vec![E::from_elem(0.0); size]
+            } else {
+                Vec::new()
+            }
+        });
+        for (i, p) in points.chunks(3).enumerate() {
             for l in 0..levels {
                 let cell = layout.cell(l, [p[0], p[1], p[2]]);
                 rows.extend(cell.rows.iter().map(|&r| r as i64));
-                corners.extend(cell.corner);
+                if l >= active {
+                    continue;
+                }
+                let base = (i * levels + l) * sets * 8;
+                let (w, dw) = trilinear(cell.fraction);
+                let s = cell.slope;
+                for (to, w) in weights[base..base + 8].iter_mut().zip(w) {
+                    *to = E::from_elem(w);
+                }
                 if jacobian {
-                    slopes.extend(cell.slope);
+                    for j in 0..3 {
+                        let set = base + (1 + j) * 8;
+                        for c in 0..8 {
+                            weights[set + c] = E::from_elem(dw[j][c] * s[j]);
+                        }
+                    }
+                }
+                if tracked {
+                    let second = jacobian.then(|| trilinear_second(cell.fraction));
+                    for (m, by) in by_x.iter_mut().enumerate() {
+                        for c in 0..8 {
+                            by[base + c] = E::from_elem(dw[m][c] * s[m]);
+                        }
+                        if let Some(second) = &second {
+                            for j in 0..3 {
+                                let set = base + (1 + j) * 8;
+                                for c in 0..8 {
+                                    by[set + c] = E::from_elem(second[j][m][c] * s[j] * s[m]);
+                                }
+                            }
+                        }
+                    }
                 }
             }
         }
-        let extent = 2.0 * layout.radius;
-        let resolutions: Vec<f64> = layout.resolutions.iter().map(|&r| r as f64).collect();
-        let resolutions = Tensor::<1>::from_data(TensorData::new(resolutions, [levels]), &device)
-            .reshape([1, levels, 1]);
-        let t = x
-            .add_scalar(layout.radius)
-            .div_scalar(extent)
-            .clamp(0.0, 1.0);
-        let u = t.reshape([n, 1, 3]).mul(resolutions);
-        let d = u.sub(Tensor::<3>::from_data(
-            TensorData::new(corners, [n, levels, 3]),
-            &device,
-        ));
-        // [1 − d_i, d_i] (N × L × 2): the factor of w_c for c_i = 0, 1.
-        let factor = |i: usize| {
-            let di = d.clone().narrow(2, i, 1);
-            Tensor::cat(vec![di.clone().neg().add_scalar(1.0), di], 2)
-        };
-        let shape = |t: Tensor<3>, i: usize| -> Tensor<5> {
-            let mut dims = [n, levels, 1, 1, 1];
-            dims[2 + i] = 2;
-            t.reshape(dims)
-        };
-        let factors: [Tensor<5>; 3] = std::array::from_fn(|i| shape(factor(i), i));
-        let product = |f: [Tensor<5>; 3]| {
-            let [a, b, c] = f;
-            a.mul(b).mul(c).reshape([n, levels, 8, 1])
-        };
+        let shape = [n, levels, sets, 8, 1];
+        let mut w = Tensor::<5>::from_data(TensorData::new(weights, shape), &device);
+        if tracked {
+            let offset = x.clone().sub(x.detach());
+            for (m, by) in by_x.into_iter().enumerate() {
+                let by = Tensor::<5>::from_data(TensorData::new(by, shape), &device);
+                let along = offset.clone().narrow(1, m, 1).reshape([n, 1, 1, 1, 1]);
+                w = w.add(by.mul(along));
+            }
+        }
         let entries = self
             .table
             .val()
@@ -311,30 +357,15 @@ impl HashGrid {
                 0,
                 Tensor::<1, Int>::from_data(TensorData::new(rows, [n * levels * 8]), &device),
             )
-            .reshape([n, levels, 8, features]);
-        let mask = self.mask(&device);
-        let interpolate = |w: Tensor<4>| {
-            w.mul(entries.clone())
-                .sum_dim(2)
-                .mul(mask.clone())
-                .reshape([n, levels * features])
-        };
-        let features_out = interpolate(product(factors.clone()));
-        let jacobian = jacobian.then(|| {
-            let sign = Tensor::<1>::from_data(TensorData::new(vec![-1.0, 1.0], [2]), &device);
-            let slopes = Tensor::<3>::from_data(TensorData::new(slopes, [n, levels, 3]), &device);
-            std::array::from_fn(|j| {
-                let mut f = factors.clone();
-                let mut dims = [1, 1, 1, 1, 1];
-                dims[2 + j] = 2;
-                f[j] = sign.clone().reshape(dims);
-                let slope = slopes.clone().narrow(2, j, 1).reshape([n, levels, 1, 1]);
-                interpolate(product(f).mul(slope))
-            })
-        });
+            .reshape([n, levels, 1, 8, features]);
+        let out = w
+            .mul(entries)
+            .sum_dim(3)
+            .reshape([n, levels, sets, features]);
+        let set = |k: usize| out.clone().narrow(2, k, 1).reshape([n, levels * features]);
         GridEncoding {
-            features: features_out,
-            jacobian,
+            features: set(0),
+            jacobian: jacobian.then(|| std::array::from_fn(|j| set(1 + j))),
         }
     }
 }

@@ -217,19 +217,32 @@ impl SdfNetwork {
         }
     }
 
-    /// The first layer's input and its derivative by x.
-    fn encode_with_derivative(&self, x: Tensor<2>) -> (Tensor<2>, EncodingDerivative) {
+    /// The first layer's input and its derivative by x at the rows of `parts`, in order. The
+    /// grid encodes each part apart, so that a constant part (Eikonal points) skips the
+    /// derivatives by x that a tracked one (x̂) needs ([`HashGrid::encode`]).
+    fn encode_with_derivative(&self, parts: Vec<Tensor<2>>) -> (Tensor<2>, EncodingDerivative) {
         match &self.hashgrid {
             None => {
-                let (value, derivative) = positional_encoding_with_derivative(x, self.octaves);
+                let (value, derivative) =
+                    positional_encoding_with_derivative(Tensor::cat(parts, 0), self.octaves);
                 (value, EncodingDerivative::Fourier(derivative))
             }
             Some(grid) => {
-                let encoded = grid.encode(x.clone(), true);
-                let jacobian = encoded.jacobian.expect("asked for");
+                let mut features = Vec::with_capacity(parts.len());
+                let mut jacobians: [Vec<Tensor<2>>; 3] = Default::default();
+                for part in &parts {
+                    let encoded = grid.encode(part.clone(), true);
+                    features.push(encoded.features);
+                    for (all, j) in jacobians
+                        .iter_mut()
+                        .zip(encoded.jacobian.expect("asked for"))
+                    {
+                        all.push(j);
+                    }
+                }
                 (
-                    Tensor::cat(vec![x, encoded.features], 1),
-                    EncodingDerivative::Grid(jacobian),
+                    Tensor::cat(vec![Tensor::cat(parts, 0), Tensor::cat(features, 0)], 1),
+                    EncodingDerivative::Grid(jacobians.map(|j| Tensor::cat(j, 0))),
                 )
             }
         }
@@ -328,7 +341,13 @@ impl SdfNetwork {
 
     /// f, z and ∇ₓf, all differentiable with respect to the parameters and x.
     pub fn forward_with_gradient(&self, x: Tensor<2>) -> SdfOutput {
-        let (input, input_derivative) = self.encode_with_derivative(x);
+        self.forward_with_gradient_of_parts(vec![x])
+    }
+
+    /// [`Self::forward_with_gradient`] at the rows of `parts` (each N_k × 3), in order: the
+    /// same values as at their concatenation, with each part's encoding apart.
+    pub fn forward_with_gradient_of_parts(&self, parts: Vec<Tensor<2>>) -> SdfOutput {
+        let (input, input_derivative) = self.encode_with_derivative(parts);
         let skip_scale = 2f64.sqrt();
         let weights: Vec<Tensor<2>> = self.layers.iter().map(Dense::weight).collect();
         let last = self.layers.len() - 1;

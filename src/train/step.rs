@@ -638,12 +638,19 @@ fn gradient_pass(
     eikonal_rows: bool,
     device: &Device,
 ) -> Option<SdfOutput> {
+    // x̂ is tracked (through θ), the Eikonal points are constants: two parts, so that only
+    // x̂'s rows carry the encoding's derivatives by x.
     let mut parts: Vec<Tensor<2>> = x_hat.into_iter().collect();
-    if eikonal_rows {
-        parts.extend(eikonal_points(uniform, split, device));
+    let constants = if eikonal_rows {
+        eikonal_points(uniform, split, device)
+    } else {
+        Vec::new()
+    };
+    if !constants.is_empty() {
+        parts.push(Tensor::cat(constants, 0));
     }
     let rows: usize = parts.iter().map(|p| p.dims()[0]).sum();
-    (rows > 0).then(|| model.sdf.forward_with_gradient(Tensor::cat(parts, 0)))
+    (rows > 0).then(|| model.sdf.forward_with_gradient_of_parts(parts))
 }
 
 /// L = Σ w_term · L_term over the terms present (zero without any).
