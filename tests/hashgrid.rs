@@ -29,30 +29,6 @@ fn flat(t: Tensor<2>) -> Vec<f64> {
     t.into_data().convert::<f64>().try_to_vec().unwrap()
 }
 
-/// A small grid with hashed fine levels (T = 2⁸ < (N_l + 1)³ from N_l = 7 on) and large
-/// random entries, so that the grid, not the MLP's x input, shapes f.
-fn grid_config(geometric_init: bool) -> SdfNetworkConfig {
-    SdfNetworkConfig {
-        encoding: SdfEncoding::Hashgrid,
-        hashgrid: HashGridConfig {
-            levels: 4,
-            features: 2,
-            log2_table_size: 8,
-            base_resolution: 4,
-            max_resolution: 32,
-            start_levels: 4,
-            init_range: if geometric_init { 1e-4 } else { 0.5 },
-            ..HashGridConfig::default()
-        },
-        hidden: vec![32, 32],
-        skip_in: vec![],
-        beta: 10.0,
-        geometric_init,
-        weight_norm: true,
-        ..SdfNetworkConfig::default()
-    }
-}
-
 /// n random points in [−0.9, 0.9]³, as values and as an N × 3 tensor.
 fn points(rng: &mut Rng, n: usize, device: &Device) -> (Vec<DVec3>, Tensor<2>) {
     let p: Vec<DVec3> = (0..n).map(|_| rng.vec3(-0.9, 0.9)).collect();
@@ -92,7 +68,7 @@ fn resolutions_grow_geometrically_from_n_min_to_n_max() {
 
 #[test]
 fn dense_levels_give_each_corner_its_own_row_and_hashed_rows_stay_in_their_table() {
-    let config = grid_config(false).hashgrid;
+    let config = common::grid_network_config(false).hashgrid;
     let layout = GridLayout::new(&config, 1.0);
     // N = 4, 8, 16, 32 (b = 2): (N+1)³ = 125 ≤ 256 is dense, 729 > 256 hashed.
     assert_eq!(layout.resolutions, vec![4, 8, 16, 32]);
@@ -171,7 +147,7 @@ fn trilinear_weights_sum_to_one_and_their_first_and_second_derivatives_match_fin
 #[test]
 fn spatial_gradient_matches_central_finite_differences() {
     let device = device();
-    let net = SdfNetwork::new(&grid_config(false), 3, 7, &device);
+    let net = SdfNetwork::new(&common::grid_network_config(false), 3, 7, &device);
     let mut rng = Rng::new(11);
     let (p, x) = points(&mut rng, 40, &device);
     let out = net.forward_with_gradient(x.clone());
@@ -212,7 +188,7 @@ fn spatial_gradient_matches_central_finite_differences() {
 #[test]
 fn derivatives_by_x_of_f_and_its_gradient_match_finite_differences() {
     let device = device();
-    let net = SdfNetwork::new(&grid_config(false), 3, 5, &device);
+    let net = SdfNetwork::new(&common::grid_network_config(false), 3, 5, &device);
     let mut rng = Rng::new(17);
     let (p, _) = points(&mut rng, 30, &device);
     let a: Vec<f64> = (0..p.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
@@ -279,7 +255,7 @@ fn eikonal(net: &SdfNetwork, x: Tensor<2>) -> Tensor<1> {
 #[test]
 fn eikonal_gradient_by_the_table_matches_finite_differences() {
     let device = device();
-    let net = SdfNetwork::new(&grid_config(false), 3, 9, &device);
+    let net = SdfNetwork::new(&common::grid_network_config(false), 3, 9, &device);
     let mut rng = Rng::new(13);
     let (p, x) = points(&mut rng, 30, &device);
     let grads = eikonal(&net, x.clone()).backward();
@@ -338,7 +314,7 @@ fn the_numerical_gradient_is_the_analytic_one_in_the_limit_and_reaches_neighbour
     // Central differences: within O(ε²) of ∇ₓf, on the Fourier network and inside the grid's
     // cells (ε far below a cell).
     let fourier = SdfNetwork::new(&SdfNetworkConfig::default(), 3, 5, &device);
-    let grid = SdfNetwork::new(&grid_config(false), 3, 7, &device);
+    let grid = SdfNetwork::new(&common::grid_network_config(false), 3, 7, &device);
     for (name, net, eps) in [("fourier", &fourier, 1e-4), ("hash grid", &grid, 1e-7)] {
         let analytic = flat(net.forward_with_gradient(x.clone()).gradient.unwrap());
         let numerical = flat(net.central_differences(x.clone(), eps, 0).gradient);
@@ -439,7 +415,8 @@ fn the_central_laplacian_is_the_divergence_of_the_analytic_gradient() {
 #[test]
 fn inactive_levels_give_no_features_and_get_no_gradient() {
     let device = device();
-    let net = SdfNetwork::new(&grid_config(false), 3, 5, &device).with_active_levels(2);
+    let net =
+        SdfNetwork::new(&common::grid_network_config(false), 3, 5, &device).with_active_levels(2);
     let grid = net.hashgrid().unwrap();
     assert_eq!(grid.active_levels(), 2);
     let mut rng = Rng::new(17);
@@ -464,7 +441,7 @@ fn inactive_levels_give_no_features_and_get_no_gradient() {
     assert!(g[..start].iter().any(|v| v.abs() > 0.0));
     assert!(g[start..].iter().all(|&v| v == 0.0));
     // The f32 copy masks the same levels.
-    let all = SdfNetwork::new(&grid_config(false), 3, 5, &device);
+    let all = SdfNetwork::new(&common::grid_network_config(false), 3, 5, &device);
     let pts = [DVec3::new(0.1, -0.2, 0.3)];
     let masked = SdfInference::from_network(&net).sdf(&pts)[0];
     let unmasked = SdfInference::from_network(&all).sdf(&pts)[0];
@@ -478,7 +455,7 @@ fn f32_inference_matches_the_burn_forward_and_its_gradient() {
     let device = device();
     let mut rng = Rng::new(19);
     for geometric_init in [true, false] {
-        let net = SdfNetwork::new(&grid_config(geometric_init), 4, 21, &device);
+        let net = SdfNetwork::new(&common::grid_network_config(geometric_init), 4, 21, &device);
         // More points than one parallel chunk, and points outside the cube (clamped, no
         // slope there).
         let p: Vec<DVec3> = (0..700).map(|_| rng.vec3(-1.1, 1.1)).collect();
@@ -492,7 +469,7 @@ fn geometric_initialisation_is_a_sphere_the_tracer_hits_at_step_0() {
     let config = SdfNetworkConfig {
         hidden: vec![64, 64],
         beta: 100.0,
-        ..grid_config(true)
+        ..common::grid_network_config(true)
     };
     let net = SdfNetwork::new(&config, 8, 0, &device);
     let mut rng = Rng::new(23);
@@ -621,7 +598,7 @@ fn active_levels_rise_every_level_steps() {
 #[test]
 fn a_hash_grid_record_loads_back_with_its_table_and_active_levels() {
     let device = device();
-    let config = grid_config(false);
+    let config = common::grid_network_config(false);
     let net = SdfNetwork::new(&config, 3, 1, &device).with_active_levels(3);
     let dir = std::env::temp_dir().join(format!("idr-hashgrid-record-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -653,7 +630,7 @@ fn the_table_learns_at_its_own_rate_and_the_mlp_at_the_base_rate() {
     let device = device();
     let mut config = RunConfig {
         feature_size: 3,
-        sdf: grid_config(false),
+        sdf: common::grid_network_config(false),
         ..RunConfig::default()
     };
     config.appearance.hidden = vec![16];

@@ -646,26 +646,8 @@ fn camera_refinement_halves_the_rotation_error() {
 /// checked against finite differences in tests/hashgrid.rs).
 #[test]
 fn the_f32_hash_grid_encoding_matches_the_inference_copy() {
-    use idr::config::{HashGridConfig, SdfEncoding, SdfNetworkConfig};
     let d = device();
-    let config = SdfNetworkConfig {
-        encoding: SdfEncoding::Hashgrid,
-        hashgrid: HashGridConfig {
-            levels: 4,
-            features: 2,
-            log2_table_size: 8,
-            base_resolution: 4,
-            max_resolution: 32,
-            start_levels: 4,
-            init_range: 0.5,
-            ..HashGridConfig::default()
-        },
-        hidden: vec![32, 32],
-        skip_in: vec![],
-        beta: 10.0,
-        geometric_init: false,
-        ..SdfNetworkConfig::default()
-    };
+    let config = common::grid_network_config(false);
     let net = idr::field::sdf::SdfNetwork::new(&config, 4, 21, &d);
     let mut rng = common::Rng::new(19);
     let p: Vec<DVec3> = (0..700).map(|_| rng.vec3(-1.1, 1.1)).collect();

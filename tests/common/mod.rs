@@ -290,3 +290,28 @@ pub fn t2(v: Vec<f64>, cols: usize, d: &burn::tensor::Device) -> burn::tensor::T
     let n = v.len() / cols;
     burn::tensor::Tensor::<2>::from_data(burn::tensor::TensorData::new(v, [n, cols]), d)
 }
+
+/// A small grid with hashed fine levels (T = 2⁸ < (N_l + 1)³ from N_l = 7 on) and large
+/// random entries, so that the grid, not the MLP's x input, shapes f.
+pub fn grid_network_config(geometric_init: bool) -> idr::config::SdfNetworkConfig {
+    use idr::config::{HashGridConfig, SdfEncoding, SdfNetworkConfig};
+    SdfNetworkConfig {
+        encoding: SdfEncoding::Hashgrid,
+        hashgrid: HashGridConfig {
+            levels: 4,
+            features: 2,
+            log2_table_size: 8,
+            base_resolution: 4,
+            max_resolution: 32,
+            start_levels: 4,
+            init_range: if geometric_init { 1e-4 } else { 0.5 },
+            ..HashGridConfig::default()
+        },
+        hidden: vec![32, 32],
+        skip_in: vec![],
+        beta: 10.0,
+        geometric_init,
+        weight_norm: true,
+        ..SdfNetworkConfig::default()
+    }
+}
