@@ -184,56 +184,83 @@ fn spatial_gradient_matches_central_finite_differences() {
 
 /// The derivatives by x that the surface points' rgb term takes through x̂(θ) (IDR's sample
 /// network): of f and of ∇ₓf (the trilinear weights' first and second derivatives), by
-/// autodiff against central finite differences of L = Σ aᵢ fᵢ + Σ bᵢ·∇ₓfᵢ.
+/// autodiff against central finite differences of L = Σ aᵢ fᵢ + Σ bᵢ·∇ₓfᵢ — with all levels
+/// and with 2 of 4 active, and with points outside the cube along one axis (no slope there);
+/// and the same values and gradients when the points come in a tracked and a constant part.
 #[test]
 fn derivatives_by_x_of_f_and_its_gradient_match_finite_differences() {
     let device = device();
-    let net = SdfNetwork::new(&common::grid_network_config(false), 3, 5, &device);
     let mut rng = Rng::new(17);
-    let (p, _) = points(&mut rng, 30, &device);
+    let (mut p, _) = points(&mut rng, 30, &device);
+    for q in p.iter_mut().take(6) {
+        q.x = 1.05;
+    }
     let a: Vec<f64> = (0..p.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
     let b: Vec<f64> = (0..3 * p.len()).map(|_| rng.uniform(-1.0, 1.0)).collect();
-    // Lᵢ of each point, and their sum L as a tensor.
-    let terms = |q: &[DVec3]| {
-        let out = net.forward_with_gradient(tensor_of(q, &device));
-        let (f, g) = (flat(out.sdf), flat(out.gradient.unwrap()));
-        (0..q.len())
-            .map(|i| a[i] * f[i] + (0..3).map(|k| b[3 * i + k] * g[3 * i + k]).sum::<f64>())
-            .collect::<Vec<f64>>()
-    };
-    let x = tensor_of(&p, &device).require_grad();
-    let out = net.forward_with_gradient(x.clone());
-    let a_t = Tensor::<2>::from_data(TensorData::new(a.clone(), [p.len(), 1]), &device);
-    let b_t = Tensor::<2>::from_data(TensorData::new(b.clone(), [p.len(), 3]), &device);
-    let loss = out
-        .sdf
-        .mul(a_t)
-        .sum()
-        .add(out.gradient.unwrap().mul(b_t).sum());
-    let exact = flat(x.grad(&loss.backward()).expect("x has a gradient"));
-    let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    assert!(scale > 0.1, "L depends on x: |dL/dx| up to {scale}");
-    let h = 1e-6;
-    for j in 0..3 {
-        // Lᵢ depends on point i alone: shifting every point by h e_j at once differences each.
-        let shifted = |s: f64| -> Vec<DVec3> {
-            p.iter()
-                .map(|q| {
-                    let mut v = q.to_array();
-                    v[j] += s;
-                    DVec3::from_array(v)
-                })
-                .collect()
+    let full = SdfNetwork::new(&common::grid_network_config(false), 3, 5, &device);
+    let coarse = full.clone().with_active_levels(2);
+    for net in [&full, &coarse] {
+        // Lᵢ of each point, and their sum L as a tensor.
+        let terms = |q: &[DVec3]| {
+            let out = net.forward_with_gradient(tensor_of(q, &device));
+            let (f, g) = (flat(out.sdf), flat(out.gradient.unwrap()));
+            (0..q.len())
+                .map(|i| a[i] * f[i] + (0..3).map(|k| b[3 * i + k] * g[3 * i + k]).sum::<f64>())
+                .collect::<Vec<f64>>()
         };
-        let (up, down) = (terms(&shifted(h)), terms(&shifted(-h)));
-        for i in 0..p.len() {
-            let fd = (up[i] - down[i]) / (2.0 * h);
-            assert!(
-                (fd - exact[3 * i + j]).abs() < 1e-6 * scale,
-                "point {i}, dL/dx_{j}: autodiff {} vs finite differences {fd}",
-                exact[3 * i + j]
-            );
+        let loss = |out: idr::field::sdf::SdfOutput| {
+            let a = Tensor::<2>::from_data(TensorData::new(a.clone(), [p.len(), 1]), &device);
+            let b = Tensor::<2>::from_data(TensorData::new(b.clone(), [p.len(), 3]), &device);
+            out.sdf.mul(a).sum().add(out.gradient.unwrap().mul(b).sum())
+        };
+        let x = tensor_of(&p, &device).require_grad();
+        let grads = loss(net.forward_with_gradient(x.clone())).backward();
+        let exact = flat(x.grad(&grads).expect("x has a gradient"));
+        let scale = exact.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        assert!(scale > 0.1, "L depends on x: |dL/dx| up to {scale}");
+        let h = 1e-6;
+        for j in 0..3 {
+            // Lᵢ depends on point i alone: shifting every point by h e_j differences each.
+            let shifted = |s: f64| -> Vec<DVec3> {
+                p.iter()
+                    .map(|q| {
+                        let mut v = q.to_array();
+                        v[j] += s;
+                        DVec3::from_array(v)
+                    })
+                    .collect()
+            };
+            let (up, down) = (terms(&shifted(h)), terms(&shifted(-h)));
+            for i in 0..p.len() {
+                let fd = (up[i] - down[i]) / (2.0 * h);
+                assert!(
+                    (fd - exact[3 * i + j]).abs() < 1e-6 * scale,
+                    "point {i}, dL/dx_{j}: autodiff {} vs finite differences {fd}",
+                    exact[3 * i + j]
+                );
+            }
         }
+        // The first 12 points tracked, the rest a constant part: the same L, the same dL/dx
+        // on the tracked rows, the same table gradient.
+        let tracked = tensor_of(&p[..12], &device).require_grad();
+        let out =
+            net.forward_with_gradient_of_parts(vec![tracked.clone(), tensor_of(&p[12..], &device)]);
+        let parted = loss(out).backward();
+        let table = net.hashgrid().unwrap().table();
+        let same = |u: Vec<f64>, v: Vec<f64>| {
+            u.len() == v.len()
+                && u.iter()
+                    .zip(&v)
+                    .all(|(u, v)| (u - v).abs() < 1e-12 * (1.0 + u.abs()))
+        };
+        assert!(same(
+            flat(tracked.grad(&parted).unwrap()),
+            exact[..36].to_vec()
+        ));
+        assert!(same(
+            flat(table.val().grad(&parted).unwrap()),
+            flat(table.val().grad(&grads).unwrap())
+        ));
     }
 }
 

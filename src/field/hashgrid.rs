@@ -13,8 +13,8 @@
 //! autodiff through the table lookups):
 //!   ∂φ_l/∂x_j = Σ_c ∂w_c/∂d_j · θ_c · N_l/(2r),  ∂w_c/∂d_j = (2c_j − 1) Π_{i≠j} (c_i d_i + (1 − c_i)(1 − d_i))
 //! (0 outside the cube, where u is clamped). Progressive activation (Neuralangelo): levels
-//! l ≥ the active count are multiplied by 0 — their features, their derivatives and so their
-//! gradients; the count is an integer parameter of the module, so checkpoints keep it.
+//! l ≥ the active count get weights 0 — no features, no derivatives and so no gradients; the
+//! count is an integer parameter of the module, so checkpoints keep it.
 //! Lookups are burn's `select` on the table (its backward is burn's scatter-add).
 
 use burn::module::{Module, Param, ParamId};
@@ -267,7 +267,8 @@ impl HashGrid {
     /// with x − x₀ = 0 in value (x minus its detached copy): autodiff needs only first
     /// derivatives at the point, which these are — ∂w_c/∂x_m for the features, and for the
     /// Jacobian's weights (∂²w_c/∂d_j∂d_m)(N_l/2r)², which is 0 for j = m (w is linear in each
-    /// d_j). A constant x (Eikonal and mask points) skips that term.
+    /// d_j). An untracked x (the Eikonal points; the mask points unless poses are refined)
+    /// skips that term.
     pub fn encode(&self, x: Tensor<2>, jacobian: bool) -> GridEncoding {
         // The weights are written in the device's float type (no conversion pass).
         match x.dtype() {

@@ -178,8 +178,10 @@ fn volume_loss(
         .then(|| ray_backgrounds(model, config, &rays, share.outside, &order, device));
     let mut crossing_colour = None;
     if !parts.is_empty() {
-        let x_all = Tensor::cat(parts, 0);
-        let out = model.sdf.forward_with_gradient(x_all.clone());
+        let x_all = Tensor::cat(parts.clone(), 0);
+        // Each part encoded apart: the uniform points are constants even when refined poses
+        // make the ray samples tracked.
+        let out = model.sdf.forward_with_gradient_of_parts(parts);
         let gradient = out.gradient.expect("∇f");
         // The pass's analytic ∇ₓf for the Eikonal term, or the numerical one
         // (sdf.hashgrid.numerical_eikonal), with the curvature term's Δf.
