@@ -133,7 +133,7 @@ impl LossTotals {
             pixels: n,
             eikonal_points: n + uniform,
             uniform_points: uniform,
-            curvature_points: (0..n).filter(|&i| points[i].hit && batch.mask[i]).count(),
+            curvature_points: (0..n).filter(|&i| in_surface_set(batch, points, i)).count(),
         }
     }
 }
@@ -377,6 +377,12 @@ impl<'a> CountedSdf<'a> {
 
 /// The sampled rays split by their traced points: S (hit by the network and inside the GT mask)
 /// and the rest (the mask loss's rays), with x₀ = c + t₀ v of each.
+/// Whether ray i of `batch` is in S: its traced point hits the surface and its pixel is in the
+/// mask (IDR's network_object_mask ∧ object_mask).
+fn in_surface_set(batch: &PixelBatch, points: &[RayPoint], i: usize) -> bool {
+    points[i].hit && batch.mask[i]
+}
+
 struct RaySplit {
     surface: Vec<usize>,
     rest: Vec<usize>,
@@ -387,7 +393,7 @@ struct RaySplit {
 impl RaySplit {
     fn new(batch: &PixelBatch, points: &[RayPoint]) -> Self {
         let (surface, rest): (Vec<usize>, Vec<usize>) =
-            (0..batch.origins.len()).partition(|&i| points[i].hit && batch.mask[i]);
+            (0..batch.origins.len()).partition(|&i| in_surface_set(batch, points, i));
         let point = |i: &usize| batch.origins[*i] + points[*i].t * batch.dirs[*i];
         RaySplit {
             x_surface: surface.iter().map(point).collect(),

@@ -80,12 +80,12 @@ pub fn volume_step_gradients(
     let trace_seconds = sample_start.elapsed().as_secs_f64();
     let (r, k) = (samples.rays.len(), samples.per_ray);
     let uniform = uniform_points(n, config, switches, rng);
+    let eikonal_points = r * k + uniform.len() / 3;
     let totals = LossTotals {
         pixels: n,
-        eikonal_points: r * k + uniform.len() / 3,
+        eikonal_points,
         uniform_points: uniform.len() / 3,
-        // The Eikonal points.
-        curvature_points: r * k + uniform.len() / 3,
+        curvature_points: eikonal_points,
     };
     let mut inside = vec![false; n];
     samples.rays.iter().for_each(|&i| inside[i] = true);
@@ -178,21 +178,22 @@ fn volume_loss(
         .then(|| ray_backgrounds(model, config, &rays, share.outside, &order, device));
     let mut crossing_colour = None;
     if !parts.is_empty() {
-        let x_all = Tensor::cat(parts.clone(), 0);
+        // All the points, for central differences only (the pass takes them in parts).
+        let differences = central_differences_use(model, config, switches);
+        let x_all = differences.map(|_| Tensor::cat(parts.clone(), 0));
         // Each part encoded apart: the uniform points are constants even when refined poses
         // make the ray samples tracked.
         let out = model.sdf.forward_with_gradient_of_parts(parts);
         let gradient = out.gradient.expect("∇f");
         // The pass's analytic ∇ₓf for the Eikonal term, or the numerical one
         // (sdf.hashgrid.numerical_eikonal), with the curvature term's Δf.
-        let differences = central_differences_use(model, config, switches);
         if switches.eikonal && !differences.is_some_and(|d| d.eikonal) {
             terms.push((
                 LossTerm::Eikonal,
                 eikonal_loss(gradient.clone(), share.totals.eikonal_points),
             ));
         }
-        if let Some(differences) = differences {
+        if let (Some(differences), Some(x_all)) = (differences, x_all) {
             let rows = x_all.dims()[0];
             terms.extend(differences.terms(model, x_all, rows, share.totals));
         }
