@@ -508,7 +508,7 @@ pub fn bench_fit(
             cameras: 0,
             centres: 0,
         },
-        centre_sigma: 1.0,
+        centre_sigma: None,
         albedo_sigma: None,
     };
     let t = Instant::now();

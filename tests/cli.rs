@@ -388,6 +388,45 @@ fn train_init_from_the_dtu_hull_and_refusals_that_leave_no_run() {
 }
 
 #[test]
+fn a_resume_with_the_other_table_adam_says_so() {
+    // A hash-grid run with burn's Adam, its RUN/config.toml edited to the sparse one: the
+    // resume says in one line that the table's optimiser state starts again (the function is
+    // tested in tests/train.rs; this is the line a user sees).
+    let dir = common::tempdir().unwrap();
+    let config = dir.path().join("grid.toml");
+    let grid = TINY_CONFIG.replace(
+        "[sdf]\nhidden = [32, 32]\nskip_in = []\nmultires = 2\n",
+        "[sdf]\nencoding = \"hashgrid\"\nhidden = [16]\nskip_in = []\n\
+         [sdf.hashgrid]\nlevels = 4\nlog2_table_size = 10\nmax_resolution = 32\n",
+    );
+    assert!(grid.contains("hashgrid"));
+    std::fs::write(&config, grid).unwrap();
+    let run = dir.path().join("run");
+    let train = |steps: usize, extra: &[&str]| {
+        let args = dtu_train_args(&config, steps, &run, extra);
+        idr(&args.iter().map(String::as_str).collect::<Vec<_>>())
+    };
+    let (ok, out, err) = train(1, &[]);
+    assert!(ok, "{err}");
+    assert!(!out.contains("sdf.hashgrid.sparse_adam"), "{out}");
+    let edited = std::fs::read_to_string(run.join("config.toml"))
+        .unwrap()
+        .replace("sparse_adam = false", "sparse_adam = true");
+    assert!(edited.contains("sparse_adam = true"), "{edited}");
+    std::fs::write(run.join("config.toml"), edited).unwrap();
+    let (ok, out, err) = train(2, &["--resume"]);
+    assert!(ok, "{err}");
+    let note = out
+        .lines()
+        .find(|l| l.contains("sdf.hashgrid.sparse_adam is true"));
+    assert!(note.is_some(), "{out}");
+    // Resumed again with the same Adam: nothing to say.
+    let (ok, out, err) = train(3, &["--resume"]);
+    assert!(ok, "{err}");
+    assert!(!out.contains("sdf.hashgrid.sparse_adam"), "{out}");
+}
+
+#[test]
 fn training_chamfer_is_culled_like_eval_data() {
     // A scene of the exact renderer, a few steps, one evaluation at the last step: the Chamfer
     // in RUN/eval.csv is the figure `idr eval RUN --gt GT --data DATA` gives on the same

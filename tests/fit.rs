@@ -759,7 +759,7 @@ fn camera_centres_shifted_by_three_percent_are_recovered() {
             centres: obs.len(),
             ..sphere.unknowns
         },
-        centre_sigma: 0.1,
+        centre_sigma: Some(0.1),
         albedo_sigma: None,
         ..sphere
     };
@@ -874,7 +874,7 @@ fn sphere_problem<'a>(
             cameras: 0,
             centres: 0,
         },
-        centre_sigma: 1.0,
+        centre_sigma: None,
         albedo_sigma: None,
     };
     (problem, state)

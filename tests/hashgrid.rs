@@ -264,6 +264,44 @@ fn derivatives_by_x_of_f_and_its_gradient_match_finite_differences() {
     }
 }
 
+/// A tracked point with an infinite or huge coordinate (a grazing ray's x̂ before its guard)
+/// gets finite features, Jacobian and derivatives by x from the encoding — its first-order
+/// term x − x₀ stays 0 — and a finite point beside it the derivatives it has alone.
+#[test]
+fn a_tracked_point_at_infinity_keeps_a_finite_encoding() {
+    let device = device();
+    let net = SdfNetwork::new(&common::grid_network_config(false), 3, 5, &device);
+    let grid = net.hashgrid().unwrap();
+    let inner = DVec3::new(0.2, -0.3, 0.1);
+    let loss = |e: idr::field::hashgrid::GridEncoding| {
+        let [jx, jy, jz] = e.jacobian.unwrap();
+        e.features.sum().add(jx.sum()).add(jy.sum()).add(jz.sum())
+    };
+    let alone = tensor_of(&[inner], &device).require_grad();
+    let expected = flat(
+        alone
+            .grad(&loss(grid.encode(alone.clone(), true)).backward())
+            .unwrap(),
+    );
+    assert!(expected.iter().any(|v| v.abs() > 1e-3), "{expected:?}");
+    for far in [f64::INFINITY, f64::NEG_INFINITY, 1e35] {
+        let x = tensor_of(&[DVec3::new(far, 0.1, 0.2), inner], &device).require_grad();
+        let encoded = grid.encode(x.clone(), true);
+        let mut values = flat(encoded.features.clone());
+        for j in encoded.jacobian.clone().unwrap() {
+            values.extend(flat(j));
+        }
+        assert!(values.iter().all(|v| v.is_finite()), "{far}: {values:?}");
+        let grad = flat(x.grad(&loss(encoded).backward()).unwrap());
+        assert!(grad.iter().all(|v| v.is_finite()), "{far}: {grad:?}");
+        assert_eq!(grad[0], 0.0, "{far}: no slope along the far axis");
+        for k in 0..3 {
+            let d = (grad[3 + k] - expected[k]).abs();
+            assert!(d < 1e-12, "{far}: {grad:?} against {expected:?}");
+        }
+    }
+}
+
 /// The Eikonal loss mean (‖∇f‖ − 1)² of the gradients `g` (N × 3).
 fn eikonal_of(g: Tensor<2>) -> Tensor<1> {
     g.powi_scalar(2)

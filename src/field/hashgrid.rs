@@ -344,7 +344,10 @@ impl HashGrid {
         let shape = [n, levels, sets, 8, 1];
         let mut w = Tensor::<5>::from_data(TensorData::new(weights, shape), &device);
         if tracked {
-            let offset = x.clone().sub(x.detach());
+            // x − x₀ of the clamped x: 0 in value for an infinite coordinate too (∞ − ∞ would be
+            // NaN), with the gradient of x inside the bound; beyond it the slope is 0 anyway.
+            let bounded = x.clone().clamp(-MAX_COORDINATE, MAX_COORDINATE);
+            let offset = bounded.clone().sub(bounded.detach());
             for (m, by) in by_x.into_iter().enumerate() {
                 let by = Tensor::<5>::from_data(TensorData::new(by, shape), &device);
                 let along = offset.clone().narrow(1, m, 1).reshape([n, 1, 1, 1, 1]);
@@ -370,6 +373,10 @@ impl HashGrid {
         }
     }
 }
+
+/// The bound |x_m| ≤ this of the tracked points' first-order term in [`HashGrid::encode`]: far
+/// outside any bounding cube (whose slope is 0), finite in f32.
+const MAX_COORDINATE: f64 = 1e30;
 
 /// A frozen f32 copy of a grid for the gradient-free evaluations.
 #[derive(Clone, Debug)]

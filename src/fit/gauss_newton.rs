@@ -103,8 +103,9 @@ pub struct Problem<'a> {
     pub unknowns: Unknowns,
     /// σ_C of the prior on estimated camera centres, C ~ N(C₀, σ_C² I) about the given ones
     /// (normalised units): it holds the similarity gauge that free centres and a free surface
-    /// would leave (used only when `unknowns.centres` > 0).
-    pub centre_sigma: f64,
+    /// would leave. `None`: no such prior (what a fit without estimated centres,
+    /// `unknowns.centres` = 0, has).
+    pub centre_sigma: Option<f64>,
     /// σ_a of the albedo smoothness prior (per-vertex albedo only): each channel's difference
     /// across a mesh edge ~ N(0, σ_a²); `None`: no such prior.
     pub albedo_sigma: Option<f64>,
@@ -178,14 +179,14 @@ impl Problem<'_> {
     /// per-vertex albedo's (a_i − a_j)/σ_a over every mesh edge (i, j) and channel.
     fn linear_prior_rows(&self, state: &FitState) -> Vec<(f64, Vec<(u32, f64)>)> {
         let mut out = Vec::new();
-        for (view, (camera, obs)) in state.cameras.iter().zip(self.observations).enumerate() {
-            for k in 0..3 {
-                if let Some(u) = self.unknowns.centre(view, k) {
-                    let shift = camera.pose.centre[k] - obs.camera.pose.centre[k];
-                    out.push((
-                        shift / self.centre_sigma,
-                        vec![(u, 1.0 / self.centre_sigma)],
-                    ));
+        if let Some(sigma) = self.centre_sigma {
+            let views = state.cameras.iter().zip(self.observations).enumerate();
+            for (view, (camera, obs)) in views {
+                for k in 0..3 {
+                    if let Some(u) = self.unknowns.centre(view, k) {
+                        let shift = camera.pose.centre[k] - obs.camera.pose.centre[k];
+                        out.push((shift / sigma, vec![(u, 1.0 / sigma)]));
+                    }
                 }
             }
         }

@@ -378,7 +378,7 @@ fn problem<'a>(
                 0
             },
         },
-        centre_sigma: settings.calibrate_centres.unwrap_or(1.0),
+        centre_sigma: settings.calibrate_centres,
         albedo_sigma: settings.albedo_smoothness,
     }
 }
