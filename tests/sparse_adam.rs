@@ -66,6 +66,34 @@ fn an_entry_without_a_gradient_stays_and_each_first_step_is_the_learning_rate() 
     );
 }
 
+/// A table of ~10⁵ entries, updated in parallel chunks: every entry gets its own closed form
+/// (lr · sign(g) on a first touch, nothing without a gradient), chunk borders included.
+#[test]
+fn a_large_table_updates_each_entry_by_its_own_gradient() {
+    let n = 100_003;
+    let x: Vec<f64> = (0..n).map(|i| (i % 97) as f64 * 0.01).collect();
+    let g: Vec<f64> = (0..n)
+        .map(|i| match i % 3 {
+            0 => 0.0,
+            1 => 0.5 + (i % 7) as f64,
+            _ => -1.0 - (i % 5) as f64,
+        })
+        .collect();
+    let (x1, state) = ADAM.step(LR, tensor(&x), tensor(&g), None);
+    let after = values(&x1);
+    let powers = values(&state.unwrap().beta_1_power);
+    for i in 0..n {
+        let expected = x[i] - LR * g[i].signum() * f64::from(g[i] != 0.0);
+        assert!(
+            (after[i] - expected).abs() < 1e-6,
+            "entry {i}: {} against {expected}",
+            after[i]
+        );
+        let power = if g[i] == 0.0 { 1.0 } else { 0.9f32 as f64 };
+        assert_eq!(powers[i], power, "entry {i}");
+    }
+}
+
 #[test]
 fn with_every_gradient_non_zero_it_is_dense_adam() {
     // burn keeps β in f32 (the same β here) and debiases in f32: 1 − β₂ᵗ at t = 1 is 0.001

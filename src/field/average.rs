@@ -7,7 +7,8 @@
 use std::collections::HashMap;
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::{Element, Tensor, TensorData};
+use rayon::prelude::*;
 
 /// The decay at update `t` (counted from 0): min(d, (1 + t)/(10 + t)), so the average does
 /// not drag the initial weights along early in training.
@@ -16,7 +17,9 @@ pub fn decay_at(decay: f64, t: usize) -> f64 {
 }
 
 /// `average` moved towards `model` (the same module, parameters matched by id) with decay
-/// `decay`: θ̄ ← d θ̄ + (1 − d) θ, computed in f64 and stored in the device's float type.
+/// `decay`: θ̄ ← d θ̄ + (1 − d) θ, each entry computed in f64 and stored in the device's float
+/// type, in parallel over the entries (the hash grid's table has ~10⁶: a serial pass with
+/// conversions to f64 and back cost ~10% of a fast.toml step).
 pub fn averaged<M: Module>(average: M, model: &M, decay: f64) -> M {
     let mut current = Values(HashMap::new());
     model.visit(&mut current);
@@ -26,25 +29,28 @@ pub fn averaged<M: Module>(average: M, model: &M, decay: f64) -> M {
     })
 }
 
-fn values<const D: usize>(t: Tensor<D>) -> Vec<f64> {
-    t.into_data()
-        .convert::<f64>()
-        .try_to_vec()
-        .expect("float tensor")
-}
-
-/// The float parameters of a module, by id.
-struct Values(HashMap<ParamId, Vec<f64>>);
+/// The float parameters of a module, by id, in their own float type.
+struct Values(HashMap<ParamId, TensorData>);
 
 impl ModuleVisitor for Values {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        self.0.insert(param.id, values(param.val()));
+        self.0.insert(param.id, param.val().into_data());
     }
 }
 
 struct Blend {
-    current: HashMap<ParamId, Vec<f64>>,
+    current: HashMap<ParamId, TensorData>,
     decay: f64,
+}
+
+/// d a + (1 − d) c of each entry, in f64, rounded to E once.
+fn blend<E: Element>(average: &[E], current: &[E], decay: f64) -> Vec<E> {
+    average
+        .par_iter()
+        .with_min_len(4096)
+        .zip(current)
+        .map(|(a, c)| E::from_elem(decay * a.to_f64() + (1.0 - decay) * c.to_f64()))
+        .collect()
 }
 
 impl ModuleMapper for Blend {
@@ -54,12 +60,21 @@ impl ModuleMapper for Blend {
         };
         let (id, value) = (param.id, param.val());
         let (dims, device) = (value.dims(), value.device());
-        let blended: Vec<f64> = values(value)
-            .iter()
-            .zip(current)
-            .map(|(a, c)| self.decay * a + (1.0 - self.decay) * c)
-            .collect();
-        let tensor = Tensor::from_data(TensorData::new(blended, dims), &device);
-        Param::initialized(id, tensor)
+        let mine = value.into_data();
+        let d = self.decay;
+        let blended = match (mine.as_slice::<f32>(), current.as_slice::<f32>()) {
+            (Ok(a), Ok(c)) => TensorData::new(blend(a, c, d), dims),
+            // Other float types through f64 (the device rounds them back).
+            _ => {
+                let wide = |t: &TensorData| -> Vec<f64> {
+                    t.clone()
+                        .convert::<f64>()
+                        .try_into_vec()
+                        .expect("float tensor")
+                };
+                TensorData::new(blend(&wide(&mine), &wide(current), d), dims)
+            }
+        };
+        Param::initialized(id, Tensor::from_data(blended, &device))
     }
 }

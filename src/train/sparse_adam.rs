@@ -17,6 +17,7 @@
 
 use burn::optim::{LearningRate, Optimizer, RecordState, StateSink, StateSource};
 use burn::tensor::{Device, Tensor, TensorData};
+use rayon::prelude::*;
 
 /// Adam with β₁, β₂, ε that skips the entries of zero gradient (module doc).
 #[derive(Clone, Copy, Debug)]
@@ -124,21 +125,37 @@ impl Optimizer for SparseAdam {
         };
         let (b1, b2) = (self.beta_1 as f32, self.beta_2 as f32);
         let (lr, epsilon) = (lr as f32, self.epsilon as f32);
-        for i in 0..n {
-            let gi = g[i];
-            if gi == 0.0 {
-                continue;
-            }
-            m[i] = b1 * m[i] + (1.0 - b1) * gi;
-            v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
-            // Flushed to 0 where f32 would go subnormal (β₁ᵗ after ~830 touches): 1 − 0 = 1 is
-            // the correction's limit anyway, and subnormal arithmetic is slow on x86.
-            p1[i] = flush(p1[i] * b1);
-            p2[i] = flush(p2[i] * b2);
-            // √(1 − β₂^t)/(1 − β₁^t), t ≥ 1 here: 1 − β₁^t ≥ 1 − β₁ > 0.
-            let correction = (1.0 - p2[i]).sqrt() / (1.0 - p1[i]);
-            theta[i] -= lr * correction * m[i] / (v[i].sqrt() + epsilon);
-        }
+        // In parallel chunks: each entry's update is its own.
+        let chunk = n.div_ceil(4 * rayon::current_num_threads()).max(4096);
+        (
+            theta.par_chunks_mut(chunk),
+            g.par_chunks(chunk),
+            m.par_chunks_mut(chunk),
+        )
+            .into_par_iter()
+            .zip((
+                v.par_chunks_mut(chunk),
+                p1.par_chunks_mut(chunk),
+                p2.par_chunks_mut(chunk),
+            ))
+            .for_each(|((theta, g, m), (v, p1, p2))| {
+                for i in 0..theta.len() {
+                    let gi = g[i];
+                    if gi == 0.0 {
+                        continue;
+                    }
+                    m[i] = b1 * m[i] + (1.0 - b1) * gi;
+                    v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
+                    // Flushed to 0 where f32 would go subnormal (β₁ᵗ after ~830 touches): 1 − 0
+                    // = 1 is the correction's limit anyway, and subnormal arithmetic is slow on
+                    // x86.
+                    p1[i] = flush(p1[i] * b1);
+                    p2[i] = flush(p2[i] * b2);
+                    // √(1 − β₂^t)/(1 − β₁^t), t ≥ 1 here: 1 − β₁^t ≥ 1 − β₁ > 0.
+                    let correction = (1.0 - p2[i]).sqrt() / (1.0 - p1[i]);
+                    theta[i] -= lr * correction * m[i] / (v[i].sqrt() + epsilon);
+                }
+            });
         let tensor_of = |values: Vec<f32>| {
             Tensor::from_data(TensorData::new(values, shape.clone()), (&device, dtype))
         };
