@@ -472,18 +472,18 @@ fn the_weight_average_blends_by_id_and_is_what_a_run_returns() {
         .zip(&b)
         .all(|(x, y)| (y - (x + 0.25)).abs() < 1e-6 * (1.0 + x.abs())));
     // The hash grid's table (6 levels × 2¹⁰ × 2 entries, blended in parallel chunks): every
-    // entry, chunk borders included.
+    // entry, chunk borders included, exactly d a + (1 − d) c in f64 rounded once to f32.
     let grid = IdrModel::new(&small_grid_config(1), &d);
     let moved = edit_params(grid.clone(), None, |v, _| {
         v.iter_mut().for_each(|x| *x += 1.0)
     });
     let table = |m: &IdrModel| values(m.sdf.hashgrid().unwrap().table().val());
-    let (a, b) = (table(&grid), table(&averaged(grid.clone(), &moved, 0.75)));
+    let (a, c) = (table(&grid), table(&moved));
+    let b = table(&averaged(grid.clone(), &moved, 0.75));
     assert!(a.len() > 10_000, "{}", a.len());
-    assert!(a
-        .iter()
-        .zip(&b)
-        .all(|(x, y)| (y - (x + 0.25)).abs() < 1e-6 * (1.0 + x.abs())));
+    let exact = |i: usize| f64::from((0.75 * a[i] + 0.25 * c[i]) as f32);
+    assert!((0..a.len()).all(|i| b[i] == exact(i)));
+    assert!((0..a.len()).all(|i| (b[i] - (a[i] + 0.25)).abs() < 1e-6 * (1.0 + a[i].abs())));
     // Parameters of another module (other ids) are left alone.
     let other = IdrModel::new(&config, &d);
     let untouched = averaged(before.clone(), &other, 0.5);

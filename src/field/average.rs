@@ -7,7 +7,7 @@
 use std::collections::HashMap;
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
-use burn::tensor::{Element, Tensor, TensorData};
+use burn::tensor::{Element, FloatDType, Tensor, TensorData};
 use rayon::prelude::*;
 
 /// The decay at update `t` (counted from 0): min(d, (1 + t)/(10 + t)), so the average does
@@ -18,8 +18,8 @@ pub fn decay_at(decay: f64, t: usize) -> f64 {
 
 /// `average` moved towards `model` (the same module, parameters matched by id) with decay
 /// `decay`: θ̄ ← d θ̄ + (1 − d) θ, each entry computed in f64 and stored in the device's float
-/// type, in parallel over the entries (the hash grid's table has ~10⁶: a serial pass with
-/// conversions to f64 and back cost ~10% of a fast.toml step).
+/// type, in parallel over the entries and without f64 copies of the tensors (the hash grid's
+/// table has ~10⁶ entries: a serial pass through f64 buffers cost ~10% of a fast.toml step).
 pub fn averaged<M: Module>(average: M, model: &M, decay: f64) -> M {
     let mut current = Values(HashMap::new());
     model.visit(&mut current);
@@ -43,11 +43,14 @@ struct Blend {
     decay: f64,
 }
 
+/// The fewest entries a parallel task of the blend takes.
+const MIN_CHUNK: usize = 4096;
+
 /// d a + (1 − d) c of each entry, in f64, rounded to E once.
 fn blend<E: Element>(average: &[E], current: &[E], decay: f64) -> Vec<E> {
     average
         .par_iter()
-        .with_min_len(4096)
+        .with_min_len(MIN_CHUNK)
         .zip(current)
         .map(|(a, c)| E::from_elem(decay * a.to_f64() + (1.0 - decay) * c.to_f64()))
         .collect()
@@ -62,9 +65,13 @@ impl ModuleMapper for Blend {
         let (dims, device) = (value.dims(), value.device());
         let mine = value.into_data();
         let d = self.decay;
-        let blended = match (mine.as_slice::<f32>(), current.as_slice::<f32>()) {
-            (Ok(a), Ok(c)) => TensorData::new(blend(a, c, d), dims),
-            // Other float types through f64 (the device rounds them back).
+        // f32 parameters on an f32 device: rounded once, straight to the stored type.
+        let f32_device = device.settings().float_dtype == FloatDType::F32;
+        let fast = (mine.as_slice::<f32>(), current.as_slice::<f32>());
+        let blended = match fast {
+            (Ok(a), Ok(c)) if f32_device => TensorData::new(blend(a, c, d), dims),
+            // Any other type, or mixed types (an f32 checkpoint on an f64 device): through f64,
+            // which the device rounds to its own type.
             _ => {
                 let wide = |t: &TensorData| -> Vec<f64> {
                     t.clone()

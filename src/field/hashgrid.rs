@@ -264,7 +264,7 @@ impl HashGrid {
     /// one gather of the table and one weighted sum over the corners for all K = 1 or 4 weight
     /// sets. When x is tracked (the surface points x̂(θ) of IDR's sample network), the weights
     /// carry their derivatives by x to first order, W = W(x₀) + Σ_m (∂W/∂x_m)(x₀)(x_m − x₀,m)
-    /// with x − x₀ = 0 in value (x minus its detached copy): autodiff needs only first
+    /// with x − x₀ = 0 in value (x, clamped to ±[`MAX_COORDINATE`], minus its detached copy): autodiff needs only first
     /// derivatives at the point, which these are — ∂w_c/∂x_m for the features, and for the
     /// Jacobian's weights (∂²w_c/∂d_j∂d_m)(N_l/2r)², which is 0 for j = m (w is linear in each
     /// d_j). An untracked x (the Eikonal points; the mask points unless poses are refined)

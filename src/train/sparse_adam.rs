@@ -39,6 +39,9 @@ pub struct SparseAdamState<const D: usize> {
 
 const LEAVES: [&str; 4] = ["moment_1", "moment_2", "beta_1_power", "beta_2_power"];
 
+/// The fewest entries a parallel task of the update takes.
+const MIN_CHUNK: usize = 4096;
+
 /// 0 for a power below f32's normal range.
 fn flush(power: f32) -> f32 {
     if power < f32::MIN_POSITIVE {
@@ -125,8 +128,15 @@ impl Optimizer for SparseAdam {
         };
         let (b1, b2) = (self.beta_1 as f32, self.beta_2 as f32);
         let (lr, epsilon) = (lr as f32, self.epsilon as f32);
-        // In parallel chunks: each entry's update is its own.
-        let chunk = n.div_ceil(4 * rayon::current_num_threads()).max(4096);
+        // In parallel chunks: each entry's update is its own (about 4 chunks per thread, at
+        // least MIN_CHUNK entries each).
+        assert!(
+            [g.len(), m.len(), v.len(), p1.len(), p2.len()]
+                .iter()
+                .all(|&l| l == n),
+            "sparse Adam: the state's size differs from the parameter's"
+        );
+        let chunk = n.div_ceil(4 * rayon::current_num_threads()).max(MIN_CHUNK);
         (
             theta.par_chunks_mut(chunk),
             g.par_chunks(chunk),
@@ -146,9 +156,9 @@ impl Optimizer for SparseAdam {
                     }
                     m[i] = b1 * m[i] + (1.0 - b1) * gi;
                     v[i] = b2 * v[i] + (1.0 - b2) * gi * gi;
-                    // Flushed to 0 where f32 would go subnormal (β₁ᵗ after ~830 touches): 1 − 0
-                    // = 1 is the correction's limit anyway, and subnormal arithmetic is slow on
-                    // x86.
+                    // Flushed to 0 where f32 would go subnormal (β₁ᵗ after ~830 touches):
+                    // 1 − 0 = 1 is the correction's limit anyway, and subnormal arithmetic is
+                    // slow on x86.
                     p1[i] = flush(p1[i] * b1);
                     p2[i] = flush(p2[i] * b2);
                     // √(1 − β₂^t)/(1 − β₁^t), t ≥ 1 here: 1 − β₁^t ≥ 1 − β₁ > 0.
