@@ -267,6 +267,44 @@ fn tracing_through_the_grid_finds_the_same_hits_with_fewer_evaluations() {
     }
 }
 
+/// The training step traces its parts' rays side by side (`train::step`): each ray's loss point
+/// is its own, so the points of any split of the batch, put together, are those of one call —
+/// with and without the grid, for hits inside and outside the mask and misses.
+#[test]
+fn ray_points_of_a_split_batch_are_those_of_the_whole() {
+    use idr::trace::ray_points::ray_points;
+    let config = RayTracerConfig::default();
+    let (o, d) = camera_rays(301, 29);
+    let mask: Vec<bool> = (0..o.len()).map(|i| i % 3 != 0).collect();
+    for shape in shapes() {
+        let grid = OccupancyGrid::build(shape.f.as_ref(), 1.0, 32, shape.lipschitz, 0.01, None);
+        for occupancy in [None, Some(&grid)] {
+            let f = shape.f.as_ref();
+            let whole = ray_points(f, &o, &d, &mask, &config, occupancy);
+            assert!(whole.iter().any(|p| p.hit) && whole.iter().any(|p| !p.hit));
+            for split in [1, 150, 299] {
+                let mut parts = ray_points(
+                    f,
+                    &o[..split],
+                    &d[..split],
+                    &mask[..split],
+                    &config,
+                    occupancy,
+                );
+                parts.extend(ray_points(
+                    f,
+                    &o[split..],
+                    &d[split..],
+                    &mask[split..],
+                    &config,
+                    occupancy,
+                ));
+                assert!(parts == whole, "{}: split at {split}", shape.name);
+            }
+        }
+    }
+}
+
 #[test]
 fn degenerate_grids_are_not_used() {
     let sphere = |p: &[DVec3]| -> Vec<f64> { p.iter().map(|x| x.length() - 0.5).collect() };

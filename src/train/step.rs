@@ -29,6 +29,8 @@ use burn::tensor::{Device, Tensor};
 use glam::DVec3;
 use rand::rngs::StdRng;
 use rand::Rng;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 
 use super::cameras::CameraRefinement;
 use super::loss::{curvature_loss, eikonal_loss, mask_loss, rgb_loss, LossTerm};
@@ -276,16 +278,26 @@ fn surface_step_gradients(
 ) -> StepGradients {
     let trace_start = std::time::Instant::now();
     let counted = CountedSdf::new(model, occupancy);
-    let points = ray_points(
-        &|p| counted.sdf(p),
-        &batch.origins,
-        &batch.dirs,
-        &batch.mask,
-        &config.ray_tracer,
-        occupancy,
-    );
-    let trace_seconds = trace_start.elapsed().as_secs_f64();
     let n = batch.origins.len();
+    // Each ray is traced on its own, so the parts' rays are traced side by side (the tracing's
+    // bookkeeping between its parallel evaluations would otherwise keep one core busy alone):
+    // the same points as one call.
+    let parts = shares(n, 0, config.train.parallel_parts);
+    let points: Vec<RayPoint> = parts
+        .par_iter()
+        .flat_map_iter(|share| {
+            let rays = share.rays.clone();
+            ray_points(
+                &|p| counted.sdf(p),
+                &batch.origins[rays.clone()],
+                &batch.dirs[rays.clone()],
+                &batch.mask[rays],
+                &config.ray_tracer,
+                occupancy,
+            )
+        })
+        .collect();
+    let trace_seconds = trace_start.elapsed().as_secs_f64();
     let uniform = uniform_points(n, config, switches, rng);
     let totals = LossTotals::of_surface_batch(batch, &points, uniform.len() / 3);
     let shares = shares(n, uniform.len() / 3, config.train.parallel_parts);
@@ -316,8 +328,8 @@ fn surface_step_gradients(
     StepGradients {
         gradients,
         trace_seconds,
-        trace_points: counted.count.get(),
-        drifted_points: counted.drifted.get(),
+        trace_points: counted.count.load(Ordering::Relaxed),
+        drifted_points: counted.drifted.load(Ordering::Relaxed),
     }
 }
 
@@ -345,8 +357,8 @@ pub fn uniform_points(
 /// beyond the grid's margin since its build.
 pub(super) struct CountedSdf<'a> {
     pub inference: SdfInference,
-    pub count: std::cell::Cell<usize>,
-    pub drifted: std::cell::Cell<usize>,
+    pub count: AtomicUsize,
+    pub drifted: AtomicUsize,
     occupancy: Option<&'a OccupancyGrid>,
 }
 
@@ -354,22 +366,22 @@ impl<'a> CountedSdf<'a> {
     pub fn new(model: &IdrModel, occupancy: Option<&'a OccupancyGrid>) -> Self {
         CountedSdf {
             inference: SdfInference::from_network(&model.sdf),
-            count: std::cell::Cell::new(0),
-            drifted: std::cell::Cell::new(0),
+            count: AtomicUsize::new(0),
+            drifted: AtomicUsize::new(0),
             occupancy,
         }
     }
 
     /// f at `points`, counted.
     pub fn sdf(&self, points: &[DVec3]) -> Vec<f64> {
-        self.count.set(self.count.get() + points.len());
+        self.count.fetch_add(points.len(), Ordering::Relaxed);
         let f = self.inference.sdf(points);
         if let Some(grid) = self.occupancy {
             let drifted = points
                 .iter()
                 .zip(&f)
                 .filter(|(x, v)| grid.drifted(**x, **v));
-            self.drifted.set(self.drifted.get() + drifted.count());
+            self.drifted.fetch_add(drifted.count(), Ordering::Relaxed);
         }
         f
     }
