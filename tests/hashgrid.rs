@@ -144,6 +144,39 @@ fn trilinear_weights_sum_to_one_and_their_first_and_second_derivatives_match_fin
     }
 }
 
+/// Every point of `p` moved by s along axis j.
+fn shifted(p: &[DVec3], j: usize, s: f64) -> Vec<DVec3> {
+    p.iter()
+        .map(|q| {
+            let mut a = q.to_array();
+            a[j] += s;
+            DVec3::from_array(a)
+        })
+        .collect()
+}
+
+/// The central differences (up_i − down_i)/2h of per-point values at the points shifted by
+/// ±h along axis j match `exact[3i + j]` within `tolerance`; `what` names the derivative.
+fn assert_central_differences(
+    up: &[f64],
+    down: &[f64],
+    h: f64,
+    exact: &[f64],
+    j: usize,
+    tolerance: f64,
+    what: &str,
+) {
+    assert!(up.len() == down.len() && 3 * up.len() == exact.len());
+    for i in 0..up.len() {
+        let fd = (up[i] - down[i]) / (2.0 * h);
+        assert!(
+            (fd - exact[3 * i + j]).abs() < tolerance,
+            "point {i}, {what}_{j}: exact {} vs finite differences {fd}",
+            exact[3 * i + j]
+        );
+    }
+}
+
 #[test]
 fn spatial_gradient_matches_central_finite_differences() {
     let device = device();
@@ -159,26 +192,9 @@ fn spatial_gradient_matches_central_finite_differences() {
     assert!(scale > 0.1, "the grid shapes f: |∇f| up to {scale}");
     let h = 1e-6;
     for j in 0..3 {
-        let shifted = |s: f64| {
-            let q: Vec<DVec3> = p
-                .iter()
-                .map(|q| {
-                    let mut a = q.to_array();
-                    a[j] += s;
-                    DVec3::from_array(a)
-                })
-                .collect();
-            flat(net.forward(tensor_of(&q, &device)).sdf)
-        };
-        let (up, down) = (shifted(h), shifted(-h));
-        for i in 0..p.len() {
-            let fd = (up[i] - down[i]) / (2.0 * h);
-            assert!(
-                (fd - g[3 * i + j]).abs() < 1e-6 * scale,
-                "point {i}, ∂f/∂x_{j}: analytic {} vs finite differences {fd}",
-                g[3 * i + j]
-            );
-        }
+        let f = |s: f64| flat(net.forward(tensor_of(&shifted(&p, j, s), &device)).sdf);
+        let (up, down) = (f(h), f(-h));
+        assert_central_differences(&up, &down, h, &g, j, 1e-6 * scale, "∂f/∂x");
     }
 }
 
@@ -221,24 +237,8 @@ fn derivatives_by_x_of_f_and_its_gradient_match_finite_differences() {
         let h = 1e-6;
         for j in 0..3 {
             // Lᵢ depends on point i alone: shifting every point by h e_j differences each.
-            let shifted = |s: f64| -> Vec<DVec3> {
-                p.iter()
-                    .map(|q| {
-                        let mut v = q.to_array();
-                        v[j] += s;
-                        DVec3::from_array(v)
-                    })
-                    .collect()
-            };
-            let (up, down) = (terms(&shifted(h)), terms(&shifted(-h)));
-            for i in 0..p.len() {
-                let fd = (up[i] - down[i]) / (2.0 * h);
-                assert!(
-                    (fd - exact[3 * i + j]).abs() < 1e-6 * scale,
-                    "point {i}, dL/dx_{j}: autodiff {} vs finite differences {fd}",
-                    exact[3 * i + j]
-                );
-            }
+            let (up, down) = (terms(&shifted(&p, j, h)), terms(&shifted(&p, j, -h)));
+            assert_central_differences(&up, &down, h, &exact, j, 1e-6 * scale, "dL/dx");
         }
         // The first 12 points tracked, the rest a constant part: the same L, the same dL/dx
         // on the tracked rows, the same table gradient.

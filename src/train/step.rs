@@ -276,14 +276,15 @@ fn surface_step_gradients(
     rng: &mut StdRng,
     device: &Device,
 ) -> StepGradients {
+    let n = batch.origins.len();
+    let uniform = uniform_points(n, config, switches, rng);
+    let shares = shares(n, uniform.len() / 3, config.train.parallel_parts);
     let trace_start = std::time::Instant::now();
     let counted = CountedSdf::new(model, occupancy);
-    let n = batch.origins.len();
     // Each ray is traced on its own, so the parts' rays are traced side by side (the tracing's
     // bookkeeping between its parallel evaluations would otherwise keep one core busy alone):
     // the same points as one call.
-    let parts = shares(n, 0, config.train.parallel_parts);
-    let points: Vec<RayPoint> = parts
+    let points: Vec<RayPoint> = shares
         .par_iter()
         .flat_map_iter(|share| {
             let rays = share.rays.clone();
@@ -298,9 +299,7 @@ fn surface_step_gradients(
         })
         .collect();
     let trace_seconds = trace_start.elapsed().as_secs_f64();
-    let uniform = uniform_points(n, config, switches, rng);
     let totals = LossTotals::of_surface_batch(batch, &points, uniform.len() / 3);
-    let shares = shares(n, uniform.len() / 3, config.train.parallel_parts);
     let inference = &counted.inference;
     let view = cameras.map(|c| c.view);
     let gradients = parts_gradients(
@@ -328,8 +327,8 @@ fn surface_step_gradients(
     StepGradients {
         gradients,
         trace_seconds,
-        trace_points: counted.count.load(Ordering::Relaxed),
-        drifted_points: counted.drifted.load(Ordering::Relaxed),
+        trace_points: counted.evaluations(),
+        drifted_points: counted.drifted(),
     }
 }
 
@@ -357,8 +356,8 @@ pub fn uniform_points(
 /// beyond the grid's margin since its build.
 pub(super) struct CountedSdf<'a> {
     pub inference: SdfInference,
-    pub count: AtomicUsize,
-    pub drifted: AtomicUsize,
+    count: AtomicUsize,
+    drifted: AtomicUsize,
     occupancy: Option<&'a OccupancyGrid>,
 }
 
@@ -370,6 +369,16 @@ impl<'a> CountedSdf<'a> {
             drifted: AtomicUsize::new(0),
             occupancy,
         }
+    }
+
+    /// The points f was evaluated at so far.
+    pub fn evaluations(&self) -> usize {
+        self.count.load(Ordering::Relaxed)
+    }
+
+    /// Those of them where f has moved beyond the occupancy grid's margin.
+    pub fn drifted(&self) -> usize {
+        self.drifted.load(Ordering::Relaxed)
     }
 
     /// f at `points`, counted.
@@ -387,14 +396,14 @@ impl<'a> CountedSdf<'a> {
     }
 }
 
-/// The sampled rays split by their traced points: S (hit by the network and inside the GT mask)
-/// and the rest (the mask loss's rays), with x₀ = c + t₀ v of each.
 /// Whether ray i of `batch` is in S: its traced point hits the surface and its pixel is in the
 /// mask (IDR's network_object_mask ∧ object_mask).
 fn in_surface_set(batch: &PixelBatch, points: &[RayPoint], i: usize) -> bool {
     points[i].hit && batch.mask[i]
 }
 
+/// The sampled rays split by their traced points: S (hit by the network and inside the GT mask)
+/// and the rest (the mask loss's rays), with x₀ = c + t₀ v of each.
 struct RaySplit {
     surface: Vec<usize>,
     rest: Vec<usize>,

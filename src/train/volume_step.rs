@@ -121,7 +121,7 @@ pub fn volume_step_gradients(
     StepGradients {
         gradients,
         trace_seconds,
-        trace_points: counted.count.load(std::sync::atomic::Ordering::Relaxed),
+        trace_points: counted.evaluations(),
         drifted_points: 0,
     }
 }
